@@ -1,0 +1,77 @@
+"""What the library knows about one dual-arm robot: data, little code."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+
+from dualarm_env.kinematics import DualArmKinematics, KeyPoint
+
+ASSETS = Path(__file__).resolve().parents[1] / "assets"
+
+
+@dataclass(frozen=True)
+class PlannerParameters:
+    """The paper's parameters (Section III) for the QP (eq. 11) and the RNN (eq. 14).
+
+    rho = 1 follows Section III; Section II asks 0 < rho < 1 (finite-time convergence). Both are allowed.
+    ``alpha`` (the escape-velocity gain of eq. 10) is not given in the paper.
+    """
+
+    k: float = 8.0  # tracking feedback gain (eq. 3)
+    rho: float = 1.0  # feedback exponent (eq. 3)
+    K: float = 200.0  # collision-avoidance gain (eq. 4)
+    alpha: float = 10.0  # escape-velocity gain (eq. 10)
+    epsilon: float = 1e-3  # RNN time constant (eq. 14)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A named start state and the reference it is paired with in the paper (see ``dualarm_env.tasks``)."""
+
+    q0: tuple[float, ...]
+    reference: str  # name of a reference builder in dualarm_env.tasks.PAPER_REFERENCES
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """One dual-arm robot. Joint vectors are ordered [arm 1; arm 2]; arm 1 tracks x_1d."""
+
+    name: str
+    urdf: Path
+    arm_joints: tuple[tuple[str, ...], tuple[str, ...]]
+    ee_links: tuple[str, str]
+    key_points: tuple[tuple[KeyPoint, ...], tuple[KeyPoint, ...]]
+    envelope_radius: float  # r_1 = r_2 of the envelope spheres (m)
+    safety_distance: float  # D = r_1 + r_2 + delta_d (m)
+    task_axes: tuple[int, ...]  # world axes of the task space x_i in R^m
+    q_lower: tuple[float, ...]  # the paper's angle limits (rad), both arms
+    q_upper: tuple[float, ...]
+    qdot_max: tuple[float, ...]  # the paper's velocity limits (rad/s), both arms
+    scenarios: dict[str, Scenario]
+    nominal_q: tuple[float, ...]  # centre of the randomised start states
+    random_spread: float  # half-width (rad) of the randomised start states around nominal_q
+    workspace: tuple[tuple[float, float, float], tuple[float, float, float]]  # world box for observations
+    camera: dict = field(default_factory=dict)  # default rgb_array camera (resetDebugVisualizerCamera terms)
+    urdf_flags: tuple[str, ...] = ()  # pybullet URDF_* flag names to load with
+    planner: PlannerParameters = PlannerParameters()
+
+    @cached_property
+    def kinematics(self) -> DualArmKinematics:
+        return DualArmKinematics(self.urdf, self.arm_joints, self.ee_links, self.key_points)
+
+    @property
+    def n(self) -> int:
+        return len(self.q_lower)
+
+    @property
+    def m(self) -> int:
+        return len(self.task_axes)
+
+    @property
+    def limits(self):
+        """(q_lower, q_upper, qdot_max) as float arrays."""
+        return np.array(self.q_lower), np.array(self.q_upper), np.array(self.qdot_max)

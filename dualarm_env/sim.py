@@ -1,0 +1,118 @@
+"""The PyBullet side of an environment: one client per instance, the robot, contacts, rendering.
+
+PyBullet is the world here (physics in dynamic mode, contact detection, pictures); the planners never
+call it. Only contacts between a link of arm 1 and a link of arm 2 are enabled: every other pair of the
+robot's links (and the robot's body) is filtered out, so a contact always means the arms touch.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pybullet as p
+from pybullet_utils import bullet_client
+
+from dualarm_env.robots.spec import RobotSpec
+
+_gui_owner = None  # PyBullet allows one GUI connection per process
+
+
+class BulletSim:
+    """One PyBullet client holding one dual-arm robot."""
+
+    def __init__(self, robot: RobotSpec, physics_dt: float, gui: bool = False, dynamic: bool = False):
+        global _gui_owner
+        if gui and _gui_owner is not None:
+            raise RuntimeError(
+                "a PyBullet GUI is already open in this process (PyBullet allows one): close that env "
+                "first, or use render_mode='rgb_array'"
+            )
+        self.client = bullet_client.BulletClient(connection_mode=p.GUI if gui else p.DIRECT)
+        self.gui = gui
+        if gui:
+            _gui_owner = self
+            self.client.configureDebugVisualizer(p.COV_ENABLE_GUI, 0)
+        self.robot = robot
+        self.dynamic = dynamic
+        self.client.setTimeStep(physics_dt)
+        self.client.setGravity(0, 0, -9.81 if dynamic else 0.0)
+        flags = p.URDF_USE_SELF_COLLISION | p.URDF_USE_INERTIA_FROM_FILE
+        for name in robot.urdf_flags:
+            flags |= getattr(p, name)
+        self.body = self.client.loadURDF(str(robot.urdf), useFixedBase=True, flags=flags)
+        names = {}
+        children = {}
+        for j in range(self.client.getNumJoints(self.body)):
+            info = self.client.getJointInfo(self.body, j)
+            names[info[1].decode()] = j
+            children[j] = info[16]  # parent link index
+        self.joint_indices = [names[name] for arm in robot.arm_joints for name in arm]
+        self._filter_to_arm_pairs(children)
+        self._closed = False
+
+    def _filter_to_arm_pairs(self, parent_of):
+        """Enable collisions only between links of arm 1 and links of arm 2."""
+        arm_of = {-1: None}
+        first = {self.joint_indices[0]: 0, self.joint_indices[self.robot.kinematics.dofs[0]]: 1}
+        for link in sorted(parent_of):
+            arm_of[link] = first.get(link, arm_of.get(parent_of[link]))
+        links = sorted(arm_of)
+        for i, a in enumerate(links):
+            for b in links[i + 1 :]:
+                enable = {arm_of[a], arm_of[b]} == {0, 1}
+                self.client.setCollisionFilterPair(self.body, self.body, a, b, int(enable))
+        self.arm_links = tuple(tuple(lk for lk in links if arm_of[lk] == k) for k in (0, 1))
+
+    def set_state(self, q, qdot):
+        """Teleport the joints (positions and velocities), and zero the motor targets in dynamic mode."""
+        self.client.resetJointStatesMultiDof(
+            self.body, self.joint_indices, [[v] for v in q], targetVelocities=[[v] for v in qdot]
+        )
+        if self.dynamic:
+            self.command_velocity(np.zeros(len(q)))
+
+    def command_velocity(self, qdot):
+        """Velocity motors (dynamic mode), with the URDF's effort limits."""
+        self.client.setJointMotorControlArray(
+            self.body, self.joint_indices, p.VELOCITY_CONTROL, targetVelocities=list(qdot), forces=self._efforts
+        )
+
+    @property
+    def _efforts(self):
+        if not hasattr(self, "_effort_cache"):
+            self._effort_cache = [self.client.getJointInfo(self.body, j)[10] for j in self.joint_indices]
+        return self._effort_cache
+
+    def step(self):
+        """One physics step (dynamic mode); returns the joint positions and velocities."""
+        self.client.stepSimulation()
+        states = self.client.getJointStates(self.body, self.joint_indices)
+        return np.array([s[0] for s in states]), np.array([s[1] for s in states])
+
+    def arms_in_contact(self) -> bool:
+        """True when a link of arm 1 penetrates a link of arm 2 at the current state."""
+        if not self.dynamic:
+            self.client.performCollisionDetection()
+        return any(c[8] < 0.0 for c in self.client.getContactPoints(self.body, self.body))
+
+    def render(self, width: int, height: int, camera: dict) -> np.ndarray:
+        view = self.client.computeViewMatrixFromYawPitchRoll(
+            cameraTargetPosition=camera["target"],
+            distance=camera["distance"],
+            yaw=camera["yaw"],
+            pitch=camera["pitch"],
+            roll=0.0,
+            upAxisIndex=2,
+        )
+        proj = self.client.computeProjectionMatrixFOV(fov=camera.get("fov", 60.0), aspect=width / height, nearVal=0.05, farVal=10.0)
+        renderer = p.ER_BULLET_HARDWARE_OPENGL if self.gui else p.ER_TINY_RENDERER
+        _, _, rgba, _, _ = self.client.getCameraImage(width, height, view, proj, renderer=renderer)
+        return np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[..., :3]
+
+    def close(self):
+        global _gui_owner
+        if self._closed:
+            return
+        self._closed = True
+        self.client.disconnect()
+        if _gui_owner is self:
+            _gui_owner = None
