@@ -23,6 +23,7 @@ from dualarm_env.tasks import DualReference, paper_reference, random_task
 
 MODES = ("kinematic", "dynamic")
 TERMINATION_REASONS = (None, "collision", "joint_limit")
+SHIELD_BACKENDS = ("rnn", "qp")
 
 
 class DualArmEnv(gym.Env):
@@ -214,10 +215,10 @@ def _make_shield(shield, env):
     if shield is None:
         return None
     if isinstance(shield, str):
-        from planners.shield import BACKENDS, Shield  # planners depend on dualarm_env, not the reverse
+        if shield not in SHIELD_BACKENDS:
+            raise ValueError(f"shield must be None or one of {SHIELD_BACKENDS}, got {shield!r}")
+        from planners.shield import Shield  # planners depend on dualarm_env, not the reverse
 
-        if shield not in BACKENDS:
-            raise ValueError(f"shield must be None or one of {BACKENDS}, got {shield!r}")
         return Shield(env.robot, backend=shield)
     if hasattr(shield, "filter") and hasattr(shield, "reset"):
         return shield

@@ -14,7 +14,7 @@ import numpy as np
 from dualarm_env.kinematics import KeyPoint
 from dualarm_env.robots.spec import ASSETS, PlannerParameters, RobotSpec, Scenario
 
-ARM1, ARM2 = "left", "right"
+ARM1, ARM2 = "right", "left"
 JOINTS = ("s0", "s1", "e0", "e1", "w0", "w1", "w2")
 W1_IN_UPPER_FOREARM = np.array([0.01, 0.0, 0.2707])  # official w1 origin
 HAND_IN_WRIST = np.array([0.0, 0.0, 0.11355])  # official hand_link origin
@@ -30,8 +30,9 @@ def _key_points(side):
 
 _LOWER = np.deg2rad([-90, -110, -160, 0, -160, -80, -160])
 _UPPER = np.deg2rad([90, 50, 160, 130, 150, 110, 160])
-_Q1 = (-0.18, -0.17, -0.89, 2.0, 0.09, 0.89, 0.0)
-_Q2 = (0.435, -0.387, 0.684, 1.562, 0.157, 0.848, 0.0)
+MIRROR = np.array([-1, 1, -1, 1, -1, 1, -1])  # joint signs that mirror an arm through the x-z plane
+_Q1 = tuple(MIRROR * (-0.18, -0.17, -0.89, 2.0, 0.09, 0.89, 0.0))
+_Q2 = tuple(MIRROR * (0.435, -0.387, 0.684, 1.562, 0.157, 0.848, 0.0))
 
 BAXTER = RobotSpec(
     name="baxter",

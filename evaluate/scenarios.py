@@ -1,0 +1,101 @@
+"""Run one of the paper's scenarios through one planner in the env's kinematic mode and measure it."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from dualarm_env import DualArmEnv, get_robot
+from planners import make_planner
+from planners.qp import QPPlanner
+
+PAPER_SCENARIOS = {"modular": ("regulation", "tracking"), "baxter": ("circles",)}
+CONTROL_DT = 1e-3  # the paper's planners run at ~1 kHz
+SETTLE_FRACTION = 0.8  # steady state: the last 20% of a run
+
+
+@dataclass
+class RunResult:
+    metrics: dict
+    traces: dict  # name -> array over ticks
+
+
+def run_scenario(robot: str, scenario: str, planner: str, duration: float = 10.0, noise: float = 0.0,
+                 control_dt: float = CONTROL_DT, solution_error: bool = True, progress=None) -> RunResult:
+    """Track the scenario's references for ``duration`` s; returns metrics.json content and traces.
+
+    ``noise`` is the standard deviation (rad/s) of white noise on the RNN's joint-velocity feedback.
+    ``solution_error`` also solves each tick's QP exactly, to report ||qdot - qdot*|| (slower).
+    """
+    spec = get_robot(robot)
+    if scenario not in PAPER_SCENARIOS[robot]:
+        raise ValueError(f"scenario must be one of {PAPER_SCENARIOS[robot]} for robot {robot!r}, got {scenario!r}")
+    if not (np.isfinite(duration) and duration > 0):
+        raise ValueError(f"duration must be a positive number of seconds, got {duration!r}")
+    env = DualArmEnv(robot=robot, task=scenario, mode="kinematic", control_dt=control_dt, physics_dt=control_dt,
+                     terminate_on_violation=False)
+    solver = make_planner(planner, spec, velocity_noise=noise)
+    reference_qp = QPPlanner(spec, solver.settings) if solution_error and planner != "qp" else None
+    env.reset(seed=0)
+    solver.reset()
+    steps = int(round(duration / control_dt))
+    q_lower, q_upper, qdot_max = spec.limits
+    keys = ("t", "error", "min_distance", "residual", "solution_error", "lambda1", "lambda2", "qdot", "q",
+            "slack", "step_time")
+    traces = {k: [] for k in keys}
+    for i in range(steps):
+        x_d, xdot_d = env.reference(env.sim_time)
+        start = time.perf_counter()
+        result = solver.plan(env.q, x_d, xdot_d, control_dt)
+        traces["step_time"].append(time.perf_counter() - start)
+        if reference_qp is not None:
+            exact = reference_qp.solve(solver.last_problem, control_dt).qdot
+            traces["solution_error"].append(np.linalg.norm(result.qdot - exact))
+        else:
+            traces["solution_error"].append(0.0)
+        traces["t"].append(env.sim_time)
+        traces["qdot"].append(result.qdot)
+        traces["residual"].append(result.residual)
+        traces["lambda1"].append(result.lambda1)
+        traces["lambda2"].append(result.lambda2)
+        traces["slack"].append(np.linalg.norm(result.slack))
+        _, _, _, _, info = env.step(np.clip(result.qdot / qdot_max, -1.0, 1.0))
+        traces["q"].append(env.q.copy())
+        traces["error"].append(info["tracking_error"])
+        traces["min_distance"].append(info["min_distance"])
+        if progress is not None and i % 100 == 0:
+            progress(100)
+    env.close()
+    traces = {k: np.asarray(v) for k, v in traces.items()}
+    traces["t"] = traces["t"] + control_dt  # errors and distances are measured after each step
+    return RunResult(_metrics(spec, scenario, planner, duration, noise, traces, control_dt), traces)
+
+
+def _metrics(spec, scenario, planner, duration, noise, traces, control_dt):
+    q_lower, q_upper, qdot_max = spec.limits
+    settle = traces["t"] >= SETTLE_FRACTION * duration
+    after = traces["t"] >= min(1.0, 0.5 * duration)  # after the initial convergence
+    step_us = traces["step_time"] * 1e6
+    q, qdot = traces["q"], traces["qdot"]
+    return {
+        "robot": spec.name,
+        "scenario": scenario,
+        "planner": planner,
+        "noise_std_rad_s": noise,
+        "duration_s": duration,
+        "control_dt_s": control_dt,
+        "steady_state_error_m": traces["error"][settle].mean(axis=0).tolist(),
+        "max_error_after_settle_m": traces["error"][after].max(axis=0).tolist(),
+        "min_distance_m": float(traces["min_distance"].min()),
+        "safety_distance_m": spec.safety_distance,
+        "joint_limit_violation_rad": float(max(0.0, np.max(q - q_upper), np.max(q_lower - q))),
+        "velocity_limit_violation_rad_s": float(max(0.0, np.max(np.abs(qdot) - qdot_max))),
+        "max_joint_speed_rad_s": float(np.abs(qdot).max()),
+        "max_qp_residual": float(traces["residual"][after].max()),
+        "median_solution_error_rad_s": float(np.median(traces["solution_error"][after])),
+        "max_slack_m_s": float(traces["slack"].max()),
+        "step_time_us": {"median": float(np.median(step_us)), "p95": float(np.percentile(step_us, 95))},
+        "real_time_factor": float(control_dt / np.mean(traces["step_time"])),
+    }

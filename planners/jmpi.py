@@ -1,0 +1,43 @@
+"""The pseudo-inverse baseline of the paper's comparison (Section III-A-3, Fig. 6).
+
+    qdot = J^+ xdot_r + (I - J^+ J) gamma,     xdot_r = xdot_d + k |e|^rho sgn(e)
+
+with collision avoidance in the null space: gamma = gain * sum over key-point pairs closer than
+``influence`` of (influence - d_kl) / (influence - D) * grad_q d_kl, pushing close pairs apart. No joint
+angle or velocity limit is handled: that is the point of the comparison.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from planners.base import PlanResult, Planner
+from planners.problem import ProblemSettings, QPProblem
+
+
+class JMPIPlanner(Planner):
+    name = "jmpi"
+
+    def __init__(self, robot, settings=None, gain: float = 2.0, influence: float | None = None):
+        settings = settings or ProblemSettings(robot.planner)
+        settings = ProblemSettings(settings.params, settings.collision_metric, settings.tracking_penalty, screen=False)
+        super().__init__(robot, settings)
+        if not gain >= 0:
+            raise ValueError(f"gain must be >= 0, got {gain!r}")
+        self.gain = gain
+        self.influence = influence if influence is not None else 1.5 * robot.safety_distance
+        if not self.influence > robot.safety_distance:
+            raise ValueError(f"influence must exceed the safety distance {robot.safety_distance}, got {self.influence!r}")
+
+    def solve(self, problem: QPProblem, dt: float) -> PlanResult:
+        J = problem.J * problem.eq_scale[:, None]
+        rhs = problem.b * problem.eq_scale
+        J_pinv = np.linalg.pinv(J)
+        d = problem.distances.ravel()
+        close = d < self.influence
+        # unit rows of J_ob are -grad d (up to their scale): gradient ascent on the distances of close pairs
+        weights = (self.influence - d[close]) / (self.influence - self.robot.safety_distance)
+        gamma = -self.gain * (weights @ problem.G[close]) if close.any() else np.zeros(problem.n)
+        qdot = J_pinv @ rhs + (np.eye(problem.n) - J_pinv @ J) @ gamma
+        return PlanResult(qdot=qdot, lambda1=np.zeros(J.shape[0]), lambda2=np.zeros(d.size),
+                          slack=rhs - J @ qdot, residual=0.0)

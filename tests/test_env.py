@@ -1,0 +1,247 @@
+"""The Gymnasium contract and the safety semantics of every registered environment."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env as gym_check_env
+
+import dualarm_env
+from dualarm_env import ENV_IDS, get_robot
+
+ROBOT_OF = {"dualarm/Modular-v0": "modular", "dualarm/Baxter-v0": "baxter"}
+
+
+@pytest.fixture(params=ENV_IDS)
+def env_id(request):
+    return request.param
+
+
+def test_env_ids_are_registered():
+    assert set(ENV_IDS) <= set(gym.registry)
+    assert ROBOT_OF.keys() == set(ENV_IDS)
+
+
+@pytest.mark.parametrize("mode", ["kinematic", "dynamic"])
+def test_gymnasium_check_env(env_id, mode):
+    env = gym.make(env_id, mode=mode)
+    gym_check_env(env.unwrapped, skip_render_check=True)
+    env.close()
+
+
+def test_sb3_check_env(env_id):
+    from stable_baselines3.common.env_checker import check_env
+
+    env = gym.make(env_id)
+    check_env(env.unwrapped, warn=True)
+    env.close()
+
+
+@pytest.mark.parametrize("mode", ["kinematic", "dynamic"])
+def test_seeded_reset_and_rollout_are_deterministic(env_id, mode):
+    def rollout(seed):
+        env = gym.make(env_id, mode=mode)
+        obs, _ = env.reset(seed=seed)
+        rng = np.random.default_rng(123)
+        trace = [obs]
+        for _ in range(30):
+            obs, reward, terminated, truncated, _ = env.step(rng.uniform(-0.3, 0.3, env.action_space.shape))
+            trace.append(np.append(obs, reward))
+            if terminated:
+                break
+        env.close()
+        return trace
+
+    a, b = rollout(7), rollout(7)
+    assert len(a) == len(b)
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(x, y)
+    c = rollout(8)
+    assert not np.array_equal(a[0], c[0]), "different seeds should draw different tasks"
+
+
+def test_reset_twice_in_one_env_is_identical_after_steps(env_id):
+    env = gym.make(env_id, mode="dynamic")
+    first, _ = env.reset(seed=3)
+    for _ in range(10):
+        env.step(env.action_space.sample())
+    again, _ = env.reset(seed=3)
+    np.testing.assert_array_equal(first, again)
+    env.close()
+
+
+def test_thousand_random_steps(env_id):
+    env = gym.make(env_id)
+    env.action_space.seed(0)
+    env.reset(seed=0)
+    reasons = set()
+    for _ in range(1000):
+        obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+        assert env.observation_space.contains(obs)
+        assert np.isfinite(reward) and -1.0 <= reward <= 1.0
+        assert info["cost"] == info["cost_collision"] + info["cost_joint_limit"]
+        assert info["tracking_error"].shape == (2,)
+        if terminated or truncated:
+            reasons.add(info["termination_reason"])
+            env.reset()
+    assert reasons <= {None, "collision", "joint_limit"}
+    env.close()
+
+
+def _drive(env, qdot, steps=400):
+    """Step with a constant joint-velocity command (rad/s) until the episode ends."""
+    action = np.asarray(qdot) / env.unwrapped.qdot_max
+    for _ in range(steps):
+        _, _, terminated, truncated, info = env.step(action)
+        if terminated or truncated:
+            return terminated, info
+    return False, info
+
+
+def test_driven_collision_terminates(env_id):
+    env = gym.make(env_id, task=list(get_robot(ROBOT_OF[env_id]).scenarios)[-1])
+    env.reset(seed=0)
+    n1 = env.unwrapped.kinematics.dofs[0]
+    # steer both end effectors toward each other with the Jacobian pseudo-inverse
+    for _ in range(400):
+        u = env.unwrapped
+        state = u.kinematics.state(u.q)
+        gap = state.ee[1] - state.ee[0]
+        v1 = np.linalg.pinv(state.arms[0].ee_jacobian) @ (gap)
+        v2 = np.linalg.pinv(state.arms[1].ee_jacobian) @ (-gap)
+        qdot = np.clip(np.concatenate([v1, v2]) * 2.0, -u.qdot_max, u.qdot_max)
+        qdot = np.clip(qdot, (u.q_lower + 0.05 - u.q) / u.control_dt, (u.q_upper - 0.05 - u.q) / u.control_dt)
+        _, _, terminated, _, info = env.step(qdot / u.qdot_max)
+        if terminated:
+            break
+    assert terminated and info["termination_reason"] == "collision"
+    assert info["cost_collision"] == 1.0 and info["cost"] == 1.0
+    assert info["min_distance"] < 2 * u.robot.envelope_radius + 1e-9 or u.sim.arms_in_contact()
+    assert n1 == u.robot.n // 2
+    env.close()
+
+
+def test_driven_joint_limit_terminates(env_id):
+    env = gym.make(env_id, task=list(get_robot(ROBOT_OF[env_id]).scenarios)[-1])
+    env.reset(seed=0)
+    u = env.unwrapped
+    qdot = np.zeros(u.robot.n)
+    qdot[u.kinematics.dofs[0] - 1] = u.qdot_max[0]  # last joint of arm 1: moves no other link
+    terminated, info = _drive(env, qdot)
+    assert terminated and info["termination_reason"] == "joint_limit"
+    assert info["cost_joint_limit"] == 1.0 and info["cost_collision"] == 0.0
+    assert u.q[u.kinematics.dofs[0] - 1] > u.q_upper[u.kinematics.dofs[0] - 1]
+    env.close()
+
+
+def test_two_envs_do_not_disturb_each_other(env_id):
+    a, b = gym.make(env_id), gym.make(env_id)
+    ref = gym.make(env_id)
+    obs_a, _ = a.reset(seed=1)
+    b.reset(seed=2)
+    obs_ref, _ = ref.reset(seed=1)
+    np.testing.assert_array_equal(obs_a, obs_ref)
+    action = np.full(a.action_space.shape, 0.2, dtype=np.float32)
+    for _ in range(5):
+        obs_a, *_ = a.step(action)
+        b.step(-action)
+        obs_ref, *_ = ref.step(action)
+    np.testing.assert_array_equal(obs_a, obs_ref)
+    for env in (a, b, ref):
+        env.close()
+
+
+def test_close_twice(env_id):
+    env = gym.make(env_id)
+    env.reset(seed=0)
+    env.close()
+    env.close()
+
+
+def test_rgb_array_frame_shape(env_id):
+    env = gym.make(env_id, render_mode="rgb_array", width=96, height=64)
+    env.reset(seed=0)
+    frame = env.render()
+    assert frame.shape == (64, 96, 3) and frame.dtype == np.uint8
+    assert frame.std() > 1.0, "the frame should show something"
+    env.close()
+
+
+def test_make_vec_and_sb3_vec_envs(env_id):
+    vec = gym.make_vec(env_id, num_envs=2, vectorization_mode="sync")
+    obs, _ = vec.reset(seed=0)
+    assert obs.shape == (2,) + gym.spec(env_id).make().observation_space.shape
+    vec.step(vec.action_space.sample())
+    vec.close()
+
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    for cls in (DummyVecEnv, SubprocVecEnv):
+        # worker processes start fresh: the "module:" prefix makes gym.make import dualarm_env there
+        venv = make_vec_env(f"dualarm_env:{env_id}", n_envs=2, seed=0, vec_env_cls=cls)
+        obs = venv.reset()
+        assert obs.shape[0] == 2
+        venv.step(np.zeros((2,) + venv.action_space.shape, dtype=np.float32))
+        venv.close()
+
+
+def test_make_without_explicit_import():
+    import subprocess
+    import sys
+
+    code = "import gymnasium as gym; env = gym.make('dualarm_env:dualarm/Modular-v0'); env.reset(seed=0); env.close()"
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
+
+
+def test_paper_scenarios_start_as_the_paper_says():
+    modular = gym.make("dualarm/Modular-v0", task="regulation")
+    _, info = modular.reset()
+    assert info["tracking_error"][0] < 0.005  # arm 1 starts 4 mm from x_1d(0) = (0.45, 1.0)
+    assert info["tracking_error"][1] == 0.0  # arm 2 holds its initial position
+    baxter = gym.make("dualarm/Baxter-v0", task="circles")
+    _, info = baxter.reset()
+    np.testing.assert_allclose(info["tracking_error"], [0.1001, 0.0484], atol=1e-3)
+    assert info["min_distance"] >= 0.2
+    modular.close()
+    baxter.close()
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"robot": "puma"}, "robot must be one of"),
+        ({"task": "juggling"}, "task must be one of"),
+        ({"task": "circles"}, "task must be one of"),
+        ({"mode": "teleport"}, "mode must be one of"),
+        ({"control_dt": 0.0}, "control_dt must be a positive"),
+        ({"physics_dt": float("nan")}, "physics_dt must be a positive"),
+        ({"control_dt": 0.005, "physics_dt": 0.002}, "whole multiple"),
+        ({"render_mode": "ascii"}, "render_mode must be"),
+        ({"width": -3}, "width must be a positive int"),
+        ({"shield": "magic"}, "shield must be"),
+    ],
+)
+def test_bad_constructor_arguments_raise(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        dualarm_env.DualArmEnv(**{"robot": "modular", **kwargs})
+
+
+def test_bad_actions_raise(env_id):
+    env = gym.make(env_id)
+    env.reset(seed=0)
+    n = env.action_space.shape[0]
+    with pytest.raises(ValueError, match="action must have shape"):
+        env.step(np.zeros(n + 1))
+    bad = np.zeros(n)
+    bad[0] = np.nan
+    with pytest.raises(ValueError, match="action must be finite"):
+        env.step(bad)
+    env.close()
+
+
+def test_second_gui_raises_clear_error(monkeypatch):
+    from dualarm_env import sim
+
+    monkeypatch.setattr(sim, "_gui_owner", object())
+    with pytest.raises(RuntimeError, match="GUI is already open"):
+        dualarm_env.DualArmEnv(robot="modular", render_mode="human")
