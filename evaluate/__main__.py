@@ -1,0 +1,85 @@
+"""python -m evaluate: the paper's scenarios through every planner (no arguments), or one run.
+
+    python -m evaluate [--out results]
+    python -m evaluate --robot modular --scenario tracking --planner rnn --duration 10 --out DIR [--noise SIGMA]
+    python -m evaluate agents --runs runs/ [--out results/agents]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from evaluate import figures
+from evaluate.paper import RunSpec, execute, paper_runs
+from evaluate.scenarios import PAPER_SCENARIOS
+from planners import PLANNERS
+
+
+def main(argv=None):
+    argv = sys.argv[1:] if argv is None else argv
+    if argv and argv[0] == "agents":
+        from evaluate.agents import main as agents_main
+
+        return agents_main(argv[1:])
+    parser = argparse.ArgumentParser(prog="python -m evaluate", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--robot", choices=sorted(PAPER_SCENARIOS), help="one run: the robot")
+    parser.add_argument("--scenario", help="one run: regulation | tracking (modular), circles (baxter)")
+    parser.add_argument("--planner", choices=PLANNERS, help="one run: the planner")
+    parser.add_argument("--duration", type=float, help="seconds (default: 10 modular, 4 pi Baxter)")
+    parser.add_argument("--noise", type=float, default=0.0, help="std (rad/s) of joint-velocity feedback noise (RNN)")
+    parser.add_argument("--out", type=Path, default=Path("results"), help="output folder (default: results/)")
+    parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    args = parser.parse_args(argv)
+    single = (args.robot, args.scenario, args.planner)
+    if any(single) and not all(single):
+        parser.error("a single run needs --robot, --scenario and --planner together")
+    if args.robot and args.scenario not in PAPER_SCENARIOS[args.robot]:
+        parser.error(f"--scenario must be one of {PAPER_SCENARIOS[args.robot]} for --robot {args.robot}")
+    if args.duration is not None and not args.duration > 0:
+        parser.error("--duration must be positive")
+    if args.noise < 0:
+        parser.error("--noise must be >= 0")
+    if all(single):
+        from evaluate.paper import BAXTER_DURATION
+        from evaluate.scenarios import run_scenario
+
+        duration = args.duration or (BAXTER_DURATION if args.robot == "baxter" else 10.0)
+        result = run_scenario(args.robot, args.scenario, args.planner, duration, args.noise,
+                              progress=_bar(duration, RunSpec(args.robot, args.scenario, args.planner, duration,
+                                                              args.noise).name))
+        args.out.mkdir(parents=True, exist_ok=True)
+        (args.out / "metrics.json").write_text(json.dumps(result.metrics, indent=2))
+        if not args.no_figures:
+            figures.run_figure(result, args.out / "run.png")
+        print(json.dumps(result.metrics, indent=2))
+        return 0
+    execute(paper_runs(args.duration), args.out, figures_on=not args.no_figures)
+    _include_agents(args.out)
+    print((args.out / "summary.md").read_text())
+    print(f"wrote {args.out}/")
+    return 0
+
+
+def _bar(duration, name):
+    from tqdm import tqdm
+
+    from evaluate.scenarios import CONTROL_DT
+
+    bar = tqdm(total=round(duration / CONTROL_DT), unit="tick", desc=name, mininterval=2.0)
+    return bar.update
+
+
+def _include_agents(out: Path, runs: Path = Path("runs")):
+    """The main job also evaluates trained agents when ``runs/`` holds any (issue: agents vs planners)."""
+    if runs.is_dir() and any(runs.glob("*/*/config.yml")):
+        from evaluate.agents import main as agents_main
+
+        agents_main(["--runs", str(runs), "--out", str(out / "agents")])
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,113 @@
+"""The main job: every paper scenario through every planner, with metrics, figures and a summary table."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+from tqdm import tqdm
+
+from evaluate import figures
+from evaluate.scenarios import CONTROL_DT, run_scenario
+
+PAPER_NOISE_COVARIANCES = (2, 10, 20, 50)  # Section III-A-4: white noise on the joint-velocity feedback
+BAXTER_DURATION = 4 * math.pi  # one period of the circles (omega = 0.5 rad/s)
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    robot: str
+    scenario: str
+    planner: str
+    duration: float
+    noise: float = 0.0  # standard deviation (rad/s) = sqrt(covariance)
+
+    @property
+    def name(self) -> str:
+        noise = f"_noise{self.noise**2:g}" if self.noise else ""
+        return f"{self.robot}_{self.scenario}_{self.planner}{noise}"
+
+
+def paper_runs(duration: float | None = None) -> list[RunSpec]:
+    """Section III: the modular scenarios (regulation hand, two circles, JMPI comparison on both,
+    velocity-feedback noise at the paper's four levels) and Baxter's circles, through every planner."""
+    modular = duration or 10.0
+    runs = [RunSpec("modular", sc, pl, modular) for sc in ("regulation", "tracking") for pl in ("rnn", "qp", "jmpi")]
+    runs += [RunSpec("modular", "tracking", "rnn", modular, math.sqrt(c)) for c in PAPER_NOISE_COVARIANCES]
+    runs += [RunSpec("baxter", "circles", pl, duration or BAXTER_DURATION) for pl in ("rnn", "qp", "jmpi")]
+    return runs
+
+
+def execute(runs: list[RunSpec], out: Path, figures_on: bool = True):
+    """Run each spec, write ``out/<name>/metrics.json`` (+ figure), then the comparison figures and
+    ``out/summary.md``. Returns the results by run name."""
+    out.mkdir(parents=True, exist_ok=True)
+    total = sum(round(r.duration / CONTROL_DT) for r in runs)
+    results = {}
+    with tqdm(total=total, unit="tick", desc="paper scenarios", mininterval=2.0) as bar:
+        for spec in runs:
+            bar.set_postfix_str(spec.name)
+            result = run_scenario(spec.robot, spec.scenario, spec.planner, spec.duration, spec.noise,
+                                  progress=bar.update)
+            folder = out / spec.name
+            folder.mkdir(exist_ok=True)
+            (folder / "metrics.json").write_text(json.dumps(result.metrics, indent=2))
+            if figures_on:
+                figures.run_figure(result, folder / "run.png")
+            results[spec.name] = result
+    if figures_on:
+        _comparison_figures(results, out)
+    (out / "summary.md").write_text(summary_markdown(results))
+    return results
+
+
+def _comparison_figures(results, out: Path):
+    groups = {
+        "jmpi_vs_rnn_regulation.png": ("modular_regulation_rnn", "modular_regulation_jmpi"),
+        "jmpi_vs_rnn_tracking.png": ("modular_tracking_rnn", "modular_tracking_jmpi"),
+        "noise.png": tuple(k for k in results if k.startswith("modular_tracking_rnn")),
+        "baxter_planners.png": tuple(k for k in results if k.startswith("baxter_circles")),
+    }
+    for filename, names in groups.items():
+        chosen = [results[n] for n in names if n in results]
+        if len(chosen) > 1:
+            figures.comparison_figure(chosen, out / filename, filename[:-4].replace("_", " "))
+    for name in ("baxter_circles_rnn", "baxter_circles_qp"):
+        if name in results:
+            figures.joint_range_figure(results[name], out / f"{name}_joint_ranges.png")
+
+
+PAPER_VALUES = {
+    ("modular", "regulation", "rnn"): "stable errors ~4e-4 / ~1e-5 m; D held; solution error -> 0 in < 0.5 s",
+    ("modular", "tracking", "rnn"): "stable errors < 2e-4 m; D and all limits held",
+    ("modular", "tracking", "jmpi"): "converges and avoids collision, but violates the joint limits (Fig. 6)",
+    ("modular", "regulation", "jmpi"): "(not run in the paper)",
+    ("modular", "tracking", "rnn", "noise"): "max stable error ||e|| <= 0.02 m at covariance 50 (Fig. 7)",
+    ("baxter", "circles", "rnn"): "stable errors ~1e-3 / ~6e-4 m; distance held at 0.2 m; solution error < 0.3 s",
+}
+
+
+def _fmt(x):
+    return f"{x:.2e}" if isinstance(x, float) else str(x)
+
+
+def summary_markdown(results) -> str:
+    """The results table, with the paper's reported values beside ours."""
+    lines = [
+        "| run | steady error arm 1 / arm 2 (m) | max error after 1 s (m) | min distance (m) / D | joint-limit excess (rad) | max commanded speed (rad/s) | median tick (us) | paper reports |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for name, r in results.items():
+        m = r.metrics
+        key = (m["robot"], m["scenario"], m["planner"]) + (("noise",) if m["noise_std_rad_s"] else ())
+        paper = PAPER_VALUES.get(key, "" if m["planner"] != "qp" else "(reference: exact QP each tick)")
+        ss = " / ".join(_fmt(x) for x in m["steady_state_error_m"])
+        mx = " / ".join(_fmt(x) for x in m["max_error_after_settle_m"])
+        lines.append(
+            f"| {name} | {ss} | {mx} | {m['min_distance_m']:.4f} / {m['safety_distance_m']} | "
+            f"{m['joint_limit_violation_rad']:.3f} | {m['max_joint_speed_rad_s']:.2f} | "
+            f"{m['step_time_us']['median']:.0f} | {paper} |"
+        )
+    return "\n".join(lines) + "\n"
