@@ -97,6 +97,11 @@ class DualArmEnv(gym.Env):
             [self.q_upper + 1.0, 1.5 * self.qdot_max, np.tile(hi_ws, 2), np.tile(hi_ws, 2), reach, reach, np.full(a, 5.0)]
         )
         self.observation_space = spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32)
+        sizes = {"q": n, "qdot": n, "ee": 2 * m, "x_d": 2 * m, "xdot_d": 2 * m, "error": 2 * m,
+                 "min_distance_arm1": len(self.robot.key_points[0]), "min_distance_arm2": len(self.robot.key_points[1])}
+        edges = np.cumsum([0, *sizes.values()])
+        #: where each quantity sits in the observation vector (name -> slice); positions are in task space
+        self.observation_layout = {name: slice(int(a), int(b)) for name, a, b in zip(sizes, edges[:-1], edges[1:])}
 
         self.sim = BulletSim(self.robot, physics_dt, gui=render_mode == "human", dynamic=mode == "dynamic")
         self.q = np.array(self.robot.nominal_q, dtype=float)

@@ -10,6 +10,18 @@ from planners.rnn import RNNPlanner
 PLANNERS = ("rnn", "qp", "jmpi")
 
 
+def __getattr__(name):
+    if name == "ExpertPolicy":  # lazy: planners.policy imports make_planner from here
+        from planners.policy import ExpertPolicy
+
+        return ExpertPolicy
+    if name == "Shield":
+        from planners.shield import Shield
+
+        return Shield
+    raise AttributeError(name)
+
+
 def make_planner(name: str, robot, settings: ProblemSettings | None = None, velocity_noise: float = 0.0) -> Planner:
     """A planner by name (``PLANNERS``) for a RobotSpec. ``velocity_noise`` applies to the RNN only."""
     if name == "rnn":
@@ -21,5 +33,5 @@ def make_planner(name: str, robot, settings: ProblemSettings | None = None, velo
     raise ValueError(f"planner must be one of {PLANNERS}, got {name!r}")
 
 
-__all__ = ["PLANNERS", "make_planner", "Planner", "PlanResult", "RNNPlanner", "QPPlanner", "JMPIPlanner",
+__all__ = ["PLANNERS", "ExpertPolicy", "Shield", "make_planner", "Planner", "PlanResult", "RNNPlanner", "QPPlanner", "JMPIPlanner",
            "ProblemSettings", "QPProblem", "build_problem"]

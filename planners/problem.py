@@ -116,6 +116,34 @@ def collision_rows(robot: RobotSpec, state: DualArmState, K: float, metric: str 
     return rows.reshape(a * b, -1), rhs.reshape(a * b), dist
 
 
+@dataclass
+class SafetyRows:
+    """The safety part of eq. (11): escape-velocity bounds (11c) and screened unit collision rows (11d)."""
+
+    lb: np.ndarray
+    ub: np.ndarray
+    G: np.ndarray
+    h: np.ndarray
+    pairs: np.ndarray
+    scale: np.ndarray
+    distances: np.ndarray
+
+
+def safety_rows(robot: RobotSpec, state: DualArmState, settings: ProblemSettings, K: float | None = None) -> SafetyRows:
+    """Bounds (eq. 10) and collision rows (eq. 7) at one state; ``K`` overrides the paper's gain."""
+    p = settings.params
+    lb, ub = escape_velocity_bounds(robot, state.q, p.alpha)
+    G, h, dist = collision_rows(robot, state, p.K if K is None else K, settings.collision_metric)
+    index = np.arange(G.shape[0])
+    if settings.screen:
+        reach = np.abs(G) @ np.maximum(np.abs(lb), np.abs(ub))
+        index = index[reach > h]
+    G, h = G[index], h[index]
+    scale = np.maximum(np.linalg.norm(G, axis=1), 1e-12)
+    pairs = np.stack([index // dist.shape[1], index % dist.shape[1]], axis=1)
+    return SafetyRows(lb, ub, G / scale[:, None], h / scale, pairs, scale, dist)
+
+
 def build_problem(robot: RobotSpec, state: DualArmState, x_d, xdot_d, settings: ProblemSettings) -> QPProblem:
     """Eq. (11) at one kinematic state for references x_d, xdot_d of shape (2, m)."""
     p = settings.params
@@ -128,27 +156,19 @@ def build_problem(robot: RobotSpec, state: DualArmState, x_d, xdot_d, settings: 
     J[: robot.m, :n1] = state.arms[0].ee_jacobian[axes]
     J[robot.m :, n1:] = state.arms[1].ee_jacobian[axes]
     b = rhs.ravel()
-    lb, ub = escape_velocity_bounds(robot, state.q, p.alpha)
-    G, h, dist = collision_rows(robot, state, p.K, settings.collision_metric)
-    a_count = dist.shape[1]
-    index = np.arange(G.shape[0])
-    if settings.screen:
-        reach = np.abs(G) @ np.maximum(np.abs(lb), np.abs(ub))
-        index = index[reach > h]
-    G, h = G[index], h[index]
+    safety = safety_rows(robot, state, settings)
     eq_scale = np.maximum(np.linalg.norm(J, axis=1), 1e-12)
-    ineq_scale = np.maximum(np.linalg.norm(G, axis=1), 1e-12)
     return QPProblem(
         J=J / eq_scale[:, None],
         b=b / eq_scale,
-        lb=lb,
-        ub=ub,
-        G=G / ineq_scale[:, None],
-        h=h / ineq_scale,
-        pairs=np.stack([index // a_count, index % a_count], axis=1),
+        lb=safety.lb,
+        ub=safety.ub,
+        G=safety.G,
+        h=safety.h,
+        pairs=safety.pairs,
         eq_scale=eq_scale,
-        ineq_scale=ineq_scale,
-        distances=dist,
+        ineq_scale=safety.scale,
+        distances=safety.distances,
         error=error,
         tracking_penalty=settings.tracking_penalty,
     )

@@ -33,12 +33,13 @@ MODES = ("coupled", "converged")
 
 
 @njit(cache=True)
-def _integrate(qdot, l1, l2, J, b, G, h, lb, ub, r, L, steps, tol, check_every, noise):
-    """Run ``steps`` semi-implicit steps of eq. (14) (or stop once the residual is below tol)."""
+def _integrate(qdot, l1, l2, c, J, b, G, h, lb, ub, r, L, steps, tol, check_every, noise):
+    """Run ``steps`` semi-implicit steps of eq. (14) for min 1/2|qdot|^2 - c^T qdot (c = 0 for the
+    planner, c = a for the shield's projection of an action a), or stop once the residual is below tol."""
     done = 0
     residual = np.inf
     for step in range(steps):
-        v = J.T @ l1 - G.T @ l2
+        v = c + J.T @ l1 - G.T @ l2
         target = np.minimum(np.maximum(v, lb), ub)
         qdot = (qdot + r * target) / (1.0 + r)
         if noise.shape[0] > 0:
@@ -50,11 +51,16 @@ def _integrate(qdot, l1, l2, J, b, G, h, lb, ub, r, L, steps, tol, check_every, 
             if l2[i] < 1e-200:
                 l2[i] = 0.0
         done = step + 1
+        if J.shape[0] == 0 and G.shape[0] == 0:  # a pure box: one step from qdot = clip(c) is exact
+            qdot = target
+            residual = 0.0
+            break
         if tol > 0.0 and (done % check_every == 0 or done == steps):
-            v = J.T @ l1 - G.T @ l2
+            v = c + J.T @ l1 - G.T @ l2
             r1 = np.max(np.abs(qdot - np.minimum(np.maximum(v, lb), ub)))
-            r2 = np.max(np.abs(l1 - np.minimum(np.maximum(l1 + b - J @ qdot, -L), L)))
-            residual = max(r1, r2)
+            residual = r1
+            if J.shape[0] > 0:
+                residual = max(residual, np.max(np.abs(l1 - np.minimum(np.maximum(l1 + b - J @ qdot, -L), L))))
             if G.shape[0] > 0:
                 g = G @ qdot - h
                 residual = max(residual, np.max(np.abs(l2 - np.maximum(l2 + g, 0.0))))
@@ -108,7 +114,7 @@ class RNNPlanner(Planner):
             # applied once per tick at its first substep
             noise = np.zeros((steps, problem.n))
             noise[0] = self._rng.normal(0.0, self.velocity_noise, problem.n)
-        qdot, l1, l2, done = _integrate(qdot0, l1, l2, problem.J, problem.b, problem.G, problem.h, problem.lb,
+        qdot, l1, l2, done = _integrate(qdot0, l1, l2, np.zeros(problem.n), problem.J, problem.b, problem.G, problem.h, problem.lb,
                                         problem.ub, r, problem.tracking_penalty, steps, tol, 50, noise)
         self.qdot = qdot
         self.lambda1 = l1 / problem.eq_scale

@@ -1,0 +1,63 @@
+"""A planner as a policy: ``ExpertPolicy(env, solver)`` with SB3's ``predict`` signature.
+
+It reads everything from the observation (joint angles, references), so it works on vectorised envs
+and needs no access to the env's internals; the env only tells it the robot and the control step.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from planners import make_planner
+from planners.problem import ProblemSettings
+
+SOLVERS = ("rnn", "qp", "jmpi")
+
+
+class ExpertPolicy:
+    """``predict(obs, state=None, episode_start=None, deterministic=True) -> (action, state)``.
+
+    The RNN keeps one warm-started network per env of a batch; ``episode_start`` resets it. At a
+    coarse control step dt the collision gain is capped at K = 1/dt so that the sampled constraint
+    stays stable (see planners/shield.py).
+    """
+
+    def __init__(self, env, solver: str = "rnn"):
+        if solver not in SOLVERS:
+            raise ValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
+        base = env.unwrapped if hasattr(env, "unwrapped") else env
+        if not hasattr(base, "observation_layout"):  # a VecEnv: ask its first env
+            base = env.get_attr("unwrapped", indices=[0])[0]
+        self.robot, self.solver, self.dt = base.robot, solver, base.control_dt
+        self.layout = base.observation_layout
+        params = self.robot.planner
+        capped = type(params)(**{**params.__dict__, "K": min(params.K, 1.0 / self.dt)})
+        self.settings = ProblemSettings(capped)
+        self.observation_space, self.action_space = base.observation_space, base.action_space
+        self._planners: list = []
+
+    def _planner(self, i):
+        while len(self._planners) <= i:
+            self._planners.append(make_planner(self.solver, self.robot, self.settings))
+        return self._planners[i]
+
+    def reset(self):
+        for planner in self._planners:
+            planner.reset()
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        obs = np.asarray(observation, dtype=float)
+        single = obs.ndim == 1
+        batch = obs[None] if single else obs
+        actions = np.empty((batch.shape[0],) + self.action_space.shape, dtype=np.float32)
+        m = self.robot.m
+        _, _, qdot_max = self.robot.limits
+        for i, o in enumerate(batch):
+            planner = self._planner(i)
+            if episode_start is not None and np.atleast_1d(episode_start)[i]:
+                planner.reset()
+            x_d = o[self.layout["x_d"]].reshape(2, m)
+            xdot_d = o[self.layout["xdot_d"]].reshape(2, m)
+            result = planner.plan(o[self.layout["q"]], x_d, xdot_d, self.dt)
+            actions[i] = np.clip(result.qdot / qdot_max, -1.0, 1.0)
+        return (actions[0] if single else actions), state
