@@ -13,7 +13,7 @@ Two readings of the paper are documented choices:
 
 The slack makes the QP feasible whenever the limits and the collision rows are (safety wins over
 tracking). Its penalty is exact (L1): while tracking is feasible and L exceeds the tracking duals
-(measured |lambda1| <= ~6 in unit-row scale along the paper's scenarios; L = ``tracking_penalty`` = 50),
+(measured |lambda1| <= ~6 in unit-row scale along the paper's scenarios; L = ``tracking_penalty`` = 10),
 the optimum is that of the hard QP, s = 0; otherwise tracking gives way. For the RNN it is a box
 |lambda1| <= L, a projection of the same kind as P_Omega: lambda1 cannot wind up, so lambda2 can win
 quickly when safety and tracking conflict (with a quadratic penalty w/2 |s|^2 the dual would have to grow to w |s|).
@@ -69,7 +69,7 @@ class ProblemSettings:
 
     params: PlannerParameters
     collision_metric: str = "distance"
-    tracking_penalty: float = 50.0
+    tracking_penalty: float = 10.0
     screen: bool = True
 
     def __post_init__(self):

@@ -16,9 +16,11 @@ notes/rnn-dynamics.md, with r = h / eps:
     qdot    <- (qdot + r P_Omega(J^T l1 - G^T l2)) / (1 + r)        (leak term implicit)
     l1      <- clip(l1 + r (b - J qdot), -L, L)                     (with the new qdot)
     l2      <- max(l2 + r (G qdot - h), l2 / (1 + r))               (exact on both branches of (.)^+)
-On unit-norm rows its linearisation is stable for r * sigma_max^2 < 2; sigma_max^2 <= ||A||_F^2 = the
-number of rows, so r = r_scale / rows (r_scale = 1.5 < 2 by default) is always safe, and the substeps per tick
-follow from it. The loop runs in numba (~0.1 us per row and substep).
+Its linearisation is stable for r * sigma_max^2 < 2 and sigma_max^2 <= ||A||_F^2, known exactly for our
+unit-norm rows, so r = r_scale / ||A||_F^2 (r_scale = 1.5) is always safe; the substeps per tick follow.
+``safety_priority`` c scales the collision rows inside the network (same QP, same optimum): their duals
+react c^2 times faster, which shrinks the dip below D while lambda2 builds up when a pair becomes
+active (measured on a head-on conflict: 4.6 mm at c = 1, 0.2 mm at c = 3). The loop runs in numba.
 """
 
 from __future__ import annotations
@@ -75,7 +77,7 @@ class RNNPlanner(Planner):
     name = "rnn"
 
     def __init__(self, robot, settings=None, mode: str = "coupled", r_scale: float = 1.5, tol: float = 1e-6,
-                 max_steps: int = 20000, velocity_noise: float = 0.0, seed: int = 0):
+                 max_steps: int = 20000, velocity_noise: float = 0.0, seed: int = 0, safety_priority: float = 3.0):
         super().__init__(robot, settings)
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
@@ -83,7 +85,10 @@ class RNNPlanner(Planner):
             raise ValueError(f"r_scale must be in (0, 2) for a stable step, got {r_scale!r}")
         if not velocity_noise >= 0:
             raise ValueError(f"velocity_noise must be >= 0, got {velocity_noise!r}")
+        if not safety_priority >= 1:
+            raise ValueError(f"safety_priority must be >= 1, got {safety_priority!r}")
         self.mode, self.r_scale, self.tol, self.max_steps = mode, r_scale, tol, max_steps
+        self.safety_priority = safety_priority
         self.velocity_noise = velocity_noise
         self._rng = np.random.default_rng(seed)
         self.reset()
@@ -96,12 +101,13 @@ class RNNPlanner(Planner):
 
     def solve(self, problem: QPProblem, dt: float) -> PlanResult:
         eps = self.settings.params.epsilon
-        rows = problem.J.shape[0] + problem.G.shape[0]
-        r_max = self.r_scale / rows
+        c = self.safety_priority
+        G, h = problem.G * c, problem.h * c  # network duals l2 = (unit-row duals) / c
+        r_max = self.r_scale / (problem.J.shape[0] + c**2 * problem.G.shape[0])  # ||[J; cG]||_F^2
         flat = problem.pairs[:, 0] * problem.distances.shape[1] + problem.pairs[:, 1]
-        # warm start in unit-row scale; screened-out pairs had lambda2 = 0 at their optimum anyway
+        # warm start in the network's row scale; screened-out pairs had lambda2 = 0 at their optimum anyway
         l1 = self.lambda1 * problem.eq_scale
-        l2 = self.lambda2[flat] * problem.ineq_scale
+        l2 = self.lambda2[flat] * problem.ineq_scale / c
         qdot0 = np.clip(self.qdot, problem.lb, problem.ub)
         if self.mode == "coupled":
             steps = max(1, int(np.ceil(dt / eps / r_max)))
@@ -114,12 +120,12 @@ class RNNPlanner(Planner):
             # applied once per tick at its first substep
             noise = np.zeros((steps, problem.n))
             noise[0] = self._rng.normal(0.0, self.velocity_noise, problem.n)
-        qdot, l1, l2, done = _integrate(qdot0, l1, l2, np.zeros(problem.n), problem.J, problem.b, problem.G, problem.h, problem.lb,
+        qdot, l1, l2, done = _integrate(qdot0, l1, l2, np.zeros(problem.n), problem.J, problem.b, G, h, problem.lb,
                                         problem.ub, r, problem.tracking_penalty, steps, tol, 50, noise)
         self.qdot = qdot
         self.lambda1 = l1 / problem.eq_scale
-        self.lambda2 = self._pair_duals(problem, l2)
-        residual = kkt_residual(problem, qdot, l1, l2)
+        self.lambda2 = self._pair_duals(problem, l2 * c)  # back to unit-row, then paper scale
+        residual = kkt_residual(problem, qdot, l1, l2 * c)
         command = np.clip(qdot, problem.lb, problem.ub) if self.velocity_noise == 0 else qdot
         return PlanResult(
             qdot=command,
