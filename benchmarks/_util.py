@@ -17,7 +17,7 @@ def stats(seconds) -> dict:
 
 @contextlib.contextmanager
 def quiet():
-    """Silence what C code (PyBullet's connect banners) prints to the process's stdout."""
+    """Silence what C code prints to the process's stdout (PyBullet's ``argv[0]=`` on connect)."""
     sys.stdout.flush()
     saved = os.dup(1)
     devnull = os.open(os.devnull, os.O_WRONLY)
@@ -28,3 +28,9 @@ def quiet():
         os.dup2(saved, 1)
         os.close(saved)
         os.close(devnull)
+
+
+
+def cell(stat: dict, width: int, digits: int = 0) -> str:
+    """A "median / p95" table cell, right-aligned in ``width`` characters."""
+    return f"{stat['median']:.{digits}f} /{stat['p95']:>5.0f}".rjust(width)

@@ -25,9 +25,8 @@ from unittest import mock
 
 import daqp
 import numpy as np
+from _util import cell, quiet, stats
 from qpsolvers import solve_problem
-
-from _util import quiet, stats
 
 with quiet():  # pybullet's import banner
     import planners.qp
@@ -57,7 +56,7 @@ def run(robot, scenario, name, duration):
     planner.plan(env.q, *env.reference(0.0), DT)  # warm-up (numba, imports), then start clean
     planner.reset()
     qdot_max = spec.limits[2]
-    steps = int(round(duration / DT))
+    steps = round(duration / DT)
     times, problems, rows, iterations = np.empty((steps, 3)), [], np.empty(steps), np.empty(steps)
     for i in range(steps):
         x_d, xdot_d = env.reference(env.sim_time)
@@ -123,7 +122,8 @@ def main():
             results.append({"robot": robot, "scenario": scenario, "planner": name, "tick": stats(times.sum(1)),
                             "kinematics": stats(times[:, 0]), "problem": stats(times[:, 1]),
                             "solver": stats(times[:, 2]), "collision_rows_mean": float(rows.mean()),
-                            "iterations_mean": float(iterations.mean())})
+                            "iterations_mean": float(iterations.mean()),
+                            "over_target": float(np.mean(times.sum(1) > TARGET_US * 1e-6))})
             if name == "qp-daqp":
                 overhead[f"{robot}/{scenario}"] = daqp_overhead(get_robot(robot), problems)
         base = results[-len(PLANNERS) + PLANNERS.index("qp-daqp")]["tick"]["median"]
@@ -136,10 +136,9 @@ def main():
               f"{'x daqp':>8}{'rows':>6}{'iters':>7}")
     print(header + "\n" + "-" * len(header))
     for r in results:
-        cell = lambda k, w: f"{r[k]['median']:>{w - 7}.0f} /{r[k]['p95']:>5.0f}"  # noqa: E731
-        print(f"{r['robot'] + '/' + r['scenario']:<20}{r['planner']:<13}{cell('tick', 14)}{cell('kinematics', 13)}"
-              f"{cell('problem', 13)}{cell('solver', 15)}{r['x_daqp']:>8.2f}{r['collision_rows_mean']:>6.1f}"
-              f"{r['iterations_mean']:>7.0f}")
+        parts = "".join(cell(r[k], w) for k, w in (("tick", 14), ("kinematics", 13), ("problem", 13), ("solver", 15)))
+        print(f"{r['robot'] + '/' + r['scenario']:<20}{r['planner']:<13}{parts}{r['x_daqp']:>8.2f}"
+              f"{r['collision_rows_mean']:>6.1f}{r['iterations_mean']:>7.0f}")
     print("\n(rows: mean collision rows kept after screening; iters: RNN substeps per tick)")
 
     print("\nWhere the daqp QP time goes (same QPs, us; median / p95)\n")
@@ -151,14 +150,14 @@ def main():
         ratio = o["qpsolvers.solve_problem"]["median"] / o["daqp.solve"]["median"]
         print(f"{key:<20}{cells}{ratio:>15.1f}")
 
-    rnn = next(r for r in results if r["robot"] == "baxter" and r["planner"] == "rnn")["tick"]
-    verdict = "PASS" if rnn["median"] < TARGET_US else "FAIL"
-    print(f"\nTarget: Baxter RNN tick < {TARGET_US:.0f} us at 1 kHz: median {rnn['median']:.0f} us, "
-          f"p95 {rnn['p95']:.0f} us -> {verdict} (median){'' if rnn['p95'] < TARGET_US else '; p95 misses it'}")
+    rnn = next(r for r in results if r["robot"] == "baxter" and r["planner"] == "rnn")
+    tick, verdict = rnn["tick"], "PASS" if rnn["tick"]["p95"] < TARGET_US else "FAIL"
+    print(f"\nTarget: Baxter RNN tick < {TARGET_US:.0f} us at 1 kHz: median {tick['median']:.0f} us, p95 "
+          f"{tick['p95']:.0f} us, {rnn['over_target']:.2%} of ticks over -> {verdict} (p95 under target)")
     if args.json:
         with open(args.json, "w") as fh:
             json.dump({"duration_s": args.duration, "ticks": results, "daqp_overhead": overhead,
-                       "target_us": TARGET_US, "baxter_rnn_tick_us": rnn}, fh, indent=2)
+                       "target_us": TARGET_US, "baxter_rnn": rnn}, fh, indent=2)
 
 
 if __name__ == "__main__":

@@ -6,6 +6,9 @@ It runs at every physics step inside an RL step, so its guarantee holds in discr
 the sampled d_{k+1} - D ~ (1 - K dt)(d_k - D) and q_{k+1} - q^+ <= (1 - alpha dt)(q_k - q^+), which
 stay safe when K dt <= 1 and alpha dt <= 1. K is therefore capped at 1/dt (DESIGN.md).
 
+The collision rows span the paper's key points plus ``RobotSpec.coverage_key_points`` (links the paper
+leaves uncovered, such as Baxter's upper arms), so every link that can touch the other arm is enveloped.
+
 Backends: ``"rnn"`` runs eq. (14) on this projection (warm-started from the previous physics step) until
 its KKT residual is below ``tol`` or ``max_steps``; ``"qp"`` solves it exactly with daqp. Whatever the
 backend, what leaves ``filter`` satisfies every bound and collision row it was given (to 1e-9): an RNN
@@ -35,13 +38,13 @@ class Shield:
                  dt: float | None = None, tol: float = 1e-6, max_steps: int = 3000, r_scale: float = 1.5):
         if backend not in BACKENDS:
             raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
-        self.robot, self.backend = robot, backend
+        self.robot, self.backend = robot.shield_robot, backend  # the paper's key points + coverage
         self.settings = settings or ProblemSettings(robot.planner)
         self.dt, self.tol, self.max_steps, self.r_scale = dt, tol, max_steps, r_scale
         self.fallbacks = 0
         self.infeasible = 0
         self.calls = 0
-        self._l2 = np.zeros(len(robot.key_points[0]) * len(robot.key_points[1]))
+        self._l2 = np.zeros(len(self.robot.key_points[0]) * len(self.robot.key_points[1]))
         self._qdot = np.zeros(robot.n)
 
     def reset(self, env=None):

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 from pathlib import Path
 
@@ -58,10 +58,21 @@ class RobotSpec:
     camera: dict = field(default_factory=dict)  # default rgb_array camera (resetDebugVisualizerCamera terms)
     urdf_flags: tuple[str, ...] = ()  # pybullet URDF_* flag names to load with
     planner: PlannerParameters = PlannerParameters()
+    # envelope centres on the links the paper's key points leave out (e.g. Baxter's upper arms), so that
+    # the shield's spheres cover every link that can touch the other arm (see ``shield_robot``)
+    coverage_key_points: tuple[tuple[KeyPoint, ...], tuple[KeyPoint, ...]] = ((), ())
 
     @cached_property
     def kinematics(self) -> DualArmKinematics:
         return DualArmKinematics(self.urdf, self.arm_joints, self.ee_links, self.key_points)
+
+    @cached_property
+    def shield_robot(self) -> "RobotSpec":
+        """This robot with the paper's key points plus the coverage points: what the shield protects."""
+        if not any(self.coverage_key_points):
+            return self
+        points = tuple(self.key_points[i] + self.coverage_key_points[i] for i in range(2))
+        return replace(self, key_points=points, coverage_key_points=((), ()))
 
     @property
     def n(self) -> int:

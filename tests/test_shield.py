@@ -1,0 +1,146 @@
+"""The safety shield and the expert policy."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import dualarm_env
+from dualarm_env import ENV_IDS, get_robot
+from evaluate.scenarios import run_scenario
+from planners import ExpertPolicy
+from planners.shield import Shield
+
+ROBOT_OF = {"dualarm/Modular-v0": "modular", "dualarm/Baxter-v0": "baxter"}
+
+
+def _random_state(robot, rng):
+    """A configuration near contact (some collision rows active) or near a joint limit."""
+    lo, hi, _ = robot.limits
+    while True:
+        q = rng.uniform(lo - 0.02, hi + 0.02)
+        d = robot.kinematics.state(q).pair_distances().min()
+        if robot.safety_distance - 0.005 < d < robot.safety_distance + 0.03:
+            return q
+
+
+@pytest.mark.parametrize("name", ["modular", "baxter"])
+@pytest.mark.parametrize("backend", ["rnn", "qp"])
+def test_shield_output_satisfies_its_constraints(name, backend):
+    robot = get_robot(name)
+    rng = np.random.default_rng(0)
+    shield = Shield(robot, backend=backend, dt=0.002)
+    _, _, qdot_max = robot.limits
+    for _ in range(40):
+        q = _random_state(robot, rng)
+        a = rng.uniform(-qdot_max, qdot_max)
+        qdot, info = shield.project(q, a)
+        rows = shield.rows(q)
+        if info["feasible"]:
+            assert np.all(qdot >= rows.lb - 1e-6) and np.all(qdot <= rows.ub + 1e-6)
+            assert np.all(rows.G @ qdot <= rows.h + 1e-6)
+        assert np.isclose(info["correction"], np.linalg.norm(qdot - a))
+
+
+@pytest.mark.parametrize("name", ["modular", "baxter"])
+def test_converged_rnn_shield_equals_the_exact_projection(name):
+    robot = get_robot(name)
+    rng = np.random.default_rng(1)
+    rnn = Shield(robot, backend="rnn", dt=0.002, tol=1e-10, max_steps=200000)
+    exact = Shield(robot, backend="qp", dt=0.002)
+    _, _, qdot_max = robot.limits
+    for _ in range(10):
+        q = _random_state(robot, rng)
+        a = rng.uniform(-qdot_max, qdot_max)
+        rnn.reset()
+        q_rnn, info = rnn.project(q, a)
+        q_qp, exact_info = exact.project(q, a)
+        if exact_info["feasible"] and not info["fallback"]:
+            np.testing.assert_allclose(q_rnn, q_qp, atol=1e-6)
+    assert rnn.fallbacks <= 2, "a converged RNN should rarely need the exact fallback"
+
+
+def _random_rollout(env_id, steps, shield, seed=0):
+    env = gym.make(env_id, shield=shield)
+    env.reset(seed=seed)
+    env.action_space.seed(seed)
+    collisions = limits = 0
+    min_distance = np.inf
+    for _ in range(steps):
+        _, _, terminated, truncated, info = env.step(env.action_space.sample())
+        collisions += info["cost_collision"]
+        limits += info["cost_joint_limit"]
+        min_distance = min(min_distance, info["min_distance"])
+        if terminated or truncated:
+            env.reset()
+    env.close()
+    return collisions, limits, min_distance
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_shield_prevents_every_collision_of_random_actions(env_id):
+    D = get_robot(ROBOT_OF[env_id]).safety_distance
+    collisions, limits, _ = _random_rollout(env_id, 3000, shield=None)
+    assert collisions > 0 and limits > 0, "unshielded random actions should collide and break limits"
+    collisions, limits, min_distance = _random_rollout(env_id, 10_000, shield="rnn")
+    assert collisions == 0 and limits == 0
+    assert min_distance >= D - 1e-3
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_exact_shield_backend_and_wrapper(env_id):
+    env = dualarm_env.SafetyShield(gym.make(env_id), backend="qp")
+    env.reset(seed=3)
+    env.action_space.seed(3)
+    D = get_robot(ROBOT_OF[env_id]).safety_distance
+    for _ in range(1000):
+        action = env.action_space.sample()
+        _, _, terminated, truncated, info = env.step(action)
+        assert not terminated
+        assert info["min_distance"] >= D - 1e-3
+        np.testing.assert_array_equal(info["action_nominal"], action)
+        assert info["action_safe"].shape == action.shape
+        assert info["shield_correction"] >= 0 and isinstance(info["shield_active"], bool)
+        if truncated:
+            env.reset()
+    env.close()
+
+
+def test_wrapper_refuses_double_shield_and_bad_backend():
+    env = gym.make("dualarm/Modular-v0", shield="rnn")
+    with pytest.raises(ValueError, match="already has a shield"):
+        dualarm_env.SafetyShield(env)
+    with pytest.raises(ValueError, match="backend must be one of"):
+        dualarm_env.SafetyShield(gym.make("dualarm/Modular-v0"), backend="cbf")
+
+
+@pytest.mark.parametrize("scenario", ["regulation", "tracking"])
+def test_expert_policy_reproduces_the_planner_scenario(scenario):
+    reference = run_scenario("modular", scenario, "rnn", duration=3.0, solution_error=False)
+    env = gym.make("dualarm/Modular-v0", task=scenario, control_dt=1e-3, physics_dt=1e-3,
+                   terminate_on_violation=False, max_episode_steps=10_000)
+    policy = ExpertPolicy(env, solver="rnn")
+    obs, _ = env.reset(seed=0)
+    errors, distances = [], []
+    for _ in range(3000):
+        action, _ = policy.predict(obs)
+        obs, _, _, _, info = env.step(action)
+        errors.append(info["tracking_error"])
+        distances.append(info["min_distance"])
+    np.testing.assert_allclose(np.array(errors), reference.traces["error"], atol=1e-9)
+    np.testing.assert_allclose(distances, reference.traces["min_distance"], atol=1e-9)
+    env.close()
+
+
+@pytest.mark.parametrize("solver", ["rnn", "qp", "jmpi"])
+def test_expert_policy_on_vector_env(solver):
+    vec = gym.make_vec("dualarm/Modular-v0", num_envs=2, vectorization_mode="sync")
+    policy = ExpertPolicy(vec.envs[0], solver=solver)
+    obs, _ = vec.reset(seed=0)
+    total = np.zeros(2)
+    for _ in range(50):
+        actions, _ = policy.predict(obs)
+        assert actions.shape == (2,) + vec.single_action_space.shape
+        obs, reward, *_ = vec.step(actions)
+        total += reward
+    assert np.all(total > 40), "the expert should track a random task well from the start"
+    vec.close()

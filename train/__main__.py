@@ -1,0 +1,70 @@
+"""python -m train: one training run into runs/{algo}/{envname}_{shield}_s{seed}/.
+
+    python -m train --env dualarm/Modular-v0 --algo sac --shield rnn --seed 0 --timesteps 200000
+    python -m train --algo ppo --shield none --timesteps 100000 --n-envs 4 --pretrain bc
+    python -m train --algo ppo --shield rnn --timesteps 400000 --resume      # continue a run in chunks
+    python -m train --algo sac -p learning_rate=1e-4 -p gradient_steps=8     # override hyperparameters
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import sys
+
+import yaml
+
+from dualarm_env import ENV_IDS
+from train.core import ALGOS, DEFAULTS, SHIELDS, run
+
+
+def _override(text: str):
+    key, sep, value = text.partition("=")
+    if not sep or not key:
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
+    return key, yaml.safe_load(value)
+
+
+def parse_args(argv):
+    p = argparse.ArgumentParser(prog="python -m train", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--env", default=DEFAULTS["env"], choices=ENV_IDS)
+    p.add_argument("--algo", default=DEFAULTS["algo"], choices=ALGOS)
+    p.add_argument("--shield", default=DEFAULTS["shield"], choices=SHIELDS)
+    p.add_argument("--seed", type=int, default=DEFAULTS["seed"])
+    p.add_argument("--timesteps", type=int, default=DEFAULTS["timesteps"], help="target total timesteps")
+    p.add_argument("--n-envs", type=int, default=None, help="parallel envs (default: from the hyperparameters)")
+    p.add_argument("--pretrain", choices=["bc"], default=None, help="behaviour cloning from the RNN planner")
+    p.add_argument("--bc-steps", type=int, default=DEFAULTS["bc_steps"], help="expert transitions for BC")
+    p.add_argument("--bc-epochs", type=int, default=DEFAULTS["bc_epochs"])
+    p.add_argument("--log-dir", default=DEFAULTS["log_dir"], help="root of the run folders (default: runs/)")
+    p.add_argument("--eval-freq", type=int, default=DEFAULTS["eval_freq"], help="timesteps between evaluations")
+    p.add_argument("--eval-episodes", type=int, default=DEFAULTS["eval_episodes"])
+    p.add_argument("--checkpoint-freq", type=int, default=DEFAULTS["checkpoint_freq"])
+    p.add_argument("--resume", action="store_true", help="continue the run folder's checkpoint to --timesteps")
+    p.add_argument("--overwrite", action="store_true", help="delete an existing run folder first")
+    p.add_argument("--no-progress-bar", dest="progress_bar", action="store_false")
+    p.add_argument("--verbose", type=int, default=DEFAULTS["verbose"])
+    p.add_argument("-p", "--hyperparams", type=_override, action="append", default=[], metavar="KEY=VALUE",
+                   help="override one hyperparameter of the YAML entry (repeatable)")
+    return p.parse_args(argv)
+
+
+def main(argv=None):
+    argv = sys.argv[1:] if argv is None else argv
+    args = parse_args(argv)
+    config = {**vars(args), "hyperparams": dict(args.hyperparams),
+              "command": shlex.join(["python", "-m", "train", *argv])}
+    try:
+        results = run(config)
+    except (ValueError, FileExistsError) as error:
+        print(f"python -m train: error: {error}", file=sys.stderr)
+        return 2
+    results.pop("eval_history")
+    print(json.dumps(results, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,76 @@
+"""Behaviour cloning from the RNN planner to initialise a PPO or SAC actor.
+
+A few dozen lines instead of the ``imitation`` package: imitation 1.0.1 pins gymnasium~=0.29 and
+stable-baselines3~=2.2.1 (we run gymnasium 1.x and SB3 2.9) and its BC trains ActorCriticPolicy (PPO)
+only. Here the policy's deterministic action (PPO: the Gaussian mean; SAC: tanh of the actor's mean) is
+regressed onto the expert's action with MSE.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+
+
+def collect_expert(env_id: str, n_steps: int, seed: int = 0, solver: str = "rnn"):
+    """``n_steps`` (obs, action) pairs of ``ExpertPolicy(solver)`` on an unshielded env (the expert is safe)."""
+    from planners.policy import ExpertPolicy
+
+    env = gym.make(env_id)
+    expert = ExpertPolicy(env, solver=solver)
+    obs, _ = env.reset(seed=seed)
+    expert.reset()
+    observations, actions = [], []
+    for _ in range(n_steps):
+        action, _ = expert.predict(obs)
+        observations.append(obs)
+        actions.append(action)
+        obs, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            obs, _ = env.reset()
+            expert.reset()
+    env.close()
+    return np.array(observations, dtype=np.float32), np.array(actions, dtype=np.float32)
+
+
+def _deterministic_action(model, obs):
+    if hasattr(model.policy, "actor"):  # SAC: squashed mean
+        return model.policy.actor(obs, deterministic=True)
+    return model.policy.get_distribution(obs).distribution.mean  # PPO: Gaussian mean
+
+
+def pretrain(model, observations, actions, epochs: int = 20, batch_size: int = 256, lr: float = 1e-3,
+             seed: int = 0) -> dict:
+    """Fit ``model``'s actor to (observations, actions) in place; return the MSE before and after.
+
+    With VecNormalize, its running statistics are first seeded with the expert observations, so the
+    cloned policy sees the same normalised inputs when RL starts.
+    """
+    import torch
+
+    vec_normalize = model.get_vec_normalize_env()
+    if vec_normalize is not None:
+        vec_normalize.obs_rms.update(observations)
+        observations = vec_normalize.normalize_obs(observations)
+    obs = torch.as_tensor(observations, dtype=torch.float32, device=model.device)
+    target = torch.as_tensor(actions, dtype=torch.float32, device=model.device)
+    params = model.policy.actor.parameters() if hasattr(model.policy, "actor") else model.policy.parameters()
+    optimizer = torch.optim.Adam(params, lr=lr)
+    generator = torch.Generator().manual_seed(seed)
+
+    def loss_of(o, a):
+        return torch.mean((_deterministic_action(model, o) - a) ** 2)
+
+    with torch.no_grad():
+        before = float(loss_of(obs, target))
+    model.policy.set_training_mode(True)
+    for _ in range(epochs):
+        for idx in torch.randperm(len(obs), generator=generator).split(batch_size):
+            loss = loss_of(obs[idx], target[idx])
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+    model.policy.set_training_mode(False)
+    with torch.no_grad():
+        after = float(loss_of(obs, target))
+    return {"samples": len(obs), "epochs": epochs, "loss_before": before, "loss_after": after}

@@ -1,0 +1,111 @@
+"""Training callbacks: safety counters (first-class: the headline of safe RL), fixed-seed evaluation and a
+single overwritten checkpoint for resuming."""
+
+from __future__ import annotations
+
+import csv
+import os
+from pathlib import Path
+
+from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, EvalCallback
+
+SAFETY_COLUMNS = ("timesteps", "episodes", "total_collisions", "total_joint_limit_violations",
+                  "total_shield_interventions")
+
+
+def read_safety_csv(path) -> dict:
+    """The last row of a safety.csv as ints (zeros when the file is absent or empty)."""
+    totals = dict.fromkeys(SAFETY_COLUMNS, 0)
+    if Path(path).exists():
+        with open(path) as f:
+            rows = list(csv.DictReader(f))
+        if rows:
+            totals = {k: int(float(rows[-1][k])) for k in SAFETY_COLUMNS}
+    return totals
+
+
+class SafetyCallback(BaseCallback):
+    """Counts collisions, joint-limit violations and shield interventions of finished training episodes.
+
+    Reads the ``ep_*`` sums that ``EpisodeSafety`` puts in the final info; logs ``safety/*`` to TensorBoard
+    and appends a row to ``safety.csv`` per finished episode. Continues the totals of an existing file.
+    """
+
+    def __init__(self, path, verbose: int = 0):
+        super().__init__(verbose)
+        self.path = Path(path)
+        start = read_safety_csv(self.path)
+        self.episodes = start["episodes"]
+        self.collisions = start["total_collisions"]
+        self.limits = start["total_joint_limit_violations"]
+        self.interventions = start["total_shield_interventions"]
+        self._file = None
+
+    def _on_training_start(self):
+        new = not self.path.exists()
+        self._file = open(self.path, "a", newline="")
+        self._writer = csv.writer(self._file)
+        if new:
+            self._writer.writerow(SAFETY_COLUMNS)
+
+    def _on_step(self) -> bool:
+        for info in self.locals["infos"]:
+            if "episode" not in info:  # Monitor marks a finished episode
+                continue
+            self.episodes += 1
+            self.collisions += int(info["ep_collisions"])
+            self.limits += int(info["ep_joint_limit_violations"])
+            self.interventions += int(info["ep_shield_interventions"])
+            self.logger.record_mean("safety/ep_collisions", info["ep_collisions"])
+            self.logger.record_mean("safety/ep_joint_limit_violations", info["ep_joint_limit_violations"])
+            self.logger.record_mean("safety/ep_shield_interventions", info["ep_shield_interventions"])
+            self.logger.record_mean("safety/ep_shield_correction", info["ep_shield_correction"])
+            self._writer.writerow([self.num_timesteps, self.episodes, self.collisions, self.limits,
+                                   self.interventions])
+        self.logger.record("safety/total_collisions", self.collisions)
+        self.logger.record("safety/total_joint_limit_violations", self.limits)
+        self.logger.record("safety/total_shield_interventions", self.interventions)
+        self.logger.record("safety/episodes", self.episodes)
+        return True
+
+    def _on_rollout_end(self):
+        self._file.flush()
+
+    def _on_training_end(self):
+        self._file.close()
+
+    def totals(self) -> dict:
+        return {"episodes": self.episodes, "train_collisions": self.collisions,
+                "train_joint_limit_violations": self.limits, "train_shield_interventions": self.interventions}
+
+
+class FixedSeedEval(EvalCallback):
+    """EvalCallback that reseeds the eval env before every evaluation: the same tasks each time, so the
+    learning curve measures the policy and not the draw. ``evaluate_now()`` forces one evaluation."""
+
+    def __init__(self, *args, seed: int = 0, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.seed = seed
+
+    def _on_step(self) -> bool:
+        if self.eval_freq > 0 and self.n_calls % self.eval_freq == 0:
+            self.eval_env.seed(self.seed)
+        return super()._on_step()
+
+    def evaluate_now(self, model):
+        self.init_callback(model)
+        self.n_calls = 0  # 0 % eval_freq == 0
+        self._on_step()
+
+
+class LastCheckpoint(CheckpointCallback):
+    """CheckpointCallback that overwrites one ``{prefix}_last`` checkpoint (a SAC replay buffer is ~80 MB:
+    one per save would fill the disk). ``save_now()`` forces a save."""
+
+    def _checkpoint_path(self, checkpoint_type: str = "", extension: str = "") -> str:
+        return os.path.join(self.save_path, f"{self.name_prefix}_{checkpoint_type}last.{extension}")
+
+    def save_now(self, model):
+        self.init_callback(model)
+        self.n_calls = 0
+        self._on_step()

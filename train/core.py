@@ -1,0 +1,285 @@
+"""``run(config) -> results``: one SB3 training run into its own folder (rl-baselines3-zoo layout).
+
+    runs/{algo}/{envname}_{shield}_s{seed}/
+        config.yml  command.txt  results.json   the exact resolved config, every command line, the metrics
+        model.zip  [vecnormalize.pkl]           the final model (and observation normalisation)
+        best_model.zip  evaluations.npz         EvalCallback: deterministic, same shield, separate env
+        monitor/{rank}.monitor.csv              per-episode return, length, cost columns, ep_* safety sums
+        safety.csv                              cumulative training-time collisions / limit violations
+        checkpoints/                            last checkpoint (+ replay buffer for SAC) for ``resume``
+        tb/                                     TensorBoard logs (incl. safety/*)
+
+No global state beyond ``torch.set_num_threads``: the same function runs under a CLI, a process pool or
+a sweep.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import shutil
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import yaml
+
+from dualarm_env import ENV_IDS  # importing dualarm_env registers the ids
+
+ALGOS = ("ppo", "sac")
+SHIELDS = ("none", "rnn", "qp")
+PRETRAIN = (None, "bc")
+HYPERPARAMS_DIR = Path(__file__).parent / "hyperparams"
+
+DEFAULTS = {
+    "env": "dualarm/Modular-v0",
+    "algo": "ppo",
+    "shield": "none",
+    "seed": 0,
+    "timesteps": 100_000,
+    "n_envs": None,  # None: from the hyperparameter file
+    "pretrain": None,
+    "bc_steps": 10_000,  # expert transitions collected for behaviour cloning
+    "bc_epochs": 20,
+    "log_dir": "runs",
+    "eval_freq": 10_000,  # timesteps between evaluations (0: only the final one)
+    "eval_episodes": 5,
+    "checkpoint_freq": 25_000,  # timesteps between checkpoints (the last one is always saved)
+    "resume": False,
+    "overwrite": False,
+    "progress_bar": True,
+    "verbose": 0,
+    "device": "cpu",
+    "n_threads": 1,
+    "hyperparams": {},  # overrides of the YAML entry
+    "command": None,  # the command line, recorded in command.txt
+}
+# step info key -> per-episode sum written to the final info (and the Monitor CSV)
+EPISODE_SUMS = {
+    "cost": "ep_cost",
+    "cost_collision": "ep_collisions",
+    "cost_joint_limit": "ep_joint_limit_violations",
+    "shield_correction": "ep_shield_correction",
+    "shield_active": "ep_shield_interventions",
+}
+MONITOR_KEYS = ("cost", "cost_collision", "cost_joint_limit", "shield_correction", "termination_reason",
+                *EPISODE_SUMS.values())
+
+
+def load_hyperparams(algo: str, env_id: str) -> dict:
+    """The YAML entry ``train/hyperparams/{algo}.yml[env_id]``."""
+    table = yaml.safe_load((HYPERPARAMS_DIR / f"{algo}.yml").read_text())
+    if env_id not in table:
+        raise ValueError(f"no {algo} hyperparameters for {env_id!r}; known: {sorted(table)}")
+    return table[env_id]
+
+
+def resolve_config(config: dict) -> dict:
+    """Defaults + ``config`` + hyperparameters, validated. Unknown keys or values raise ValueError."""
+    unknown = set(config) - set(DEFAULTS)
+    if unknown:
+        raise ValueError(f"unknown config keys {sorted(unknown)}; allowed: {sorted(DEFAULTS)}")
+    cfg = {**copy.deepcopy(DEFAULTS), **copy.deepcopy(config)}
+    cfg["shield"] = "none" if cfg["shield"] is None else cfg["shield"]
+    for key, allowed in (("env", ENV_IDS), ("algo", ALGOS), ("shield", SHIELDS), ("pretrain", PRETRAIN)):
+        if cfg[key] not in allowed:
+            raise ValueError(f"{key} must be one of {list(allowed)}, got {cfg[key]!r}")
+    for key in ("timesteps", "bc_steps", "bc_epochs", "eval_episodes", "n_threads"):
+        if not (isinstance(cfg[key], int) and cfg[key] > 0):
+            raise ValueError(f"{key} must be a positive int, got {cfg[key]!r}")
+    for key in ("eval_freq", "checkpoint_freq", "seed"):
+        if not (isinstance(cfg[key], int) and cfg[key] >= 0):
+            raise ValueError(f"{key} must be a non-negative int, got {cfg[key]!r}")
+    hp = {**load_hyperparams(cfg["algo"], cfg["env"]), **cfg["hyperparams"]}
+    cfg["n_envs"] = int(cfg["n_envs"] or hp.get("n_envs", 1))
+    if cfg["n_envs"] < 1:
+        raise ValueError(f"n_envs must be >= 1, got {cfg['n_envs']}")
+    hp["n_envs"] = cfg["n_envs"]
+    cfg["hyperparams"] = hp
+    cfg["log_dir"] = str(cfg["log_dir"])
+    return cfg
+
+
+def run_dir_of(cfg: dict) -> Path:
+    """``{log_dir}/{algo}/{envname}_{shield}_s{seed}``, envname without the ``dualarm/`` prefix."""
+    return Path(cfg["log_dir"]) / cfg["algo"] / f"{cfg['env'].split('/')[-1]}_{cfg['shield']}_s{cfg['seed']}"
+
+
+def command_of(cfg: dict) -> str:
+    """An equivalent command line for a config (used when ``run`` is called from Python)."""
+    parts = ["python -m train", f"--env {cfg['env']}", f"--algo {cfg['algo']}", f"--shield {cfg['shield']}",
+             f"--seed {cfg['seed']}", f"--timesteps {cfg['timesteps']}", f"--n-envs {cfg['n_envs']}",
+             f"--log-dir {cfg['log_dir']}"]
+    if cfg["pretrain"]:
+        parts.append(f"--pretrain {cfg['pretrain']}")
+    return " ".join(parts + (["--resume"] if cfg["resume"] else []))
+
+
+# ------------------------------------------------------------------------------------------------------
+class EpisodeSafety(gym.Wrapper):
+    """Sums per-step safety signals over an episode into the final info (``EPISODE_SUMS``).
+
+    Monitor only copies info keys at the episode's last step; these sums make the whole episode visible.
+    Missing shield keys (unshielded env) count as 0 so every env logs the same columns.
+    """
+
+    def reset(self, **kwargs):
+        self._sums = dict.fromkeys(EPISODE_SUMS, 0.0)
+        return self.env.reset(**kwargs)
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        info = {"shield_correction": 0.0, "shield_active": False, **info}
+        for key in EPISODE_SUMS:
+            self._sums[key] += float(info.get(key, 0.0))
+        if terminated or truncated:
+            info.update({EPISODE_SUMS[key]: value for key, value in self._sums.items()})
+        return obs, reward, terminated, truncated, info
+
+
+def make_env(env_id: str, shield: str, monitor_file: str | None = None, **env_kwargs):
+    """gym.make(env_id, shield) -> EpisodeSafety -> Monitor (CSV with the cost columns when a file is given)."""
+    from stable_baselines3.common.monitor import Monitor
+
+    env = gym.make(env_id, shield=None if shield == "none" else shield, **env_kwargs)
+    append = monitor_file is not None and Path(monitor_file + ".monitor.csv").exists()  # a resumed run
+    return Monitor(EpisodeSafety(env), filename=monitor_file, info_keywords=MONITOR_KEYS,
+                   override_existing=not append)
+
+
+def _vec_env(cfg, n_envs, monitor_dir=None, normalize=False, training=True):
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    def factory(rank):
+        path = None if monitor_dir is None else str(Path(monitor_dir) / str(rank))
+        return lambda: make_env(cfg["env"], cfg["shield"], path)
+
+    venv = DummyVecEnv([factory(i) for i in range(n_envs)])
+    if normalize:
+        venv = VecNormalize(venv, norm_obs=True, norm_reward=False, training=training)
+    return venv
+
+
+# ------------------------------------------------------------------------------------------------------
+def _callbacks(cfg, run_dir: Path, eval_env, resumed: bool):
+    """Safety counters, periodic evaluation and checkpoints, each resuming from what the folder holds."""
+    from train.callbacks import FixedSeedEval, LastCheckpoint, SafetyCallback
+
+    n = cfg["n_envs"]
+    safety = SafetyCallback(run_dir / "safety.csv")
+    evaluation = FixedSeedEval(eval_env, n_eval_episodes=cfg["eval_episodes"], seed=cfg["seed"] + 10_000,
+                              eval_freq=max(cfg["eval_freq"] // n, 1) if cfg["eval_freq"] else 10**12,
+                              log_path=str(run_dir), best_model_save_path=str(run_dir), deterministic=True,
+                              verbose=cfg["verbose"])
+    npz = run_dir / "evaluations.npz"
+    if resumed and npz.exists():  # keep the earlier evaluations: EvalCallback rewrites the file
+        data = np.load(npz)
+        evaluation.evaluations_timesteps = list(data["timesteps"])
+        evaluation.evaluations_results = [list(r) for r in data["results"]]
+        evaluation.evaluations_length = [list(r) for r in data["ep_lengths"]]
+        evaluation.best_mean_reward = float(np.max(np.mean(data["results"], axis=1)))
+    checkpoint = LastCheckpoint(
+        save_freq=max(cfg["checkpoint_freq"] // n, 1) if cfg["checkpoint_freq"] else 10**12,
+        save_path=str(run_dir / "checkpoints"), name_prefix="model", save_replay_buffer=True,
+        save_vecnormalize=True)
+    return safety, evaluation, checkpoint
+
+
+def _prepare_folder(cfg, run_dir: Path):
+    """Resume: the stored config wins except for the budget and runtime flags. Refuse to clobber a run."""
+    checkpoint = run_dir / "checkpoints" / "model_last.zip"
+    if cfg["resume"] and checkpoint.exists():
+        stored = yaml.safe_load((run_dir / "config.yml").read_text())
+        keep = ("timesteps", "resume", "progress_bar", "verbose", "log_dir")
+        return {**stored, **{k: cfg[k] for k in keep}, "command": cfg["command"]}, checkpoint
+    if run_dir.exists() and any(run_dir.iterdir()):
+        if cfg["overwrite"] or cfg["resume"]:  # resume without a checkpoint starts afresh
+            shutil.rmtree(run_dir)
+        else:
+            raise FileExistsError(f"{run_dir} already holds a run; pass resume=True (--resume) to continue "
+                                  "it or overwrite=True (--overwrite) to start again")
+    return cfg, None
+
+
+def run(config: dict) -> dict:
+    """Train one agent as ``config`` says (see ``DEFAULTS``); return the run folder and its metrics."""
+    import torch
+    from stable_baselines3 import PPO, SAC
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    cfg = resolve_config(config)
+    run_dir = run_dir_of(cfg)
+    cfg, checkpoint = _prepare_folder(cfg, run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    stored = {k: v for k, v in cfg.items() if k != "command"}
+    (run_dir / "config.yml").write_text(yaml.safe_dump(stored, sort_keys=False))
+    with open(run_dir / "command.txt", "a") as f:
+        f.write((cfg["command"] or command_of(cfg)) + "\n")
+    torch.set_num_threads(cfg["n_threads"])
+    algo_cls = {"ppo": PPO, "sac": SAC}[cfg["algo"]]
+    hp = dict(cfg["hyperparams"])
+    hp.pop("n_envs")
+    normalize, policy = hp.pop("normalize", False), hp.pop("policy", "MlpPolicy")
+
+    env = _vec_env(cfg, cfg["n_envs"], run_dir / "monitor", normalize=normalize)
+    eval_env = _vec_env(cfg, 1, normalize=normalize, training=False)
+    tb = str(run_dir / "tb")
+    bc = None
+    if checkpoint is not None:
+        if normalize:
+            env = VecNormalize.load(str(checkpoint.with_name("model_vecnormalize_last.pkl")), env.venv)
+        model = algo_cls.load(checkpoint, env=env, device=cfg["device"], tensorboard_log=tb)
+        buffer = checkpoint.with_name("model_replay_buffer_last.pkl")
+        if hasattr(model, "replay_buffer") and buffer.exists():
+            model.load_replay_buffer(buffer)
+        env.seed(cfg["seed"] + model.num_timesteps)  # fresh tasks, not a replay of the first chunk
+    else:
+        model = algo_cls(policy, env, seed=cfg["seed"], device=cfg["device"], tensorboard_log=tb,
+                         verbose=cfg["verbose"], **hp)
+        if cfg["pretrain"] == "bc":
+            from train.bc import collect_expert, pretrain
+
+            obs, actions = collect_expert(cfg["env"], cfg["bc_steps"], seed=cfg["seed"] + 20_000)
+            bc = pretrain(model, obs, actions, epochs=cfg["bc_epochs"], seed=cfg["seed"])
+
+    callbacks = _callbacks(cfg, run_dir, eval_env, resumed=checkpoint is not None)
+    safety, evaluation, saver = callbacks
+    remaining = max(cfg["timesteps"] - model.num_timesteps, 0)
+    start, steps0 = time.perf_counter(), model.num_timesteps
+    if remaining:
+        model.learn(remaining, callback=list(callbacks), tb_log_name=cfg["algo"], progress_bar=cfg["progress_bar"],
+                    reset_num_timesteps=checkpoint is None)
+    wall = time.perf_counter() - start
+    model.save(run_dir / "model.zip")
+    if normalize:
+        model.get_vec_normalize_env().save(str(run_dir / "vecnormalize.pkl"))
+    saver.save_now(model)
+    if not evaluation.evaluations_timesteps or evaluation.evaluations_timesteps[-1] != model.num_timesteps:
+        evaluation.evaluate_now(model)  # the final policy is always evaluated (and in evaluations.npz)
+    returns = evaluation.evaluations_results[-1]
+    results = {
+        "run_dir": str(run_dir),
+        "env": cfg["env"], "algo": cfg["algo"], "shield": cfg["shield"], "seed": cfg["seed"],
+        "pretrain": cfg["pretrain"],
+        "timesteps": int(model.num_timesteps),
+        "wall_time": round(wall, 2),
+        "fps": round((model.num_timesteps - steps0) / wall, 1) if wall > 0 else None,
+        **safety.totals(),
+        "final_eval_return": float(np.mean(returns)),
+        "final_eval_return_std": float(np.std(returns)),
+        "eval_history": {"timesteps": [int(t) for t in evaluation.evaluations_timesteps],
+                         "mean_return": [float(np.mean(r)) for r in evaluation.evaluations_results]},
+    }
+    if bc is not None:
+        results["bc"] = bc
+    elif (run_dir / "results.json").exists():  # keep the BC record of the first chunk
+        results["bc"] = json.loads((run_dir / "results.json").read_text()).get("bc")
+    (run_dir / "results.json").write_text(json.dumps(results, indent=2))
+    env.close()
+    eval_env.close()
+    return results
+
+
+__all__ = ["ALGOS", "SHIELDS", "DEFAULTS", "run", "resolve_config", "load_hyperparams", "make_env",
+           "EpisodeSafety"]
