@@ -14,11 +14,12 @@ ROBOT_OF = {"dualarm/Modular-v0": "modular", "dualarm/Baxter-v0": "baxter"}
 
 
 def _random_state(robot, rng):
-    """A configuration near contact (some collision rows active) or near a joint limit."""
+    """A configuration near contact (some collision rows active) or near a joint limit; the distances
+    are those of the shield's envelope (the paper's key points plus the coverage points)."""
     lo, hi, _ = robot.limits
     while True:
         q = rng.uniform(lo - 0.02, hi + 0.02)
-        d = robot.kinematics.state(q).pair_distances().min()
+        d = robot.shield_robot.kinematics.state(q).pair_distances().min()
         if robot.safety_distance - 0.005 < d < robot.safety_distance + 0.03:
             return q
 
@@ -48,15 +49,18 @@ def test_converged_rnn_shield_equals_the_exact_projection(name):
     rnn = Shield(robot, backend="rnn", dt=0.002, tol=1e-10, max_steps=200000)
     exact = Shield(robot, backend="qp", dt=0.002)
     _, _, qdot_max = robot.limits
+    compared = 0
     for _ in range(10):
         q = _random_state(robot, rng)
         a = rng.uniform(-qdot_max, qdot_max)
         rnn.reset()
         q_rnn, info = rnn.project(q, a)
         q_qp, exact_info = exact.project(q, a)
-        if exact_info["feasible"] and not info["fallback"]:
+        if exact_info["feasible"]:
+            assert not info["fallback"], "a converged RNN meets the constraints by itself"
             np.testing.assert_allclose(q_rnn, q_qp, atol=1e-6)
-    assert rnn.fallbacks <= 2, "a converged RNN should rarely need the exact fallback"
+            compared += 1
+    assert compared >= 3
 
 
 def _random_rollout(env_id, steps, shield, seed=0):
