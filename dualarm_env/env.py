@@ -143,11 +143,11 @@ class DualArmEnv(gym.Env):
                 qdot_cmd, shield_info = self.shield.filter(self, qdot_nominal)
                 shield_log.append(shield_info)
             self._physics_step(qdot_cmd)
-            self._kin = self.kinematics.state(self.q)
-            min_distance = min(min_distance, self._kin.pair_distances().min())
+            min_distance = min(min_distance, self.kinematics.min_distance(self.q))
             reason = self._violation(min_distance)
             if reason is not None and self.terminate_on_violation:
                 break
+        self._kin = self.kinematics.state(self.q)
         error = self._errors()
         delta = action - self._last_action
         self._last_action = action

@@ -91,11 +91,19 @@ class ArmState:
 
 
 @njit(cache=True)
+def _matmul3(A, B, out):
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = A[i, 0] * B[0, j] + A[i, 1] * B[1, j] + A[i, 2] * B[2, j]
+
+
+@njit(cache=True)
 def _chain_points(q, fixed_R, fixed_p, axes, point_frames, point_local, pts, jac, want_jacobian):
     """Forward pass along one chain: world positions of its points (and their Jacobians, eq. 5).
 
-    Frame 0 is the root; frame i + 1 follows revolute joint i. Written as scalar loops for numba: at
-    these sizes numpy's per-call overhead (~1 us a call, ~10 calls a joint) would dominate.
+    Frame 0 is the root; frame i + 1 follows revolute joint i. Scalar loops for numba: at these sizes
+    numpy's per-call overhead, and even numba's BLAS-backed @ on 3x3 blocks, would dominate (measured
+    12.5 us per Baxter arm with @, 2.6 us with loops).
     """
     n = q.shape[0]
     frames_R = np.empty((n + 1, 3, 3))
@@ -103,36 +111,51 @@ def _chain_points(q, fixed_R, fixed_p, axes, point_frames, point_local, pts, jac
     z = np.empty((n, 3))
     R = np.eye(3)
     p = np.zeros(3)
+    tmp = np.empty((3, 3))
+    rot = np.empty((3, 3))
     frames_R[0] = R
     for i in range(n):
-        p = p + R @ fixed_p[i]
-        R = R @ fixed_R[i]
-        x, y, w = axes[i]
-        z[i] = R @ axes[i]
+        for a in range(3):
+            p[a] += R[a, 0] * fixed_p[i, 0] + R[a, 1] * fixed_p[i, 1] + R[a, 2] * fixed_p[i, 2]
+        _matmul3(R, fixed_R[i], tmp)
+        R[:] = tmp
+        x, y, w = axes[i, 0], axes[i, 1], axes[i, 2]
+        for a in range(3):
+            z[i, a] = R[a, 0] * x + R[a, 1] * y + R[a, 2] * w
         c, s_ = np.cos(q[i]), np.sin(q[i])
-        t = 1.0 - c
-        rot = np.array(
-            [
-                [t * x * x + c, t * x * y - s_ * w, t * x * w + s_ * y],
-                [t * x * y + s_ * w, t * y * y + c, t * y * w - s_ * x],
-                [t * x * w - s_ * y, t * y * w + s_ * x, t * w * w + c],
-            ]
-        )
-        R = R @ rot
+        t = 1.0 - c  # Rodrigues' rotation about the joint axis
+        rot[0, 0], rot[0, 1], rot[0, 2] = t * x * x + c, t * x * y - s_ * w, t * x * w + s_ * y
+        rot[1, 0], rot[1, 1], rot[1, 2] = t * x * y + s_ * w, t * y * y + c, t * y * w - s_ * x
+        rot[2, 0], rot[2, 1], rot[2, 2] = t * x * w - s_ * y, t * y * w + s_ * x, t * w * w + c
+        _matmul3(R, rot, tmp)
+        R[:] = tmp
         frames_R[i + 1] = R
         frames_p[i + 1] = p
     for k in range(point_frames.shape[0]):
         f = point_frames[k]
-        pts[k] = frames_p[f] + frames_R[f] @ point_local[k]
+        for a in range(3):
+            pts[k, a] = frames_p[f, a] + (frames_R[f, a, 0] * point_local[k, 0] + frames_R[f, a, 1] * point_local[k, 1]
+                                          + frames_R[f, a, 2] * point_local[k, 2])
         if want_jacobian:
             for i in range(n):
                 if i < f:  # joint i moves the point: column z_i x (p_k - o_i), o_i = origin of frame i + 1
-                    d = pts[k] - frames_p[i + 1]
-                    jac[k, 0, i] = z[i, 1] * d[2] - z[i, 2] * d[1]
-                    jac[k, 1, i] = z[i, 2] * d[0] - z[i, 0] * d[2]
-                    jac[k, 2, i] = z[i, 0] * d[1] - z[i, 1] * d[0]
+                    d0, d1, d2 = pts[k, 0] - frames_p[i + 1, 0], pts[k, 1] - frames_p[i + 1, 1], pts[k, 2] - frames_p[i + 1, 2]
+                    jac[k, 0, i] = z[i, 1] * d2 - z[i, 2] * d1
+                    jac[k, 1, i] = z[i, 2] * d0 - z[i, 0] * d2
+                    jac[k, 2, i] = z[i, 0] * d1 - z[i, 1] * d0
                 else:
                     jac[k, :, i] = 0.0
+
+
+@njit(cache=True)
+def _min_pair_distance(p1, p2):
+    """Smallest distance between key points p1[1:] and p2[1:] (row 0 is the end effector)."""
+    best = np.inf
+    for k in range(1, p1.shape[0]):
+        for m in range(1, p2.shape[0]):
+            d = (p1[k, 0] - p2[m, 0]) ** 2 + (p1[k, 1] - p2[m, 1]) ** 2 + (p1[k, 2] - p2[m, 2]) ** 2
+            best = min(best, d)
+    return np.sqrt(best)
 
 
 @njit(cache=True)
@@ -142,6 +165,9 @@ def _chain_points_batch(qs, fixed_R, fixed_p, axes, point_frames, point_local):
     for b in range(qs.shape[0]):
         _chain_points(qs[b], fixed_R, fixed_p, axes, point_frames, point_local, out[b], dummy, False)
     return out
+
+
+_NO_JACOBIAN = np.empty((1, 3, 1))
 
 
 class ArmChain:
@@ -204,6 +230,12 @@ class ArmChain:
         """World positions (B, 1 + a, 3) of the end effector and the key points for q of shape (B, n)."""
         return _chain_points_batch(np.ascontiguousarray(q, dtype=float), *self._args())
 
+    def positions(self, q: np.ndarray) -> np.ndarray:
+        """(1 + a, 3): the end effector then the key points, without Jacobians."""
+        pts = np.empty((len(self._point_frames), 3))
+        _chain_points(q, *self._args(), pts, _NO_JACOBIAN, False)
+        return pts
+
     def state(self, q: np.ndarray) -> ArmState:
         count = len(self._point_frames)
         pts, jac = np.empty((count, 3)), np.empty((count, 3, self.n))
@@ -246,6 +278,12 @@ class DualArmKinematics:
         n1 = self.dofs[0]
         p1, p2 = self.arms[0].points(q[:, :n1]), self.arms[1].points(q[:, n1:])
         return np.stack([p1[:, 0], p2[:, 0]], 1), np.stack([p1[:, 1:], p2[:, 1:]], 1)
+
+    def min_distance(self, q) -> float:
+        """Smallest key-point distance between the arms at q (no Jacobians: the env's per-substep check)."""
+        q = np.asarray(q, dtype=float)
+        n1 = self.dofs[0]
+        return float(_min_pair_distance(self.arms[0].positions(q[:n1]), self.arms[1].positions(q[n1:])))
 
     def state(self, q) -> DualArmState:
         q = np.asarray(q, dtype=float)

@@ -46,6 +46,8 @@ class BulletSim:
             names[info[1].decode()] = j
             children[j] = info[16]  # parent link index
         self.joint_indices = [names[name] for arm in robot.arm_joints for name in arm]
+        self._id = self.client._client  # hot paths call pybullet directly: BulletClient adds ~2 us a call
+        self._efforts = [self.client.getJointInfo(self.body, j)[10] for j in self.joint_indices]
         self._filter_to_arm_pairs(children)
         self._closed = False
 
@@ -64,35 +66,27 @@ class BulletSim:
 
     def set_state(self, q, qdot):
         """Teleport the joints (positions and velocities), and zero the motor targets in dynamic mode."""
-        self.client.resetJointStatesMultiDof(
-            self.body, self.joint_indices, [[v] for v in q], targetVelocities=[[v] for v in qdot]
-        )
+        p.resetJointStatesMultiDof(self.body, self.joint_indices, [[v] for v in q],
+                                   targetVelocities=[[v] for v in qdot], physicsClientId=self._id)
         if self.dynamic:
             self.command_velocity(np.zeros(len(q)))
 
     def command_velocity(self, qdot):
         """Velocity motors (dynamic mode), with the URDF's effort limits."""
-        self.client.setJointMotorControlArray(
-            self.body, self.joint_indices, p.VELOCITY_CONTROL, targetVelocities=list(qdot), forces=self._efforts
-        )
-
-    @property
-    def _efforts(self):
-        if not hasattr(self, "_effort_cache"):
-            self._effort_cache = [self.client.getJointInfo(self.body, j)[10] for j in self.joint_indices]
-        return self._effort_cache
+        p.setJointMotorControlArray(self.body, self.joint_indices, p.VELOCITY_CONTROL, targetVelocities=list(qdot),
+                                    forces=self._efforts, physicsClientId=self._id)
 
     def step(self):
         """One physics step (dynamic mode); returns the joint positions and velocities."""
-        self.client.stepSimulation()
-        states = self.client.getJointStates(self.body, self.joint_indices)
+        p.stepSimulation(physicsClientId=self._id)
+        states = p.getJointStates(self.body, self.joint_indices, physicsClientId=self._id)
         return np.array([s[0] for s in states]), np.array([s[1] for s in states])
 
     def arms_in_contact(self) -> bool:
         """True when a link of arm 1 penetrates a link of arm 2 at the current state."""
         if not self.dynamic:
-            self.client.performCollisionDetection()
-        return any(c[8] < 0.0 for c in self.client.getContactPoints(self.body, self.body))
+            p.performCollisionDetection(physicsClientId=self._id)
+        return any(c[8] < 0.0 for c in p.getContactPoints(self.body, self.body, physicsClientId=self._id))
 
     def render(self, width: int, height: int, camera: dict) -> np.ndarray:
         view = self.client.computeViewMatrixFromYawPitchRoll(
