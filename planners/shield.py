@@ -74,7 +74,9 @@ class Shield:
         a = np.asarray(a, dtype=float)
         rows = self.rows(q)
         fallback, feasible = False, True
-        if self.backend == "rnn":
+        if rows.G.shape[0] == 0:  # no collision row can bind: the projection is a clip to the box
+            qdot, iterations = np.clip(a, rows.lb, rows.ub), 0
+        elif self.backend == "rnn":
             qdot, iterations = self._rnn(rows, a)
             if not _satisfies(rows, qdot):
                 fallback = True
@@ -101,8 +103,9 @@ class Shield:
         l2 = self._l2[flat] * rows.scale
         p = rows.G.shape[0]
         r = self.r_scale / max(p, 1)
+        # aim 2 tol inside the rows: a residual of tol then still meets the true rows
         qdot, _, l2, done = _integrate(np.clip(self._qdot, rows.lb, rows.ub), np.zeros(0), l2, a,
-                                       np.zeros((0, a.size)), np.zeros(0), rows.G, rows.h, rows.lb, rows.ub,
+                                       np.zeros((0, a.size)), np.zeros(0), rows.G, rows.h - 2 * self.tol, rows.lb, rows.ub,
                                        r, 1.0, self.max_steps, self.tol, 10, np.zeros((0, a.size)))
         qdot = np.clip(qdot, rows.lb, rows.ub)
         self._l2[:] = 0.0
