@@ -89,6 +89,29 @@ PAPER_VALUES = {
 }
 
 
+EXPLANATIONS = """
+Where our numbers differ from the paper's, and why:
+- **Our geometry is not the paper's.** The modular robot's DH table is not in the paper's text, Baxter's
+  arm-2 start is a typo there, and the paper does not say which Baxter arm is arm 1 (README, "Robot
+  models"). Distances, joint ranges and the moments when the collision rows switch on follow from our choices.
+- **Steady errors.** The RNN's error is lag behind the moving optimum and scales with epsilon; ours is
+  smaller than the paper's (it integrates eq. 14 with a stable semi-implicit step at 1 kHz and
+  penalises the tracking slack exactly). The exact QP tracks to ~1e-5 m.
+- **JMPI.** Whether it breaks a limit depends on its null-space gain (not given in the paper). With gain 5
+  and influence D + 0.1 m it keeps D in every scenario, breaks a joint limit in the regulation scenario
+  and on Baxter, and stays inside the limits in the two-circle scenario, where the paper's Fig. 6 shows
+  violations. We report what we measure; we did not tune it to match.
+- **Noise.** The paper gives covariances (2, 10, 20, 50) without units or sampling rate; we add white
+  noise of that variance (rad/s)^2 to the RNN's joint-velocity feedback once per 1 ms tick. See the
+  noise rows for how the largest error after 1 s compares with the paper's 0.02 m at each level.
+- **Baxter's circles make the arms cross.** x1d and x2d are opposite points of one circle: after ~7.5 s the
+  hands must pass to the other arm's side. Every planner that keeps D and the paper's joint limits (RNN, QP)
+  stalls there and lets tracking give way (its slack is reported); JMPI keeps tracking only by driving a
+  joint ~2.2 rad past its limit. Before the crossing (0-7.5 s, as in the tests) RNN and QP track to
+  < 1e-3 m with the distance held at D, as the paper describes for t = 1.5-7 s.
+"""
+
+
 def _fmt(x):
     return f"{x:.2e}" if isinstance(x, float) else str(x)
 
@@ -110,4 +133,4 @@ def summary_markdown(results) -> str:
             f"{m['joint_limit_violation_rad']:.3f} | {m['max_joint_speed_rad_s']:.2f} | "
             f"{m['step_time_us']['median']:.0f} | {paper} |"
         )
-    return "\n".join(lines) + "\n"
+    return "\n".join(lines) + "\n" + EXPLANATIONS
