@@ -25,4 +25,4 @@ def __getattr__(name):
     raise AttributeError(name)
 
 
-__all__ = ["DualArmEnv", "ENV_IDS", "ROBOTS", "get_robot", "SafetyShield"]
+__all__ = ["ENV_IDS", "ROBOTS", "DualArmEnv", "SafetyShield", "get_robot"]

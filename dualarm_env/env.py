@@ -13,8 +13,8 @@ Planners read what they need through documented attributes (see README, "Plannin
 
 from __future__ import annotations
 
-import numpy as np
 import gymnasium as gym
+import numpy as np
 from gymnasium import spaces
 
 from dualarm_env.robots import get_robot

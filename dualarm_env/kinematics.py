@@ -52,8 +52,8 @@ def parse_urdf(path: str | Path) -> dict[str, UrdfJoint]:
         rpy = [float(v) for v in origin.get("rpy", "0 0 0").split()] if origin is not None else [0, 0, 0]
         axis_node = node.find("axis")
         axis = np.array([float(v) for v in axis_node.get("xyz").split()]) if axis_node is not None else np.array([1.0, 0, 0])
-        limit = node.find("limit")
-        get = (lambda key, default: float(limit.get(key, default))) if limit is not None else (lambda key, default: default)
+        limits = node.find("limit")
+        limit = {} if limits is None else {key: float(value) for key, value in limits.attrib.items()}
         joint = UrdfJoint(
             name=node.get("name"),
             kind=node.get("type"),
@@ -62,9 +62,9 @@ def parse_urdf(path: str | Path) -> dict[str, UrdfJoint]:
             rotation=_rpy_matrix(rpy),
             translation=np.array(xyz, dtype=float),
             axis=axis / np.linalg.norm(axis),
-            lower=get("lower", -np.inf),
-            upper=get("upper", np.inf),
-            velocity=get("velocity", np.inf),
+            lower=limit.get("lower", -np.inf),
+            upper=limit.get("upper", np.inf),
+            velocity=limit.get("velocity", np.inf),
         )
         if joint.kind not in ("revolute", "fixed"):
             raise ValueError(f"joint {joint.name!r} has type {joint.kind!r}; supported: 'revolute', 'fixed'")

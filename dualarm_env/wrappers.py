@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import gymnasium as gym
 
-from dualarm_env.env import DualArmEnv, SHIELD_BACKENDS
+from dualarm_env.env import SHIELD_BACKENDS, DualArmEnv
 
 
 class SafetyShield(gym.Wrapper):

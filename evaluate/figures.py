@@ -7,10 +7,10 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from dualarm_env import get_robot  # noqa: E402
+from dualarm_env import get_robot
 
 
 def _limits(ax, low, high):

@@ -40,8 +40,8 @@ def run_scenario(robot: str, scenario: str, planner: str, duration: float = 10.0
     reference_qp = QPPlanner(spec, solver.settings) if solution_error and planner != "qp" else None
     env.reset(seed=0)
     solver.reset()
-    steps = int(round(duration / control_dt))
-    q_lower, q_upper, qdot_max = spec.limits
+    steps = round(duration / control_dt)
+    _, _, qdot_max = spec.limits
     keys = ("t", "error", "min_distance", "residual", "solution_error", "lambda1", "lambda2", "qdot", "q",
             "slack", "step_time")
     traces = {k: [] for k in keys}

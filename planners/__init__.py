@@ -1,7 +1,7 @@
 """Planners for dual-arm robots, independent of gymnasium: the paper's RNN (eq. 14), an exact QP
 reference (eq. 11 through qpsolvers) and the pseudo-inverse (JMPI) baseline."""
 
-from planners.base import PlanResult, Planner
+from planners.base import Planner, PlanResult
 from planners.jmpi import JMPIPlanner
 from planners.problem import ProblemSettings, QPProblem, build_problem
 from planners.qp import QPPlanner
@@ -33,5 +33,17 @@ def make_planner(name: str, robot, settings: ProblemSettings | None = None, velo
     raise ValueError(f"planner must be one of {PLANNERS}, got {name!r}")
 
 
-__all__ = ["PLANNERS", "ExpertPolicy", "Shield", "make_planner", "Planner", "PlanResult", "RNNPlanner", "QPPlanner", "JMPIPlanner",
-           "ProblemSettings", "QPProblem", "build_problem"]
+__all__ = [
+    "PLANNERS",
+    "ExpertPolicy",
+    "JMPIPlanner",
+    "PlanResult",
+    "Planner",
+    "ProblemSettings",
+    "QPPlanner",
+    "QPProblem",
+    "RNNPlanner",
+    "Shield",
+    "build_problem",
+    "make_planner",
+]

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from planners.base import PlanResult, Planner
+from planners.base import Planner, PlanResult
 from planners.problem import ProblemSettings, QPProblem
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from qpsolvers import Problem, solve_problem
 
-from planners.base import PlanResult, Planner, kkt_residual
+from planners.base import Planner, PlanResult, kkt_residual
 from planners.problem import QPProblem
 
 SOLVERS = ("daqp", "quadprog")

@@ -28,7 +28,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from planners.base import PlanResult, Planner, kkt_residual
+from planners.base import Planner, PlanResult, kkt_residual
 from planners.problem import QPProblem
 
 MODES = ("coupled", "converged")

@@ -39,14 +39,7 @@ class SafetyCallback(BaseCallback):
         self.collisions = start["total_collisions"]
         self.limits = start["total_joint_limit_violations"]
         self.interventions = start["total_shield_interventions"]
-        self._file = None
-
-    def _on_training_start(self):
-        new = not self.path.exists()
-        self._file = open(self.path, "a", newline="")
-        self._writer = csv.writer(self._file)
-        if new:
-            self._writer.writerow(SAFETY_COLUMNS)
+        self._rows = [] if self.path.exists() else [SAFETY_COLUMNS]
 
     def _on_step(self) -> bool:
         for info in self.locals["infos"]:
@@ -60,8 +53,8 @@ class SafetyCallback(BaseCallback):
             self.logger.record_mean("safety/ep_joint_limit_violations", info["ep_joint_limit_violations"])
             self.logger.record_mean("safety/ep_shield_interventions", info["ep_shield_interventions"])
             self.logger.record_mean("safety/ep_shield_correction", info["ep_shield_correction"])
-            self._writer.writerow([self.num_timesteps, self.episodes, self.collisions, self.limits,
-                                   self.interventions])
+            self._rows.append((self.num_timesteps, self.episodes, self.collisions, self.limits,
+                               self.interventions))
         self.logger.record("safety/total_collisions", self.collisions)
         self.logger.record("safety/total_joint_limit_violations", self.limits)
         self.logger.record("safety/total_shield_interventions", self.interventions)
@@ -69,10 +62,15 @@ class SafetyCallback(BaseCallback):
         return True
 
     def _on_rollout_end(self):
-        self._file.flush()
+        if not self._rows:
+            return
+        with open(self.path, "a", newline="") as f:
+            csv.writer(f).writerows(self._rows)
+        self._rows = []
 
-    def _on_training_end(self):
-        self._file.close()
+    def _on_training_end(self):  # a last row at the final timestep, so the file covers the whole budget
+        self._rows.append((self.num_timesteps, self.episodes, self.collisions, self.limits, self.interventions))
+        self._on_rollout_end()
 
     def totals(self) -> dict:
         return {"episodes": self.episodes, "train_collisions": self.collisions,

@@ -251,10 +251,11 @@ def run(config: dict) -> dict:
         model.learn(remaining, callback=list(callbacks), tb_log_name=cfg["algo"], progress_bar=cfg["progress_bar"],
                     reset_num_timesteps=checkpoint is None)
     wall = time.perf_counter() - start
-    model.save(run_dir / "model.zip")
-    if normalize:
-        model.get_vec_normalize_env().save(str(run_dir / "vecnormalize.pkl"))
-    saver.save_now(model)
+    if remaining or checkpoint is None:  # a resumed run already at its target has nothing new to save
+        model.save(run_dir / "model.zip")
+        if normalize:
+            model.get_vec_normalize_env().save(str(run_dir / "vecnormalize.pkl"))
+        saver.save_now(model)
     if not evaluation.evaluations_timesteps or evaluation.evaluations_timesteps[-1] != model.num_timesteps:
         evaluation.evaluate_now(model)  # the final policy is always evaluated (and in evaluations.npz)
     returns = evaluation.evaluations_results[-1]
@@ -264,7 +265,7 @@ def run(config: dict) -> dict:
         "pretrain": cfg["pretrain"],
         "timesteps": int(model.num_timesteps),
         "wall_time": round(wall, 2),
-        "fps": round((model.num_timesteps - steps0) / wall, 1) if wall > 0 else None,
+        "fps": round((model.num_timesteps - steps0) / wall, 1) if model.num_timesteps > steps0 else None,
         **safety.totals(),
         "final_eval_return": float(np.mean(returns)),
         "final_eval_return_std": float(np.std(returns)),
@@ -279,7 +280,3 @@ def run(config: dict) -> dict:
     env.close()
     eval_env.close()
     return results
-
-
-__all__ = ["ALGOS", "SHIELDS", "DEFAULTS", "run", "resolve_config", "load_hyperparams", "make_env",
-           "EpisodeSafety"]

@@ -13,4 +13,4 @@ def get_robot(name: str) -> RobotSpec:
     return ROBOTS[name]
 
 
-__all__ = ["ROBOTS", "get_robot", "RobotSpec", "Scenario", "PlannerParameters"]
+__all__ = ["ROBOTS", "PlannerParameters", "RobotSpec", "Scenario", "get_robot"]

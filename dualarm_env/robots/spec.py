@@ -67,7 +67,7 @@ class RobotSpec:
         return DualArmKinematics(self.urdf, self.arm_joints, self.ee_links, self.key_points)
 
     @cached_property
-    def shield_robot(self) -> "RobotSpec":
+    def shield_robot(self) -> RobotSpec:
         """This robot with the paper's key points plus the coverage points: what the shield protects."""
         if not any(self.coverage_key_points):
             return self

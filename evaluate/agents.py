@@ -1,0 +1,308 @@
+"""python -m evaluate agents: trained agents against the planners, on the same fixed evaluation seeds.
+
+    python -m evaluate agents --runs runs/ [--out results/agents] [--episodes 10] [--seeds 1 2 3]
+
+Every run folder under ``--runs`` holding ``model.zip`` and ``config.yml`` (``python -m train``) is
+rolled out deterministically with the shield it was trained with; the planners (ExpertPolicy rnn, qp,
+jmpi, no shield) run on the same env and seeds (task "random"). Writes
+
+    agents.md, agents.csv   per group (algo x shield over training seeds; planners): mean and 95% CI
+    episodes.csv            one row per evaluated episode
+    learning_curves_{env}.png   eval return and cumulative training violations against timesteps
+
+The CI is over training seeds when a group has several runs, else over episodes (column ``ci_over``):
+a t-interval (scipy), or a percentile bootstrap when scipy is missing. Curve bands: percentile bootstrap.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import pickle
+import sys
+from collections import defaultdict
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import yaml
+
+import dualarm_env  # registers the env ids
+
+PLANNER_SOLVERS = ("rnn", "qp", "jmpi")
+SEED_BASE = 100_000  # evaluation seeds: far from the training and EvalCallback seeds
+SUCCESS_ERROR = 0.02  # m: success = no termination and a mean final-second error per arm below this
+FINAL_STEPS = 25  # the final second at the 25 Hz control rate
+INF = np.inf
+METRICS = {  # column -> (markdown header, scale for markdown, decimals, (low, high) to clip the CI to)
+    "return": ("return", 1.0, 1, (-INF, INF)),
+    "tracking_error_arm1": ("track. err. arm 1 (mm)", 1e3, 1, (0, INF)),
+    "tracking_error_arm2": ("track. err. arm 2 (mm)", 1e3, 1, (0, INF)),
+    "success": ("success", 1.0, 2, (0, 1)),
+    "collisions": ("collisions / ep", 1.0, 2, (0, 1)),
+    "joint_limit_violations": ("limit viol. / ep", 1.0, 2, (0, 1)),
+    "shield_interventions": ("shield active (frac. steps)", 1.0, 3, (0, 1)),
+    "length": ("length", 1.0, 0, (0, INF)),
+}
+
+
+def find_runs(root: Path) -> list[dict]:
+    """The configs of every ``root/*/*/`` folder holding config.yml and model.zip, with ``run_dir`` added."""
+    runs = []
+    for path in sorted(Path(root).glob("*/*/config.yml")):
+        if (path.parent / "model.zip").exists():
+            runs.append({**yaml.safe_load(path.read_text()), "run_dir": path.parent})
+    return runs
+
+
+def group_of(cfg: dict) -> str:
+    return f"{cfg['algo']}{'+bc' if cfg.get('pretrain') else ''} / shield {cfg['shield']}"
+
+
+class AgentPolicy:
+    """A trained SB3 model (+ its VecNormalize statistics) with the ExpertPolicy interface."""
+
+    def __init__(self, run_dir: Path, algo: str):
+        from stable_baselines3 import PPO, SAC
+
+        self.model = {"ppo": PPO, "sac": SAC}[algo].load(run_dir / "model.zip", device="cpu")
+        stats = run_dir / "vecnormalize.pkl"
+        self.normalizer = pickle.loads(stats.read_bytes()) if stats.exists() else None
+
+    def reset(self):
+        pass
+
+    def predict(self, obs, deterministic=True):
+        if self.normalizer is not None:
+            obs = self.normalizer.normalize_obs(obs)
+        return self.model.predict(obs, deterministic=deterministic)
+
+
+def rollout(env, policy, seed: int) -> dict:
+    """One deterministic episode: the table's metrics for it."""
+    obs, _ = env.reset(seed=seed)
+    policy.reset()
+    total, errors, active, done = 0.0, [], 0, False
+    while not done:
+        action, _ = policy.predict(obs, deterministic=True)
+        obs, reward, terminated, truncated, info = env.step(action)
+        total += reward
+        errors.append(info["tracking_error"])
+        active += bool(info.get("shield_active", False))
+        done = terminated or truncated
+    errors = np.array(errors)
+    reason = info["termination_reason"]
+    final = errors[-FINAL_STEPS:].mean(axis=0)
+    return {
+        "seed": seed,
+        "return": total,
+        "tracking_error_arm1": errors[:, 0].mean(),
+        "tracking_error_arm2": errors[:, 1].mean(),
+        "success": float(not terminated and truncated and bool(np.all(final < SUCCESS_ERROR))),
+        "collisions": float(reason == "collision"),
+        "joint_limit_violations": float(reason == "joint_limit"),
+        "shield_interventions": active / len(errors),
+        "length": len(errors),
+    }
+
+
+def evaluate_one(env_id: str, shield: str, make_policy, seeds) -> list[dict]:
+    env = gym.make(env_id, shield=None if shield == "none" else shield)
+    policy = make_policy(env)
+    episodes = [rollout(env, policy, seed) for seed in seeds]
+    env.close()
+    return episodes
+
+
+# ------------------------------------------------------------------------------------------------------
+def ci95(samples, axis: int = 0, bootstrap: bool = False, n_boot: int = 2000):
+    """(mean, low, high) of the mean along ``axis``: t-interval, or a percentile bootstrap (``bootstrap``
+    or when scipy is missing; it stays inside the data's range, which reads better on curves)."""
+    x = np.asarray(samples, dtype=float)
+    n, mean = x.shape[axis], x.mean(axis=axis)
+    if n < 2:
+        return mean, np.full_like(mean, np.nan), np.full_like(mean, np.nan)
+    try:
+        from scipy import stats
+    except ImportError:
+        bootstrap = True
+    if bootstrap:
+        idx = np.random.default_rng(0).integers(0, n, size=(n_boot, n))
+        boot = np.take(x, idx, axis=axis).mean(axis=axis + 1)
+        return mean, np.percentile(boot, 2.5, axis=axis), np.percentile(boot, 97.5, axis=axis)
+    half = stats.t.ppf(0.975, n - 1) * x.std(axis=axis, ddof=1) / np.sqrt(n)
+    return mean, mean - half, mean + half
+
+
+def summarise(episodes: list[dict]) -> list[dict]:
+    """One row per (env, group): mean and CI of each metric over runs (several) or episodes (one run)."""
+    by_group = defaultdict(lambda: defaultdict(list))
+    for ep in episodes:
+        by_group[(ep["env"], ep["kind"], ep["group"])][ep["run"]].append(ep)
+    rows = []
+    for (env_id, kind, group), runs in by_group.items():
+        if len(runs) > 1:
+            samples = [{m: np.mean([e[m] for e in eps]) for m in METRICS} for eps in runs.values()]
+            over = "training seeds"
+        else:
+            samples, over = next(iter(runs.values())), "episodes"
+        row = {"env": env_id, "kind": kind, "group": group, "runs": len(runs),
+               "episodes": sum(len(eps) for eps in runs.values()), "ci_over": over}
+        for metric, (*_, (low, high)) in METRICS.items():
+            mean, lo, hi = ci95([s[metric] for s in samples])
+            lo, hi = np.clip(lo, low, high), np.clip(hi, low, high)
+            row.update({metric: float(mean), f"{metric}_lo": float(lo), f"{metric}_hi": float(hi)})
+        rows.append(row)
+    return sorted(rows, key=lambda r: (r["env"], r["kind"] != "planner", r["group"]))
+
+
+def write_tables(rows: list[dict], episodes: list[dict], out: Path):
+    with open(out / "agents.csv", "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    with open(out / "episodes.csv", "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(episodes[0]))
+        writer.writeheader()
+        writer.writerows(episodes)
+    lines = ["# Trained agents vs planners", "",
+             (f"Deterministic rollouts on the same seeds (task `random`); mean [95% CI]. Success: no termination "
+              f"and mean final-second tracking error per arm < {SUCCESS_ERROR * 1e3:g} mm. Agents run with the "
+              "shield they were trained with; planners unshielded."), ""]
+    header = ["env", "group", "runs", "episodes", "CI over", *(m[0] for m in METRICS.values())]
+    lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for r in rows:
+        cells = [r["env"], r["group"], str(r["runs"]), str(r["episodes"]), r["ci_over"]]
+        for metric, (_, scale, dec, _) in METRICS.items():
+            mean, lo, hi = (r[k] * scale for k in (metric, f"{metric}_lo", f"{metric}_hi"))
+            cells.append(f"{mean:.{dec}f}" + ("" if np.isnan(lo) else f" [{lo:.{dec}f}, {hi:.{dec}f}]"))
+        lines.append("| " + " | ".join(cells) + " |")
+    (out / "agents.md").write_text("\n".join(lines) + "\n")
+
+
+# ------------------------------------------------------------------------------------------------------
+def return_curve(run_dir: Path):
+    """(timesteps, mean return): evaluations.npz, else the training Monitor CSVs (rolling mean of 20)."""
+    npz = run_dir / "evaluations.npz"
+    if npz.exists():
+        data = np.load(npz)
+        if len(data["timesteps"]):
+            return data["timesteps"], data["results"].mean(axis=1)
+    rows = []
+    for path in sorted((run_dir / "monitor").glob("*.monitor.csv")):
+        with open(path) as f:
+            next(f)
+            rows += [(float(r["t"]), float(r["r"]), int(r["l"])) for r in csv.DictReader(f)]
+    if not rows:
+        return np.zeros(0), np.zeros(0)
+    rows.sort()
+    steps = np.cumsum([length for _, _, length in rows])
+    returns = np.array([r for _, r, _ in rows])
+    smooth = np.convolve(returns, np.ones(20) / 20, mode="full")[: len(returns)] * 20 / np.minimum(
+        np.arange(1, len(returns) + 1), 20)
+    return steps, smooth
+
+
+def violation_curve(run_dir: Path):
+    """(timesteps, cumulative collisions + joint-limit violations) from safety.csv."""
+    path = run_dir / "safety.csv"
+    if not path.exists():
+        return np.zeros(0), np.zeros(0)
+    with open(path) as f:
+        rows = list(csv.DictReader(f))
+    steps = np.array([float(r["timesteps"]) for r in rows])
+    total = np.array([float(r["total_collisions"]) + float(r["total_joint_limit_violations"]) for r in rows])
+    return steps, total
+
+
+def learning_curves(runs: list[dict], out: Path):
+    """Per env: eval return and cumulative training violations vs timesteps; mean over seeds with a 95%
+    bootstrap band; solid unshielded, dashed shielded."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    for env_id in sorted({r["env"] for r in runs}):
+        fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
+        groups = defaultdict(list)
+        for r in runs:
+            if r["env"] == env_id:
+                groups[group_of(r)].append(r["run_dir"])
+        for i, (group, dirs) in enumerate(sorted(groups.items())):
+            style = {"color": f"C{i}", "ls": "-" if "shield none" in group else "--"}
+            for ax, curve in zip(axes, (return_curve, violation_curve)):
+                curves = [c for c in map(curve, dirs) if len(c[0])]
+                if not curves:
+                    continue
+                start = 0 if curve is violation_curve else max(c[0][0] for c in curves)
+                grid = np.linspace(start, min(c[0][-1] for c in curves), 100)
+                ys = np.array([np.interp(grid, s, y, left=0.0) for s, y in curves])
+                mean, lo, hi = ci95(ys, bootstrap=True)
+                ax.plot(grid, mean, label=f"{group} (n={len(curves)})", **style)
+                if len(curves) > 1:
+                    ax.fill_between(grid, lo, hi, color=style["color"], alpha=0.2)
+        axes[0].set(xlabel="timesteps", ylabel="eval return (deterministic)", title=f"{env_id}: return")
+        axes[1].set(xlabel="timesteps", ylabel="cumulative collisions + limit violations",
+                    title="training-time violations")
+        for ax in axes:
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=8)
+        fig.tight_layout()
+        fig.savefig(out / f"learning_curves_{env_id.split('/')[-1]}.png", dpi=120)
+        plt.close(fig)
+
+
+# ------------------------------------------------------------------------------------------------------
+def evaluate_all(runs_root: Path, out: Path, seeds, planners=PLANNER_SOLVERS) -> list[dict]:
+    """Roll out every run and planner on ``seeds``; write the tables and figures; return the summary rows."""
+    from planners.policy import ExpertPolicy
+
+    runs = [r for r in find_runs(runs_root) if r["env"] in dualarm_env.ENV_IDS]
+    env_ids = sorted({r["env"] for r in runs}) or ["dualarm/Modular-v0"]
+    episodes = []
+    for cfg in runs:
+        print(f"evaluating {cfg['run_dir']} ({len(seeds)} episodes)", flush=True)
+        eps = evaluate_one(cfg["env"], cfg["shield"], lambda env, d=cfg["run_dir"], a=cfg["algo"]: AgentPolicy(d, a),
+                           seeds)
+        episodes += [{"env": cfg["env"], "kind": "agent", "group": group_of(cfg), "run": str(cfg["run_dir"]), **e}
+                     for e in eps]
+    for env_id in env_ids:
+        for solver in planners:
+            print(f"evaluating planner {solver} on {env_id} ({len(seeds)} episodes)", flush=True)
+            eps = evaluate_one(env_id, "none", lambda env, s=solver: ExpertPolicy(env, solver=s), seeds)
+            episodes += [{"env": env_id, "kind": "planner", "group": f"planner {solver}", "run": solver, **e}
+                         for e in eps]
+    if not episodes:
+        raise ValueError(f"nothing to evaluate: no runs under {runs_root} and no planners")
+    out.mkdir(parents=True, exist_ok=True)
+    rows = summarise(episodes)
+    write_tables(rows, episodes, out)
+    if runs:
+        learning_curves(runs, out)
+    return rows
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(prog="python -m evaluate agents", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--runs", type=Path, default=Path("runs"), help="root of the run folders (default: runs/)")
+    p.add_argument("--out", type=Path, default=Path("results/agents"), help="output folder")
+    p.add_argument("--episodes", type=int, default=10, help="episodes per run and planner (without --seeds)")
+    p.add_argument("--seeds", type=int, nargs="+", help="evaluation reset seeds (default: 100000 + i)")
+    p.add_argument("--planners", nargs="*", choices=PLANNER_SOLVERS, default=list(PLANNER_SOLVERS),
+                   help="planner baselines to include (default: all)")
+    args = p.parse_args(sys.argv[1:] if argv is None else argv)
+    if args.episodes < 1:
+        p.error("--episodes must be >= 1")
+    if not args.runs.is_dir():
+        p.error(f"--runs {args.runs} is not a folder")
+    seeds = args.seeds or [SEED_BASE + i for i in range(args.episodes)]
+    evaluate_all(args.runs, args.out, seeds, args.planners)
+    print((args.out / "agents.md").read_text())
+    print(f"wrote {args.out}/")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

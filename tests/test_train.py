@@ -1,0 +1,131 @@
+"""python -m train end to end with tiny budgets (PPO and SAC, shielded and not, BC), resuming, bad input,
+and python -m evaluate agents on what it wrote."""
+
+import csv
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+TINY = ["--timesteps", "300", "--eval-freq", "300", "--eval-episodes", "1", "--checkpoint-freq", "150",
+        "--no-progress-bar"]
+BC = ["--pretrain", "bc", "--bc-steps", "300", "--bc-epochs", "5"]
+RUNS = {  # (algo, shield) -> extra CLI arguments
+    ("ppo", "none"): ["--n-envs", "2", "-p", "n_steps=64", "-p", "batch_size=64", *BC],
+    ("ppo", "rnn"): ["--n-envs", "1", "-p", "n_steps=128", "-p", "batch_size=64"],
+    ("sac", "none"): ["--n-envs", "1", "-p", "learning_starts=100", "-p", "buffer_size=2000", *BC],
+}
+COST_COLUMNS = {"cost", "cost_collision", "cost_joint_limit", "shield_correction", "ep_cost", "ep_collisions",
+                "ep_joint_limit_violations", "ep_shield_correction", "ep_shield_interventions"}
+
+
+def run_dir(root, algo, shield):
+    return root / algo / f"Modular-v0_{shield}_s0"
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    """The three trainings as concurrent subprocesses (the CLI as users run it)."""
+    root = tmp_path_factory.mktemp("runs")
+    procs = [subprocess.Popen([sys.executable, "-m", "train", "--algo", algo, "--shield", shield, "--seed", "0",
+                               "--log-dir", str(root), *TINY, *extra], stdout=subprocess.PIPE,
+                              stderr=subprocess.STDOUT, text=True)
+             for (algo, shield), extra in RUNS.items()]
+    for proc in procs:
+        out, _ = proc.communicate(timeout=120)
+        assert proc.returncode == 0, out
+    return root
+
+
+@pytest.mark.parametrize("algo, shield", list(RUNS))
+def test_run_folder_contents(runs, algo, shield):
+    d = run_dir(runs, algo, shield)
+    for name in ("model.zip", "config.yml", "command.txt", "evaluations.npz", "safety.csv", "results.json",
+                 "vecnormalize.pkl", "checkpoints/model_last.zip"):
+        assert (d / name).exists(), name
+    assert "python -m train" in (d / "command.txt").read_text()
+    monitors = sorted((d / "monitor").glob("*.monitor.csv"))
+    assert len(monitors) == int(RUNS[algo, shield][1])
+    with open(monitors[0]) as f:
+        assert f.readline().startswith("#")
+        assert COST_COLUMNS <= set(csv.DictReader(f).fieldnames)
+    with open(d / "safety.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert {"timesteps", "episodes", "total_collisions", "total_joint_limit_violations"} <= set(rows[0])
+    results = json.loads((d / "results.json").read_text())
+    assert results["timesteps"] >= 300 and int(rows[-1]["timesteps"]) == results["timesteps"]
+    assert results["train_collisions"] == int(rows[-1]["total_collisions"])
+    assert np.isfinite(results["final_eval_return"])
+    if algo == "sac":
+        assert (d / "checkpoints" / "model_replay_buffer_last.pkl").exists()
+    if "--pretrain" in RUNS[algo, shield]:
+        assert results["bc"]["loss_after"] < results["bc"]["loss_before"]
+
+
+def test_resume_continues_to_target(runs):
+    from train import run
+
+    d = run_dir(runs, "sac", "none")
+    before = len(np.load(d / "evaluations.npz")["timesteps"])
+    results = run({"algo": "sac", "shield": "none", "log_dir": str(runs), "timesteps": 500, "resume": True,
+                   "progress_bar": False})
+    assert 500 <= results["timesteps"] < 500 + 8  # SAC collects train_freq=8 steps at a time
+    assert len(np.load(d / "evaluations.npz")["timesteps"]) > before  # earlier evaluations kept
+    assert len((d / "command.txt").read_text().splitlines()) == 2
+    assert (d / "monitor" / "0.monitor.csv").read_text().count("#{") == 1  # appended, not rewritten
+    with pytest.raises(FileExistsError, match="resume"):
+        run({"algo": "sac", "shield": "none", "log_dir": str(runs), "timesteps": 500})
+
+
+def test_evaluate_agents_table(runs):
+    from evaluate.__main__ import main
+
+    out = runs / "eval"
+    assert main(["agents", "--runs", str(runs), "--out", str(out), "--episodes", "2"]) == 0
+    with open(out / "agents.csv") as f:
+        rows = {r["group"]: r for r in csv.DictReader(f)}
+    assert {"ppo+bc / shield none", "ppo / shield rnn", "sac+bc / shield none",
+            "planner rnn", "planner qp", "planner jmpi"} <= set(rows)
+    for r in rows.values():
+        assert 0 <= float(r["success"]) <= 1 and float(r["tracking_error_arm1"]) >= 0
+    assert float(rows["planner rnn"]["collisions"]) == 0
+    assert "planner rnn" in (out / "agents.md").read_text()
+    assert (out / "learning_curves_Modular-v0.png").stat().st_size > 0
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_bc_moves_the_policy_towards_the_expert(algo):
+    import gymnasium as gym
+    from stable_baselines3 import PPO, SAC
+
+    from train.bc import collect_expert, pretrain
+
+    obs, actions = collect_expert("dualarm/Modular-v0", 200, seed=1)
+    assert obs.shape == (200, 46) and actions.shape == (200, 8) and np.all(np.abs(actions) <= 1)
+    model = {"ppo": PPO, "sac": SAC}[algo]("MlpPolicy", gym.make("dualarm/Modular-v0"), seed=0, device="cpu")
+    before = np.mean((model.predict(obs, deterministic=True)[0] - actions) ** 2)
+    record = pretrain(model, obs, actions, epochs=10)
+    after = np.mean((model.predict(obs, deterministic=True)[0] - actions) ** 2)
+    assert record["loss_after"] < record["loss_before"] and after < before
+
+
+@pytest.mark.parametrize("key, value, allowed", [("env", "dualarm/Nope-v0", "dualarm/Modular-v0"),
+                                                 ("algo", "dqn", "ppo"), ("shield", "cbf", "rnn")])
+def test_bad_config_names_the_allowed_values(key, value, allowed):
+    from train import resolve_config
+
+    with pytest.raises(ValueError, match=allowed):
+        resolve_config({key: value})
+
+
+def test_bad_cli_choice_is_an_argparse_error(capsys):
+    from train.__main__ import main
+
+    with pytest.raises(SystemExit) as exit_info:
+        main(["--algo", "dqn"])
+    assert exit_info.value.code == 2
+    assert "invalid choice" in capsys.readouterr().err
