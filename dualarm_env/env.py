@@ -22,7 +22,7 @@ from dualarm_env.sim import BulletSim
 from dualarm_env.tasks import DualReference, paper_reference, random_task
 
 MODES = ("kinematic", "dynamic")
-TERMINATION_REASONS = (None, "collision", "joint_limit")
+TERMINATION_REASONS = (None, "collision", "joint_limit")  # values of info["termination_reason"]
 SHIELD_BACKENDS = ("rnn", "qp")
 
 
@@ -153,7 +153,7 @@ class DualArmEnv(gym.Env):
         self._last_action = action
         reward = 1.0 - np.tanh(error.sum() / self.reward_scale) - self.action_rate_weight * float(np.mean(delta**2))
         terminated = reason is not None and self.terminate_on_violation
-        info = self._info(min_distance, reason, _merge_shield_log(shield_log, action, self.qdot_max))
+        info = self._info(min_distance, reason, _merge_shield_log(shield_log, action, self.qdot_max), error)
         if self.render_mode == "human":
             self.render()
         return self._observation(), float(reward), terminated, False, info
@@ -191,10 +191,10 @@ class DualArmEnv(gym.Env):
         )
         return np.clip(obs, self.observation_space.low, self.observation_space.high).astype(np.float32)
 
-    def _info(self, min_distance, reason, shield_info):
+    def _info(self, min_distance, reason, shield_info, error=None):
         collision, limit = reason == "collision", reason == "joint_limit"
         return {
-            "tracking_error": self._errors(),
+            "tracking_error": self._errors() if error is None else error,
             "min_distance": float(min_distance),
             "safety_distance": self.robot.safety_distance,
             "cost": float(collision or limit),
