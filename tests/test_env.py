@@ -44,7 +44,7 @@ def test_seeded_reset_and_rollout_are_deterministic(env_id, mode):
         rng = np.random.default_rng(123)
         trace = [obs]
         for _ in range(30):
-            obs, reward, terminated, truncated, _ = env.step(rng.uniform(-0.3, 0.3, env.action_space.shape))
+            obs, reward, terminated, _, _ = env.step(rng.uniform(-0.3, 0.3, env.action_space.shape))
             trace.append(np.append(obs, reward))
             if terminated:
                 break

@@ -44,5 +44,5 @@ MODULAR = RobotSpec(
     nominal_q=(_P2, -_P6, -_P6, -_P6, _P2, _P6, _P6, _P6),
     random_spread=0.35,
     workspace=((-1.0, -0.1, 0.0), (1.0, 0.1, 1.5)),
-    camera=dict(target=(0.0, 0.0, 0.85), distance=1.5, yaw=0.0, pitch=-5.0),
+    camera={"target": (0.0, 0.0, 0.85), "distance": 1.5, "yaw": 0.0, "pitch": -5.0},
 )
