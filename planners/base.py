@@ -69,6 +69,5 @@ class Planner:
     def _pair_duals(self, problem: QPProblem, rows):
         """Scatter unit-row duals of the kept collision rows into the paper's (a*b,) lambda2."""
         out = np.zeros(problem.distances.size)
-        flat = problem.pairs[:, 0] * problem.distances.shape[1] + problem.pairs[:, 1]
-        out[flat] = rows / problem.ineq_scale
+        out[problem.pair_index] = rows / problem.ineq_scale
         return out

@@ -46,6 +46,7 @@ class QPProblem:
     G: np.ndarray  # (p, n) screened collision rows J_ob (eq. 7)
     h: np.ndarray  # (p,) K D_dis
     pairs: np.ndarray  # (p, 2) key-point indices (k, l) of the kept rows
+    pair_index: np.ndarray  # (p,) the same pairs as flat indices into the (a * b,) pair list
     eq_scale: np.ndarray  # (2m,) norms of the paper's tracking rows
     ineq_scale: np.ndarray  # (p,) norms of the paper's collision rows
     distances: np.ndarray  # (a, b) all key-point distances
@@ -125,6 +126,7 @@ class SafetyRows:
     G: np.ndarray
     h: np.ndarray
     pairs: np.ndarray
+    pair_index: np.ndarray  # flat indices k * b + l of the kept pairs
     scale: np.ndarray
     distances: np.ndarray
 
@@ -141,7 +143,7 @@ def safety_rows(robot: RobotSpec, state: DualArmState, settings: ProblemSettings
     G, h = G[index], h[index]
     scale = np.maximum(np.linalg.norm(G, axis=1), 1e-12)
     pairs = np.stack([index // dist.shape[1], index % dist.shape[1]], axis=1)
-    return SafetyRows(lb, ub, G / scale[:, None], h / scale, pairs, scale, dist)
+    return SafetyRows(lb, ub, G / scale[:, None], h / scale, pairs, index, scale, dist)
 
 
 def build_problem(robot: RobotSpec, state: DualArmState, x_d, xdot_d, settings: ProblemSettings) -> QPProblem:
@@ -166,6 +168,7 @@ def build_problem(robot: RobotSpec, state: DualArmState, x_d, xdot_d, settings: 
         G=safety.G,
         h=safety.h,
         pairs=safety.pairs,
+        pair_index=safety.pair_index,
         eq_scale=eq_scale,
         ineq_scale=safety.scale,
         distances=safety.distances,

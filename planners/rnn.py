@@ -104,10 +104,9 @@ class RNNPlanner(Planner):
         c = self.safety_priority
         G, h = problem.G * c, problem.h * c  # network duals l2 = (unit-row duals) / c
         r_max = self.r_scale / (problem.J.shape[0] + c**2 * problem.G.shape[0])  # ||[J; cG]||_F^2
-        flat = problem.pairs[:, 0] * problem.distances.shape[1] + problem.pairs[:, 1]
         # warm start in the network's row scale; screened-out pairs had lambda2 = 0 at their optimum anyway
         l1 = self.lambda1 * problem.eq_scale
-        l2 = self.lambda2[flat] * problem.ineq_scale / c
+        l2 = self.lambda2[problem.pair_index] * problem.ineq_scale / c
         qdot0 = np.clip(self.qdot, problem.lb, problem.ub)
         if self.mode == "coupled":
             steps = max(1, int(np.ceil(dt / eps / r_max)))

@@ -24,11 +24,11 @@ from qpsolvers import Problem, solve_problem
 
 from dualarm_env.robots import RobotSpec
 from planners.problem import ProblemSettings, SafetyRows, safety_rows
+from planners.qp import COLLISION_PENALTY
 from planners.rnn import _integrate
 
 BACKENDS = ("rnn", "qp")
 FEASIBILITY_TOL = 1e-9
-COLLISION_PENALTY = 1e4
 
 
 class Shield:
@@ -99,7 +99,7 @@ class Shield:
         }
 
     def _rnn(self, rows: SafetyRows, a):
-        flat = rows.pairs[:, 0] * rows.distances.shape[1] + rows.pairs[:, 1]
+        flat = rows.pair_index
         l2 = self._l2[flat] * rows.scale
         p = rows.G.shape[0]
         r = self.r_scale / max(p, 1)
