@@ -23,7 +23,6 @@ from dualarm_env.tasks import DualReference, paper_reference, random_task
 
 MODES = ("kinematic", "dynamic")
 TERMINATION_REASONS = (None, "collision", "joint_limit")  # values of info["termination_reason"]
-SHIELD_BACKENDS = ("rnn", "qp")
 
 
 class DualArmEnv(gym.Env):
@@ -84,6 +83,7 @@ class DualArmEnv(gym.Env):
         self.kinematics = self.robot.kinematics
         self.q_lower, self.q_upper, self.qdot_max = self.robot.limits
         self.shield = _make_shield(shield, self)
+        self._shared_kinematics = _shared_kinematics(self.shield, self.robot)
 
         n, m = self.robot.n, self.robot.m
         a = len(self.robot.key_points[0]) + len(self.robot.key_points[1])
@@ -143,7 +143,7 @@ class DualArmEnv(gym.Env):
                 qdot_cmd, shield_info = self.shield.filter(self, qdot_nominal)
                 shield_log.append(shield_info)
             self._physics_step(qdot_cmd)
-            min_distance = min(min_distance, self.kinematics.min_distance(self.q))
+            min_distance = min(min_distance, self._substep_distance())
             reason = self._violation(min_distance)
             if reason is not None and self.terminate_on_violation:
                 break
@@ -167,6 +167,14 @@ class DualArmEnv(gym.Env):
             self.sim.command_velocity(qdot)
             self.q, self.qdot = self.sim.step()
         self.sim_time += self.physics_dt
+
+    def _substep_distance(self):
+        """Smallest key-point distance at the current q; with a shield that evaluates a superset of the
+        key points, its evaluation is shared (its next filter call reuses it)."""
+        if self._shared_kinematics is None:
+            return self.kinematics.min_distance(self.q)
+        a, b = (len(points) for points in self.robot.key_points)
+        return self._shared_kinematics.state(self.q).min_distance(a, b)
 
     def _violation(self, min_distance):
         if self.sim.arms_in_contact() or min_distance < 2 * self.robot.envelope_radius:
@@ -220,14 +228,26 @@ def _make_shield(shield, env):
     if shield is None:
         return None
     if isinstance(shield, str):
-        if shield not in SHIELD_BACKENDS:
-            raise ValueError(f"shield must be None or one of {SHIELD_BACKENDS}, got {shield!r}")
-        from planners.shield import Shield  # planners depend on dualarm_env, not the reverse
+        from planners.registry import solver_names  # planners depend on dualarm_env, not the reverse
+        from planners.shield import Shield
 
+        if shield not in solver_names():
+            raise ValueError(f"shield must be None or one of {solver_names()}, got {shield!r}")
         return Shield(env.robot, backend=shield)
     if hasattr(shield, "filter") and hasattr(shield, "reset"):
         return shield
     raise ValueError(f"shield must be None, a backend name or a shield object, got {shield!r}")
+
+
+def _shared_kinematics(shield, robot):
+    """The shield's kinematics if its key points start with the robot's (then one evaluation serves both)."""
+    kinematics = getattr(shield, "kinematics", None)
+    points = getattr(getattr(shield, "robot", None), "key_points", None)
+    if kinematics is None or points is None:
+        return None
+    if all(tuple(points[i][: len(robot.key_points[i])]) == tuple(robot.key_points[i]) for i in range(2)):
+        return kinematics
+    return None
 
 
 def _merge_shield_log(log, action, qdot_max):

@@ -88,6 +88,8 @@ class ArmState:
     ee_jacobian: np.ndarray  # (3, n) position Jacobian J_i (eq. 2)
     key_points: np.ndarray  # (a, 3) envelope-sphere centres A_i(k)
     key_jacobians: np.ndarray  # (a, 3, n) their Jacobians J_ik (eq. 5)
+    joint_origins: np.ndarray  # (n, 3) world positions of the revolute joints (on their axes)
+    key_frames: np.ndarray  # (a,) how many joints move each key point (the first f joints of the chain)
 
 
 @njit(cache=True)
@@ -98,8 +100,9 @@ def _matmul3(A, B, out):
 
 
 @njit(cache=True)
-def _chain_points(q, fixed_R, fixed_p, axes, point_frames, point_local, pts, jac, want_jacobian):
-    """Forward pass along one chain: world positions of its points (and their Jacobians, eq. 5).
+def _chain_points(q, fixed_R, fixed_p, axes, point_frames, point_local, pts, jac, want_jacobian, origins):
+    """Forward pass along one chain: world positions of its points (and their Jacobians, eq. 5), and
+    of its joints (``origins``, written when it has one row per joint).
 
     Frame 0 is the root; frame i + 1 follows revolute joint i. Scalar loops for numba: at these sizes
     numpy's per-call overhead, and even numba's BLAS-backed @ on 3x3 blocks, would dominate (measured
@@ -131,6 +134,8 @@ def _chain_points(q, fixed_R, fixed_p, axes, point_frames, point_local, pts, jac
         R[:] = tmp
         frames_R[i + 1] = R
         frames_p[i + 1] = p
+    if origins.shape[0] == n:
+        origins[:] = frames_p[1:]
     for k in range(point_frames.shape[0]):
         f = point_frames[k]
         for a in range(3):
@@ -148,11 +153,11 @@ def _chain_points(q, fixed_R, fixed_p, axes, point_frames, point_local, pts, jac
 
 
 @njit(cache=True)
-def _min_pair_distance(p1, p2):
-    """Smallest distance between key points p1[1:] and p2[1:] (row 0 is the end effector)."""
+def _min_pair_distance(p1, p2, start1, stop1, start2, stop2):
+    """Smallest distance between points p1[start1:stop1] and p2[start2:stop2]."""
     best = np.inf
-    for k in range(1, p1.shape[0]):
-        for m in range(1, p2.shape[0]):
+    for k in range(start1, stop1):
+        for m in range(start2, stop2):
             d = (p1[k, 0] - p2[m, 0]) ** 2 + (p1[k, 1] - p2[m, 1]) ** 2 + (p1[k, 2] - p2[m, 2]) ** 2
             best = min(best, d)
     return np.sqrt(best)
@@ -162,12 +167,14 @@ def _min_pair_distance(p1, p2):
 def _chain_points_batch(qs, fixed_R, fixed_p, axes, point_frames, point_local):
     out = np.empty((qs.shape[0], point_frames.shape[0], 3))
     dummy = np.empty((1, 3, 1))
+    no_origins = np.empty((0, 3))
     for b in range(qs.shape[0]):
-        _chain_points(qs[b], fixed_R, fixed_p, axes, point_frames, point_local, out[b], dummy, False)
+        _chain_points(qs[b], fixed_R, fixed_p, axes, point_frames, point_local, out[b], dummy, False, no_origins)
     return out
 
 
 _NO_JACOBIAN = np.empty((1, 3, 1))
+_NO_ORIGINS = np.empty((0, 3))
 
 
 class ArmChain:
@@ -233,14 +240,14 @@ class ArmChain:
     def positions(self, q: np.ndarray) -> np.ndarray:
         """(1 + a, 3): the end effector then the key points, without Jacobians."""
         pts = np.empty((len(self._point_frames), 3))
-        _chain_points(q, *self._args(), pts, _NO_JACOBIAN, False)
+        _chain_points(q, *self._args(), pts, _NO_JACOBIAN, False, _NO_ORIGINS)
         return pts
 
     def state(self, q: np.ndarray) -> ArmState:
         count = len(self._point_frames)
-        pts, jac = np.empty((count, 3)), np.empty((count, 3, self.n))
-        _chain_points(np.ascontiguousarray(q, dtype=float), *self._args(), pts, jac, True)
-        return ArmState(pts[0], jac[0], pts[1:], jac[1:])
+        pts, jac, origins = np.empty((count, 3)), np.empty((count, 3, self.n)), np.empty((self.n, 3))
+        _chain_points(np.ascontiguousarray(q, dtype=float), *self._args(), pts, jac, True, origins)
+        return ArmState(pts[0], jac[0], pts[1:], jac[1:], origins, self._point_frames[1:])
 
 
 @dataclass
@@ -263,15 +270,28 @@ class DualArmState:
         """(a, b) distances ||A_1(k) A_2(l)|| between all key-point pairs."""
         return np.linalg.norm(self.pair_vectors(), axis=-1)
 
+    def min_distance(self, a: int | None = None, b: int | None = None) -> float:
+        """Smallest distance between the first ``a`` key points of arm 1 and the first ``b`` of arm 2."""
+        p1, p2 = self.arms[0].key_points, self.arms[1].key_points
+        a = p1.shape[0] if a is None else a
+        b = p2.shape[0] if b is None else b
+        return float(_min_pair_distance(p1, p2, 0, a, 0, b))
+
 
 class DualArmKinematics:
-    """Forward kinematics of both arms of one URDF; q is ordered [arm-1 joints, arm-2 joints]."""
+    """Forward kinematics of both arms of one URDF; q is ordered [arm-1 joints, arm-2 joints].
+
+    ``state(q)`` remembers its last answer: the env's per-substep check and the shield's next filter
+    call ask for the same configuration, and then share one evaluation. States are read-only by
+    convention (their arrays are not copied).
+    """
 
     def __init__(self, urdf: str | Path, arm_joints, ee_links, key_points):
         joints = parse_urdf(urdf)
         self.arms = tuple(ArmChain(joints, arm_joints[i], ee_links[i], key_points[i]) for i in range(2))
         self.dofs = tuple(arm.n for arm in self.arms)
         self.n = sum(self.dofs)
+        self._last: tuple[bytes, DualArmState] | None = None
 
     def points(self, q):
         """End effectors (B, 2, 3) and key points (B, 2, a, 3) for configurations q of shape (B, n)."""
@@ -283,11 +303,17 @@ class DualArmKinematics:
         """Smallest key-point distance between the arms at q (no Jacobians: the env's per-substep check)."""
         q = np.asarray(q, dtype=float)
         n1 = self.dofs[0]
-        return float(_min_pair_distance(self.arms[0].positions(q[:n1]), self.arms[1].positions(q[n1:])))
+        p1, p2 = self.arms[0].positions(q[:n1]), self.arms[1].positions(q[n1:])
+        return float(_min_pair_distance(p1, p2, 1, p1.shape[0], 1, p2.shape[0]))  # row 0: the end effector
 
     def state(self, q) -> DualArmState:
         q = np.asarray(q, dtype=float)
         if q.shape != (self.n,):
             raise ValueError(f"q must have shape ({self.n},), got {q.shape}")
+        key = q.tobytes()
+        if self._last is not None and self._last[0] == key:
+            return self._last[1]
         n1 = self.dofs[0]
-        return DualArmState(q, (self.arms[0].state(q[:n1]), self.arms[1].state(q[n1:])))
+        state = DualArmState(q.copy(), (self.arms[0].state(q[:n1]), self.arms[1].state(q[n1:])))
+        self._last = (key, state)
+        return state

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import gymnasium as gym
 
-from dualarm_env.env import SHIELD_BACKENDS, DualArmEnv
+from dualarm_env.env import DualArmEnv, _shared_kinematics
 
 
 class SafetyShield(gym.Wrapper):
@@ -20,13 +20,15 @@ class SafetyShield(gym.Wrapper):
         base = env.unwrapped
         if not isinstance(base, DualArmEnv):
             raise ValueError(f"SafetyShield wraps a DualArmEnv, got {type(base).__name__}")
-        if backend not in SHIELD_BACKENDS:
-            raise ValueError(f"backend must be one of {SHIELD_BACKENDS}, got {backend!r}")
-        if base.shield is not None:
-            raise ValueError("this env already has a shield")
+        from planners.registry import solver_names
         from planners.shield import Shield
 
+        if isinstance(backend, str) and backend not in solver_names():
+            raise ValueError(f"backend must be one of {solver_names()}, got {backend!r}")
+        if base.shield is not None:
+            raise ValueError("this env already has a shield")
         base.shield = Shield(base.robot, backend=backend, dt=base.physics_dt, **shield_kwargs)
+        base._shared_kinematics = _shared_kinematics(base.shield, base.robot)
 
     @property
     def shield(self):

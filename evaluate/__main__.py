@@ -15,7 +15,7 @@ from pathlib import Path
 from evaluate import figures
 from evaluate.paper import RunSpec, execute, paper_runs
 from evaluate.scenarios import PAPER_SCENARIOS
-from planners import PLANNERS
+from planners import planner_names
 
 
 def main(argv=None):
@@ -28,7 +28,7 @@ def main(argv=None):
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--robot", choices=sorted(PAPER_SCENARIOS), help="one run: the robot")
     parser.add_argument("--scenario", help="one run: regulation | tracking (modular), circles (baxter)")
-    parser.add_argument("--planner", choices=PLANNERS, help="one run: the planner")
+    parser.add_argument("--planner", choices=planner_names(), help="one run: the planner")
     parser.add_argument("--duration", type=float, help="seconds (default: 10 modular, 4 pi Baxter)")
     parser.add_argument("--noise", type=float, default=0.0, help="std (rad/s) of joint-velocity feedback noise (RNN)")
     parser.add_argument("--out", type=Path, default=Path("results"), help="output folder (default: results/)")

@@ -28,8 +28,9 @@ import numpy as np
 import yaml
 
 import dualarm_env  # registers the env ids
+from planners import PLANNERS
 
-PLANNER_SOLVERS = ("rnn", "qp", "jmpi")
+PLANNER_SOLVERS = tuple(PLANNERS)  # the registered planners (rnn, qp, jmpi)
 SEED_BASE = 100_000  # evaluation seeds: far from the training and EvalCallback seeds
 SUCCESS_ERROR = 0.02  # m: success = no termination and a mean final-second error per arm below this
 FINAL_STEPS = 25  # the final second at the 25 Hz control rate

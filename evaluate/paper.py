@@ -11,6 +11,7 @@ from tqdm import tqdm
 
 from evaluate import figures
 from evaluate.scenarios import CONTROL_DT, run_scenario
+from planners import PLANNERS
 
 PAPER_NOISE_COVARIANCES = (2, 10, 20, 50)  # Section III-A-4: white noise on the joint-velocity feedback
 BAXTER_DURATION = 4 * math.pi  # one period of the circles (omega = 0.5 rad/s)
@@ -34,9 +35,9 @@ def paper_runs(duration: float | None = None) -> list[RunSpec]:
     """Section III: the modular scenarios (regulation hand, two circles, JMPI comparison on both,
     velocity-feedback noise at the paper's four levels) and Baxter's circles, through every planner."""
     modular = duration or 10.0
-    runs = [RunSpec("modular", sc, pl, modular) for sc in ("regulation", "tracking") for pl in ("rnn", "qp", "jmpi")]
+    runs = [RunSpec("modular", sc, pl, modular) for sc in ("regulation", "tracking") for pl in PLANNERS]
     runs += [RunSpec("modular", "tracking", "rnn", modular, math.sqrt(c)) for c in PAPER_NOISE_COVARIANCES]
-    runs += [RunSpec("baxter", "circles", pl, duration or BAXTER_DURATION) for pl in ("rnn", "qp", "jmpi")]
+    runs += [RunSpec("baxter", "circles", pl, duration or BAXTER_DURATION) for pl in PLANNERS]
     return runs
 
 

@@ -8,8 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from dualarm_env import DualArmEnv, get_robot
-from planners import make_planner
-from planners.qp import QPPlanner
+from planners import QPPlanner, make_planner
 
 PAPER_SCENARIOS = {"modular": ("regulation", "tracking"), "baxter": ("circles",)}
 CONTROL_DT = 1e-3  # the paper's planners run at ~1 kHz
@@ -34,10 +33,14 @@ def run_scenario(robot: str, scenario: str, planner: str, duration: float = 10.0
         raise ValueError(f"scenario must be one of {PAPER_SCENARIOS[robot]} for robot {robot!r}, got {scenario!r}")
     if not (np.isfinite(duration) and duration > 0):
         raise ValueError(f"duration must be a positive number of seconds, got {duration!r}")
+    if not (np.isfinite(noise) and noise >= 0):
+        raise ValueError(f"noise must be a standard deviation >= 0 (rad/s), got {noise!r}")
+    if noise and planner != "rnn":
+        raise ValueError(f"noise perturbs the RNN's velocity feedback: it needs planner 'rnn', got {planner!r}")
+    solver = make_planner(planner, spec, **({"velocity_noise": noise} if noise else {}))
+    reference_qp = QPPlanner(spec, "qp", solver.settings) if solution_error and planner != "qp" else None
     env = DualArmEnv(robot=robot, task=scenario, mode="kinematic", control_dt=control_dt, physics_dt=control_dt,
                      terminate_on_violation=False)
-    solver = make_planner(planner, spec, velocity_noise=noise)
-    reference_qp = QPPlanner(spec, solver.settings) if solution_error and planner != "qp" else None
     env.reset(seed=0)
     solver.reset()
     steps = round(duration / control_dt)
@@ -51,7 +54,7 @@ def run_scenario(robot: str, scenario: str, planner: str, duration: float = 10.0
         result = solver.plan(env.q, x_d, xdot_d, control_dt)
         traces["step_time"].append(time.perf_counter() - start)
         if reference_qp is not None:
-            exact = reference_qp.solve(solver.last_problem, control_dt).qdot
+            exact = reference_qp.solve(solver.last_problem).qdot
             traces["solution_error"].append(np.linalg.norm(result.qdot - exact))
         else:
             traces["solution_error"].append(0.0)

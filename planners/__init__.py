@@ -1,17 +1,34 @@
-"""Planners for dual-arm robots, independent of gymnasium: the paper's RNN (eq. 14), an exact QP
-reference (eq. 11 through qpsolvers) and the pseudo-inverse (JMPI) baseline."""
+"""Planners for dual-arm robots, independent of gymnasium: the paper's QP (eq. 11) composed from
+contributors, solved by its RNN (eq. 14) or an exact solver (daqp, any qpsolvers backend), the
+pseudo-inverse (JMPI) baseline, and the safety shield; solvers and planners resolve through one registry."""
 
-from planners.base import Planner, PlanResult
+from planners.base import Planner, PlanResult, QPPlanner
+from planners.contributors import (
+    CollisionLimit,
+    Contributor,
+    EscapeVelocityLimit,
+    NearestVelocity,
+    SecondaryObjective,
+    TrackingTask,
+)
 from planners.jmpi import JMPIPlanner
-from planners.problem import ProblemSettings, QPProblem, build_problem
-from planners.qp import QPPlanner
-from planners.rnn import RNNPlanner
-
-PLANNERS = ("rnn", "qp", "jmpi")
+from planners.problem import ProblemBuilder, ProblemSettings, QPProblem, build_problem, planner_builder
+from planners.registry import (
+    PLANNERS,
+    SOLVERS,
+    make_planner,
+    make_solver,
+    planner_names,
+    register_planner,
+    register_solver,
+    solver_names,
+)
+from planners.rnn import RNNSolver
+from planners.solvers import DaqpSolver, ExactSolver, QpsolversSolver, Solution, Solver
 
 
 def __getattr__(name):
-    if name == "ExpertPolicy":  # lazy: planners.policy imports make_planner from here
+    if name == "ExpertPolicy":  # lazy: keeps `import planners` light
         from planners.policy import ExpertPolicy
 
         return ExpertPolicy
@@ -22,28 +39,36 @@ def __getattr__(name):
     raise AttributeError(name)
 
 
-def make_planner(name: str, robot, settings: ProblemSettings | None = None, velocity_noise: float = 0.0) -> Planner:
-    """A planner by name (``PLANNERS``) for a RobotSpec. ``velocity_noise`` applies to the RNN only."""
-    if name == "rnn":
-        return RNNPlanner(robot, settings, velocity_noise=velocity_noise)
-    if name == "qp":
-        return QPPlanner(robot, settings)
-    if name == "jmpi":
-        return JMPIPlanner(robot, settings)
-    raise ValueError(f"planner must be one of {PLANNERS}, got {name!r}")
-
-
 __all__ = [
     "PLANNERS",
+    "SOLVERS",
+    "CollisionLimit",
+    "Contributor",
+    "DaqpSolver",
+    "EscapeVelocityLimit",
+    "ExactSolver",
     "ExpertPolicy",
     "JMPIPlanner",
+    "NearestVelocity",
     "PlanResult",
     "Planner",
+    "ProblemBuilder",
     "ProblemSettings",
     "QPPlanner",
     "QPProblem",
-    "RNNPlanner",
+    "QpsolversSolver",
+    "RNNSolver",
+    "SecondaryObjective",
     "Shield",
+    "Solution",
+    "Solver",
+    "TrackingTask",
     "build_problem",
     "make_planner",
+    "make_solver",
+    "planner_builder",
+    "planner_names",
+    "register_planner",
+    "register_solver",
+    "solver_names",
 ]

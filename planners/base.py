@@ -1,4 +1,4 @@
-"""What every planner returns, and the shared tick: kinematics -> problem (eq. 11) -> solve."""
+"""What every planner returns, and the planner of eq. (11): kinematics -> composed QP -> a solver."""
 
 from __future__ import annotations
 
@@ -7,7 +7,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from dualarm_env.robots import RobotSpec
-from planners.problem import ProblemSettings, QPProblem, build_problem
+from planners.contributors import TrackingTask
+from planners.problem import ProblemSettings, QPProblem, planner_builder
+from planners.registry import make_solver
+from planners.solvers import Solution
 
 
 @dataclass
@@ -29,20 +32,10 @@ class PlanResult:
     iterations: int = 0
     info: dict = field(default_factory=dict)
 
-
-def kkt_residual(problem: QPProblem, qdot, lambda1, lambda2_rows) -> float:
-    """Natural residual ||xi - P(xi - F(xi))||_inf of the projection equation (19-22) in unit-row scale.
-
-    lambda1 and lambda2_rows are in unit-row scale too; lambda1 lives in the box |lambda1| <= L of the
-    exact tracking penalty (problem.py).
-    """
-    v = problem.J.T @ lambda1 - problem.G.T @ lambda2_rows
-    r_primal = np.abs(qdot - np.clip(v, problem.lb, problem.ub))
-    L = problem.tracking_penalty
-    r_eq = np.abs(lambda1 - np.clip(lambda1 + problem.b - problem.J @ qdot, -L, L))
-    g = problem.G @ qdot - problem.h
-    r_ineq = np.abs(lambda2_rows - np.maximum(lambda2_rows + g, 0.0))
-    return float(max(r_primal.max(initial=0.0), r_eq.max(initial=0.0), r_ineq.max(initial=0.0)))
+    @classmethod
+    def of(cls, problem: QPProblem, solution: Solution) -> PlanResult:
+        return cls(solution.qdot, solution.eq_dual_paper, solution.ineq_dual_by_id, solution.slack * problem.eq_scale,
+                   solution.residual, solution.feasible, solution.iterations)
 
 
 class Planner:
@@ -50,24 +43,44 @@ class Planner:
 
     name = "planner"
 
-    def __init__(self, robot: RobotSpec, settings: ProblemSettings | None = None):
+    def __init__(self, robot: RobotSpec, settings: ProblemSettings | None = None, extra=()):
         self.robot = robot
         self.settings = settings or ProblemSettings(robot.planner)
+        self.builder = planner_builder(robot, self.settings, extra)
+        self.tracking = self.builder.get(TrackingTask)
         self.last_problem: QPProblem | None = None
 
     def reset(self):
         """Forget any warm start (call at the start of an episode)."""
 
     def plan(self, q, x_d, xdot_d, dt: float) -> PlanResult:
+        if not (np.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
         state = self.robot.kinematics.state(q)
-        self.last_problem = build_problem(self.robot, state, x_d, xdot_d, self.settings)
-        return self.solve(self.last_problem, dt)
+        self.tracking.set_target(x_d, xdot_d)
+        self.last_problem = self.builder.build(state, dt)
+        return self.solve(self.last_problem)
 
-    def solve(self, problem: QPProblem, dt: float) -> PlanResult:
+    def solve(self, problem: QPProblem) -> PlanResult:
         raise NotImplementedError
 
-    def _pair_duals(self, problem: QPProblem, rows):
-        """Scatter unit-row duals of the kept collision rows into the paper's (a*b,) lambda2."""
-        out = np.zeros(problem.distances.size)
-        out[problem.pair_index] = rows / problem.ineq_scale
-        return out
+
+class QPPlanner(Planner):
+    """Eq. (11) solved each tick by ``solver`` (a registered name, a qpsolvers backend or a Solver);
+    ``extra`` contributors (e.g. a SecondaryObjective) join the paper's; ``solver_options`` go to the
+    solver. The previous tick's Solution warm-starts the next."""
+
+    def __init__(self, robot: RobotSpec, solver="rnn", settings: ProblemSettings | None = None, extra=(),
+                 **solver_options):
+        super().__init__(robot, settings, extra)
+        self.solver = make_solver(solver, self.settings, **solver_options)
+        self.name = solver if isinstance(solver, str) else self.solver.name
+        self._warm: Solution | None = None
+
+    def reset(self):
+        self._warm = None
+        self.solver.reset()
+
+    def solve(self, problem: QPProblem) -> PlanResult:
+        self._warm = self.solver.solve(problem, self._warm)
+        return PlanResult.of(problem, self._warm)

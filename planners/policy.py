@@ -8,37 +8,31 @@ from __future__ import annotations
 
 import numpy as np
 
-from planners import make_planner
-from planners.problem import ProblemSettings
-
-SOLVERS = ("rnn", "qp", "jmpi")
+from planners.registry import make_planner, planner_names
 
 
 class ExpertPolicy:
     """``predict(obs, state=None, episode_start=None, deterministic=True) -> (action, state)``.
 
-    The RNN keeps one warm-started network per env of a batch; ``episode_start`` resets it. At a
-    coarse control step dt the collision gain is capped at K = 1/dt so that the sampled constraint
-    stays stable (see planners/shield.py).
+    ``solver`` is any planner name (``planners.planner_names()``). Each env of a batch gets its own
+    warm-started planner; ``episode_start`` resets it. At a coarse control step dt the collision gain is
+    min(K, 1/dt) (CollisionLimit), so that the sampled constraint stays stable.
     """
 
     def __init__(self, env, solver: str = "rnn"):
-        if solver not in SOLVERS:
-            raise ValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
+        if solver not in planner_names():
+            raise ValueError(f"solver must be one of {planner_names()}, got {solver!r}")
         base = env.unwrapped if hasattr(env, "unwrapped") else env
         if not hasattr(base, "observation_layout"):  # a VecEnv: ask its first env
             base = env.get_attr("unwrapped", indices=[0])[0]
         self.robot, self.solver, self.dt = base.robot, solver, base.control_dt
         self.layout = base.observation_layout
-        params = self.robot.planner
-        capped = type(params)(**{**params.__dict__, "K": min(params.K, 1.0 / self.dt)})
-        self.settings = ProblemSettings(capped)
         self.observation_space, self.action_space = base.observation_space, base.action_space
         self._planners: list = []
 
     def _planner(self, i):
         while len(self._planners) <= i:
-            self._planners.append(make_planner(self.solver, self.robot, self.settings))
+            self._planners.append(make_planner(self.solver, self.robot))
         return self._planners[i]
 
     def reset(self):
@@ -47,6 +41,10 @@ class ExpertPolicy:
 
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
         obs = np.asarray(observation, dtype=float)
+        size = self.observation_space.shape[0]
+        if obs.ndim not in (1, 2) or obs.shape[-1] != size:
+            raise ValueError(f"observation must have shape ({size},) or (batch, {size}) for this policy's env "
+                             f"({self.robot.name}), got {obs.shape}")
         single = obs.ndim == 1
         batch = obs[None] if single else obs
         actions = np.empty((batch.shape[0],) + self.action_space.shape, dtype=np.float32)

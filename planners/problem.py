@@ -1,35 +1,32 @@
-"""The paper's velocity-level QP (eq. 11), built once from a kinematic state and shared by every solver.
+"""The velocity-level QP as data, composed from small contributors (planners/contributors.py).
 
-    min  1/2 ||qdot||^2 + L ||s||_1                         (11a), plus a penalised tracking slack s
-    s.t. J qdot + s = xdot_d + k |e|^rho sgn(e)             (11b, eq. 3), e = x_d - x
-         max(qdot^-, alpha (q^- - q)) <= qdot <= min(qdot^+, alpha (q^+ - q))    (11c, eq. 10)
-         J_ob qdot <= K D_dis                                (11d, eq. 7)
+    min  1/2 qdot^T H qdot + c^T qdot + L ||s||_1            (11a), H diagonal, s the tracking slack
+    s.t. A qdot + s = b                                       (11b, eq. 3)
+         lb <= qdot <= ub                                     (11c, eq. 10)
+         G qdot <= h                                          (11d, eq. 7)
 
-Two readings of the paper are documented choices:
-- eq. (4) writes the squared norm, but its derivation (5) differentiates the distance itself: the
-  default ``collision_metric="distance"`` uses d_kl >= D, i.e. D_dis = d_kl - D; ``"squared"`` takes
-  the text literally with d_kl^2 >= D^2 (row 2 (A1 - A2)^T [J_1k, -J_2l], right-hand side K (d^2 - D^2)).
-- Section III uses rho = 1, Section II asks 0 < rho < 1: rho is a parameter (default 1, as in Section III).
+A contributor adds bounds, rows or objective terms at one kinematic state; the paper's planner is
+``NearestVelocity()`` (the minimum-norm objective) + ``TrackingTask`` + ``EscapeVelocityLimit`` +
+``CollisionLimit``, the shield is ``NearestVelocity(a)`` + the two limits. Every row is scaled to unit
+norm (``eq_scale``/``ineq_scale`` map back to the paper's rows): the feasible set and the optimum are
+unchanged, but the RNN's step can then be chosen from the row count (rnn.py) and the slack penalises
+task-space residuals in m/s per row.
 
-The slack makes the QP feasible whenever the limits and the collision rows are (safety wins over
-tracking). Its penalty is exact (L1): while tracking is feasible and L exceeds the tracking duals
+The slack's penalty is exact (L1): while tracking is feasible and L exceeds the tracking duals
 (measured |lambda1| <= ~6 in unit-row scale along the paper's scenarios; L = ``tracking_penalty`` = 10),
-the optimum is that of the hard QP, s = 0; otherwise tracking gives way. For the RNN it is a box
-|lambda1| <= L, a projection of the same kind as P_Omega: lambda1 cannot wind up, so lambda2 can win
-quickly when safety and tracking conflict (with a quadratic penalty w/2 |s|^2 the dual would have to grow to w |s|).
-Every row is scaled to unit norm: the feasible set and the optimum are unchanged, but the RNN's step
-can then be chosen from the row count (see rnn.py), and the slack penalises task-space residuals in
-m/s per row. Collision rows that no velocity inside the box can violate are screened out (exactly:
-sum_j |G_ij| max(|lb_j|, |ub_j|) <= h_i), which keeps the problem small far from contact.
+the optimum is that of the hard QP, s = 0; otherwise tracking gives way (safety wins). For the RNN it is
+a box |lambda1| <= L, so lambda1 cannot wind up when tracking and safety conflict.
+
+The builder owns its buffers: ``build`` allocates nothing per tick, and the ``QPProblem`` it returns is
+a view that the next ``build`` overwrites (``problem.copy()`` keeps one).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from dualarm_env.kinematics import DualArmState
 from dualarm_env.robots import PlannerParameters, RobotSpec
 
 COLLISION_METRICS = ("distance", "squared")
@@ -37,36 +34,144 @@ COLLISION_METRICS = ("distance", "squared")
 
 @dataclass
 class QPProblem:
-    """One tick's QP with unit-norm rows. ``eq_scale``/``ineq_scale`` map the rows back to the paper's."""
+    """One tick's QP (module docstring). Inequality rows carry ids in ``range(ineq_size)`` that stay the
+    same across ticks (a key-point pair keeps its id), so a solver can warm-start row duals."""
 
-    J: np.ndarray  # (2m, n) tracking rows (11b)
-    b: np.ndarray  # (2m,)
-    lb: np.ndarray  # (n,) escape-velocity bounds (eq. 10)
+    H: np.ndarray  # (n,) diagonal of the quadratic term
+    c: np.ndarray  # (n,) linear term
+    lb: np.ndarray  # (n,) bounds
     ub: np.ndarray
-    G: np.ndarray  # (p, n) screened collision rows J_ob (eq. 7)
-    h: np.ndarray  # (p,) K D_dis
-    pairs: np.ndarray  # (p, 2) key-point indices (k, l) of the kept rows
-    pair_index: np.ndarray  # (p,) the same pairs as flat indices into the (a * b,) pair list
-    eq_scale: np.ndarray  # (2m,) norms of the paper's tracking rows
-    ineq_scale: np.ndarray  # (p,) norms of the paper's collision rows
-    distances: np.ndarray  # (a, b) all key-point distances
-    error: np.ndarray  # (2, m) tracking errors e_i
-    tracking_penalty: float
+    A: np.ndarray  # (me, n) unit-norm equality rows, relaxed by the L1-penalised slack
+    b: np.ndarray  # (me,)
+    eq_scale: np.ndarray  # (me,) norms of the rows as the contributors stated them (paper scale)
+    G: np.ndarray  # (p, n) unit-norm inequality rows
+    h: np.ndarray  # (p,)
+    ineq_scale: np.ndarray  # (p,)
+    ineq_ids: np.ndarray  # (p,) stable row ids
+    ineq_size: int  # the id space
+    eq_blocks: dict  # label -> slice of the equality rows
+    ineq_blocks: dict  # label -> slice of the inequality rows
+    tracking_penalty: float  # L
+    dt: float  # the control step the problem was built for
+    info: dict = field(default_factory=dict)  # what contributors report (tracking errors, distances, ...)
 
     @property
     def n(self) -> int:
-        return self.J.shape[1]
+        return self.H.shape[0]
+
+    # names of the paper's planner QP
+    @property
+    def J(self) -> np.ndarray:
+        return self.A
+
+    @property
+    def distances(self) -> np.ndarray:
+        """(a, b) all key-point distances (from CollisionLimit)."""
+        return self.info["distances"]
+
+    @property
+    def error(self) -> np.ndarray:
+        """(2, m) tracking errors e_i = x_id - x_i (from TrackingTask)."""
+        return self.info["error"]
 
     def residuals(self, qdot: np.ndarray):
-        """Tracking residual (m/s, paper scale) and worst collision-row violation (m/s, unit rows)."""
-        tracking = (self.b - self.J @ qdot) * self.eq_scale
+        """Equality residual (paper scale) and worst inequality violation (unit rows) of qdot."""
+        tracking = (self.b - self.A @ qdot) * self.eq_scale
         violation = float(np.max(self.G @ qdot - self.h, initial=0.0))
         return tracking, violation
+
+    def violation(self, qdot: np.ndarray) -> float:
+        """Largest violation of a bound or an inequality row by qdot (0 if it meets them all)."""
+        return float(max(np.max(self.lb - qdot, initial=0.0), np.max(qdot - self.ub, initial=0.0),
+                         np.max(self.G @ qdot - self.h, initial=0.0)))
+
+    def copy(self) -> QPProblem:
+        """A problem that the builder's next ``build`` does not overwrite."""
+        arrays = {k: getattr(self, k).copy() for k in ("H", "c", "lb", "ub", "A", "b", "eq_scale", "G", "h",
+                                                       "ineq_scale", "ineq_ids")}
+        info = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in self.info.items()}
+        return replace(self, **arrays, info=info)
+
+
+class ProblemBuilder:
+    """Composes a QPProblem from contributors at a kinematic state (see contributors.py for the protocol).
+
+    Contributors run in phase order (bounds, then rows, then objective terms; stable within a phase):
+    row screening reads the final bounds.
+    """
+
+    def __init__(self, n: int, contributors, tracking_penalty: float = 10.0):
+        if not (np.isfinite(tracking_penalty) and tracking_penalty > 0):
+            raise ValueError(f"tracking_penalty must be positive, got {tracking_penalty!r}")
+        self.n = n
+        self.contributors = sorted(contributors, key=lambda c: c.phase)
+        if not any(c.phase == OBJECTIVE for c in self.contributors):
+            raise ValueError("a QP needs an objective term with positive curvature, e.g. NearestVelocity()")
+        self.tracking_penalty = float(tracking_penalty)
+        eq = sum(c.eq_capacity for c in self.contributors)
+        ineq = sum(c.ineq_capacity for c in self.contributors)
+        self.H, self.c = np.zeros(n), np.zeros(n)
+        self.lb, self.ub = np.full(n, -np.inf), np.full(n, np.inf)
+        self.A, self.b, self.eq_scale = np.zeros((eq, n)), np.zeros(eq), np.ones(eq)
+        self.G, self.h, self.ineq_scale = np.zeros((ineq, n)), np.zeros(ineq), np.ones(ineq)
+        self.ineq_ids = np.zeros(ineq, dtype=np.int64)
+        self.ineq_size = ineq
+        self.eq_count = self.ineq_count = self.id_offset = 0
+        self.eq_blocks, self.ineq_blocks, self.info = {}, {}, {}
+
+    def build(self, state, dt: float) -> QPProblem:
+        """The QP at ``state`` (a DualArmState) for a control step ``dt`` (s)."""
+        self.H[:] = 0.0
+        self.c[:] = 0.0
+        self.lb[:] = -np.inf
+        self.ub[:] = np.inf
+        self.eq_count = self.ineq_count = self.id_offset = 0
+        self.eq_blocks, self.ineq_blocks, self.info = {}, {}, {}
+        for contributor in self.contributors:
+            contributor.apply(self, state, dt)
+        if not np.all(self.H > 0):
+            raise ValueError("the objective's quadratic term must be positive on every joint")
+        me, p = self.eq_count, self.ineq_count
+        return QPProblem(self.H, self.c, self.lb, self.ub, self.A[:me], self.b[:me], self.eq_scale[:me],
+                         self.G[:p], self.h[:p], self.ineq_scale[:p], self.ineq_ids[:p], self.ineq_size,
+                         self.eq_blocks, self.ineq_blocks, self.tracking_penalty, dt, self.info)
+
+    def get(self, kind):
+        """The first contributor of type ``kind`` (e.g. the TrackingTask, to set its target)."""
+        for contributor in self.contributors:
+            if isinstance(contributor, kind):
+                return contributor
+        raise KeyError(f"no {kind.__name__} in this problem")
+
+    # used by contributors -------------------------------------------------------------------------
+    def add_eq_block(self, label: str, count: int):
+        """Claim ``count`` equality rows: returns views (A, b, scale) to fill, rows already unit norm."""
+        start = self.eq_count
+        self.eq_count += count
+        self.eq_blocks[label] = slice(start, self.eq_count)
+        return self.A[start:self.eq_count], self.b[start:self.eq_count], self.eq_scale[start:self.eq_count]
+
+    def ineq_space(self, capacity: int):
+        """Views (G, h, scale, ids) with room for up to ``capacity`` inequality rows; ids are local."""
+        start = self.ineq_count
+        return (self.G[start:start + capacity], self.h[start:start + capacity],
+                self.ineq_scale[start:start + capacity], self.ineq_ids[start:start + capacity])
+
+    def commit_ineq(self, label: str, count: int, capacity: int):
+        """Keep the first ``count`` rows written into ``ineq_space``; their ids become global."""
+        start = self.ineq_count
+        self.ineq_ids[start:start + count] += self.id_offset
+        self.ineq_count += count
+        self.id_offset += capacity
+        self.ineq_blocks[label] = slice(start, self.ineq_count)
+
+
+BOUNDS, ROWS, OBJECTIVE = 0, 1, 2  # contributor phases
 
 
 @dataclass(frozen=True)
 class ProblemSettings:
-    """The paper's parameters plus our documented choices."""
+    """The paper's parameters plus our documented choices, for the planner's and the shield's QPs."""
 
     params: PlannerParameters
     collision_metric: str = "distance"
@@ -86,92 +191,23 @@ class ProblemSettings:
             raise ValueError(f"tracking_penalty must be positive, got {self.tracking_penalty!r}")
 
 
-def escape_velocity_bounds(robot: RobotSpec, q: np.ndarray, alpha: float):
-    """Eq. (10): qdot_r^- = max(qdot^-, alpha (q^- - q)), qdot_r^+ = min(qdot^+, alpha (q^+ - q)).
+def planner_builder(robot: RobotSpec, settings: ProblemSettings | None = None, extra=()) -> ProblemBuilder:
+    """Eq. (11): the minimum-norm objective, tracking (eq. 3), escape velocities (eq. 10) and the
+    collision rows of the paper's key points (eq. 7), plus any ``extra`` contributors."""
+    from planners.contributors import CollisionLimit, EscapeVelocityLimit, NearestVelocity, TrackingTask
 
-    Outside a limit the bound points back inside at up to the velocity limit, so lb <= ub always.
-    """
-    q_lower, q_upper, qdot_max = robot.limits
-    lb = np.clip(alpha * (q_lower - q), -qdot_max, qdot_max)
-    ub = np.clip(alpha * (q_upper - q), -qdot_max, qdot_max)
-    return np.minimum(lb, ub), np.maximum(lb, ub)
-
-
-def collision_rows(robot: RobotSpec, state: DualArmState, K: float, metric: str = "distance"):
-    """All key-point pairs (eq. 6-7): rows of J_ob, right-hand sides K D_dis, and the pair distances."""
-    D = robot.safety_distance
-    diff = state.pair_vectors()  # (a, b, 3): A_1(k) - A_2(l)
-    dist = np.linalg.norm(diff, axis=-1)
-    J1, J2 = state.arms[0].key_jacobians, state.arms[1].key_jacobians  # (a, 3, n1), (b, 3, n2)
-    if metric == "distance":
-        u = diff / np.maximum(dist, 1e-12)[..., None]
-        rhs = K * (dist - D)
-    else:
-        u = 2.0 * diff
-        rhs = K * (dist**2 - D**2)
-    # row (k, l) = [-u^T J_1k, u^T J_2l]: minus the rate at which the pair separates
-    left = -np.einsum("abi,aij->abj", u, J1)
-    right = np.einsum("abi,bij->abj", u, J2)
-    rows = np.concatenate([left, right], axis=-1)
-    a, b = dist.shape
-    return rows.reshape(a * b, -1), rhs.reshape(a * b), dist
-
-
-@dataclass
-class SafetyRows:
-    """The safety part of eq. (11): escape-velocity bounds (11c) and screened unit collision rows (11d)."""
-
-    lb: np.ndarray
-    ub: np.ndarray
-    G: np.ndarray
-    h: np.ndarray
-    pairs: np.ndarray
-    pair_index: np.ndarray  # flat indices k * b + l of the kept pairs
-    scale: np.ndarray
-    distances: np.ndarray
-
-
-def safety_rows(robot: RobotSpec, state: DualArmState, settings: ProblemSettings, K: float | None = None) -> SafetyRows:
-    """Bounds (eq. 10) and collision rows (eq. 7) at one state; ``K`` overrides the paper's gain."""
+    settings = settings or ProblemSettings(robot.planner)
     p = settings.params
-    lb, ub = escape_velocity_bounds(robot, state.q, p.alpha)
-    G, h, dist = collision_rows(robot, state, p.K if K is None else K, settings.collision_metric)
-    index = np.arange(G.shape[0])
-    if settings.screen:
-        reach = np.abs(G) @ np.maximum(np.abs(lb), np.abs(ub))
-        index = index[reach > h]
-    G, h = G[index], h[index]
-    scale = np.maximum(np.linalg.norm(G, axis=1), 1e-12)
-    pairs = np.stack([index // dist.shape[1], index % dist.shape[1]], axis=1)
-    return SafetyRows(lb, ub, G / scale[:, None], h / scale, pairs, index, scale, dist)
+    parts = [NearestVelocity(robot.n), TrackingTask(robot, p.k, p.rho), EscapeVelocityLimit(robot, p.alpha),
+             CollisionLimit(robot, p.K, settings.collision_metric, settings.screen), *extra]
+    return ProblemBuilder(robot.n, parts, settings.tracking_penalty)
 
 
-def build_problem(robot: RobotSpec, state: DualArmState, x_d, xdot_d, settings: ProblemSettings) -> QPProblem:
-    """Eq. (11) at one kinematic state for references x_d, xdot_d of shape (2, m)."""
-    p = settings.params
-    axes = list(robot.task_axes)
-    x = state.ee[:, axes]
-    error = np.asarray(x_d) - x
-    rhs = np.asarray(xdot_d) + p.k * np.abs(error) ** p.rho * np.sign(error)
-    n1 = robot.kinematics.dofs[0]
-    J = np.zeros((2 * robot.m, robot.n))
-    J[: robot.m, :n1] = state.arms[0].ee_jacobian[axes]
-    J[robot.m :, n1:] = state.arms[1].ee_jacobian[axes]
-    b = rhs.ravel()
-    safety = safety_rows(robot, state, settings)
-    eq_scale = np.maximum(np.linalg.norm(J, axis=1), 1e-12)
-    return QPProblem(
-        J=J / eq_scale[:, None],
-        b=b / eq_scale,
-        lb=safety.lb,
-        ub=safety.ub,
-        G=safety.G,
-        h=safety.h,
-        pairs=safety.pairs,
-        pair_index=safety.pair_index,
-        eq_scale=eq_scale,
-        ineq_scale=safety.scale,
-        distances=safety.distances,
-        error=error,
-        tracking_penalty=settings.tracking_penalty,
-    )
+def build_problem(robot: RobotSpec, state, x_d, xdot_d, settings: ProblemSettings, dt: float = 1e-3) -> QPProblem:
+    """Eq. (11) at one kinematic state for references x_d, xdot_d of shape (2, m) (a fresh builder:
+    convenient, not fast; planners keep theirs)."""
+    from planners.contributors import TrackingTask
+
+    builder = planner_builder(robot, settings)
+    builder.get(TrackingTask).set_target(x_d, xdot_d)
+    return builder.build(state, dt).copy()

@@ -1,26 +1,31 @@
-"""The paper's recurrent neural network (eq. 14) solving the QP (eq. 11) online.
+"""The paper's recurrent neural network (eq. 14) as a QP solver, for any QPProblem.
 
-    eps qddot     = -qdot + P_Omega(J^T lambda1 - J_ob^T lambda2)           (14a)
-    eps lambda1'  = xdot_d + k|e|^rho sgn(e) - J qdot,  |lambda1| <= L      (14b)
-    eps lambda2'  = -lambda2 + (lambda2 + J_ob qdot - K D_dis)^+             (14c)
+    eps qddot     = -qdot + P_Omega(H^-1 (-c + A^T lambda1 - G^T lambda2))      (14a)
+    eps lambda1'  = b - A qdot,  |lambda1| <= L                                    (14b)
+    eps lambda2'  = -lambda2 + (lambda2 + G qdot - h)^+                            (14c)
 
-The bound on lambda1 is the exact penalty of the tracking slack (problem.py): a projection like P_Omega
-(Lemma 1 holds for any box), it stops lambda1 winding up when tracking and safety conflict. The state (qdot, lambda1, lambda2) persists across control ticks (warm
-start); in ``mode="coupled"`` (the paper's) the network runs for exactly one control period of its own
-time per tick, integrated alongside the robot; in ``mode="converged"`` it runs until its KKT residual
-falls below ``tol`` (or ``max_steps``), which makes it a solver of each tick's QP.
+For the paper's planner H = I, c = 0, A qdot = b is eq. (3) and G qdot <= h eq. (7); for the shield
+c = -a. The bound on lambda1 is the exact penalty of the tracking slack (problem.py): a projection like
+P_Omega (Lemma 1 holds for any box), it stops lambda1 winding up when tracking and safety conflict.
+The state (qdot, lambda1, lambda2) is warm-started from the previous Solution; in ``mode="coupled"``
+(the paper's) the network runs for exactly one control period dt of its own time per tick,
+integrated alongside the robot; in ``mode="converged"`` it runs until its KKT residual falls below
+``tol`` (or ``max_steps``), which makes it a solver of each tick's QP.
 
-Integrator (measured, see README): explicit Euler of (14) is stable only for h/eps below
-~2/sigma_max^2 of the stacked rows and rings at h = 2 eps. We use the semi-implicit step of
-notes/rnn-dynamics.md, with r = h / eps:
-    qdot    <- (qdot + r P_Omega(J^T l1 - G^T l2)) / (1 + r)        (leak term implicit)
-    l1      <- clip(l1 + r (b - J qdot), -L, L)                     (with the new qdot)
-    l2      <- max(l2 + r (G qdot - h), l2 / (1 + r))               (exact on both branches of (.)^+)
-Its linearisation is stable for r * sigma_max^2 < 2 and sigma_max^2 <= ||A||_F^2, known exactly for our
-unit-norm rows, so r = r_scale / ||A||_F^2 (r_scale = 1.5) is always safe; the substeps per tick follow.
-``safety_priority`` c scales the collision rows inside the network (same QP, same optimum): their duals
+Integrator: explicit Euler of (14) is stable only for h/eps below ~2/sigma_max^2 of the stacked rows and
+rings at h = 2 eps. We use a semi-implicit step with r = h / eps:
+    qdot    <- (qdot + r P_Omega(H^-1 (-c + A^T l1 - G^T l2))) / (1 + r)   (leak term implicit)
+    l1      <- clip(l1 + r (b - A qdot), -L, L)                          (with the new qdot)
+    l2      <- max(l2 + r (G qdot - h), l2 / (1 + r))                    (exact on both branches of (.)^+)
+Its linearisation is stable for r * sigma_max^2(A H^-1 A^T) < 2, and sigma_max^2 <= ||A||_F^2 / min H,
+known exactly for unit-norm rows, so r = r_scale min H / ||A||_F^2 (r_scale = 1.5) is always safe.
+``safety_priority`` c scales the inequality rows inside the network (same QP, same optimum): their duals
 react c^2 times faster, which shrinks the dip below D while lambda2 builds up when a pair becomes
-active (measured on a head-on conflict: 4.6 mm at c = 1, 0.2 mm at c = 3). The loop runs in numba.
+active (measured on a head-on conflict: 4.6 mm at c = 1, 0.2 mm at c = 3). ``margin`` aims that far
+inside the rows (default: 2 tol in converged mode, 0 coupled), so that a residual of tol still meets
+the true rows. The loop runs in numba and
+allocates nothing per iteration; inactive duals are flushed to zero before they turn subnormal (which
+slowed every step ~9x).
 """
 
 from __future__ import annotations
@@ -28,110 +33,127 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from planners.base import Planner, PlanResult, kkt_residual
 from planners.problem import QPProblem
+from planners.solvers import Solution, Solver, box_solution, kkt_residual
 
 MODES = ("coupled", "converged")
 
 
 @njit(cache=True)
-def _integrate(qdot, l1, l2, c, J, b, G, h, lb, ub, r, L, steps, tol, check_every, noise):
-    """Run ``steps`` semi-implicit steps of eq. (14) for min 1/2|qdot|^2 - c^T qdot (c = 0 for the
-    planner, c = a for the shield's projection of an action a), or stop once the residual is below tol."""
+def _integrate(qdot, l1, l2, H, c, A, b, G, h, lb, ub, prio, margin, r, L, steps, tol, check_every, noise, v):
+    """``steps`` semi-implicit steps of eq. (14) with rows G scaled by ``prio`` (duals l2 in that
+    scale), or fewer once the KKT residual is below tol. Updates qdot, l1, l2 in place."""
+    n, me, p = qdot.shape[0], A.shape[0], G.shape[0]
     done = 0
-    residual = np.inf
     for step in range(steps):
-        v = c + J.T @ l1 - G.T @ l2
-        target = np.minimum(np.maximum(v, lb), ub)
-        qdot = (qdot + r * target) / (1.0 + r)
-        if noise.shape[0] > 0:
-            qdot = qdot + noise[step]
-        l1 = np.minimum(np.maximum(l1 + r * (b - J @ qdot), -L), L)
-        g = G @ qdot - h
-        l2 = np.maximum(l2 + r * g, l2 / (1.0 + r))
-        for i in range(l2.shape[0]):  # inactive duals decay geometrically: flush them before subnormals
-            if l2[i] < 1e-200:
+        for j in range(n):
+            s = -c[j]
+            for i in range(me):
+                s += A[i, j] * l1[i]
+            for i in range(p):
+                s -= (G[i, j] * prio) * l2[i]
+            target = min(max(s / H[j], lb[j]), ub[j])
+            qdot[j] = (qdot[j] + r * target) / (1.0 + r)
+            if step == 0 and noise.shape[0] > 0:
+                qdot[j] += noise[j]
+        for i in range(me):
+            s = b[i]
+            for j in range(n):
+                s -= A[i, j] * qdot[j]
+            l1[i] = min(max(l1[i] + r * s, -L), L)
+        for i in range(p):
+            g = -((h[i] - margin) * prio)
+            for j in range(n):
+                g += (G[i, j] * prio) * qdot[j]
+            l2[i] = max(l2[i] + r * g, l2[i] / (1.0 + r))
+            if l2[i] < 1e-200:  # inactive duals decay geometrically: flush them before subnormals
                 l2[i] = 0.0
         done = step + 1
-        if J.shape[0] == 0 and G.shape[0] == 0:  # a pure box: one step from qdot = clip(c) is exact
-            qdot = target
-            residual = 0.0
-            break
         if tol > 0.0 and (done % check_every == 0 or done == steps):
-            v = c + J.T @ l1 - G.T @ l2
-            r1 = np.max(np.abs(qdot - np.minimum(np.maximum(v, lb), ub)))
-            residual = r1
-            if J.shape[0] > 0:
-                residual = max(residual, np.max(np.abs(l1 - np.minimum(np.maximum(l1 + b - J @ qdot, -L), L))))
-            if G.shape[0] > 0:
-                g = G @ qdot - h
-                residual = max(residual, np.max(np.abs(l2 - np.maximum(l2 + g, 0.0))))
-            if residual < tol:
+            worst = 0.0
+            for j in range(n):
+                s = -c[j]
+                for i in range(me):
+                    s += A[i, j] * l1[i]
+                for i in range(p):
+                    s -= (G[i, j] * prio) * l2[i]
+                v[j] = s
+                worst = max(worst, abs(qdot[j] - min(max(s / H[j], lb[j]), ub[j])))
+            for i in range(me):
+                s = b[i]
+                for j in range(n):
+                    s -= A[i, j] * qdot[j]
+                worst = max(worst, abs(l1[i] - min(max(l1[i] + s, -L), L)))
+            for i in range(p):
+                g = -((h[i] - margin) * prio)
+                for j in range(n):
+                    g += (G[i, j] * prio) * qdot[j]
+                worst = max(worst, abs(l2[i] - max(l2[i] + g, 0.0)))
+            if worst < tol:
                 break
-    return qdot, l1, l2, done
+    return done
 
 
-class RNNPlanner(Planner):
-    """Eq. (14) as a planner. ``plan`` advances the network by one control period (coupled mode)."""
+class RNNSolver(Solver):
+    """Eq. (14) as a solver (module docstring). ``epsilon`` is the network's time constant (s)."""
 
     name = "rnn"
 
-    def __init__(self, robot, settings=None, mode: str = "coupled", r_scale: float = 1.5, tol: float = 1e-6,
-                 max_steps: int = 20000, velocity_noise: float = 0.0, seed: int = 0, safety_priority: float = 3.0):
-        super().__init__(robot, settings)
+    def __init__(self, epsilon: float = 1e-3, mode: str = "coupled", r_scale: float = 1.5, tol: float = 1e-6,
+                 max_steps: int = 20000, velocity_noise: float = 0.0, seed: int = 0, safety_priority: float = 3.0,
+                 margin: float | None = None, check_every: int = 50):
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
-        if not 0 < r_scale < 2:
-            raise ValueError(f"r_scale must be in (0, 2) for a stable step, got {r_scale!r}")
-        if not velocity_noise >= 0:
-            raise ValueError(f"velocity_noise must be >= 0, got {velocity_noise!r}")
-        if not safety_priority >= 1:
-            raise ValueError(f"safety_priority must be >= 1, got {safety_priority!r}")
-        self.mode, self.r_scale, self.tol, self.max_steps = mode, r_scale, tol, max_steps
-        self.safety_priority = safety_priority
-        self.velocity_noise = velocity_noise
-        self._rng = np.random.default_rng(seed)
+        if margin is None:  # converged: aim 2 tol inside, so that a residual of tol still meets the rows
+            margin = 2 * tol if mode == "converged" else 0.0
+        checks = (("epsilon", epsilon, epsilon > 0), ("r_scale", r_scale, 0 < r_scale < 2),
+                  ("tol", tol, tol >= 0), ("velocity_noise", velocity_noise, velocity_noise >= 0),
+                  ("safety_priority", safety_priority, safety_priority >= 1), ("margin", margin, margin >= 0))
+        for name, value, ok in checks:
+            if not (np.isfinite(value) and ok):
+                allowed = "in (0, 2) for a stable step" if name == "r_scale" else ">= 1" if name == "safety_priority" \
+                    else "> 0" if name == "epsilon" else ">= 0"
+                raise ValueError(f"{name} must be {allowed}, got {value!r}")
+        for name, value in (("max_steps", max_steps), ("check_every", check_every)):
+            if not (isinstance(value, (int, np.integer)) and value >= 1):
+                raise ValueError(f"{name} must be a positive int, got {value!r}")
+        self.epsilon, self.mode, self.r_scale, self.tol = float(epsilon), mode, float(r_scale), float(tol)
+        self.max_steps, self.check_every = int(max_steps), int(check_every)
+        self.safety_priority, self.margin = float(safety_priority), float(margin)
+        self.velocity_noise, self.seed = float(velocity_noise), seed
         self.reset()
 
     def reset(self):
-        n = self.robot.n
-        self.qdot = np.zeros(n)
-        self.lambda1 = np.zeros(2 * self.robot.m)  # paper scale
-        self.lambda2 = np.zeros(len(self.robot.key_points[0]) * len(self.robot.key_points[1]))
+        self._rng = np.random.default_rng(self.seed)
 
-    def solve(self, problem: QPProblem, dt: float) -> PlanResult:
-        eps = self.settings.params.epsilon
-        c = self.safety_priority
-        G, h = problem.G * c, problem.h * c  # network duals l2 = (unit-row duals) / c
-        r_max = self.r_scale / (problem.J.shape[0] + c**2 * problem.G.shape[0])  # ||[J; cG]||_F^2
-        # warm start in the network's row scale; screened-out pairs had lambda2 = 0 at their optimum anyway
-        l1 = self.lambda1 * problem.eq_scale
-        l2 = self.lambda2[problem.pair_index] * problem.ineq_scale / c
-        qdot0 = np.clip(self.qdot, problem.lb, problem.ub)
+    def solve(self, problem: QPProblem, warm_start: Solution | None = None) -> Solution:
+        box = box_solution(problem) if self.velocity_noise == 0 else None
+        if box is not None:
+            return box
+        n, me, p = problem.n, problem.A.shape[0], problem.G.shape[0]
+        prio = self.safety_priority
+        if warm_start is None:
+            qdot, l1, l2 = np.clip(np.zeros(n), problem.lb, problem.ub), np.zeros(me), np.zeros(p)
+        else:
+            l1, l2 = warm_start.warm_duals(problem)
+            l2 /= prio  # network duals l2 = (unit-row duals) / c
+            qdot = np.clip(warm_start.state.get("qdot", warm_start.qdot), problem.lb, problem.ub)
+        r_max = self.r_scale * float(problem.H.min()) / (me + prio**2 * p)  # min H / ||[A; cG]||_F^2
         if self.mode == "coupled":
-            steps = max(1, int(np.ceil(dt / eps / r_max)))
-            r, tol = dt / eps / steps, 0.0
+            steps = max(1, int(np.ceil(problem.dt / self.epsilon / r_max)))
+            r, tol = problem.dt / self.epsilon / steps, 0.0
         else:
             steps, r, tol = self.max_steps, r_max, self.tol
-        noise = np.zeros((0, problem.n))
+        noise = np.zeros(0)
         if self.velocity_noise > 0:
-            # white noise of variance sigma^2 per control tick on the fed-back joint velocity (Section III-A-4),
-            # applied once per tick at its first substep
-            noise = np.zeros((steps, problem.n))
-            noise[0] = self._rng.normal(0.0, self.velocity_noise, problem.n)
-        qdot, l1, l2, done = _integrate(qdot0, l1, l2, np.zeros(problem.n), problem.J, problem.b, G, h, problem.lb,
-                                        problem.ub, r, problem.tracking_penalty, steps, tol, 50, noise)
-        self.qdot = qdot
-        self.lambda1 = l1 / problem.eq_scale
-        self.lambda2 = self._pair_duals(problem, l2 * c)  # back to unit-row, then paper scale
-        residual = kkt_residual(problem, qdot, l1, l2 * c)
+            # white noise of variance sigma^2 per control tick on the fed-back joint velocity (Section III-A-4)
+            noise = self._rng.normal(0.0, self.velocity_noise, n)
+        done = _integrate(qdot, l1, l2, problem.H, problem.c, problem.A, problem.b, problem.G, problem.h,
+                          problem.lb, problem.ub, prio, self.margin, r, problem.tracking_penalty, steps, tol,
+                          self.check_every, noise, np.empty(n))
+        l2 *= prio
+        residual = kkt_residual(problem, qdot, l1, l2)
         command = np.clip(qdot, problem.lb, problem.ub) if self.velocity_noise == 0 else qdot
-        return PlanResult(
-            qdot=command,
-            lambda1=self.lambda1.copy(),
-            lambda2=self.lambda2.copy(),
-            slack=(problem.b - problem.J @ qdot) * problem.eq_scale,
-            residual=residual,
-            feasible=residual < max(self.tol, 1e-3) if self.mode == "converged" else True,
-            iterations=done,
-        )
+        feasible = residual < max(self.tol, 1e-3) if self.mode == "converged" else True
+        return Solution.of(problem, command, l1, l2, problem.b - problem.A @ qdot, residual, feasible, done,
+                           state={"qdot": qdot})

@@ -2,65 +2,82 @@
 
     min 1/2 ||qdot - a||^2   s.t.   qdot_r^- <= qdot <= qdot_r^+ (eq. 10),   J_ob qdot <= K D_dis (eq. 7)
 
-It runs at every physics step inside an RL step, so its guarantee holds in discrete time: with step dt,
-the sampled d_{k+1} - D ~ (1 - K dt)(d_k - D) and q_{k+1} - q^+ <= (1 - alpha dt)(q_k - q^+), which
-stay safe when K dt <= 1 and alpha dt <= 1. K is therefore capped at 1/dt (DESIGN.md).
+composed as ``NearestVelocity(a)`` + ``EscapeVelocityLimit`` + ``CollisionLimit`` (contributors.py) and
+handed to any registered solver. It runs at every physics step inside an RL step, so its guarantee
+holds in discrete time: with step dt, the sampled d_{k+1} - D ~ (1 - K dt)(d_k - D) and
+q_{k+1} - q^+ <= (1 - alpha dt)(q_k - q^+), which stay safe when K dt <= 1 and alpha dt <= 1
+(CollisionLimit caps K at 1/dt).
 
 The collision rows span the paper's key points plus ``RobotSpec.coverage_key_points`` (links the paper
 leaves uncovered, such as Baxter's upper arms), so every link that can touch the other arm is enveloped.
 
-Backends: ``"rnn"`` runs eq. (14) on this projection (warm-started from the previous physics step) until
-its KKT residual is below ``tol`` or ``max_steps``; ``"qp"`` solves it exactly with daqp. Whatever the
-backend, what leaves ``filter`` satisfies every bound and collision row it was given (to 1e-9): an RNN
-output that does not is replaced by the exact projection (counted in ``fallbacks``). If no velocity
-satisfies all rows (the arms already inside D and unable to separate at the required rate), the
-minimal-violation velocity is returned with ``feasible=False``.
+The fallback rule: whatever the backend, what leaves ``filter`` meets every bound and collision row it
+was given to ``FEASIBILITY_TOL`` (1e-9), or is flagged. A solver that is not exact (the RNN) and misses
+a row is replaced, for that call, by the exact projection (daqp; counted in ``fallbacks``). If no
+velocity satisfies all rows (the arms already inside D and unable to separate at the required rate),
+the exact solver's least-violation velocity is returned with ``feasible=False``.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from qpsolvers import Problem, solve_problem
 
 from dualarm_env.robots import RobotSpec
-from planners.problem import ProblemSettings, SafetyRows, safety_rows
-from planners.qp import COLLISION_PENALTY
-from planners.rnn import _integrate
-
-BACKENDS = ("rnn", "qp")
-FEASIBILITY_TOL = 1e-9
+from planners.contributors import CollisionLimit, EscapeVelocityLimit, NearestVelocity
+from planners.problem import ProblemBuilder, ProblemSettings, QPProblem
+from planners.registry import make_solver
+from planners.solvers import FEASIBILITY_TOL, DaqpSolver, Solution
 
 
 class Shield:
-    """Filter joint velocities through the paper's safety constraints (see module docstring)."""
+    """Filter joint velocities through the paper's safety constraints (see module docstring).
 
-    def __init__(self, robot: RobotSpec, backend: str = "rnn", settings: ProblemSettings | None = None,
-                 dt: float | None = None, tol: float = 1e-6, max_steps: int = 3000, r_scale: float = 1.5):
-        if backend not in BACKENDS:
-            raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
-        self.robot, self.backend = robot.shield_robot, backend  # the paper's key points + coverage
+    ``backend`` is a solver name (``planners.solver_names()``, any qpsolvers backend) or a Solver;
+    ``solver_options`` go to it on top of its shield defaults. ``dt`` is the step the filter runs at
+    (the env's physics step; taken from the env at ``reset(env)`` when not given).
+    """
+
+    def __init__(self, robot: RobotSpec, backend="rnn", settings: ProblemSettings | None = None,
+                 dt: float | None = None, **solver_options):
+        if dt is not None and not (np.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
+        self.robot = robot.shield_robot  # the paper's key points + coverage
         self.settings = settings or ProblemSettings(robot.planner)
-        self.dt, self.tol, self.max_steps, self.r_scale = dt, tol, max_steps, r_scale
-        self.fallbacks = 0
-        self.infeasible = 0
-        self.calls = 0
-        self._l2 = np.zeros(len(self.robot.key_points[0]) * len(self.robot.key_points[1]))
-        self._qdot = np.zeros(robot.n)
+        self.solver = make_solver(backend, self.settings, role="shield", **solver_options)
+        self.backend = backend if isinstance(backend, str) else self.solver.name
+        self.exact = self.solver if self.solver.exact else DaqpSolver()
+        p = self.settings.params
+        self.objective = NearestVelocity(robot.n)
+        self.collision = CollisionLimit(self.robot, p.K, self.settings.collision_metric, self.settings.screen)
+        self.builder = ProblemBuilder(robot.n, [self.objective, EscapeVelocityLimit(robot, p.alpha), self.collision],
+                                      self.settings.tracking_penalty)
+        self.dt = dt
+        self.fallbacks = self.infeasible = self.calls = 0
+        self._warm: Solution | None = None
+
+    @property
+    def kinematics(self):
+        """The kinematics the shield evaluates (the env shares its per-substep evaluation)."""
+        return self.robot.kinematics
+
+    @property
+    def K(self) -> float:
+        """The collision gain at the shield's step: min(K, 1/dt)."""
+        return self.collision.K if self.dt is None else self.collision.gain(self.dt)
 
     def reset(self, env=None):
         """Forget the warm start; ``env`` (a DualArmEnv) fixes the physics step if not given."""
         if env is not None and self.dt is None:
             self.dt = env.physics_dt
-        self._l2[:] = 0.0
-        self._qdot[:] = 0.0
+        self._warm = None
+        self.solver.reset()
 
-    @property
-    def K(self) -> float:
-        K = self.settings.params.K
-        return K if self.dt is None else min(K, 1.0 / self.dt)
-
-    def rows(self, q) -> SafetyRows:
-        return safety_rows(self.robot, self.robot.kinematics.state(q), self.settings, K=self.K)
+    def problem(self, q, a=None) -> QPProblem:
+        """The projection QP at configuration q for action a (a view: the next call overwrites it)."""
+        if self.dt is None:
+            raise ValueError("the shield's dt is unknown: pass dt= or call reset(env) first")
+        self.objective.set_target(np.zeros(self.objective.n) if a is None else a)
+        return self.builder.build(self.kinematics.state(q), self.dt)
 
     def filter(self, env, qdot_nominal):
         """Safe velocity for the env's current state; returns (qdot_safe, info) (called by DualArmEnv)."""
@@ -69,22 +86,17 @@ class Shield:
         return self.project(env.q, qdot_nominal, env.qdot_max)
 
     def project(self, q, a, qdot_max=None):
-        """The constrained nearest velocity to ``a`` at configuration ``q``."""
+        """The constrained nearest velocity to ``a`` at configuration ``q``, and what happened."""
         self.calls += 1
         a = np.asarray(a, dtype=float)
-        rows = self.rows(q)
-        fallback, feasible = False, True
-        if rows.G.shape[0] == 0:  # no collision row can bind: the projection is a clip to the box
-            qdot, iterations = np.clip(a, rows.lb, rows.ub), 0
-        elif self.backend == "rnn":
-            qdot, iterations = self._rnn(rows, a)
-            if not _satisfies(rows, qdot):
-                fallback = True
-                self.fallbacks += 1
-                qdot, feasible = _exact(rows, a)
-        else:
-            qdot, feasible = _exact(rows, a)
-            iterations = 0
+        problem = self.problem(q, a)
+        solution = self._warm = self.solver.solve(problem, self._warm)
+        qdot, fallback = solution.qdot, False
+        if problem.violation(qdot) > FEASIBILITY_TOL and self.exact is not self.solver:
+            fallback = True
+            self.fallbacks += 1
+            qdot = self.exact.solve(problem).qdot
+        feasible = problem.violation(qdot) <= FEASIBILITY_TOL
         if not feasible:
             self.infeasible += 1
         scale = np.ones_like(a) if qdot_max is None else qdot_max
@@ -93,48 +105,8 @@ class Shield:
             "qdot_safe": qdot,
             "correction": correction,
             "active": correction > 1e-6,
-            "feasible": feasible,
+            "feasible": bool(feasible),
             "fallback": fallback,
-            "iterations": iterations,
+            "iterations": solution.iterations,
+            "rows": problem.G.shape[0],
         }
-
-    def _rnn(self, rows: SafetyRows, a):
-        flat = rows.pair_index
-        l2 = self._l2[flat] * rows.scale
-        p = rows.G.shape[0]
-        r = self.r_scale / max(p, 1)
-        # aim 2 tol inside the rows: a residual of tol then still meets the true rows
-        qdot, _, l2, done = _integrate(np.clip(self._qdot, rows.lb, rows.ub), np.zeros(0), l2, a,
-                                       np.zeros((0, a.size)), np.zeros(0), rows.G, rows.h - 2 * self.tol, rows.lb, rows.ub,
-                                       r, 1.0, self.max_steps, self.tol, 10, np.zeros((0, a.size)))
-        qdot = np.clip(qdot, rows.lb, rows.ub)
-        self._l2[:] = 0.0
-        self._l2[flat] = l2 / rows.scale
-        self._qdot = qdot
-        return qdot, done
-
-
-def _satisfies(rows: SafetyRows, qdot) -> bool:
-    inside = np.all(qdot >= rows.lb - FEASIBILITY_TOL) and np.all(qdot <= rows.ub + FEASIBILITY_TOL)
-    return bool(inside and np.all(rows.G @ qdot <= rows.h + FEASIBILITY_TOL))
-
-
-def _exact(rows: SafetyRows, a):
-    """Exact projection with daqp; if infeasible, the least-violating velocity (heavy collision slack)."""
-    n, p = a.size, rows.G.shape[0]
-    if p == 0:
-        return np.clip(a, rows.lb, rows.ub), True
-    sol = solve_problem(Problem(np.eye(n), -a, rows.G, rows.h, None, None, rows.lb, rows.ub), solver="daqp")
-    if sol.found:
-        qdot = np.clip(sol.x, rows.lb, rows.ub)
-        if _satisfies(rows, qdot):
-            return qdot, True
-    P = np.diag(np.concatenate([np.ones(n), np.full(p, 1e-6)]))
-    c = np.concatenate([-a, np.full(p, COLLISION_PENALTY)])
-    G = np.hstack([rows.G, -np.eye(p)])
-    lb = np.concatenate([rows.lb, np.zeros(p)])
-    ub = np.concatenate([rows.ub, np.full(p, np.inf)])
-    sol = solve_problem(Problem(P, c, G, rows.h, None, None, lb, ub), solver="daqp")
-    if not sol.found:  # should not happen (always feasible); stop inside the bounds
-        return np.clip(np.zeros(n), rows.lb, rows.ub), False
-    return np.clip(sol.x[:n], rows.lb, rows.ub), False

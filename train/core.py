@@ -26,9 +26,10 @@ import numpy as np
 import yaml
 
 from dualarm_env import ENV_IDS  # importing dualarm_env registers the ids
+from planners import solver_names
 
 ALGOS = ("ppo", "sac")
-SHIELDS = ("none", "rnn", "qp")
+SHIELDS = ("none", *solver_names())  # every registered solver serves as a shield backend
 PRETRAIN = (None, "bc")
 HYPERPARAMS_DIR = Path(__file__).parent / "hyperparams"
 

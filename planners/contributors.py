@@ -1,0 +1,285 @@
+"""The parts a QP is composed of (problem.py): each adds bounds, rows or objective terms at a state.
+
+A contributor has a ``phase`` (BOUNDS, ROWS or OBJECTIVE), the number of rows it may add
+(``eq_capacity``, ``ineq_capacity``) and ``apply(builder, state, dt)``. Adding a constraint to every
+planner and shield is one such class (README, "Adding a constraint"). The hot ones fill the builder's
+buffers in numba, so a tick allocates nothing.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from dualarm_env.robots import RobotSpec
+from planners.problem import BOUNDS, OBJECTIVE, ROWS, COLLISION_METRICS
+
+
+class Contributor:
+    """Base class: override ``apply``; set ``phase`` and the capacities."""
+
+    phase = ROWS
+    eq_capacity = 0
+    ineq_capacity = 0
+
+    def apply(self, builder, state, dt: float) -> None:
+        raise NotImplementedError
+
+
+# --- objective terms -------------------------------------------------------------------------------
+class NearestVelocity(Contributor):
+    """``weight/2 ||qdot - target||^2``: the paper's minimum-norm objective (11a) with target 0, the
+    shield's nearest safe velocity to an action with target a (``set_target`` each call)."""
+
+    phase = OBJECTIVE
+
+    def __init__(self, n: int, target=None, weight: float = 1.0):
+        if not (np.isfinite(weight) and weight > 0):
+            raise ValueError(f"weight must be positive, got {weight!r}")
+        self.n, self.weight = n, float(weight)
+        self.target = np.zeros(n)
+        if target is not None:
+            self.set_target(target)
+
+    def set_target(self, target):
+        target = np.asarray(target, dtype=float)
+        if target.shape != (self.n,):
+            raise ValueError(f"target must have shape ({self.n},), got {target.shape}")
+        self.target[:] = target
+
+    def apply(self, builder, state, dt):
+        builder.H += self.weight
+        builder.c -= self.weight * self.target
+
+
+class SecondaryObjective(Contributor):
+    """A self-motion preference ``-weight * grad h(q)^T qdot`` (the redundancy's "secondary target"):
+    ``gradient(state) -> (n,)`` is grad h at the state. With the tracking rows binding, it moves the
+    optimum by weight * (projection of grad h onto their null space). Weight 0 (default) leaves the
+    paper's objective unchanged."""
+
+    phase = OBJECTIVE
+
+    def __init__(self, gradient, weight: float = 0.0):
+        if not callable(gradient):
+            raise TypeError(f"gradient must be a callable state -> (n,) array, got {gradient!r}")
+        if not np.isfinite(weight):
+            raise ValueError(f"weight must be finite, got {weight!r}")
+        self.gradient, self.weight = gradient, float(weight)
+
+    def apply(self, builder, state, dt):
+        if self.weight != 0.0:
+            g = np.asarray(self.gradient(state), dtype=float)
+            if g.shape != builder.c.shape:
+                raise ValueError(f"gradient must return shape {builder.c.shape}, got {g.shape}")
+            builder.c -= self.weight * g
+
+
+# --- bounds ----------------------------------------------------------------------------------------
+@njit(cache=True)
+def _escape_bounds(q, q_lower, q_upper, qdot_max, alpha, lb, ub):
+    for j in range(q.shape[0]):
+        v = qdot_max[j]
+        lo = min(max(alpha * (q_lower[j] - q[j]), -v), v)
+        hi = min(max(alpha * (q_upper[j] - q[j]), -v), v)
+        lb[j] = max(lb[j], min(lo, hi))
+        ub[j] = min(ub[j], max(lo, hi))
+
+
+class EscapeVelocityLimit(Contributor):
+    """Eq. (10): qdot_r^- = max(qdot^-, alpha (q^- - q)), qdot_r^+ = min(qdot^+, alpha (q^+ - q)).
+
+    Outside a limit the bound points back inside at up to the velocity limit, so lb <= ub always. The
+    sampled bound q_{k+1} - q^+ <= (1 - alpha dt)(q_k - q^+) keeps the limit when alpha dt <= 1.
+    """
+
+    phase = BOUNDS
+
+    def __init__(self, robot: RobotSpec, alpha: float):
+        if not (np.isfinite(alpha) and alpha > 0):
+            raise ValueError(f"alpha must be positive, got {alpha!r}")
+        self.q_lower, self.q_upper, self.qdot_max = robot.limits
+        self.alpha = float(alpha)
+
+    def apply(self, builder, state, dt):
+        _escape_bounds(state.q, self.q_lower, self.q_upper, self.qdot_max, self.alpha, builder.lb, builder.ub)
+
+
+def escape_velocity_bounds(robot: RobotSpec, q, alpha: float):
+    """Eq. (10) on its own: (lb, ub) at q."""
+    lb, ub = np.full(robot.n, -np.inf), np.full(robot.n, np.inf)
+    _escape_bounds(np.asarray(q, dtype=float), *robot.limits, float(alpha), lb, ub)
+    return lb, ub
+
+
+# --- rows ------------------------------------------------------------------------------------------
+@njit(cache=True)
+def _tracking_rows(ee1, J1, ee2, J2, axes, x_d, xdot_d, k, rho, A, b, scale, error):
+    """Eq. (3) for both arms: rows [J_1; 0] and [0; J_2] on the task axes, rhs xdot_d + k|e|^rho sgn(e)."""
+    m, n1 = axes.shape[0], J1.shape[1]
+    A[:] = 0.0
+    for arm in range(2):
+        ee, J, offset = (ee1, J1, 0) if arm == 0 else (ee2, J2, n1)
+        for i in range(m):
+            row, ax = arm * m + i, axes[i]
+            e = x_d[arm, i] - ee[ax]
+            error[arm, i] = e
+            rhs = xdot_d[arm, i] + k * abs(e) ** rho * np.sign(e)
+            norm = 0.0
+            for j in range(J.shape[1]):
+                norm += J[ax, j] * J[ax, j]
+            norm = max(np.sqrt(norm), 1e-12)
+            for j in range(J.shape[1]):
+                A[row, offset + j] = J[ax, j] / norm
+            b[row] = rhs / norm
+            scale[row] = norm
+
+
+class TrackingTask(Contributor):
+    """Eq. (3): J_i qdot_i = xdot_id + k |e_i|^rho sgn(e_i), e_i = x_id - x_i, relaxed by the penalised
+    slack of problem.py. ``set_target(x_d, xdot_d)`` (shape (2, m)) before each build."""
+
+    def __init__(self, robot: RobotSpec, k: float, rho: float):
+        if not (np.isfinite(k) and k > 0):
+            raise ValueError(f"k must be positive, got {k!r}")
+        if not 0 < rho <= 1:
+            raise ValueError(f"rho must be in (0, 1], got {rho!r}")
+        self.k, self.rho, self.m = float(k), float(rho), robot.m
+        self.axes = np.array(robot.task_axes, dtype=np.int64)
+        self.eq_capacity = 2 * robot.m
+        self.x_d, self.xdot_d = np.zeros((2, robot.m)), np.zeros((2, robot.m))
+        self.error = np.zeros((2, robot.m))
+
+    def set_target(self, x_d, xdot_d):
+        for name, value in (("x_d", x_d), ("xdot_d", xdot_d)):
+            value = np.asarray(value, dtype=float)
+            if value.shape != (2, self.m):
+                raise ValueError(f"{name} must have shape (2, {self.m}), got {value.shape}")
+            getattr(self, name)[:] = value
+
+    def apply(self, builder, state, dt):
+        A, b, scale = builder.add_eq_block("tracking", self.eq_capacity)
+        arm1, arm2 = state.arms
+        _tracking_rows(arm1.ee, arm1.ee_jacobian, arm2.ee, arm2.ee_jacobian, self.axes, self.x_d, self.xdot_d,
+                       self.k, self.rho, A, b, scale, self.error)
+        builder.info["error"] = self.error
+
+
+@njit(cache=True)
+def _point_speed_bounds(points, origins, frames, vmax, out):
+    """Certified bound on each key point's speed inside the box: |J_k qdot| <= sum_j |z_j x (p_k - o_j)|
+    |qdot_j| <= sum_{j < f_k} ||p_k - o_j|| vmax_j (unit axes z_j)."""
+    for k in range(points.shape[0]):
+        s = 0.0
+        for j in range(frames[k]):
+            d0, d1, d2 = points[k, 0] - origins[j, 0], points[k, 1] - origins[j, 1], points[k, 2] - origins[j, 2]
+            s += np.sqrt(d0 * d0 + d1 * d1 + d2 * d2) * vmax[j]
+        out[k] = s
+
+
+@njit(cache=True)
+def _collision_rows(p1, J1, o1, f1, p2, J2, o2, f2, lb, ub, D, K, squared, screen,
+                    G, h, scale, ids, dist, vmax, s1, s2):
+    """Eq. (5-7) for every key-point pair (k, l), row [-u^T J_1k, u^T J_2l] <= K D_dis, screened.
+
+    With ``screen``, a pair is dropped (1) before its row is built if the speed bound of its two points
+    cannot close its margin, then (2) if no velocity in the box can violate its row exactly:
+    sum_j |G_kl,j| vmax_j <= K D_dis. (1) implies (2), so (1) drops only rows (2) would drop.
+    Returns the number of rows kept; their ids are the flat pair indices k * b + l.
+    """
+    a, nb, n1 = p1.shape[0], p2.shape[0], J1.shape[2]
+    n = G.shape[1]
+    for j in range(n):
+        vmax[j] = max(abs(lb[j]), abs(ub[j]))
+    if screen:
+        _point_speed_bounds(p1, o1, f1, vmax[:n1], s1)
+        _point_speed_bounds(p2, o2, f2, vmax[n1:], s2)
+    count = 0
+    for k in range(a):
+        for l in range(nb):
+            u0, u1, u2 = p1[k, 0] - p2[l, 0], p1[k, 1] - p2[l, 1], p1[k, 2] - p2[l, 2]
+            d = np.sqrt(u0 * u0 + u1 * u1 + u2 * u2)
+            dist[k, l] = d
+            if squared:
+                u0, u1, u2 = 2.0 * u0, 2.0 * u1, 2.0 * u2
+                rhs = K * (d * d - D * D)
+                gain = 2.0 * d
+            else:
+                dd = max(d, 1e-12)
+                u0, u1, u2 = u0 / dd, u1 / dd, u2 / dd
+                rhs = K * (d - D)
+                gain = 1.0
+            if screen and gain * (s1[k] + s2[l]) <= rhs:
+                continue  # (1): certified, no Jacobian needed
+            reach, norm = 0.0, 0.0
+            for j in range(n1):
+                g = -(u0 * J1[k, 0, j] + u1 * J1[k, 1, j] + u2 * J1[k, 2, j])
+                G[count, j] = g
+                reach += abs(g) * vmax[j]
+                norm += g * g
+            for j in range(n - n1):
+                g = u0 * J2[l, 0, j] + u1 * J2[l, 1, j] + u2 * J2[l, 2, j]
+                G[count, n1 + j] = g
+                reach += abs(g) * vmax[n1 + j]
+                norm += g * g
+            if screen and reach <= rhs:
+                continue  # (2): exact
+            norm = max(np.sqrt(norm), 1e-12)
+            for j in range(n):
+                G[count, j] /= norm
+            h[count] = rhs / norm
+            scale[count] = norm
+            ids[count] = k * nb + l
+            count += 1
+    return count
+
+
+class CollisionLimit(Contributor):
+    """Eq. (7): d/dt d_kl >= -K (d_kl - D) for every pair of envelope centres of the two arms.
+
+    ``metric="distance"`` (default) uses d_kl >= D, i.e. D_dis = d_kl - D, the derivation of eq. (5);
+    ``"squared"`` takes eq. (4) literally, d_kl^2 >= D^2. In a loop sampled at dt the constraint gives
+    d_{k+1} - D ~ (1 - K dt)(d_k - D), safe only for K dt <= 1: K is capped at 1/dt here, and only here.
+    ``robot`` fixes the key points (``robot.shield_robot`` for the shield's wider envelope); the state
+    must come from its kinematics.
+    """
+
+    def __init__(self, robot: RobotSpec, K: float, metric: str = "distance", screen: bool = True):
+        if not (np.isfinite(K) and K > 0):
+            raise ValueError(f"K must be positive, got {K!r}")
+        if metric not in COLLISION_METRICS:
+            raise ValueError(f"collision_metric must be one of {COLLISION_METRICS}, got {metric!r}")
+        self.K, self.squared, self.screen = float(K), metric == "squared", bool(screen)
+        self.D = robot.safety_distance
+        self.a, self.b = (len(points) for points in robot.key_points)
+        self.ineq_capacity = self.a * self.b
+        self.distances = np.zeros((self.a, self.b))
+        self._vmax, self._s1, self._s2 = np.zeros(robot.n), np.zeros(self.a), np.zeros(self.b)
+
+    def pair_bounds(self, state, lb, ub) -> np.ndarray:
+        """(a, b): the pre-screen's certified bound on sum_j |G_kl,j| max(|lb_j|, |ub_j|) for each pair
+        (before any Jacobian is built). A pair is dropped when this is <= K D_dis."""
+        vmax = np.maximum(np.abs(lb), np.abs(ub))
+        n1 = state.arms[0].ee_jacobian.shape[1]
+        s1, s2 = np.zeros(self.a), np.zeros(self.b)
+        for arm, vm, out in ((state.arms[0], vmax[:n1], s1), (state.arms[1], vmax[n1:], s2)):
+            _point_speed_bounds(arm.key_points, arm.joint_origins, arm.key_frames, vm, out)
+        bound = s1[:, None] + s2[None, :]
+        return 2.0 * state.pair_distances() * bound if self.squared else bound
+
+    def gain(self, dt: float) -> float:
+        """The collision gain used at control step dt: min(K, 1/dt)."""
+        return min(self.K, 1.0 / dt)
+
+    def apply(self, builder, state, dt):
+        arm1, arm2 = state.arms
+        if arm1.key_points.shape[0] != self.a or arm2.key_points.shape[0] != self.b:
+            raise ValueError(f"the state has {arm1.key_points.shape[0]} x {arm2.key_points.shape[0]} key points, "
+                             f"this limit {self.a} x {self.b}: build the state with the same robot's kinematics")
+        G, h, scale, ids = builder.ineq_space(self.ineq_capacity)
+        count = _collision_rows(arm1.key_points, arm1.key_jacobians, arm1.joint_origins, arm1.key_frames,
+                                arm2.key_points, arm2.key_jacobians, arm2.joint_origins, arm2.key_frames,
+                                builder.lb, builder.ub, self.D, self.gain(dt), self.squared, self.screen,
+                                G, h, scale, ids, self.distances, self._vmax, self._s1, self._s2)
+        builder.commit_ineq("collision", count, self.ineq_capacity)
+        builder.info["distances"] = self.distances
