@@ -80,16 +80,66 @@ class KeyPoint:
     offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
-@dataclass
 class ArmState:
-    """Kinematic quantities of one arm at one configuration (world frame, metres)."""
+    """Kinematic quantities of one arm at one configuration (world frame, metres).
 
-    ee: np.ndarray  # (3,) end-effector position x_i (eq. 1)
-    ee_jacobian: np.ndarray  # (3, n) position Jacobian J_i (eq. 2)
-    key_points: np.ndarray  # (a, 3) envelope-sphere centres A_i(k)
-    key_jacobians: np.ndarray  # (a, 3, n) their Jacobians J_ik (eq. 5)
-    joint_origins: np.ndarray  # (n, 3) world positions of the revolute joints (on their axes)
-    key_frames: np.ndarray  # (a,) how many joints move each key point (the first f joints of the chain)
+    Positions come from one forward pass; the Jacobians (eq. 2, 5) are built from them on first use,
+    so a check that needs no Jacobian (the shield's certified pre-screen far from contact) costs none.
+    """
+
+    __slots__ = ("_jacobians", "frames", "joint_axes", "joint_origins", "points")
+
+    def __init__(self, points, joint_origins, joint_axes, frames):
+        self.points = points  # (1 + a, 3): the end effector, then the key points
+        self.joint_origins = joint_origins  # (n, 3) world positions of the revolute joints (on their axes)
+        self.joint_axes = joint_axes  # (n, 3) their unit axes in the world frame
+        self.frames = frames  # (1 + a,) how many joints move each point (the first f joints of the chain)
+        self._jacobians = None
+
+    @property
+    def ee(self) -> np.ndarray:
+        """(3,) end-effector position x_i (eq. 1)."""
+        return self.points[0]
+
+    @property
+    def key_points(self) -> np.ndarray:
+        """(a, 3) envelope-sphere centres A_i(k)."""
+        return self.points[1:]
+
+    @property
+    def key_frames(self) -> np.ndarray:
+        return self.frames[1:]
+
+    @property
+    def jacobians(self) -> np.ndarray:
+        """(1 + a, 3, n) position Jacobians of the end effector and the key points."""
+        if self._jacobians is None:
+            self._jacobians = _point_jacobians(self.points, self.joint_origins, self.joint_axes, self.frames)
+        return self._jacobians
+
+    @property
+    def ee_jacobian(self) -> np.ndarray:
+        """(3, n) position Jacobian J_i (eq. 2)."""
+        return self.jacobians[0]
+
+    @property
+    def key_jacobians(self) -> np.ndarray:
+        """(a, 3, n) the key points' Jacobians J_ik (eq. 5)."""
+        return self.jacobians[1:]
+
+
+@njit(cache=True)
+def _point_jacobians(points, origins, axes, frames):
+    """Column i of point k's Jacobian: z_i x (p_k - o_i) for the f_k joints that move it, else 0."""
+    n = origins.shape[0]
+    jac = np.zeros((points.shape[0], 3, n))
+    for k in range(points.shape[0]):
+        for i in range(frames[k]):
+            d0, d1, d2 = points[k, 0] - origins[i, 0], points[k, 1] - origins[i, 1], points[k, 2] - origins[i, 2]
+            jac[k, 0, i] = axes[i, 1] * d2 - axes[i, 2] * d1
+            jac[k, 1, i] = axes[i, 2] * d0 - axes[i, 0] * d2
+            jac[k, 2, i] = axes[i, 0] * d1 - axes[i, 1] * d0
+    return jac
 
 
 @njit(cache=True)
@@ -100,9 +150,10 @@ def _matmul3(A, B, out):
 
 
 @njit(cache=True)
-def _chain_points(q, fixed_R, fixed_p, axes, point_frames, point_local, pts, jac, want_jacobian, origins):
-    """Forward pass along one chain: world positions of its points (and their Jacobians, eq. 5), and
-    of its joints (``origins``, written when it has one row per joint).
+def _chain_points(q, fixed_R, fixed_p, axes, point_frames, point_local, pts, origins, world_axes):
+    """Forward pass along one chain: world positions of its points, and of its joints and their axes
+    (``origins``, ``world_axes``, written when they have one row per joint; ``_point_jacobians`` builds
+    the Jacobians of eq. 5 from them).
 
     Frame 0 is the root; frame i + 1 follows revolute joint i. Scalar loops for numba: at these sizes
     numpy's per-call overhead, and even numba's BLAS-backed @ on 3x3 blocks, would dominate (measured
@@ -136,20 +187,24 @@ def _chain_points(q, fixed_R, fixed_p, axes, point_frames, point_local, pts, jac
         frames_p[i + 1] = p
     if origins.shape[0] == n:
         origins[:] = frames_p[1:]
+    if world_axes.shape[0] == n:
+        world_axes[:] = z
     for k in range(point_frames.shape[0]):
         f = point_frames[k]
         for a in range(3):
             pts[k, a] = frames_p[f, a] + (frames_R[f, a, 0] * point_local[k, 0] + frames_R[f, a, 1] * point_local[k, 1]
                                           + frames_R[f, a, 2] * point_local[k, 2])
-        if want_jacobian:
-            for i in range(n):
-                if i < f:  # joint i moves the point: column z_i x (p_k - o_i), o_i = origin of frame i + 1
-                    d0, d1, d2 = pts[k, 0] - frames_p[i + 1, 0], pts[k, 1] - frames_p[i + 1, 1], pts[k, 2] - frames_p[i + 1, 2]
-                    jac[k, 0, i] = z[i, 1] * d2 - z[i, 2] * d1
-                    jac[k, 1, i] = z[i, 2] * d0 - z[i, 0] * d2
-                    jac[k, 2, i] = z[i, 0] * d1 - z[i, 1] * d0
-                else:
-                    jac[k, :, i] = 0.0
+
+
+@njit(cache=True)
+def _two_chains(q, n1, fR1, fp1, ax1, pf1, pl1, fR2, fp2, ax2, pf2, pl2):
+    """Both arms' points, joint origins and joint axes in one call (one dispatch, not two)."""
+    n2 = q.shape[0] - n1
+    p1, o1, z1 = np.empty((pf1.shape[0], 3)), np.empty((n1, 3)), np.empty((n1, 3))
+    p2, o2, z2 = np.empty((pf2.shape[0], 3)), np.empty((n2, 3)), np.empty((n2, 3))
+    _chain_points(q[:n1], fR1, fp1, ax1, pf1, pl1, p1, o1, z1)
+    _chain_points(q[n1:], fR2, fp2, ax2, pf2, pl2, p2, o2, z2)
+    return p1, o1, z1, p2, o2, z2
 
 
 @njit(cache=True)
@@ -166,14 +221,12 @@ def _min_pair_distance(p1, p2, start1, stop1, start2, stop2):
 @njit(cache=True)
 def _chain_points_batch(qs, fixed_R, fixed_p, axes, point_frames, point_local):
     out = np.empty((qs.shape[0], point_frames.shape[0], 3))
-    dummy = np.empty((1, 3, 1))
     no_origins = np.empty((0, 3))
     for b in range(qs.shape[0]):
-        _chain_points(qs[b], fixed_R, fixed_p, axes, point_frames, point_local, out[b], dummy, False, no_origins)
+        _chain_points(qs[b], fixed_R, fixed_p, axes, point_frames, point_local, out[b], no_origins, no_origins)
     return out
 
 
-_NO_JACOBIAN = np.empty((1, 3, 1))
 _NO_ORIGINS = np.empty((0, 3))
 
 
@@ -240,14 +293,13 @@ class ArmChain:
     def positions(self, q: np.ndarray) -> np.ndarray:
         """(1 + a, 3): the end effector then the key points, without Jacobians."""
         pts = np.empty((len(self._point_frames), 3))
-        _chain_points(q, *self._args(), pts, _NO_JACOBIAN, False, _NO_ORIGINS)
+        _chain_points(q, *self._args(), pts, _NO_ORIGINS, _NO_ORIGINS)
         return pts
 
     def state(self, q: np.ndarray) -> ArmState:
-        count = len(self._point_frames)
-        pts, jac, origins = np.empty((count, 3)), np.empty((count, 3, self.n)), np.empty((self.n, 3))
-        _chain_points(np.ascontiguousarray(q, dtype=float), *self._args(), pts, jac, True, origins)
-        return ArmState(pts[0], jac[0], pts[1:], jac[1:], origins, self._point_frames[1:])
+        pts, origins, axes = np.empty((len(self._point_frames), 3)), np.empty((self.n, 3)), np.empty((self.n, 3))
+        _chain_points(np.ascontiguousarray(q, dtype=float), *self._args(), pts, origins, axes)
+        return ArmState(pts, origins, axes, self._point_frames)
 
 
 @dataclass
@@ -313,7 +365,9 @@ class DualArmKinematics:
         key = q.tobytes()
         if self._last is not None and self._last[0] == key:
             return self._last[1]
-        n1 = self.dofs[0]
-        state = DualArmState(q.copy(), (self.arms[0].state(q[:n1]), self.arms[1].state(q[n1:])))
+        arm1, arm2 = self.arms
+        p1, o1, z1, p2, o2, z2 = _two_chains(q, self.dofs[0], *arm1._args(), *arm2._args())
+        state = DualArmState(q.copy(), (ArmState(p1, o1, z1, arm1._point_frames),
+                                        ArmState(p2, o2, z2, arm2._point_frames)))
         self._last = (key, state)
         return state

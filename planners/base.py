@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -54,7 +55,7 @@ class Planner:
         """Forget any warm start (call at the start of an episode)."""
 
     def plan(self, q, x_d, xdot_d, dt: float) -> PlanResult:
-        if not (np.isfinite(dt) and dt > 0):
+        if not (isinstance(dt, (int, float, np.floating)) and math.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
         state = self.robot.kinematics.state(q)
         self.tracking.set_target(x_d, xdot_d)

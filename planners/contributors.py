@@ -12,7 +12,7 @@ import numpy as np
 from numba import njit
 
 from dualarm_env.robots import RobotSpec
-from planners.problem import BOUNDS, OBJECTIVE, ROWS, COLLISION_METRICS
+from planners.problem import BOUNDS, COLLISION_METRICS, OBJECTIVE, ROWS
 
 
 class Contributor:
@@ -48,8 +48,14 @@ class NearestVelocity(Contributor):
         self.target[:] = target
 
     def apply(self, builder, state, dt):
-        builder.H += self.weight
-        builder.c -= self.weight * self.target
+        _add_nearest(builder.H, builder.c, self.weight, self.target)
+
+
+@njit(cache=True)
+def _add_nearest(H, c, weight, target):
+    for j in range(H.shape[0]):
+        H[j] += weight
+        c[j] -= weight * target[j]
 
 
 class SecondaryObjective(Contributor):
@@ -114,14 +120,15 @@ def escape_velocity_bounds(robot: RobotSpec, q, alpha: float):
 
 # --- rows ------------------------------------------------------------------------------------------
 @njit(cache=True)
-def _tracking_rows(ee1, J1, ee2, J2, axes, x_d, xdot_d, k, rho, A, b, scale, error):
-    """Eq. (3) for both arms: rows [J_1; 0] and [0; J_2] on the task axes, rhs xdot_d + k|e|^rho sgn(e)."""
+def _tracking_rows(ee1, J1, ee2, J2, axes, x_d, xdot_d, k, rho, A, b, scale, error, start):
+    """Eq. (3) for both arms: rows [J_1; 0] and [0; J_2] on the task axes, rhs xdot_d + k|e|^rho sgn(e),
+    written from row ``start`` on."""
     m, n1 = axes.shape[0], J1.shape[1]
-    A[:] = 0.0
+    A[start:start + 2 * m] = 0.0
     for arm in range(2):
         ee, J, offset = (ee1, J1, 0) if arm == 0 else (ee2, J2, n1)
         for i in range(m):
-            row, ax = arm * m + i, axes[i]
+            row, ax = start + arm * m + i, axes[i]
             e = x_d[arm, i] - ee[ax]
             error[arm, i] = e
             rhs = xdot_d[arm, i] + k * abs(e) ** rho * np.sign(e)
@@ -158,10 +165,10 @@ class TrackingTask(Contributor):
             getattr(self, name)[:] = value
 
     def apply(self, builder, state, dt):
-        A, b, scale = builder.add_eq_block("tracking", self.eq_capacity)
+        start = builder.add_eq_block("tracking", self.eq_capacity, views=False)
         arm1, arm2 = state.arms
         _tracking_rows(arm1.ee, arm1.ee_jacobian, arm2.ee, arm2.ee_jacobian, self.axes, self.x_d, self.xdot_d,
-                       self.k, self.rho, A, b, scale, self.error)
+                       self.k, self.rho, builder.A, builder.b, builder.eq_scale, self.error, start)
         builder.info["error"] = self.error
 
 
@@ -178,18 +185,22 @@ def _point_speed_bounds(points, origins, frames, vmax, out):
 
 
 @njit(cache=True)
-def _collision_rows(p1, J1, o1, f1, p2, J2, o2, f2, lb, ub, D, K, squared, screen,
-                    G, h, scale, ids, dist, vmax, s1, s2):
-    """Eq. (5-7) for every key-point pair (k, l), row [-u^T J_1k, u^T J_2l] <= K D_dis, screened.
+def _pair_geometry(u0, u1, u2, D, K, squared):
+    """Distance, unit (or 2x for squared) direction, rhs K D_dis and the bound's gain for one pair."""
+    d = np.sqrt(u0 * u0 + u1 * u1 + u2 * u2)
+    if squared:
+        return d, 2.0 * u0, 2.0 * u1, 2.0 * u2, K * (d * d - D * D), 2.0 * d
+    dd = max(d, 1e-12)
+    return d, u0 / dd, u1 / dd, u2 / dd, K * (d - D), 1.0
 
-    With ``screen``, a pair is dropped (1) before its row is built if the speed bound of its two points
-    cannot close its margin, then (2) if no velocity in the box can violate its row exactly:
-    sum_j |G_kl,j| vmax_j <= K D_dis. (1) implies (2), so (1) drops only rows (2) would drop.
-    Returns the number of rows kept; their ids are the flat pair indices k * b + l.
-    """
-    a, nb, n1 = p1.shape[0], p2.shape[0], J1.shape[2]
-    n = G.shape[1]
-    for j in range(n):
+
+@njit(cache=True)
+def _collision_candidates(p1, o1, f1, p2, o2, f2, lb, ub, D, K, squared, screen, dist, vmax, s1, s2, candidates):
+    """Eq. (6) distances of every key-point pair (k, l) and the certified pre-screen (1): with
+    ``screen``, a pair is a candidate only if the speed bound of its two points can close its margin,
+    gain * (s_1k + s_2l) > K D_dis. No Jacobian is needed. Returns the number of candidates."""
+    a, nb, n1 = p1.shape[0], p2.shape[0], o1.shape[0]
+    for j in range(vmax.shape[0]):
         vmax[j] = max(abs(lb[j]), abs(ub[j]))
     if screen:
         _point_speed_bounds(p1, o1, f1, vmax[:n1], s1)
@@ -197,41 +208,50 @@ def _collision_rows(p1, J1, o1, f1, p2, J2, o2, f2, lb, ub, D, K, squared, scree
     count = 0
     for k in range(a):
         for l in range(nb):
-            u0, u1, u2 = p1[k, 0] - p2[l, 0], p1[k, 1] - p2[l, 1], p1[k, 2] - p2[l, 2]
-            d = np.sqrt(u0 * u0 + u1 * u1 + u2 * u2)
+            d, _, _, _, rhs, gain = _pair_geometry(p1[k, 0] - p2[l, 0], p1[k, 1] - p2[l, 1], p1[k, 2] - p2[l, 2],
+                                                   D, K, squared)
             dist[k, l] = d
-            if squared:
-                u0, u1, u2 = 2.0 * u0, 2.0 * u1, 2.0 * u2
-                rhs = K * (d * d - D * D)
-                gain = 2.0 * d
-            else:
-                dd = max(d, 1e-12)
-                u0, u1, u2 = u0 / dd, u1 / dd, u2 / dd
-                rhs = K * (d - D)
-                gain = 1.0
-            if screen and gain * (s1[k] + s2[l]) <= rhs:
-                continue  # (1): certified, no Jacobian needed
-            reach, norm = 0.0, 0.0
-            for j in range(n1):
-                g = -(u0 * J1[k, 0, j] + u1 * J1[k, 1, j] + u2 * J1[k, 2, j])
-                G[count, j] = g
-                reach += abs(g) * vmax[j]
-                norm += g * g
-            for j in range(n - n1):
-                g = u0 * J2[l, 0, j] + u1 * J2[l, 1, j] + u2 * J2[l, 2, j]
-                G[count, n1 + j] = g
-                reach += abs(g) * vmax[n1 + j]
-                norm += g * g
-            if screen and reach <= rhs:
-                continue  # (2): exact
-            norm = max(np.sqrt(norm), 1e-12)
-            for j in range(n):
-                G[count, j] /= norm
-            h[count] = rhs / norm
-            scale[count] = norm
-            ids[count] = k * nb + l
-            count += 1
+            if not screen or gain * (s1[k] + s2[l]) > rhs:
+                candidates[count] = k * nb + l
+                count += 1
     return count
+
+
+@njit(cache=True)
+def _collision_rows(p1, J1, p2, J2, candidates, n_candidates, vmax, D, K, squared, screen, G, h, scale, ids, start,
+                    id_offset):
+    """Eq. (5-7) for the candidate pairs: row [-u^T J_1k, u^T J_2l] <= K D_dis, kept (2) unless no
+    velocity in the box can violate it exactly, sum_j |G_kl,j| vmax_j <= K D_dis (with ``screen``).
+    (1) implies (2), so the pre-screen drops only rows (2) would drop. Rows are written unit-norm from
+    ``start`` on, with ids id_offset + k * b + l; returns how many were kept."""
+    nb, n1 = p2.shape[0], J1.shape[2]
+    n = G.shape[1]
+    count = start
+    for c in range(n_candidates):
+        k, l = candidates[c] // nb, candidates[c] % nb
+        _, u0, u1, u2, rhs, _ = _pair_geometry(p1[k, 0] - p2[l, 0], p1[k, 1] - p2[l, 1], p1[k, 2] - p2[l, 2],
+                                               D, K, squared)
+        reach, norm = 0.0, 0.0
+        for j in range(n1):
+            g = -(u0 * J1[k, 0, j] + u1 * J1[k, 1, j] + u2 * J1[k, 2, j])
+            G[count, j] = g
+            reach += abs(g) * vmax[j]
+            norm += g * g
+        for j in range(n - n1):
+            g = u0 * J2[l, 0, j] + u1 * J2[l, 1, j] + u2 * J2[l, 2, j]
+            G[count, n1 + j] = g
+            reach += abs(g) * vmax[n1 + j]
+            norm += g * g
+        if screen and reach <= rhs:
+            continue  # (2): exact
+        norm = max(np.sqrt(norm), 1e-12)
+        for j in range(n):
+            G[count, j] /= norm
+        h[count] = rhs / norm
+        scale[count] = norm
+        ids[count] = id_offset + candidates[c]
+        count += 1
+    return count - start
 
 
 class CollisionLimit(Contributor):
@@ -255,12 +275,13 @@ class CollisionLimit(Contributor):
         self.ineq_capacity = self.a * self.b
         self.distances = np.zeros((self.a, self.b))
         self._vmax, self._s1, self._s2 = np.zeros(robot.n), np.zeros(self.a), np.zeros(self.b)
+        self._candidates = np.zeros(self.a * self.b, dtype=np.int64)
 
     def pair_bounds(self, state, lb, ub) -> np.ndarray:
         """(a, b): the pre-screen's certified bound on sum_j |G_kl,j| max(|lb_j|, |ub_j|) for each pair
         (before any Jacobian is built). A pair is dropped when this is <= K D_dis."""
         vmax = np.maximum(np.abs(lb), np.abs(ub))
-        n1 = state.arms[0].ee_jacobian.shape[1]
+        n1 = state.arms[0].joint_origins.shape[0]
         s1, s2 = np.zeros(self.a), np.zeros(self.b)
         for arm, vm, out in ((state.arms[0], vmax[:n1], s1), (state.arms[1], vmax[n1:], s2)):
             _point_speed_bounds(arm.key_points, arm.joint_origins, arm.key_frames, vm, out)
@@ -268,7 +289,7 @@ class CollisionLimit(Contributor):
         return 2.0 * state.pair_distances() * bound if self.squared else bound
 
     def gain(self, dt: float) -> float:
-        """The collision gain used at control step dt: min(K, 1/dt)."""
+        """The collision gain used at control step dt: min(K, 1/dt) (``apply`` inlines it)."""
         return min(self.K, 1.0 / dt)
 
     def apply(self, builder, state, dt):
@@ -276,10 +297,16 @@ class CollisionLimit(Contributor):
         if arm1.key_points.shape[0] != self.a or arm2.key_points.shape[0] != self.b:
             raise ValueError(f"the state has {arm1.key_points.shape[0]} x {arm2.key_points.shape[0]} key points, "
                              f"this limit {self.a} x {self.b}: build the state with the same robot's kinematics")
-        G, h, scale, ids = builder.ineq_space(self.ineq_capacity)
-        count = _collision_rows(arm1.key_points, arm1.key_jacobians, arm1.joint_origins, arm1.key_frames,
-                                arm2.key_points, arm2.key_jacobians, arm2.joint_origins, arm2.key_frames,
-                                builder.lb, builder.ub, self.D, self.gain(dt), self.squared, self.screen,
-                                G, h, scale, ids, self.distances, self._vmax, self._s1, self._s2)
-        builder.commit_ineq("collision", count, self.ineq_capacity)
+        K = min(self.K, 1.0 / dt)
+        p1, p2 = arm1.key_points, arm2.key_points
+        candidates = _collision_candidates(p1, arm1.joint_origins, arm1.key_frames, p2, arm2.joint_origins,
+                                           arm2.key_frames, builder.lb, builder.ub, self.D, K, self.squared,
+                                           self.screen, self.distances, self._vmax, self._s1, self._s2,
+                                           self._candidates)
+        count = 0
+        if candidates:  # only now are the Jacobians built
+            count = _collision_rows(p1, arm1.key_jacobians, p2, arm2.key_jacobians, self._candidates, candidates,
+                                    self._vmax, self.D, K, self.squared, self.screen, builder.G, builder.h,
+                                    builder.ineq_scale, builder.ineq_ids, builder.ineq_count, builder.id_offset)
+        builder.commit_ineq("collision", count, self.ineq_capacity, ids_global=True)
         builder.info["distances"] = self.distances

@@ -26,6 +26,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+from numba import njit
 
 from dualarm_env.robots import PlannerParameters, RobotSpec
 
@@ -82,15 +83,40 @@ class QPProblem:
 
     def violation(self, qdot: np.ndarray) -> float:
         """Largest violation of a bound or an inequality row by qdot (0 if it meets them all)."""
-        return float(max(np.max(self.lb - qdot, initial=0.0), np.max(qdot - self.ub, initial=0.0),
-                         np.max(self.G @ qdot - self.h, initial=0.0)))
+        return float(_violation(np.asarray(qdot, dtype=float), self.lb, self.ub, self.G, self.h))
 
     def copy(self) -> QPProblem:
         """A problem that the builder's next ``build`` does not overwrite."""
         arrays = {k: getattr(self, k).copy() for k in ("H", "c", "lb", "ub", "A", "b", "eq_scale", "G", "h",
                                                        "ineq_scale", "ineq_ids")}
         info = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in self.info.items()}
-        return replace(self, **arrays, info=info)
+        return replace(self, **arrays, info=info, eq_blocks=dict(self.eq_blocks), ineq_blocks=dict(self.ineq_blocks))
+
+
+@njit(cache=True)
+def _violation(qdot, lb, ub, G, h):
+    worst = 0.0
+    for j in range(qdot.shape[0]):
+        worst = max(worst, lb[j] - qdot[j], qdot[j] - ub[j])
+    for i in range(G.shape[0]):
+        g = -h[i]
+        for j in range(qdot.shape[0]):
+            g += G[i, j] * qdot[j]
+        worst = max(worst, g)
+    return worst
+
+
+@njit(cache=True)
+def _clear(H, c, lb, ub):
+    H[:] = 0.0
+    c[:] = 0.0
+    lb[:] = -np.inf
+    ub[:] = np.inf
+
+
+@njit(cache=True)
+def _min(x):
+    return x.min()
 
 
 class ProblemBuilder:
@@ -118,23 +144,24 @@ class ProblemBuilder:
         self.ineq_size = ineq
         self.eq_count = self.ineq_count = self.id_offset = 0
         self.eq_blocks, self.ineq_blocks, self.info = {}, {}, {}
+        self._problem: QPProblem | None = None
 
     def build(self, state, dt: float) -> QPProblem:
         """The QP at ``state`` (a DualArmState) for a control step ``dt`` (s)."""
-        self.H[:] = 0.0
-        self.c[:] = 0.0
-        self.lb[:] = -np.inf
-        self.ub[:] = np.inf
+        _clear(self.H, self.c, self.lb, self.ub)
         self.eq_count = self.ineq_count = self.id_offset = 0
-        self.eq_blocks, self.ineq_blocks, self.info = {}, {}, {}
         for contributor in self.contributors:
             contributor.apply(self, state, dt)
-        if not np.all(self.H > 0):
+        if not _min(self.H) > 0:
             raise ValueError("the objective's quadratic term must be positive on every joint")
-        me, p = self.eq_count, self.ineq_count
-        return QPProblem(self.H, self.c, self.lb, self.ub, self.A[:me], self.b[:me], self.eq_scale[:me],
-                         self.G[:p], self.h[:p], self.ineq_scale[:p], self.ineq_ids[:p], self.ineq_size,
-                         self.eq_blocks, self.ineq_blocks, self.tracking_penalty, dt, self.info)
+        me, p, problem = self.eq_count, self.ineq_count, self._problem
+        if problem is None or problem.A.shape[0] != me or problem.G.shape[0] != p:  # new views only on a new shape
+            problem = self._problem = QPProblem(
+                self.H, self.c, self.lb, self.ub, self.A[:me], self.b[:me], self.eq_scale[:me], self.G[:p], self.h[:p],
+                self.ineq_scale[:p], self.ineq_ids[:p], self.ineq_size, self.eq_blocks,
+                self.ineq_blocks, self.tracking_penalty, dt, self.info)
+        problem.dt = dt
+        return problem
 
     def get(self, kind):
         """The first contributor of type ``kind`` (e.g. the TrackingTask, to set its target)."""
@@ -144,11 +171,14 @@ class ProblemBuilder:
         raise KeyError(f"no {kind.__name__} in this problem")
 
     # used by contributors -------------------------------------------------------------------------
-    def add_eq_block(self, label: str, count: int):
-        """Claim ``count`` equality rows: returns views (A, b, scale) to fill, rows already unit norm."""
+    def add_eq_block(self, label: str, count: int, views: bool = True):
+        """Claim ``count`` equality rows: returns views (A, b, scale) to fill with unit-norm rows (or,
+        with ``views=False``, the row index to fill the full buffers from)."""
         start = self.eq_count
         self.eq_count += count
         self.eq_blocks[label] = slice(start, self.eq_count)
+        if not views:
+            return start
         return self.A[start:self.eq_count], self.b[start:self.eq_count], self.eq_scale[start:self.eq_count]
 
     def ineq_space(self, capacity: int):
@@ -157,10 +187,13 @@ class ProblemBuilder:
         return (self.G[start:start + capacity], self.h[start:start + capacity],
                 self.ineq_scale[start:start + capacity], self.ineq_ids[start:start + capacity])
 
-    def commit_ineq(self, label: str, count: int, capacity: int):
-        """Keep the first ``count`` rows written into ``ineq_space``; their ids become global."""
+    def commit_ineq(self, label: str, count: int, capacity: int, ids_global: bool = False):
+        """Keep the first ``count`` rows written into ``ineq_space``; their ids become global (add
+        ``id_offset``) unless the contributor wrote global ids already (the numba fast path, which
+        fills the full buffers from ``ineq_count`` on)."""
         start = self.ineq_count
-        self.ineq_ids[start:start + count] += self.id_offset
+        if not ids_global:
+            self.ineq_ids[start:start + count] += self.id_offset
         self.ineq_count += count
         self.id_offset += capacity
         self.ineq_blocks[label] = slice(start, self.ineq_count)

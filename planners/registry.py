@@ -9,8 +9,8 @@ planner's solver and as a shield backend, with no other file to edit.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 from planners.rnn import RNNSolver
 from planners.solvers import DaqpSolver, QpsolversSolver, Solver

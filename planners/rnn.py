@@ -34,7 +34,7 @@ import numpy as np
 from numba import njit
 
 from planners.problem import QPProblem
-from planners.solvers import Solution, Solver, box_solution, kkt_residual
+from planners.solvers import Solution, Solver, _gather, _kkt_residual, _paper_duals, box_solution
 
 MODES = ("coupled", "converged")
 
@@ -94,6 +94,45 @@ def _integrate(qdot, l1, l2, H, c, A, b, G, h, lb, ub, prio, margin, r, L, steps
     return done
 
 
+@njit(cache=True)
+def _tick(qdot, warm_eq, warm_by_id, ids, eq_scale, ineq_scale, size, H, c, A, b, G, h, lb, ub, prio, margin, L, dt,
+          epsilon, r_scale, max_steps, tol, check_every, noise, clip_command):
+    """One solve: gather the warm duals onto this problem's rows (zeros without a warm start), pick the
+    step from the row count (module docstring), run ``_integrate`` from the clipped warm start. Returns
+    (command, slack b - A qdot, lambda1, lambda2 (unit rows), the same in the rows' own scale, steps,
+    KKT residual); qdot (the network state) is updated in place."""
+    n, me, p = qdot.shape[0], A.shape[0], G.shape[0]
+    if warm_eq.shape[0] == me and warm_by_id.shape[0] == size:
+        l1, l2 = _gather(warm_eq, eq_scale, warm_by_id, ids, ineq_scale)
+        for i in range(p):
+            l2[i] /= prio  # network duals l2 = (unit-row duals) / c
+    else:
+        l1, l2 = np.zeros(me), np.zeros(p)
+    command, slack = np.empty(n), np.empty(me)
+    for j in range(n):
+        qdot[j] = min(max(qdot[j], lb[j]), ub[j])
+    r_max = r_scale * H.min() / (me + prio**2 * p)  # min H / ||[A; cG]||_F^2
+    if dt > 0.0:  # coupled: one control period of network time
+        steps = max(1, int(np.ceil(dt / epsilon / r_max)))
+        r, tol = dt / epsilon / steps, 0.0
+    else:
+        steps, r = max_steps, r_max
+    done = _integrate(qdot, l1, l2, H, c, A, b, G, h, lb, ub, prio, margin, r, L, steps, tol, check_every, noise,
+                      command)
+    for i in range(p):
+        l2[i] *= prio
+    for j in range(n):
+        command[j] = min(max(qdot[j], lb[j]), ub[j]) if clip_command else qdot[j]
+    for i in range(me):
+        s = b[i]
+        for j in range(n):
+            s -= A[i, j] * qdot[j]
+        slack[i] = s
+    residual = _kkt_residual(H, c, A, b, G, h, lb, ub, L, qdot, l1, l2)
+    eq_paper, by_id = _paper_duals(l1, eq_scale, l2, ineq_scale, ids, size)
+    return command, slack, l1, l2, eq_paper, by_id, done, residual
+
+
 class RNNSolver(Solver):
     """Eq. (14) as a solver (module docstring). ``epsilon`` is the network's time constant (s)."""
 
@@ -130,30 +169,23 @@ class RNNSolver(Solver):
         box = box_solution(problem) if self.velocity_noise == 0 else None
         if box is not None:
             return box
-        n, me, p = problem.n, problem.A.shape[0], problem.G.shape[0]
-        prio = self.safety_priority
         if warm_start is None:
-            qdot, l1, l2 = np.clip(np.zeros(n), problem.lb, problem.ub), np.zeros(me), np.zeros(p)
+            qdot, warm_eq, warm_by_id = np.zeros(problem.n), _EMPTY, _EMPTY
         else:
-            l1, l2 = warm_start.warm_duals(problem)
-            l2 /= prio  # network duals l2 = (unit-row duals) / c
-            qdot = np.clip(warm_start.state.get("qdot", warm_start.qdot), problem.lb, problem.ub)
-        r_max = self.r_scale * float(problem.H.min()) / (me + prio**2 * p)  # min H / ||[A; cG]||_F^2
-        if self.mode == "coupled":
-            steps = max(1, int(np.ceil(problem.dt / self.epsilon / r_max)))
-            r, tol = problem.dt / self.epsilon / steps, 0.0
-        else:
-            steps, r, tol = self.max_steps, r_max, self.tol
-        noise = np.zeros(0)
+            qdot = warm_start.state.get("qdot", warm_start.qdot).copy()
+            warm_eq, warm_by_id = warm_start.eq_dual_paper, warm_start.ineq_dual_by_id
+        noise = _EMPTY
         if self.velocity_noise > 0:
             # white noise of variance sigma^2 per control tick on the fed-back joint velocity (Section III-A-4)
-            noise = self._rng.normal(0.0, self.velocity_noise, n)
-        done = _integrate(qdot, l1, l2, problem.H, problem.c, problem.A, problem.b, problem.G, problem.h,
-                          problem.lb, problem.ub, prio, self.margin, r, problem.tracking_penalty, steps, tol,
-                          self.check_every, noise, np.empty(n))
-        l2 *= prio
-        residual = kkt_residual(problem, qdot, l1, l2)
-        command = np.clip(qdot, problem.lb, problem.ub) if self.velocity_noise == 0 else qdot
+            noise = self._rng.normal(0.0, self.velocity_noise, problem.n)
+        command, slack, l1, l2, eq_paper, by_id, done, residual = _tick(
+            qdot, warm_eq, warm_by_id, problem.ineq_ids, problem.eq_scale, problem.ineq_scale, problem.ineq_size,
+            problem.H, problem.c, problem.A, problem.b, problem.G, problem.h, problem.lb, problem.ub,
+            self.safety_priority, self.margin, problem.tracking_penalty, problem.dt if self.mode == "coupled" else 0.0,
+            self.epsilon, self.r_scale, self.max_steps, self.tol, self.check_every, noise, self.velocity_noise == 0)
         feasible = residual < max(self.tol, 1e-3) if self.mode == "converged" else True
-        return Solution.of(problem, command, l1, l2, problem.b - problem.A @ qdot, residual, feasible, done,
-                           state={"qdot": qdot})
+        return Solution.with_paper_duals(command, l1, l2, slack, residual, feasible, done, eq_paper, by_id,
+                                         {"qdot": qdot})
+
+
+_EMPTY = np.zeros(0)

@@ -21,6 +21,7 @@ the exact solver's least-violation velocity is returned with ``feasible=False``.
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from dualarm_env.robots import RobotSpec
 from planners.contributors import CollisionLimit, EscapeVelocityLimit, NearestVelocity
@@ -34,11 +35,12 @@ class Shield:
 
     ``backend`` is a solver name (``planners.solver_names()``, any qpsolvers backend) or a Solver;
     ``solver_options`` go to it on top of its shield defaults. ``dt`` is the step the filter runs at
-    (the env's physics step; taken from the env at ``reset(env)`` when not given).
+    (the env's physics step; taken from the env at ``reset(env)`` when not given). ``extra``
+    contributors (any further constraint) join the projection QP.
     """
 
     def __init__(self, robot: RobotSpec, backend="rnn", settings: ProblemSettings | None = None,
-                 dt: float | None = None, **solver_options):
+                 dt: float | None = None, extra=(), **solver_options):
         if dt is not None and not (np.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
         self.robot = robot.shield_robot  # the paper's key points + coverage
@@ -49,8 +51,8 @@ class Shield:
         p = self.settings.params
         self.objective = NearestVelocity(robot.n)
         self.collision = CollisionLimit(self.robot, p.K, self.settings.collision_metric, self.settings.screen)
-        self.builder = ProblemBuilder(robot.n, [self.objective, EscapeVelocityLimit(robot, p.alpha), self.collision],
-                                      self.settings.tracking_penalty)
+        self.builder = ProblemBuilder(robot.n, [self.objective, EscapeVelocityLimit(robot, p.alpha), self.collision,
+                                                *extra], self.settings.tracking_penalty)
         self.dt = dt
         self.fallbacks = self.infeasible = self.calls = 0
         self._warm: Solution | None = None
@@ -90,23 +92,47 @@ class Shield:
         self.calls += 1
         a = np.asarray(a, dtype=float)
         problem = self.problem(q, a)
-        solution = self._warm = self.solver.solve(problem, self._warm)
-        qdot, fallback = solution.qdot, False
-        if problem.violation(qdot) > FEASIBILITY_TOL and self.exact is not self.solver:
-            fallback = True
-            self.fallbacks += 1
-            qdot = self.exact.solve(problem).qdot
-        feasible = problem.violation(qdot) <= FEASIBILITY_TOL
+        fallback, iterations = False, 0
+        if problem.G.shape[0] == 0:  # no row can bind (97-98% of calls): the projection onto the box is a clip
+            qdot, feasible = _clip(a, problem.lb, problem.ub), True
+        else:
+            solution = self._warm = self.solver.solve(problem, self._warm)
+            qdot, iterations = solution.qdot, solution.iterations
+            if problem.violation(qdot) > FEASIBILITY_TOL and self.exact is not self.solver:
+                fallback = True
+                self.fallbacks += 1
+                qdot = self.exact.solve(problem).qdot
+            feasible = problem.violation(qdot) <= FEASIBILITY_TOL
         if not feasible:
             self.infeasible += 1
-        scale = np.ones_like(a) if qdot_max is None else qdot_max
-        correction = float(np.linalg.norm((qdot - a) / scale))
+        correction = _scaled_distance(qdot, a, _ONES if qdot_max is None else qdot_max)
         return qdot, {
             "qdot_safe": qdot,
             "correction": correction,
             "active": correction > 1e-6,
             "feasible": bool(feasible),
             "fallback": fallback,
-            "iterations": solution.iterations,
+            "iterations": iterations,
             "rows": problem.G.shape[0],
         }
+
+
+_ONES = np.ones(1)
+
+
+@njit(cache=True)
+def _clip(a, lb, ub):
+    out = np.empty(a.shape[0])
+    for j in range(a.shape[0]):
+        out[j] = min(max(a[j], lb[j]), ub[j])
+    return out
+
+
+@njit(cache=True)
+def _scaled_distance(x, a, scale):
+    """||(x - a) / scale|| (scale of length 1: unscaled)."""
+    total = 0.0
+    for j in range(x.shape[0]):
+        d = (x[j] - a[j]) / scale[j if scale.shape[0] > 1 else 0]
+        total += d * d
+    return np.sqrt(total)

@@ -50,20 +50,42 @@ class Solution:
     state: dict = field(default_factory=dict)
 
     @classmethod
+    def with_paper_duals(cls, qdot, eq_dual, ineq_dual, slack, residual, feasible, iterations, eq_paper, by_id,
+                         state=None) -> Solution:
+        """Construct from duals already mapped to the rows' own scale (the numba fast path)."""
+        return cls(qdot, eq_dual, ineq_dual, slack, float(residual), bool(feasible), int(iterations), eq_paper, by_id,
+                   state or {})
+
+    @classmethod
     def of(cls, problem: QPProblem, qdot, eq_dual, ineq_dual, slack, residual, feasible=True, iterations=0,
            state=None) -> Solution:
-        by_id = np.zeros(problem.ineq_size)
-        by_id[problem.ineq_ids] = ineq_dual / problem.ineq_scale
+        eq_paper, by_id = _paper_duals(eq_dual, problem.eq_scale, ineq_dual, problem.ineq_scale, problem.ineq_ids,
+                                       problem.ineq_size)
         return cls(qdot, eq_dual, ineq_dual, slack, float(residual), bool(feasible), int(iterations),
-                   eq_dual / problem.eq_scale, by_id, state or {})
+                   eq_paper, by_id, state or {})
 
     def warm_duals(self, problem: QPProblem):
         """This solution's duals gathered onto ``problem``'s rows, in its unit-row scale (warm start)."""
-        eq = self.eq_dual_paper * problem.eq_scale if self.eq_dual_paper.shape == problem.eq_scale.shape \
-            else np.zeros(problem.eq_scale.shape)
-        if self.ineq_dual_by_id.shape[0] != problem.ineq_size:
-            return eq, np.zeros(problem.h.shape)
-        return eq, self.ineq_dual_by_id[problem.ineq_ids] * problem.ineq_scale
+        if self.eq_dual_paper.shape != problem.eq_scale.shape or self.ineq_dual_by_id.shape[0] != problem.ineq_size:
+            return np.zeros(problem.eq_scale.shape), np.zeros(problem.h.shape)
+        return _gather(self.eq_dual_paper, problem.eq_scale, self.ineq_dual_by_id, problem.ineq_ids, problem.ineq_scale)
+
+
+@njit(cache=True)
+def _paper_duals(eq_dual, eq_scale, ineq_dual, ineq_scale, ids, size):
+    """Duals in the rows' own scale; the inequality ones scattered by row id."""
+    by_id = np.zeros(size)
+    for i in range(ids.shape[0]):
+        by_id[ids[i]] = ineq_dual[i] / ineq_scale[i]
+    return eq_dual / eq_scale, by_id
+
+
+@njit(cache=True)
+def _gather(eq_paper, eq_scale, by_id, ids, ineq_scale):
+    l2 = np.empty(ids.shape[0])
+    for i in range(ids.shape[0]):
+        l2[i] = by_id[ids[i]] * ineq_scale[i]
+    return eq_paper * eq_scale, l2
 
 
 @njit(cache=True)
@@ -116,8 +138,19 @@ def box_solution(problem: QPProblem) -> Solution | None:
     """The exact answer when the QP is a box alone (no rows): the separable minimiser clip(-c/H)."""
     if problem.A.shape[0] or problem.G.shape[0]:
         return None
-    qdot = np.clip(-problem.c / problem.H, problem.lb, problem.ub)
-    return Solution.of(problem, qdot, np.zeros(0), np.zeros(0), np.zeros(0), 0.0)
+    return Solution.of(problem, _box_minimiser(problem.H, problem.c, problem.lb, problem.ub), _EMPTY, _EMPTY, _EMPTY,
+                       0.0)
+
+
+_EMPTY = np.zeros(0)
+
+
+@njit(cache=True)
+def _box_minimiser(H, c, lb, ub):
+    out = np.empty(H.shape[0])
+    for j in range(H.shape[0]):
+        out[j] = min(max(-c[j] / H[j], lb[j]), ub[j])
+    return out
 
 
 class ExactSolver(Solver):
@@ -132,9 +165,9 @@ class ExactSolver(Solver):
         if box is not None:
             return box
         feasible = True
-        out = self._stacked(problem, relaxed=False)
+        out = self._qp(*self.stacked(problem, relaxed=False))
         if out is None or problem.violation(np.clip(out[0][:problem.n], problem.lb, problem.ub)) > FEASIBILITY_TOL:
-            out, feasible = self._stacked(problem, relaxed=True), False
+            out, feasible = self._qp(*self.stacked(problem, relaxed=True)), False
         n, me, p = problem.n, problem.A.shape[0], problem.G.shape[0]
         if out is None:  # the backend failed on an always-feasible QP: hold still inside the bounds
             qdot = np.clip(np.zeros(n), problem.lb, problem.ub)
@@ -146,8 +179,10 @@ class ExactSolver(Solver):
         residual = kkt_residual(problem, qdot, eq_dual, ineq_dual)
         return Solution.of(problem, qdot, eq_dual, ineq_dual, slack, residual, feasible)
 
-    def _stacked(self, problem: QPProblem, relaxed: bool):
-        """Variables [qdot; s+; s-] (and t >= 0 relaxing G qdot - t <= h when ``relaxed``)."""
+    @staticmethod
+    def stacked(problem: QPProblem, relaxed: bool = False):
+        """(P, q, G, h, A, b, lb, ub) over [qdot; s+; s-] (and t >= 0 relaxing G qdot - t <= h when
+        ``relaxed``), P diagonal as a vector."""
         n, me, p = problem.n, problem.A.shape[0], problem.G.shape[0]
         extra = p if relaxed else 0
         size = n + 2 * me + extra
@@ -157,7 +192,7 @@ class ExactSolver(Solver):
         G = np.hstack([problem.G, np.zeros((p, 2 * me)), -np.eye(p)[:, :extra]]) if p else None
         lb = np.concatenate([problem.lb, np.zeros(size - n)])
         ub = np.concatenate([problem.ub, np.full(size - n, np.inf)])
-        return self._qp(P, q, G, problem.h if p else None, A, problem.b if me else None, lb, ub)
+        return P, q, G, problem.h if p else None, A, problem.b if me else None, lb, ub
 
     def _qp(self, P, q, G, h, A, b, lb, ub):
         raise NotImplementedError
@@ -176,6 +211,17 @@ class DaqpSolver(ExactSolver):
     def _qp(self, P, q, G, h, A, b, lb, ub):
         import daqp
 
+        x, _, exitflag, info = daqp.solve(*self.daqp_arrays(P, q, G, h, A, b, lb, ub), **self.settings)
+        if exitflag <= 0:
+            return None
+        ms, mineq = lb.size, 0 if G is None else G.shape[0]
+        lam = info["lam"]
+        return x, lam[ms + mineq:], lam[ms:ms + mineq]
+
+    @staticmethod
+    def daqp_arrays(P, q, G, h, A, b, lb, ub):
+        """The arguments of ``daqp.solve`` (H, f, A, bupper, blower, sense) for a stacked QP, as
+        qpsolvers' daqp interface builds them (bounds first, then G rows, then equality rows)."""
         ms, mineq, meq = lb.size, 0 if G is None else G.shape[0], 0 if A is None else A.shape[0]
         rows = [M for M in (G, A) if M is not None]
         Atot = np.vstack(rows) if rows else np.zeros((0, q.size))
@@ -183,11 +229,7 @@ class DaqpSolver(ExactSolver):
         blower = np.concatenate([lb, np.full(mineq + meq, -1e30)])
         sense = np.zeros(ms + mineq + meq, dtype=c_int)
         sense[ms + mineq:] = 5  # equality rows
-        x, _, exitflag, info = daqp.solve(np.diag(P), q, Atot, bupper, blower, sense, **self.settings)
-        if exitflag <= 0:
-            return None
-        lam = info["lam"]
-        return x, lam[ms + mineq:], lam[ms:ms + mineq]
+        return np.diag(P), q, Atot, bupper, blower, sense
 
 
 class QpsolversSolver(ExactSolver):

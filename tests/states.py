@@ -1,6 +1,5 @@
 """Random states shared by the planner and shield tests."""
 
-import numpy as np
 
 from dualarm_env import ROBOTS
 

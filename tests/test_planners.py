@@ -165,7 +165,7 @@ def test_composed_planner_qp_has_the_optimum_of_eq_11(name):
     rng = np.random.default_rng(3)
     binding = 0
     for _ in range(12):
-        q, state, x_d, xdot_d = _reference(robot, rng, window=0.01)
+        _, state, x_d, xdot_d = _reference(robot, rng, window=0.01)
         toward = x_d[1] - x_d[0]
         xdot_d = np.stack([toward, -toward]) / np.linalg.norm(toward)  # the hands head for each other at 1 m/s
         problem = build_problem(robot, state, x_d, xdot_d, ProblemSettings(robot.planner), DT)
@@ -230,7 +230,7 @@ def test_screened_rows_are_exactly_the_rows_that_can_bind(name):
 def _feasible_problem(robot, rng):
     """A near-contact planner QP whose exact optimum needs no slack."""
     while True:
-        q, state, x_d, xdot_d = _reference(robot, rng)
+        _, state, x_d, xdot_d = _reference(robot, rng)
         problem = build_problem(robot, state, x_d, xdot_d, ProblemSettings(robot.planner), DT)
         exact = make_solver("daqp").solve(problem)
         if exact.feasible and np.abs(exact.slack).max() < 1e-9:
@@ -426,3 +426,49 @@ def test_jmpi_violates_a_limit_in_the_comparison_scenario():
     m = run_scenario("modular", "regulation", "jmpi", 10.0, solution_error=False).metrics
     assert m["min_distance_m"] >= m["safety_distance_m"]
     assert m["joint_limit_violation_rad"] > 0.01 or m["velocity_limit_violation_rad_s"] > 0.01
+
+
+def _readme_contributor():
+    """The README's 'Adding a constraint' example, executed as written."""
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    block = text.split("<!-- readme-example: contributor -->", 1)[1].split("```python", 1)[1].split("```", 1)[0]
+    namespace = {}
+    exec(block, namespace)  # noqa: S102  (our own README, to keep its example honest)
+    return namespace["HandsAboveTable"]
+
+
+def test_the_readme_contributor_joins_planner_and_shield():
+    """The README's example: its rows match finite differences of the hands' heights, and a planner and
+    a shield told to push the hands through the table keep them above it."""
+    HandsAboveTable = _readme_contributor()
+    robot = get_robot("baxter")
+    q = np.array(robot.scenarios["circles"].q0)
+    state = robot.kinematics.state(q)
+    height = float(state.ee[:, 2].min()) - 0.01
+    planner = make_planner("rnn", robot, extra=[HandsAboveTable(height)])
+    x_d = state.ee.copy()
+    x_d[:, 2] -= 0.3  # both targets 0.3 m down, through the table
+    planner.plan(q, x_d, np.zeros_like(x_d), DT)
+    problem = planner.last_problem
+    rows = problem.ineq_blocks["table"]
+    qdot, h = np.random.default_rng(0).normal(size=robot.n), 1e-6
+    rate = (robot.kinematics.state(q + h * qdot).ee[:, 2] - robot.kinematics.state(q - h * qdot).ee[:, 2]) / (2 * h)
+    np.testing.assert_allclose((problem.G[rows] @ qdot) * problem.ineq_scale[rows], -rate, atol=1e-7)
+    q_run, lowest = q.copy(), np.inf
+    for _ in range(1500):
+        q_run = q_run + DT * planner.plan(q_run, x_d, np.zeros_like(x_d), DT).qdot
+        lowest = min(lowest, robot.kinematics.state(q_run).ee[:, 2].min())
+    assert lowest >= height - 1e-3
+    from planners import Shield
+
+    shield = Shield(robot, "qp", dt=0.002, extra=[HandsAboveTable(height)])
+    down = -np.linalg.pinv(np.vstack([np.hstack([state.arms[0].ee_jacobian[2], np.zeros(7)]),
+                                      np.hstack([np.zeros(7), state.arms[1].ee_jacobian[2]])])) @ np.ones(2)
+    q_run = q.copy()
+    for _ in range(500):
+        safe, _ = shield.project(q_run, np.clip(down * 5, -2, 2))
+        q_run = q_run + 0.002 * safe
+        # the row is linear in qdot, the height is not: a step of 2 ms may overshoot by O(dt^2) (~1e-6 m)
+        assert robot.kinematics.state(q_run).ee[:, 2].min() >= height - 1e-4

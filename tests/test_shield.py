@@ -3,43 +3,48 @@
 import gymnasium as gym
 import numpy as np
 import pytest
+from states import near_contact
 
 import dualarm_env
 from dualarm_env import ENV_IDS, get_robot
 from evaluate.scenarios import run_scenario
-from planners import ExpertPolicy
+from planners import ExpertPolicy, make_solver, solver_names
 from planners.shield import Shield
 
 ROBOT_OF = {"dualarm/Modular-v0": "modular", "dualarm/Baxter-v0": "baxter"}
 
 
 def _random_state(robot, rng):
-    """A configuration near contact (some collision rows active) or near a joint limit; the distances
-    are those of the shield's envelope (the paper's key points plus the coverage points)."""
-    lo, hi, _ = robot.limits
-    while True:
-        q = rng.uniform(lo - 0.02, hi + 0.02)
-        d = robot.shield_robot.kinematics.state(q).pair_distances().min()
-        if robot.safety_distance - 0.005 < d < robot.safety_distance + 0.03:
-            return q
+    """A configuration near contact of the shield's envelope (the paper's key points plus the coverage
+    points) within 6 mm outside to 4 mm inside D, joints up to 0.02 rad beyond their limits."""
+    return near_contact(robot, rng, window=0.006, below=0.004, margin=-0.02, shield=True)
 
 
 @pytest.mark.parametrize("name", ["modular", "baxter"])
-@pytest.mark.parametrize("backend", ["rnn", "qp"])
-def test_shield_output_satisfies_its_constraints(name, backend):
+@pytest.mark.parametrize("backend", solver_names())
+def test_every_backend_as_shield_meets_every_row(name, backend):
+    """Whatever the backend, the output meets every bound and row to 1e-9, or is flagged infeasible
+    (and then the exact solver confirms that no velocity meets them)."""
     robot = get_robot(name)
     rng = np.random.default_rng(0)
     shield = Shield(robot, backend=backend, dt=0.002)
+    exact = make_solver("daqp")
     _, _, qdot_max = robot.limits
+    feasible = rows_seen = 0
     for _ in range(40):
         q = _random_state(robot, rng)
         a = rng.uniform(-qdot_max, qdot_max)
         qdot, info = shield.project(q, a)
-        rows = shield.rows(q)
+        problem = shield.problem(q, a)
+        rows_seen += problem.G.shape[0] > 0
         if info["feasible"]:
-            assert np.all(qdot >= rows.lb - 1e-6) and np.all(qdot <= rows.ub + 1e-6)
-            assert np.all(rows.G @ qdot <= rows.h + 1e-6)
+            feasible += 1
+            assert np.all(qdot >= problem.lb - 1e-9) and np.all(qdot <= problem.ub + 1e-9)
+            assert np.all(problem.G @ qdot <= problem.h + 1e-9)
+        else:
+            assert not exact.solve(problem).feasible
         assert np.isclose(info["correction"], np.linalg.norm(qdot - a))
+    assert feasible >= 25 and rows_seen >= 20
 
 
 @pytest.mark.parametrize("name", ["modular", "baxter"])
@@ -47,6 +52,7 @@ def test_converged_rnn_shield_equals_the_exact_projection(name):
     robot = get_robot(name)
     rng = np.random.default_rng(1)
     rnn = Shield(robot, backend="rnn", dt=0.002, tol=1e-10, max_steps=200000)
+    assert rnn.solver.mode == "converged" and rnn.solver.safety_priority == 1.0  # the registry's shield defaults
     exact = Shield(robot, backend="qp", dt=0.002)
     _, _, qdot_max = robot.limits
     compared = 0
@@ -149,3 +155,40 @@ def test_expert_policy_on_vector_env(solver):
         total += reward
     assert np.all(total > 40), "the expert should track a random task well from the start"
     vec.close()
+
+
+def test_unknown_shield_backend_names_the_choices():
+    with pytest.raises(ValueError, match="shield must be None or one of"):
+        gym.make("dualarm/Modular-v0", shield="cbf")
+    with pytest.raises(ValueError, match="dt must be"):
+        Shield(get_robot("modular"), dt=-1.0)
+    with pytest.raises(ValueError, match="dt is unknown"):
+        Shield(get_robot("modular")).project(np.zeros(8), np.zeros(8))
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_env_and_shield_share_one_kinematic_evaluation(env_id):
+    """Per substep the env's distance check and the shield's next call use one evaluation, and the
+    shared distance is the one over the paper's key points."""
+    env = gym.make(env_id, shield="qp")
+    base = env.unwrapped
+    assert base._shared_kinematics is base.shield.kinematics
+    env.reset(seed=1)
+    calls = []
+    original = type(base.shield.kinematics.arms[0]).state
+
+    def counting(chain, q):
+        calls.append(1)
+        return original(chain, q)
+
+    type(base.shield.kinematics.arms[0]).state = counting
+    try:
+        _, _, _, _, info = env.step(np.zeros(env.action_space.shape))
+    finally:
+        type(base.shield.kinematics.arms[0]).state = original
+    # one evaluation per substep for the shield's envelope (two arms each), + one for the observation
+    # (the robot's own kinematics), + at most one for the first substep's state
+    assert len(calls) <= 2 * (base.n_substeps + 2)
+    assert np.isclose(info["min_distance"], base.kinematics.min_distance(base.q), atol=1e-12) or \
+        info["min_distance"] <= base.kinematics.min_distance(base.q)
+    env.close()
