@@ -211,7 +211,7 @@ def test_screened_rows_are_exactly_the_rows_that_can_bind(name):
     robot = get_robot(name)
     rng = np.random.default_rng(5)
     kept_any = dropped_any = 0
-    for _ in range(40):
+    for _ in range(200):
         q = near_contact(robot, rng, window=0.1)
         state = robot.kinematics.state(q)
         full = ProblemBuilder(robot.n, [NearestVelocity(robot.n), EscapeVelocityLimit(robot, 10.0),
@@ -334,18 +334,22 @@ def test_met_task_gives_zero_velocity(planner):
     np.testing.assert_allclose(result.qdot, 0.0, atol=1e-8)
 
 
-def test_planner_warm_start_carries_the_duals_across_ticks():
-    """The coupled RNN resumes from the previous tick's duals (in the rows' own scale)."""
+def test_warm_started_coupled_rnn_converges_to_the_exact_duals():
+    """Ticks of the coupled RNN on one frozen problem continue one trajectory of eq. (14) only if each
+    tick resumes from the last one's (qdot, lambda1, lambda2) in the right scale: then they converge to
+    the exact QP's velocity and duals, including an active collision row's."""
     robot = get_robot("modular")
+    rng = np.random.default_rng(10)
+    while True:
+        problem, exact = _feasible_problem(robot, rng)
+        if problem.G.shape[0] and exact.ineq_dual.max() > 1e-2:
+            break
     planner = make_planner("rnn", robot)
-    q = np.array(robot.scenarios["tracking"].q0)
-    ee = robot.kinematics.state(q).ee[:, list(robot.task_axes)]
-    first = planner.plan(q, ee + 0.01, np.zeros_like(ee), DT)
-    second = planner.plan(q, ee + 0.01, np.zeros_like(ee), DT)
-    cold = make_planner("rnn", robot).plan(q, ee + 0.01, np.zeros_like(ee), 2 * DT)
-    # two warm ticks of dt integrate the network as far as one cold tick of 2 dt (same substep count)
-    np.testing.assert_allclose(second.lambda1, cold.lambda1, rtol=1e-9)
-    assert not np.allclose(first.lambda1, second.lambda1)
+    for _ in range(5000):  # 5 s of network time
+        result = planner.solve(problem)
+    np.testing.assert_allclose(result.qdot, exact.qdot, atol=1e-6)
+    np.testing.assert_allclose(result.lambda2, exact.ineq_dual_by_id, rtol=1e-4, atol=1e-6)
+    np.testing.assert_allclose(result.lambda1, exact.eq_dual_paper, rtol=1e-4, atol=1e-6)
 
 
 def test_infeasible_targets_keep_the_distance_and_report_the_slack():
@@ -472,3 +476,30 @@ def test_the_readme_contributor_joins_planner_and_shield():
         q_run = q_run + 0.002 * safe
         # the row is linear in qdot, the height is not: a step of 2 ms may overshoot by O(dt^2) (~1e-6 m)
         assert robot.kinematics.state(q_run).ee[:, 2].min() >= height - 1e-4
+
+
+def test_prescreen_keeps_a_row_whose_margin_its_bound_barely_covers():
+    """A directed case: the pair whose bound is tightest, with K chosen so that the exact screen keeps
+    its row by a hair; the pre-screen must keep it too (a pre-screen even 8% too optimistic drops it)."""
+    robot = get_robot("modular")
+    rng = np.random.default_rng(11)
+    limit = CollisionLimit(robot, 200.0, screen=False)
+    full = ProblemBuilder(robot.n, [NearestVelocity(robot.n), EscapeVelocityLimit(robot, 10.0), limit])
+    best = (0.0, None)
+    for _ in range(200):
+        q = near_contact(robot, rng, window=0.05)
+        state = robot.kinematics.state(q)
+        problem = full.build(state, DT)
+        reach = (np.abs(problem.G) @ np.maximum(np.abs(problem.lb), np.abs(problem.ub))) * problem.ineq_scale
+        bound = limit.pair_bounds(state, problem.lb, problem.ub).ravel()
+        margin = state.pair_distances().ravel() - robot.safety_distance
+        ratio = np.where(margin > 0, reach / bound, 0.0)
+        i = int(np.argmax(ratio))
+        if ratio[i] > best[0]:
+            best = (ratio[i], (q, i, reach[i], bound[i], margin[i]))
+    assert best[0] > 0.95
+    q, pair, reach, bound, margin = best[1]
+    K = 0.5 * (reach + 0.92 * bound) / margin  # K D_dis between 0.92 x the bound and the exact reach
+    screened = ProblemBuilder(robot.n, [NearestVelocity(robot.n), EscapeVelocityLimit(robot, 10.0),
+                                        CollisionLimit(robot, K)]).build(robot.kinematics.state(q), 0.5 / K)
+    assert pair in screened.ineq_ids
