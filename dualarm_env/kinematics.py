@@ -324,10 +324,10 @@ class DualArmState:
 
     def min_distance(self, a: int | None = None, b: int | None = None) -> float:
         """Smallest distance between the first ``a`` key points of arm 1 and the first ``b`` of arm 2."""
-        p1, p2 = self.arms[0].key_points, self.arms[1].key_points
-        a = p1.shape[0] if a is None else a
-        b = p2.shape[0] if b is None else b
-        return float(_min_pair_distance(p1, p2, 0, a, 0, b))
+        p1, p2 = self.arms[0].points, self.arms[1].points  # row 0: the end effector
+        a = p1.shape[0] - 1 if a is None else a
+        b = p2.shape[0] - 1 if b is None else b
+        return float(_min_pair_distance(p1, p2, 1, 1 + a, 1, 1 + b))
 
 
 class DualArmKinematics:
@@ -344,6 +344,7 @@ class DualArmKinematics:
         self.dofs = tuple(arm.n for arm in self.arms)
         self.n = sum(self.dofs)
         self._last: tuple[bytes, DualArmState] | None = None
+        self._chain_args = (self.dofs[0], *self.arms[0]._args(), *self.arms[1]._args())
 
     def points(self, q):
         """End effectors (B, 2, 3) and key points (B, 2, a, 3) for configurations q of shape (B, n)."""
@@ -366,7 +367,7 @@ class DualArmKinematics:
         if self._last is not None and self._last[0] == key:
             return self._last[1]
         arm1, arm2 = self.arms
-        p1, o1, z1, p2, o2, z2 = _two_chains(q, self.dofs[0], *arm1._args(), *arm2._args())
+        p1, o1, z1, p2, o2, z2 = _two_chains(q, *self._chain_args)
         state = DualArmState(q.copy(), (ArmState(p1, o1, z1, arm1._point_frames),
                                         ArmState(p2, o2, z2, arm2._point_frames)))
         self._last = (key, state)

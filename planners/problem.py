@@ -131,6 +131,7 @@ class ProblemBuilder:
             raise ValueError(f"tracking_penalty must be positive, got {tracking_penalty!r}")
         self.n = n
         self.contributors = sorted(contributors, key=lambda c: c.phase)
+        self._applies = [c.apply for c in self.contributors]
         if not any(c.phase == OBJECTIVE for c in self.contributors):
             raise ValueError("a QP needs an objective term with positive curvature, e.g. NearestVelocity()")
         self.tracking_penalty = float(tracking_penalty)
@@ -150,8 +151,8 @@ class ProblemBuilder:
         """The QP at ``state`` (a DualArmState) for a control step ``dt`` (s)."""
         _clear(self.H, self.c, self.lb, self.ub)
         self.eq_count = self.ineq_count = self.id_offset = 0
-        for contributor in self.contributors:
-            contributor.apply(self, state, dt)
+        for apply in self._applies:
+            apply(self, state, dt)
         if not _min(self.H) > 0:
             raise ValueError("the objective's quadratic term must be positive on every joint")
         me, p, problem = self.eq_count, self.ineq_count, self._problem

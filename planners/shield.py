@@ -78,7 +78,12 @@ class Shield:
         """The projection QP at configuration q for action a (a view: the next call overwrites it)."""
         if self.dt is None:
             raise ValueError("the shield's dt is unknown: pass dt= or call reset(env) first")
-        self.objective.set_target(np.zeros(self.objective.n) if a is None else a)
+        if a is None:
+            self.objective.target[:] = 0.0
+        elif isinstance(a, np.ndarray) and a.shape == self.objective.target.shape:
+            self.objective.target[:] = a  # the hot path (a float array from project)
+        else:
+            self.objective.set_target(a)
         return self.builder.build(self.kinematics.state(q), self.dt)
 
     def filter(self, env, qdot_nominal):
