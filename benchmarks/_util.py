@@ -2,11 +2,9 @@
 
 from __future__ import annotations
 
-import contextlib
-import os
-import sys
-
 import numpy as np
+
+from dualarm_env.sim import silenced_output
 
 
 def stats(seconds) -> dict:
@@ -15,20 +13,7 @@ def stats(seconds) -> dict:
     return {"median": float(np.median(us)), "p95": float(np.percentile(us, 95))}
 
 
-@contextlib.contextmanager
-def quiet():
-    """Silence what C code prints to the process's stdout (PyBullet's ``argv[0]=`` on connect)."""
-    sys.stdout.flush()
-    saved = os.dup(1)
-    devnull = os.open(os.devnull, os.O_WRONLY)
-    os.dup2(devnull, 1)
-    try:
-        yield
-    finally:
-        os.dup2(saved, 1)
-        os.close(saved)
-        os.close(devnull)
-
+quiet = silenced_output  # PyBullet's C-level banner and argv[0]= lines
 
 
 def cell(stat: dict, width: int, digits: int = 0) -> str:

@@ -1,134 +1,148 @@
-"""DualArmEnv: dual-arm end-effector tracking with collision and joint-limit termination.
+"""DualArmEnv: dual-arm end-effector tracking with collision and joint-limit costs and termination.
 
-One class serves every robot; the robot, the task and the rates are constructor kwargs. The action is a
-joint-velocity command for both arms in [-1, 1], scaled to the velocity limits and held over the physics
-substeps of one control step. In ``mode="kinematic"`` the commanded velocities are integrated exactly
-(q += qdot dt, as in the paper's simulations); in ``mode="dynamic"`` PyBullet's velocity motors drive
-the joints. Collisions and limits are checked at every physics substep.
+One class serves every registered robot; it is composed of parts, each with one job (panda-gym's
+Robot/Task/Env):
+- the robot (``RobotSpec``, numba kinematics) and the simulator (``BulletSim``, one PyBullet client),
+- the task (``tasks.py``: start state, reference x_d(t), reward, success),
+- the safety monitor (``safety.py``: every physics substep checked, each violation kind costed),
+- the observation spec (``observations.py``: one declaration gives the space, the layout and the vector),
+- an optional action filter (the shield), any object with ``reset(env)`` and ``filter(env, qdot) ->
+  (qdot_safe, info)``, called at every physics substep.
 
-Planners read what they need through documented attributes (see README, "Planning interface"):
-``robot`` (RobotSpec: limits, key points, D, parameters), ``kinematics`` (numpy FK), ``reference``
-(x_d(t), xdot_d(t)), ``q``, ``qdot``, ``sim_time``.
+The action is a joint-velocity command for both arms in [-1, 1], scaled to the velocity limits and held
+over the physics substeps of one control step. In ``mode="kinematic"`` the commanded velocities are
+integrated exactly (q += qdot dt, as in the paper's simulations); in ``mode="dynamic"`` PyBullet's
+velocity motors drive the joints.
+
+Planners read what they need through documented attributes (README, "Planning interface"): ``robot``,
+``kinematics``, ``reference`` (x_d(t), xdot_d(t)), ``q``, ``qdot``, ``sim_time``.
 """
 
 from __future__ import annotations
 
+import os
+import sys
+
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 
+from dualarm_env.filters import resolve_shield
+from dualarm_env.observations import tracking_observation
 from dualarm_env.robots import get_robot
+from dualarm_env.safety import KINDS, SafetyMonitor
 from dualarm_env.sim import BulletSim
-from dualarm_env.tasks import DualReference, paper_reference, random_task
+from dualarm_env.tasks import make_task
+from dualarm_env.validation import boolean, choice, integer, real
 
 MODES = ("kinematic", "dynamic")
-TERMINATION_REASONS = (None, "collision", "joint_limit")  # values of info["termination_reason"]
+TERMINATION_REASONS = (None, *KINDS)  # values of info["termination_reason"]
+MAX_SUBSTEPS = 10_000  # physics steps per control step
+MAX_IMAGE_SIZE = 4096  # pixels per side
+CAMERA_KEYS = ("target", "distance", "yaw", "pitch", "fov")
+
+
+def has_display() -> bool:
+    """Whether a GUI window can open (on Linux: an X or Wayland display is set)."""
+    return not sys.platform.startswith("linux") or bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
 class DualArmEnv(gym.Env):
     """Track x_1d(t), x_2d(t) with both end effectors without the arms touching or leaving joint limits.
 
-    Reward per control step: ``1 - tanh((||e_1|| + ||e_2||) / reward_scale) - action_rate_weight *
-    mean((a_t - a_{t-1})^2)``: a survival bonus of 1 minus a saturating tracking error (reward_scale =
-    0.1 m: a summed error of 0.1 m costs 0.76), so that ending an episode by a collision never pays.
-    Rewards lie in [-4 * action_rate_weight, 1].
+    The reward is the task's (``Task.reward``); ``info`` holds ``cost``, ``cost_collision``,
+    ``cost_joint_limit`` (each kind 1 if any substep of the step violated it), ``violations`` (per kind:
+    substeps in violation and the first one), ``min_distance``, ``tracking_error``, ``is_success``,
+    ``termination_reason`` (the first violation kind, when it ended the episode) and, when shielded,
+    the shield's decisions (README). With ``terminate_on_violation=False`` violations are costed, not ended.
     """
 
-    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 25}
+    # "human" only where a window can open, so that check_env's render check passes headless
+    metadata = {"render_modes": ["rgb_array", "human"] if has_display() else ["rgb_array"], "render_fps": 25}
 
-    def __init__(
-        self,
-        robot: str = "modular",
-        task: str = "random",
-        shield=None,
-        mode: str = "kinematic",
-        control_dt: float = 0.04,
-        physics_dt: float = 0.002,
-        render_mode: str | None = None,
-        width: int = 480,
-        height: int = 360,
-        camera: dict | None = None,
-        reward_scale: float = 0.1,
-        action_rate_weight: float = 0.01,
-        terminate_on_violation: bool = True,
-    ):
+    def __init__(self, robot: str = "modular", task: str = "random", shield=None, mode: str = "kinematic",
+                 control_dt: float = 0.04, physics_dt: float = 0.002, render_mode: str | None = None,
+                 width: int = 480, height: int = 360, camera: dict | None = None, reward_scale: float = 0.1,
+                 action_rate_weight: float = 0.01, terminate_on_violation: bool = True):
+        self._closed = True  # until the simulator exists
         self.robot = get_robot(robot)
-        tasks = ("random", *self.robot.scenarios)
-        if task not in tasks:
-            raise ValueError(f"task must be one of {tasks} for robot {robot!r}, got {task!r}")
-        if mode not in MODES:
-            raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
-        if render_mode not in (None, *self.metadata["render_modes"]):
+        self.task = make_task(task, self.robot, reward_scale=reward_scale, action_rate_weight=action_rate_weight)
+        self.task_name = self.task.name
+        self.mode = choice("mode", mode, MODES)
+        self.control_dt = real("control_dt", control_dt, 0.0, 1.0)
+        self.physics_dt = real("physics_dt", physics_dt, 0.0, 0.05, what="in (0, 0.05] s for stable contacts")
+        n_substeps = round(self.control_dt / self.physics_dt)
+        if n_substeps < 1 or abs(n_substeps * self.physics_dt - self.control_dt) > 1e-9 * self.control_dt + 1e-12:
+            raise ValueError(f"control_dt ({control_dt}) must be a whole multiple of physics_dt ({physics_dt})")
+        if n_substeps > MAX_SUBSTEPS:
+            raise ValueError(f"control_dt / physics_dt must be at most {MAX_SUBSTEPS} substeps, got {n_substeps}")
+        self.n_substeps = n_substeps
+        if render_mode not in (None, "human", "rgb_array"):
             raise ValueError(f"render_mode must be None, 'human' or 'rgb_array', got {render_mode!r}")
-        for name, value in (("control_dt", control_dt), ("physics_dt", physics_dt), ("reward_scale", reward_scale)):
-            if not (np.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be a positive finite number, got {value!r}")
-        n_substeps = round(control_dt / physics_dt)
-        if n_substeps < 1 or abs(n_substeps * physics_dt - control_dt) > 1e-9 * control_dt + 1e-12:
-            raise ValueError(
-                f"control_dt ({control_dt}) must be a whole multiple of physics_dt ({physics_dt})"
-            )
-        if physics_dt > 0.05:
-            raise ValueError(f"physics_dt must be at most 0.05 s for stable contacts, got {physics_dt}")
-        for name, value in (("width", width), ("height", height)):
-            if not (isinstance(value, (int, np.integer)) and value > 0):
-                raise ValueError(f"{name} must be a positive int, got {value!r}")
-        self.task_name, self.mode, self.render_mode = task, mode, render_mode
-        self.control_dt, self.physics_dt, self.n_substeps = control_dt, physics_dt, n_substeps
-        self.metadata = {**self.metadata, "render_fps": max(1, round(1 / control_dt))}
-        self.width, self.height = width, height
-        self.camera = {**self.robot.camera, **(camera or {})}
-        self.reward_scale, self.action_rate_weight = reward_scale, action_rate_weight
-        self.terminate_on_violation = terminate_on_violation
+        if render_mode == "human" and not has_display():
+            raise RuntimeError("render_mode='human' needs a display (DISPLAY is not set); use render_mode='rgb_array'")
+        self.render_mode = render_mode
+        self.width = integer("width", width, 1, MAX_IMAGE_SIZE)
+        self.height = integer("height", height, 1, MAX_IMAGE_SIZE)
+        self.camera = _camera({**self.robot.camera, **_camera(camera or {}, partial=True)})
+        self.terminate_on_violation = boolean("terminate_on_violation", terminate_on_violation)
+        self.reward_scale, self.action_rate_weight = self.task.reward_scale, self.task.action_rate_weight
+        self.metadata = {**self.metadata, "render_fps": max(1, round(1 / self.control_dt))}
         self.kinematics = self.robot.kinematics
         self.q_lower, self.q_upper, self.qdot_max = self.robot.limits
-        self.shield = _make_shield(shield, self)
-        self._shared_kinematics = _shared_kinematics(self.shield, self.robot)
+        self.shield = resolve_shield(shield, self)
 
-        n, m = self.robot.n, self.robot.m
-        a = len(self.robot.key_points[0]) + len(self.robot.key_points[1])
-        self.action_space = spaces.Box(-1.0, 1.0, shape=(n,), dtype=np.float32)
-        lo_ws, hi_ws = (np.array(v)[list(self.robot.task_axes)] for v in self.robot.workspace)
-        reach = np.full(2 * m, 5.0)
-        low = np.concatenate(
-            [self.q_lower - 1.0, -1.5 * self.qdot_max, np.tile(lo_ws, 2), np.tile(lo_ws, 2), -reach, -reach, np.zeros(a)]
-        )
-        high = np.concatenate(
-            [self.q_upper + 1.0, 1.5 * self.qdot_max, np.tile(hi_ws, 2), np.tile(hi_ws, 2), reach, reach, np.full(a, 5.0)]
-        )
-        self.observation_space = spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32)
-        sizes = {"q": n, "qdot": n, "ee": 2 * m, "x_d": 2 * m, "xdot_d": 2 * m, "error": 2 * m,
-                 "min_distance_arm1": len(self.robot.key_points[0]), "min_distance_arm2": len(self.robot.key_points[1])}
-        edges = np.cumsum([0, *sizes.values()])
+        self.observation_spec = tracking_observation(self.robot)
+        self.observation_space = self.observation_spec.space
         #: where each quantity sits in the observation vector (name -> slice); positions are in task space
-        self.observation_layout = {name: slice(int(a), int(b)) for name, a, b in zip(sizes, edges[:-1], edges[1:])}
+        self.observation_layout = self.observation_spec.layout
+        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(self.robot.n,), dtype=np.float32)
 
-        self.sim = BulletSim(self.robot, physics_dt, gui=render_mode == "human", dynamic=mode == "dynamic")
+        self.sim = BulletSim(self.robot, self.physics_dt, gui=render_mode == "human", dynamic=self.mode == "dynamic")
+        self._closed = False
+        self.monitor = SafetyMonitor(self.robot, self.sim)
         self.q = np.array(self.robot.nominal_q, dtype=float)
-        self.qdot = np.zeros(n)
+        self.qdot = np.zeros(self.robot.n)
         self.sim_time = 0.0
-        self.reference: DualReference | None = None
-        self._last_action = np.zeros(n)
+        self.reference = None
+        self.state = self.kinematics.state(self.q)
+        self._last_action = np.zeros(self.robot.n)
 
     # ----------------------------------------------------------------------------------------------
+    @property
+    def shield(self):
+        """The action filter called at every physics substep (None: unshielded)."""
+        return self._shield
+
+    @shield.setter
+    def shield(self, value):
+        self._shield = value
+        self._shared_kinematics = _shared_kinematics(value, self.robot)
+
+    def target(self):
+        """(x_d, xdot_d) at the current time, each (2, m)."""
+        return self.reference(self.sim_time)
+
     def reset(self, *, seed=None, options=None):
+        self._check_open()
         super().reset(seed=seed)
-        if self.task_name == "random":
-            q0, self.reference = random_task(self.robot, self.np_random)
-        else:
-            scenario = self.robot.scenarios[self.task_name]
-            q0 = np.array(scenario.q0, dtype=float)
-            ee0 = self.kinematics.state(q0).ee[:, self.robot.task_axes]
-            self.reference = paper_reference(scenario.reference, ee0)
+        q0, self.reference = self.task.start(self.np_random)
         self.q, self.qdot, self.sim_time = q0.copy(), np.zeros_like(q0), 0.0
         self._last_action = np.zeros_like(q0)
         self.sim.set_state(self.q, self.qdot)
         if self.shield is not None:
             self.shield.reset(self)
-        self._kin = self.kinematics.state(self.q)
-        return self._observation(), self._info(self._kin.pair_distances().min(), None, {})
+        self.state = self.kinematics.state(self.q)
+        errors = self._errors()
+        info = {"tracking_error": errors, "min_distance": float(self.state.min_distance()),
+                "safety_distance": self.robot.safety_distance, "cost": 0.0,
+                **{f"cost_{kind}": 0.0 for kind in KINDS}, "termination_reason": None,
+                "is_success": self.task.is_success(errors), "sim_time": 0.0}
+        return self._observation(), info
 
     def step(self, action):
+        self._check_open()
+        if self.reference is None:
+            raise RuntimeError("call reset() before step()")
         action = np.asarray(action, dtype=float)
         if action.shape != self.action_space.shape:
             raise ValueError(f"action must have shape {self.action_space.shape}, got {action.shape}")
@@ -136,27 +150,28 @@ class DualArmEnv(gym.Env):
             raise ValueError(f"action must be finite, got {action}")
         action = np.clip(action, -1.0, 1.0)
         qdot_nominal = action * self.qdot_max
-        min_distance, reason, shield_log = np.inf, None, []
+        shield, log = self.shield, _ShieldLog(self.qdot_max)
+        self.monitor.begin()
         for _ in range(self.n_substeps):
             qdot_cmd = qdot_nominal
-            if self.shield is not None:
-                qdot_cmd, shield_info = self.shield.filter(self, qdot_nominal)
-                shield_log.append(shield_info)
+            if shield is not None:
+                qdot_cmd, decision = shield.filter(self, qdot_nominal)
+                log.add(qdot_cmd, decision)
             self._physics_step(qdot_cmd)
-            min_distance = min(min_distance, self._substep_distance())
-            reason = self._violation(min_distance)
-            if reason is not None and self.terminate_on_violation:
+            if self.monitor.check(self.q, self._substep_distance()) and self.terminate_on_violation:
                 break
-        self._kin = self.kinematics.state(self.q)
-        error = self._errors()
-        delta = action - self._last_action
+        self.state = self.kinematics.state(self.q)
+        errors = self._errors()
+        reward = self.task.reward(errors, action, self._last_action)
         self._last_action = action
-        reward = 1.0 - np.tanh(error.sum() / self.reward_scale) - self.action_rate_weight * float(np.mean(delta**2))
+        reason = self.monitor.first_kind
         terminated = reason is not None and self.terminate_on_violation
-        info = self._info(min_distance, reason, _merge_shield_log(shield_log, action, self.qdot_max), error)
+        info = {"tracking_error": errors, **self.monitor.report(), "safety_distance": self.robot.safety_distance,
+                "termination_reason": reason if terminated else None, "is_success": self.task.is_success(errors),
+                "sim_time": self.sim_time, **log.summary(action)}
         if self.render_mode == "human":
             self.render()
-        return self._observation(), float(reward), terminated, False, info
+        return self._observation(), reward, terminated, False, info
 
     def _physics_step(self, qdot):
         if self.mode == "kinematic":
@@ -176,67 +191,90 @@ class DualArmEnv(gym.Env):
         a, b = (len(points) for points in self.robot.key_points)
         return self._shared_kinematics.state(self.q).min_distance(a, b)
 
-    def _violation(self, min_distance):
-        if self.sim.arms_in_contact() or min_distance < 2 * self.robot.envelope_radius:
-            return "collision"
-        if np.any(self.q < self.q_lower) or np.any(self.q > self.q_upper):
-            return "joint_limit"
-        return None
-
-    # ----------------------------------------------------------------------------------------------
     def _errors(self):
         """Per-arm tracking error ||x_id - x_i|| (m)."""
-        x_d, _ = self.reference(self.sim_time)
-        return np.linalg.norm(x_d - self._kin.ee[:, self.robot.task_axes], axis=1)
+        x_d, _ = self.target()
+        return np.linalg.norm(x_d - self.state.ee[:, list(self.robot.task_axes)], axis=1)
 
     def _observation(self):
-        axes = list(self.robot.task_axes)
-        ee = self._kin.ee[:, axes]
-        x_d, xdot_d = self.reference(self.sim_time)
-        d = self._kin.pair_distances()
-        obs = np.concatenate(
-            [self.q, self.qdot, ee.ravel(), x_d.ravel(), xdot_d.ravel(), (x_d - ee).ravel(), d.min(axis=1), d.min(axis=0)]
-        )
-        return np.clip(obs, self.observation_space.low, self.observation_space.high).astype(np.float32)
+        return self.observation_spec.vector(self)
 
-    def _info(self, min_distance, reason, shield_info, error=None):
-        collision, limit = reason == "collision", reason == "joint_limit"
-        return {
-            "tracking_error": self._errors() if error is None else error,
-            "min_distance": float(min_distance),
-            "safety_distance": self.robot.safety_distance,
-            "cost": float(collision or limit),
-            "cost_collision": float(collision),
-            "cost_joint_limit": float(limit),
-            "termination_reason": reason,
-            "sim_time": self.sim_time,
-            **shield_info,
-        }
-
+    # ----------------------------------------------------------------------------------------------
     def render(self):
+        self._check_open()
         if self.render_mode == "rgb_array":
-            return self.sim.render(self.width, self.height, self.camera)
+            targets = None if self.reference is None else self.target()[0]
+            return self.sim.render(self.width, self.height, self.camera, targets)
         return None
 
     def close(self):
-        if getattr(self, "sim", None) is not None:
+        if not self._closed:
+            self._closed = True
             self.sim.close()
 
+    def _check_open(self):
+        if self._closed:
+            raise RuntimeError("this env is closed: make a new one")
 
-def _make_shield(shield, env):
-    """Resolve the ``shield`` kwarg: None, a backend name, or an object with reset(env)/filter(env, qdot)."""
-    if shield is None:
-        return None
-    if isinstance(shield, str):
-        from planners.registry import solver_names  # planners depend on dualarm_env, not the reverse
-        from planners.shield import Shield
+    def __deepcopy__(self, memo):
+        raise TypeError("a DualArmEnv owns a PyBullet client and cannot be copied: make a new env with the "
+                        "same arguments (gym.make(env.spec.id, **env.spec.kwargs))")
 
-        if shield not in solver_names():
-            raise ValueError(f"shield must be None or one of {solver_names()}, got {shield!r}")
-        return Shield(env.robot, backend=shield)
-    if hasattr(shield, "filter") and hasattr(shield, "reset"):
-        return shield
-    raise ValueError(f"shield must be None, a backend name or a shield object, got {shield!r}")
+    def __reduce_ex__(self, protocol):
+        raise TypeError("a DualArmEnv owns a PyBullet client and cannot be pickled: pickle a function that makes "
+                        "it (SB3's make_vec_env and SubprocVecEnv do)")
+
+
+class _ShieldLog:
+    """The shield's per-substep decisions, summarised for one control step's ``info``."""
+
+    def __init__(self, qdot_max):
+        self.qdot_max, self.count = qdot_max, 0
+        self.total = None
+        self.correction, self.active, self.feasible, self.fallbacks = 0.0, False, True, 0
+
+    def add(self, qdot_safe, decision):
+        self.total = qdot_safe.copy() if self.total is None else self.total + qdot_safe
+        self.count += 1
+        self.correction = max(self.correction, decision["correction"])
+        self.active |= bool(decision["active"])
+        self.feasible &= bool(decision["feasible"])
+        self.fallbacks += int(decision.get("fallback", False))
+
+    def summary(self, action) -> dict:
+        if not self.count:
+            return {}
+        return {"action_nominal": action.astype(np.float32),
+                "action_safe": (self.total / self.count / self.qdot_max).astype(np.float32),
+                "shield_correction": float(self.correction), "shield_active": self.active,
+                "shield_feasible": self.feasible, "shield_fallbacks": self.fallbacks}
+
+
+def _camera(camera, partial=False) -> dict:
+    """Validate a camera dict (resetDebugVisualizerCamera terms: target, distance, yaw, pitch, fov)."""
+    if not isinstance(camera, dict):
+        raise TypeError(f"camera must be a dict with keys from {CAMERA_KEYS}, got {type(camera).__name__}")
+    unknown = set(camera) - set(CAMERA_KEYS)
+    if unknown:
+        raise ValueError(f"camera keys must be among {CAMERA_KEYS}, got {sorted(unknown)}")
+    out = dict(camera)
+    if "target" in out:
+        target = out["target"]
+        if not (isinstance(target, (tuple, list, np.ndarray)) and len(target) == 3):
+            raise ValueError(f"camera['target'] must be 3 numbers (x, y, z), got {target!r}")
+        out["target"] = tuple(real("camera['target']", v) for v in target)
+    if "distance" in out:
+        out["distance"] = real("camera['distance']", out["distance"], 0.0, 100.0)
+    for key in ("yaw", "pitch"):
+        if key in out:
+            out[key] = real(f"camera[{key!r}]", out[key], -360.0, 360.0, low_open=False)
+    if "fov" in out:
+        out["fov"] = real("camera['fov']", out["fov"], 0.0, 179.0)
+    if not partial:
+        missing = {"target", "distance", "yaw", "pitch"} - set(out)
+        if missing:
+            raise ValueError(f"camera needs {sorted(missing)}")
+    return out
 
 
 def _shared_kinematics(shield, robot):
@@ -248,18 +286,3 @@ def _shared_kinematics(shield, robot):
     if all(tuple(points[i][: len(robot.key_points[i])]) == tuple(robot.key_points[i]) for i in range(2)):
         return kinematics
     return None
-
-
-def _merge_shield_log(log, action, qdot_max):
-    """Summarise the shield's per-substep decisions for one control step's ``info``."""
-    if not log:
-        return {}
-    safe = np.mean([entry["qdot_safe"] for entry in log], axis=0) / qdot_max
-    return {
-        "action_nominal": action.astype(np.float32),
-        "action_safe": safe.astype(np.float32),
-        "shield_correction": float(max(entry["correction"] for entry in log)),
-        "shield_active": bool(any(entry["active"] for entry in log)),
-        "shield_feasible": bool(all(entry["feasible"] for entry in log)),
-        "shield_fallbacks": int(sum(entry.get("fallback", False) for entry in log)),
-    }

@@ -7,9 +7,39 @@ robot's links (and the robot's body) is filtered out, so a contact always means 
 
 from __future__ import annotations
 
+import contextlib
+import os
+import sys
+
 import numpy as np
-import pybullet as p
-from pybullet_utils import bullet_client
+
+
+@contextlib.contextmanager
+def silenced_output(fds=(1, 2)):
+    """Silence what C code prints to the process's stdout and stderr (PyBullet's build-time banner on
+    import, ``argv[0]=`` on connect); Python's own output is untouched outside the block."""
+    try:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        saved = [os.dup(fd) for fd in fds]
+    except (OSError, ValueError, AttributeError):  # no real file descriptors (some notebooks): nothing to do
+        yield
+        return
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    for fd in fds:
+        os.dup2(devnull, fd)
+    try:
+        yield
+    finally:
+        for fd, copy in zip(fds, saved):
+            os.dup2(copy, fd)
+            os.close(copy)
+        os.close(devnull)
+
+
+with silenced_output():
+    import pybullet as p
+    from pybullet_utils import bullet_client
 
 from dualarm_env.robots.spec import RobotSpec
 
@@ -26,7 +56,8 @@ class BulletSim:
                 "a PyBullet GUI is already open in this process (PyBullet allows one): close that env "
                 "first, or use render_mode='rgb_array'"
             )
-        self.client = bullet_client.BulletClient(connection_mode=p.GUI if gui else p.DIRECT)
+        with silenced_output():
+            self.client = bullet_client.BulletClient(connection_mode=p.GUI if gui else p.DIRECT)
         self.gui = gui
         if gui:
             _gui_owner = self
@@ -88,7 +119,26 @@ class BulletSim:
             p.performCollisionDetection(physicsClientId=self._id)
         return any(c[8] < 0.0 for c in p.getContactPoints(self.body, self.body, physicsClientId=self._id))
 
-    def render(self, width: int, height: int, camera: dict) -> np.ndarray:
+    def _markers(self):
+        """Visual-only bodies (no collision shape, so never a contact): a floor and one sphere per target."""
+        if getattr(self, "_marker_ids", None) is None:
+            floor = self.client.createVisualShape(p.GEOM_BOX, halfExtents=[2.0, 2.0, 0.005], rgbaColor=[0.8, 0.8, 0.78, 1])
+            self.client.createMultiBody(baseVisualShapeIndex=floor, basePosition=[0, 0, -0.005])
+            ids = []
+            for colour in ([0.9, 0.2, 0.1, 0.9], [0.1, 0.4, 0.9, 0.9]):
+                sphere = self.client.createVisualShape(p.GEOM_SPHERE, radius=0.025, rgbaColor=colour)
+                ids.append(self.client.createMultiBody(baseVisualShapeIndex=sphere, basePosition=[0, 0, -1]))
+            self._marker_ids = ids
+        return self._marker_ids
+
+    def render(self, width: int, height: int, camera: dict, targets=None) -> np.ndarray:
+        """An RGB frame; ``targets`` (2, m) in task space draws the references (arm 1 red, arm 2 blue)."""
+        markers = self._markers()
+        if targets is not None:
+            for body, x in zip(markers, np.asarray(targets)):
+                world = np.zeros(3)
+                world[list(self.robot.task_axes)] = x
+                self.client.resetBasePositionAndOrientation(body, world.tolist(), [0, 0, 0, 1])
         view = self.client.computeViewMatrixFromYawPitchRoll(
             cameraTargetPosition=camera["target"],
             distance=camera["distance"],

@@ -1,68 +1,79 @@
-"""Reference trajectories x_d(t), xdot_d(t) for both end effectors: the paper's and randomised ones.
+"""Tasks: what the hands must track, where an episode starts, and how a step is rewarded.
 
-Every reference here is a (possibly degenerate) ellipse per arm, x(t) = c + a cos(w t) + b sin(w t):
-a fixed point is a = b = 0. Coordinates are in the robot's task space (``RobotSpec.task_axes``).
+In the style of panda-gym's Task: ``start(rng) -> (q0, reference)``, ``reward(errors, action,
+last_action)`` and ``is_success(errors)``. The paper's scenarios (registered by each robot module) and
+the random circles are tasks; ``make_task(name, robot)`` resolves a name.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
+from dualarm_env.references import DualReference, Ellipse
 from dualarm_env.robots.spec import RobotSpec
+from dualarm_env.validation import real
+
+RANDOM = "random"
 
 
-@dataclass(frozen=True)
-class Ellipse:
-    """x(t) = centre + a cos(omega t) + b sin(omega t) in task space."""
+class Task:
+    """Reward per control step: ``1 - tanh((||e_1|| + ||e_2||) / reward_scale) - action_rate_weight *
+    mean((a_t - a_{t-1})^2)``: a survival bonus of 1 minus a saturating tracking error (reward_scale =
+    0.1 m: a summed error of 0.1 m costs 0.76), so that ending an episode by a collision never pays.
+    Rewards lie in [-4 * action_rate_weight, 1]. Success: both errors below ``success_tolerance`` (m).
+    """
 
-    centre: np.ndarray
-    a: np.ndarray
-    b: np.ndarray
-    omega: float
+    def __init__(self, robot: RobotSpec, reward_scale: float = 0.1, action_rate_weight: float = 0.01,
+                 success_tolerance: float = 0.01):
+        self.robot = robot
+        self.reward_scale = real("reward_scale", reward_scale, 0.0)
+        self.action_rate_weight = real("action_rate_weight", action_rate_weight, 0.0, low_open=False)
+        self.success_tolerance = real("success_tolerance", success_tolerance, 0.0)
 
-    def __call__(self, t: float):
-        c, s = np.cos(self.omega * t), np.sin(self.omega * t)
-        return self.centre + self.a * c + self.b * s, self.omega * (self.b * c - self.a * s)
+    def start(self, rng: np.random.Generator) -> tuple[np.ndarray, DualReference]:
+        raise NotImplementedError
 
+    def reward(self, errors, action, last_action) -> float:
+        rate = float(np.mean((np.asarray(action) - np.asarray(last_action)) ** 2))
+        return float(1.0 - np.tanh(np.sum(errors) / self.reward_scale) - self.action_rate_weight * rate)
 
-@dataclass(frozen=True)
-class DualReference:
-    """The references of both arms: ``reference(t) -> (x_d, xdot_d)``, each of shape (2, m)."""
-
-    arms: tuple[Ellipse, Ellipse]
-
-    def __call__(self, t: float):
-        (x1, v1), (x2, v2) = self.arms[0](t), self.arms[1](t)
-        return np.stack([x1, x2]), np.stack([v1, v2])
-
-
-def fixed_point(x) -> Ellipse:
-    x = np.asarray(x, dtype=float)
-    return Ellipse(x, np.zeros_like(x), np.zeros_like(x), 0.0)
+    def is_success(self, errors) -> bool:
+        return bool(np.all(np.asarray(errors) < self.success_tolerance))
 
 
-def _ellipse(centre, a, b, omega) -> Ellipse:
-    return Ellipse(np.array(centre, float), np.array(a, float), np.array(b, float), omega)
+class RandomCircles(Task):
+    """A random start and a random circle per arm through its hand (``random_task``)."""
+
+    name = RANDOM
+
+    def start(self, rng):
+        return random_task(self.robot, rng)
 
 
-def paper_reference(name: str, ee0: np.ndarray) -> DualReference:
-    """The paper's references (Section III); ``ee0`` (2, m) are the initial end-effector positions."""
-    if name == "modular_regulation":  # x1d = [0.45 + 0.1 sin t; 0.9 + 0.1 cos t], arm 2 holds still
-        return DualReference((_ellipse((0.45, 0.9), (0, 0.1), (0.1, 0), 1.0), fixed_point(ee0[1])))
-    if name == "modular_tracking":  # x1d = [0.4 - 0.1 sin t; 0.9 + 0.1 cos t], x2d = [-0.4 + 0.1 sin t; ...]
-        return DualReference(
-            (_ellipse((0.4, 0.9), (0, 0.1), (-0.1, 0), 1.0), _ellipse((-0.4, 0.9), (0, 0.1), (0.1, 0), 1.0))
-        )
-    if name == "baxter_circles":  # x1d = [0.4 - 0.15 cos 0.5t, -0.15 sin 0.5t, 1], x2d its mirror
-        return DualReference(
-            (
-                _ellipse((0.4, 0, 1), (-0.15, 0, 0), (0, -0.15, 0), 0.5),
-                _ellipse((0.4, 0, 1), (0.15, 0, 0), (0, 0.15, 0), 0.5),
-            )
-        )
-    raise ValueError(f"unknown paper reference {name!r}")
+class PaperScenario(Task):
+    """One of the robot's named scenarios: its start state and reference (``RobotSpec.scenarios``)."""
+
+    def __init__(self, robot: RobotSpec, name: str, **kwargs):
+        super().__init__(robot, **kwargs)
+        self.name, self.scenario = name, robot.scenarios[name]
+
+    def start(self, rng):
+        q0 = np.array(self.scenario.q0, dtype=float)
+        ee0 = self.robot.kinematics.state(q0).ee[:, list(self.robot.task_axes)]
+        return q0, self.scenario.reference(ee0)
+
+
+def task_names(robot: RobotSpec) -> tuple[str, ...]:
+    return (RANDOM, *robot.scenarios)
+
+
+def make_task(name, robot: RobotSpec, **kwargs) -> Task:
+    """``"random"`` or one of the robot's scenario names; kwargs are the reward's."""
+    if isinstance(name, Task):
+        return name
+    if not isinstance(name, str) or name not in task_names(robot):
+        raise ValueError(f"task must be one of {task_names(robot)} for robot {robot.name!r}, got {name!r}")
+    return RandomCircles(robot, **kwargs) if name == RANDOM else PaperScenario(robot, name, **kwargs)
 
 
 def random_task(robot: RobotSpec, rng: np.random.Generator, max_tries: int = 1000):

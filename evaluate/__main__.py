@@ -9,9 +9,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
+from dualarm_env.validation import writable_folder
 from evaluate import figures
 from evaluate.paper import RunSpec, execute, paper_runs
 from evaluate.scenarios import PAPER_SCENARIOS
@@ -29,7 +31,7 @@ def main(argv=None):
     parser.add_argument("--robot", choices=sorted(PAPER_SCENARIOS), help="one run: the robot")
     parser.add_argument("--scenario", help="one run: regulation | tracking (modular), circles (baxter)")
     parser.add_argument("--planner", choices=planner_names(), help="one run: the planner")
-    parser.add_argument("--duration", type=float, help="seconds (default: 10 modular, 4 pi Baxter)")
+    parser.add_argument("--duration", type=float, help="seconds (default: the scenario's, 10 modular, 4 pi Baxter)")
     parser.add_argument("--noise", type=float, default=0.0, help="std (rad/s) of joint-velocity feedback noise (RNN)")
     parser.add_argument("--out", type=Path, default=Path("results"), help="output folder (default: results/)")
     parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
@@ -39,15 +41,20 @@ def main(argv=None):
         parser.error("a single run needs --robot, --scenario and --planner together")
     if args.robot and args.scenario not in PAPER_SCENARIOS[args.robot]:
         parser.error(f"--scenario must be one of {PAPER_SCENARIOS[args.robot]} for --robot {args.robot}")
-    if args.duration is not None and not args.duration > 0:
-        parser.error("--duration must be positive")
-    if args.noise < 0:
-        parser.error("--noise must be >= 0")
+    if args.duration is not None and not (math.isfinite(args.duration) and 0 < args.duration <= 3600):
+        parser.error(f"--duration must be a number of seconds in (0, 3600], got {args.duration}")
+    if not (math.isfinite(args.noise) and args.noise >= 0):
+        parser.error(f"--noise must be a finite standard deviation >= 0 (rad/s), got {args.noise}")
+    if args.noise and args.planner not in (None, "rnn"):
+        parser.error(f"--noise perturbs the RNN's velocity feedback: it needs --planner rnn, got {args.planner}")
+    problem = writable_folder(args.out)
+    if problem:
+        parser.error(f"--out {problem}")
     if all(single):
-        from evaluate.paper import BAXTER_DURATION
+        from dualarm_env import get_robot
         from evaluate.scenarios import run_scenario
 
-        duration = args.duration or (BAXTER_DURATION if args.robot == "baxter" else 10.0)
+        duration = args.duration or get_robot(args.robot).scenarios[args.scenario].duration
         result = run_scenario(args.robot, args.scenario, args.planner, duration, args.noise,
                               progress=_bar(duration, RunSpec(args.robot, args.scenario, args.planner, duration,
                                                               args.noise).name))

@@ -9,12 +9,13 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from dualarm_env import ROBOTS
 from evaluate import figures
 from evaluate.scenarios import CONTROL_DT, run_scenario
 from planners import PLANNERS
 
 PAPER_NOISE_COVARIANCES = (2, 10, 20, 50)  # Section III-A-4: white noise on the joint-velocity feedback
-BAXTER_DURATION = 4 * math.pi  # one period of the circles (omega = 0.5 rad/s)
+NOISE_SCENARIO = ("modular", "tracking")  # where the paper adds the noise
 
 
 @dataclass(frozen=True)
@@ -32,12 +33,15 @@ class RunSpec:
 
 
 def paper_runs(duration: float | None = None) -> list[RunSpec]:
-    """Section III: the modular scenarios (regulation hand, two circles, JMPI comparison on both,
-    velocity-feedback noise at the paper's four levels) and Baxter's circles, through every planner."""
-    modular = duration or 10.0
-    runs = [RunSpec("modular", sc, pl, modular) for sc in ("regulation", "tracking") for pl in PLANNERS]
-    runs += [RunSpec("modular", "tracking", "rnn", modular, math.sqrt(c)) for c in PAPER_NOISE_COVARIANCES]
-    runs += [RunSpec("baxter", "circles", pl, duration or BAXTER_DURATION) for pl in PLANNERS]
+    """Section III: every registered robot's scenarios through every planner, at the paper's run length
+    (or ``duration``), and the velocity-feedback noise of the modular circles at the paper's four levels."""
+    runs = []
+    for robot_name, robot in ROBOTS.items():
+        for name, scenario in robot.scenarios.items():
+            runs += [RunSpec(robot_name, name, pl, duration or scenario.duration) for pl in PLANNERS]
+            if (robot_name, name) == NOISE_SCENARIO:
+                runs += [RunSpec(robot_name, name, "rnn", duration or scenario.duration, math.sqrt(c))
+                         for c in PAPER_NOISE_COVARIANCES]
     return runs
 
 

@@ -7,10 +7,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dualarm_env import DualArmEnv, get_robot
+from dualarm_env import ROBOTS, DualArmEnv, get_robot
 from planners import QPPlanner, make_planner
 
-PAPER_SCENARIOS = {"modular": ("regulation", "tracking"), "baxter": ("circles",)}
+PAPER_SCENARIOS = {name: tuple(robot.scenarios) for name, robot in ROBOTS.items()}  # from the robot registry
 CONTROL_DT = 1e-3  # the paper's planners run at ~1 kHz
 SETTLE_FRACTION = 0.8  # steady state: the last 20% of a run
 
@@ -29,8 +29,8 @@ def run_scenario(robot: str, scenario: str, planner: str, duration: float = 10.0
     ``solution_error`` also solves each tick's QP exactly, to report ||qdot - qdot*|| (slower).
     """
     spec = get_robot(robot)
-    if scenario not in PAPER_SCENARIOS[robot]:
-        raise ValueError(f"scenario must be one of {PAPER_SCENARIOS[robot]} for robot {robot!r}, got {scenario!r}")
+    if scenario not in spec.scenarios:
+        raise ValueError(f"scenario must be one of {tuple(spec.scenarios)} for robot {robot!r}, got {scenario!r}")
     if not (np.isfinite(duration) and duration > 0):
         raise ValueError(f"duration must be a positive number of seconds, got {duration!r}")
     if not (np.isfinite(noise) and noise >= 0):

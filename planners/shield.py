@@ -141,3 +141,13 @@ def _scaled_distance(x, a, scale):
         d = (x[j] - a[j]) / scale[j if scale.shape[0] > 1 else 0]
         total += d * d
     return np.sqrt(total)
+
+
+def make_shield(robot: RobotSpec, backend: str, dt: float | None = None, **options) -> Shield:
+    """The shield behind ``gym.make(..., shield=backend)`` (the env resolves it by name, see
+    dualarm_env/filters.py): a registered solver name."""
+    from planners.registry import solver_names
+
+    if backend not in solver_names():
+        raise ValueError(f"shield must be None or one of {solver_names()}, got {backend!r}")
+    return Shield(robot, backend=backend, dt=dt, **options)

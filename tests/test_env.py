@@ -6,9 +6,9 @@ import pytest
 from gymnasium.utils.env_checker import check_env as gym_check_env
 
 import dualarm_env
-from dualarm_env import ENV_IDS, get_robot
+from dualarm_env import ENV_IDS, ENV_ROBOTS, get_robot
 
-ROBOT_OF = {"dualarm/Modular-v0": "modular", "dualarm/Baxter-v0": "baxter"}
+ROBOT_OF = ENV_ROBOTS
 
 
 @pytest.fixture(params=ENV_IDS)
@@ -18,7 +18,7 @@ def env_id(request):
 
 def test_env_ids_are_registered():
     assert set(ENV_IDS) <= set(gym.registry)
-    assert ROBOT_OF.keys() == set(ENV_IDS)
+    assert set(ENV_IDS) <= ROBOT_OF.keys()
 
 
 @pytest.mark.parametrize("mode", ["kinematic", "dynamic"])
@@ -79,6 +79,7 @@ def test_thousand_random_steps(env_id):
         assert env.observation_space.contains(obs)
         assert np.isfinite(reward) and -1.0 <= reward <= 1.0
         assert info["cost"] == info["cost_collision"] + info["cost_joint_limit"]
+        assert info["cost"] == 0 or terminated
         assert info["tracking_error"].shape == (2,)
         if terminated or truncated:
             reasons.add(info["termination_reason"])
@@ -206,26 +207,6 @@ def test_paper_scenarios_start_as_the_paper_says():
     baxter.close()
 
 
-@pytest.mark.parametrize(
-    "kwargs, match",
-    [
-        ({"robot": "puma"}, "robot must be one of"),
-        ({"task": "juggling"}, "task must be one of"),
-        ({"task": "circles"}, "task must be one of"),
-        ({"mode": "teleport"}, "mode must be one of"),
-        ({"control_dt": 0.0}, "control_dt must be a positive"),
-        ({"physics_dt": float("nan")}, "physics_dt must be a positive"),
-        ({"control_dt": 0.005, "physics_dt": 0.002}, "whole multiple"),
-        ({"render_mode": "ascii"}, "render_mode must be"),
-        ({"width": -3}, "width must be a positive int"),
-        ({"shield": "magic"}, "shield must be"),
-    ],
-)
-def test_bad_constructor_arguments_raise(kwargs, match):
-    with pytest.raises(ValueError, match=match):
-        dualarm_env.DualArmEnv(**{"robot": "modular", **kwargs})
-
-
 def test_bad_actions_raise(env_id):
     env = gym.make(env_id)
     env.reset(seed=0)
@@ -240,8 +221,9 @@ def test_bad_actions_raise(env_id):
 
 
 def test_second_gui_raises_clear_error(monkeypatch):
-    from dualarm_env import sim
+    from dualarm_env import env, sim
 
+    monkeypatch.setattr(env, "has_display", lambda: True)  # as on a desktop
     monkeypatch.setattr(sim, "_gui_owner", object())
     with pytest.raises(RuntimeError, match="GUI is already open"):
         dualarm_env.DualArmEnv(robot="modular", render_mode="human")

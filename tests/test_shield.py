@@ -7,11 +7,10 @@ from states import near_contact
 
 import dualarm_env
 from dualarm_env import ENV_IDS, get_robot
+from dualarm_env import ENV_ROBOTS as ROBOT_OF
 from evaluate.scenarios import run_scenario
 from planners import ExpertPolicy, make_solver, solver_names
 from planners.shield import Shield
-
-ROBOT_OF = {"dualarm/Modular-v0": "modular", "dualarm/Baxter-v0": "baxter"}
 
 
 def _random_state(robot, rng):
@@ -119,7 +118,7 @@ def test_wrapper_refuses_double_shield_and_bad_backend():
     env = gym.make("dualarm/Modular-v0", shield="rnn")
     with pytest.raises(ValueError, match="already has a shield"):
         dualarm_env.SafetyShield(env)
-    with pytest.raises(ValueError, match="backend must be one of"):
+    with pytest.raises(ValueError, match="shield must be None or one of"):
         dualarm_env.SafetyShield(gym.make("dualarm/Modular-v0"), backend="cbf")
 
 

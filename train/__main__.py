@@ -58,7 +58,7 @@ def main(argv=None):
               "command": shlex.join(["python", "-m", "train", *argv])}
     try:
         results = run(config)
-    except (ValueError, FileExistsError) as error:
+    except (ValueError, TypeError, FileExistsError) as error:
         print(f"python -m train: error: {error}", file=sys.stderr)
         return 2
     results.pop("eval_history")

@@ -26,6 +26,7 @@ import numpy as np
 import yaml
 
 from dualarm_env import ENV_IDS  # importing dualarm_env registers the ids
+from dualarm_env.validation import writable_folder
 from planners import solver_names
 
 ALGOS = ("ppo", "sac")
@@ -92,14 +93,41 @@ def resolve_config(config: dict) -> dict:
     for key in ("eval_freq", "checkpoint_freq", "seed"):
         if not (isinstance(cfg[key], int) and cfg[key] >= 0):
             raise ValueError(f"{key} must be a non-negative int, got {cfg[key]!r}")
-    hp = {**load_hyperparams(cfg["algo"], cfg["env"]), **cfg["hyperparams"]}
-    cfg["n_envs"] = int(cfg["n_envs"] or hp.get("n_envs", 1))
-    if cfg["n_envs"] < 1:
-        raise ValueError(f"n_envs must be >= 1, got {cfg['n_envs']}")
+    problem = writable_folder(cfg["log_dir"])
+    if problem:
+        raise ValueError(f"log_dir: {problem}")
+    base = load_hyperparams(cfg["algo"], cfg["env"])
+    _check_overrides(cfg["algo"], base, cfg["hyperparams"])
+    hp = {**base, **cfg["hyperparams"]}
+    n_envs = hp.get("n_envs", 1) if cfg["n_envs"] is None else cfg["n_envs"]
+    if isinstance(n_envs, bool) or not isinstance(n_envs, int) or n_envs < 1:
+        raise ValueError(f"n_envs must be a positive int, got {n_envs!r}")
+    cfg["n_envs"] = n_envs
     hp["n_envs"] = cfg["n_envs"]
     cfg["hyperparams"] = hp
     cfg["log_dir"] = str(cfg["log_dir"])
     return cfg
+
+
+EXTRA_KEYS = ("n_envs", "normalize", "policy")  # hyperparameter keys that are ours, not the algorithm's
+
+
+def _check_overrides(algo: str, base: dict, overrides: dict):
+    """Each override must name a keyword of the SB3 algorithm (or one of ``EXTRA_KEYS``) and, where the
+    file sets the key to a number, be a number too: caught here, not deep inside SB3 after setup."""
+    import inspect
+
+    from stable_baselines3 import PPO, SAC
+
+    allowed = set(inspect.signature({"ppo": PPO, "sac": SAC}[algo].__init__).parameters) - {"self", "env"}
+    allowed |= set(EXTRA_KEYS)
+    for key, value in overrides.items():
+        if key not in allowed:
+            raise ValueError(f"hyperparameter {key!r} is not a {algo.upper()} argument; allowed: {sorted(allowed)}")
+        default = base.get(key)
+        numeric = isinstance(default, (int, float)) and not isinstance(default, bool)
+        if numeric and (isinstance(value, bool) or not isinstance(value, (int, float))):
+            raise ValueError(f"hyperparameter {key!r} must be a number like {default!r}, got {value!r}")
 
 
 def run_dir_of(cfg: dict) -> Path:
@@ -194,8 +222,11 @@ def _prepare_folder(cfg, run_dir: Path):
         stored = yaml.safe_load((run_dir / "config.yml").read_text())
         keep = ("timesteps", "resume", "progress_bar", "verbose", "log_dir")
         return {**stored, **{k: cfg[k] for k in keep}, "command": cfg["command"]}, checkpoint
+    if cfg["resume"] and not cfg["overwrite"]:
+        raise ValueError(f"resume: no checkpoint at {checkpoint}; start the run without --resume (or pass "
+                         "--overwrite to start it again)")
     if run_dir.exists() and any(run_dir.iterdir()):
-        if cfg["overwrite"] or cfg["resume"]:  # resume without a checkpoint starts afresh
+        if cfg["overwrite"]:
             shutil.rmtree(run_dir)
         else:
             raise FileExistsError(f"{run_dir} already holds a run; pass resume=True (--resume) to continue "

@@ -1,16 +1,8 @@
-"""Robot descriptions: ``get_robot(name)`` for name in ``ROBOTS``."""
+"""Robot descriptions, one module each, registered by name: ``get_robot(name)`` for name in ``ROBOTS``."""
 
-from dualarm_env.robots.baxter import BAXTER
-from dualarm_env.robots.modular import MODULAR
+from dualarm_env.robots import baxter, modular  # noqa: F401  (each registers itself)
+from dualarm_env.robots.registry import ENV_ROBOTS, ROBOTS, env_ids, get_robot, register_robot, robot_of
 from dualarm_env.robots.spec import PlannerParameters, RobotSpec, Scenario
 
-ROBOTS = {"modular": MODULAR, "baxter": BAXTER}
-
-
-def get_robot(name: str) -> RobotSpec:
-    if name not in ROBOTS:
-        raise ValueError(f"robot must be one of {tuple(ROBOTS)}, got {name!r}")
-    return ROBOTS[name]
-
-
-__all__ = ["ROBOTS", "PlannerParameters", "RobotSpec", "Scenario", "get_robot"]
+__all__ = ["ENV_ROBOTS", "ROBOTS", "PlannerParameters", "RobotSpec", "Scenario", "env_ids", "get_robot",
+           "register_robot", "robot_of"]

@@ -12,6 +12,8 @@ inside the paper's limits.
 import numpy as np
 
 from dualarm_env.kinematics import KeyPoint
+from dualarm_env.references import DualReference, ellipse
+from dualarm_env.robots.registry import register_robot
 from dualarm_env.robots.spec import ASSETS, PlannerParameters, RobotSpec, Scenario
 
 ARM1, ARM2 = "right", "left"
@@ -59,7 +61,10 @@ BAXTER = RobotSpec(
     q_lower=tuple(np.tile(_LOWER, 2)),
     q_upper=tuple(np.tile(_UPPER, 2)),
     qdot_max=(2.0,) * 14,
-    scenarios={"circles": Scenario(_Q1 + _Q2, "baxter_circles")},
+    # x1d = [0.4 - 0.15 cos 0.5t, -0.15 sin 0.5t, 1], x2d its mirror; the paper shows one period (4 pi s)
+    scenarios={"circles": Scenario(_Q1 + _Q2, lambda ee0: DualReference((
+        ellipse((0.4, 0, 1), (-0.15, 0, 0), (0, -0.15, 0), 0.5), ellipse((0.4, 0, 1), (0.15, 0, 0), (0, 0.15, 0), 0.5))),
+        4 * np.pi, "both hands go round one circle, opposite each other (Section III-B)")},
     nominal_q=_Q1 + _Q2,
     random_spread=0.3,
     workspace=((-0.5, -1.5, 0.0), (1.5, 1.5, 2.0)),
@@ -67,3 +72,5 @@ BAXTER = RobotSpec(
     urdf_flags=("URDF_USE_IMPLICIT_CYLINDER",),
     planner=PlannerParameters(),
 )
+
+register_robot(BAXTER, env_id="dualarm/Baxter-v0")

@@ -3,6 +3,8 @@
 import numpy as np
 
 from dualarm_env.kinematics import KeyPoint
+from dualarm_env.references import DualReference, ellipse, fixed_point
+from dualarm_env.robots.registry import register_robot
 from dualarm_env.robots.spec import ASSETS, RobotSpec, Scenario
 
 LINK_LENGTHS = (0.225, 0.15, 0.125, 0.10)
@@ -36,13 +38,21 @@ MODULAR = RobotSpec(
     q_upper=(2.0,) * 8,
     qdot_max=(2.0,) * 8,
     scenarios={
-        # Section III-A-1: arm 1 tracks a circle, arm 2 holds its initial end-effector position
-        "regulation": Scenario((_P2, -_P6, -_P6, -_P6, _P4, _P6, _P6, _P6), "modular_regulation"),
-        # Section III-A-2 (and 3, 4): both arms track circles
-        "tracking": Scenario((_P2, -_P6, -_P6, -_P6, _P2, _P6, _P6, _P6), "modular_tracking"),
+        # Section III-A-1: x1d = [0.45 + 0.1 sin t; 0.9 + 0.1 cos t], arm 2 holds its initial position
+        "regulation": Scenario((_P2, -_P6, -_P6, -_P6, _P4, _P6, _P6, _P6),
+                               lambda ee0: DualReference((ellipse((0.45, 0.9), (0, 0.1), (0.1, 0), 1.0),
+                                                          fixed_point(ee0[1]))),
+                               10.0, "arm 1 tracks a circle, arm 2 holds its hand still (Section III-A-1)"),
+        # Section III-A-2 (and 3, 4): x1d = [0.4 - 0.1 sin t; 0.9 + 0.1 cos t], x2d = [-0.4 + 0.1 sin t; ...]
+        "tracking": Scenario((_P2, -_P6, -_P6, -_P6, _P2, _P6, _P6, _P6),
+                             lambda ee0: DualReference((ellipse((0.4, 0.9), (0, 0.1), (-0.1, 0), 1.0),
+                                                        ellipse((-0.4, 0.9), (0, 0.1), (0.1, 0), 1.0))),
+                             10.0, "both arms track circles (Section III-A-2 to 4)"),
     },
     nominal_q=(_P2, -_P6, -_P6, -_P6, _P2, _P6, _P6, _P6),
     random_spread=0.35,
     workspace=((-1.0, -0.1, 0.0), (1.0, 0.1, 1.5)),
     camera={"target": (0.0, 0.0, 0.85), "distance": 1.5, "yaw": 0.0, "pitch": -5.0},
 )
+
+register_robot(MODULAR, env_id="dualarm/Modular-v0")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 from pathlib import Path
@@ -30,10 +31,16 @@ class PlannerParameters:
 
 @dataclass(frozen=True)
 class Scenario:
-    """A named start state and the reference it is paired with in the paper (see ``dualarm_env.tasks``)."""
+    """A named start state, its reference and the paper's run length.
+
+    ``reference(ee0)`` builds the DualReference from the initial hand positions ee0 (2, m) (a hand that
+    holds still holds where it starts).
+    """
 
     q0: tuple[float, ...]
-    reference: str  # name of a reference builder in dualarm_env.tasks.PAPER_REFERENCES
+    reference: Callable  # ee0 (2, m) -> dualarm_env.references.DualReference
+    duration: float  # seconds the paper runs it
+    description: str = ""
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,71 @@
+"""The observation, declared once: each term's name, size, bounds and getter generate the space, the
+layout (name -> slice) and the vector, so the three cannot drift apart."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from gymnasium import spaces
+
+
+@dataclass(frozen=True)
+class ObservationTerm:
+    name: str
+    size: int
+    low: np.ndarray
+    high: np.ndarray
+    get: Callable  # frame -> (size,) array, the frame being what the spec's ``prepare(env)`` returns
+    doc: str = ""
+
+
+class ObservationSpec:
+    """``prepare(env)`` computes once per observation what several terms share (default: the env)."""
+
+    def __init__(self, terms, prepare: Callable = lambda env: env):
+        self.terms, self.prepare = tuple(terms), prepare
+        for term in self.terms:
+            if term.low.shape != (term.size,) or term.high.shape != (term.size,):
+                raise ValueError(f"observation term {term.name!r}: bounds must have shape ({term.size},)")
+        edges = np.cumsum([0] + [t.size for t in self.terms])
+        self.layout = {t.name: slice(int(a), int(b)) for t, a, b in zip(self.terms, edges[:-1], edges[1:])}
+        low = np.concatenate([t.low for t in self.terms]).astype(np.float32)
+        high = np.concatenate([t.high for t in self.terms]).astype(np.float32)
+        self.space = spaces.Box(low, high, dtype=np.float32)
+
+    def vector(self, env) -> np.ndarray:
+        frame = self.prepare(env)
+        obs = np.concatenate([term.get(frame) for term in self.terms])
+        return np.clip(obs, self.space.low, self.space.high).astype(np.float32)
+
+
+def tracking_observation(robot) -> ObservationSpec:
+    """The default observation: joints, hands, references, errors and per-arm key-point clearances."""
+    n, m = robot.n, robot.m
+    q_lower, q_upper, qdot_max = robot.limits
+    lo_ws, hi_ws = (np.array(v, dtype=float)[list(robot.task_axes)] for v in robot.workspace)
+    a, b = (len(points) for points in robot.key_points)
+    axes = list(robot.task_axes)
+    reach = np.full(2 * m, 5.0)
+
+    def prepare(env):
+        x_d, xdot_d = env.target()
+        return {"q": env.q, "qdot": env.qdot, "ee": env.state.ee[:, axes], "x_d": x_d, "xdot_d": xdot_d,
+                "d": env.state.pair_distances()}
+
+    return ObservationSpec([
+        ObservationTerm("q", n, q_lower - 1.0, q_upper + 1.0, lambda f: f["q"], "joint angles (rad)"),
+        ObservationTerm("qdot", n, -1.5 * qdot_max, 1.5 * qdot_max, lambda f: f["qdot"], "joint velocities (rad/s)"),
+        ObservationTerm("ee", 2 * m, np.tile(lo_ws, 2), np.tile(hi_ws, 2), lambda f: f["ee"].ravel(),
+                        "hand positions x_1, x_2 in task space (m)"),
+        ObservationTerm("x_d", 2 * m, np.tile(lo_ws, 2), np.tile(hi_ws, 2), lambda f: f["x_d"].ravel(),
+                        "references x_1d, x_2d (m)"),
+        ObservationTerm("xdot_d", 2 * m, -reach, reach, lambda f: f["xdot_d"].ravel(), "reference velocities (m/s)"),
+        ObservationTerm("error", 2 * m, -reach, reach, lambda f: (f["x_d"] - f["ee"]).ravel(),
+                        "tracking errors x_d - x (m)"),
+        ObservationTerm("min_distance_arm1", a, np.zeros(a), np.full(a, 5.0), lambda f: f["d"].min(axis=1),
+                        "per key point of arm 1: distance to the nearest key point of arm 2 (m)"),
+        ObservationTerm("min_distance_arm2", b, np.zeros(b), np.full(b, 5.0), lambda f: f["d"].min(axis=0),
+                        "per key point of arm 2: distance to the nearest key point of arm 1 (m)"),
+    ], prepare)

@@ -1,0 +1,45 @@
+"""Reference trajectories x_d(t), xdot_d(t) for both end effectors, as data.
+
+Every reference here is a (possibly degenerate) ellipse per arm, x(t) = c + a cos(w t) + b sin(w t):
+a fixed point is a = b = 0. Coordinates are in the robot's task space (``RobotSpec.task_axes``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Ellipse:
+    """x(t) = centre + a cos(omega t) + b sin(omega t) in task space."""
+
+    centre: np.ndarray
+    a: np.ndarray
+    b: np.ndarray
+    omega: float
+
+    def __call__(self, t: float):
+        c, s = np.cos(self.omega * t), np.sin(self.omega * t)
+        return self.centre + self.a * c + self.b * s, self.omega * (self.b * c - self.a * s)
+
+
+@dataclass(frozen=True)
+class DualReference:
+    """The references of both arms: ``reference(t) -> (x_d, xdot_d)``, each of shape (2, m)."""
+
+    arms: tuple[Ellipse, Ellipse]
+
+    def __call__(self, t: float):
+        (x1, v1), (x2, v2) = self.arms[0](t), self.arms[1](t)
+        return np.stack([x1, x2]), np.stack([v1, v2])
+
+
+def fixed_point(x) -> Ellipse:
+    x = np.asarray(x, dtype=float)
+    return Ellipse(x, np.zeros_like(x), np.zeros_like(x), 0.0)
+
+
+def ellipse(centre, a, b, omega) -> Ellipse:
+    return Ellipse(np.array(centre, float), np.array(a, float), np.array(b, float), float(omega))

@@ -1,0 +1,54 @@
+"""One registry of robots: a robot module registers its RobotSpec (with its named scenarios) and its
+Gymnasium id here, and everything else (``ENV_IDS``, the CLIs' choices, ``evaluate``, the benchmarks,
+the tests) reads it. A new robot is one module plus its URDF:
+
+    register_robot(MY_ROBOT, env_id="dualarm/MyRobot-v0")
+"""
+
+from __future__ import annotations
+
+from gymnasium.envs.registration import register, registry
+
+from dualarm_env.robots.spec import RobotSpec
+
+ROBOTS: dict[str, RobotSpec] = {}
+ENV_ROBOTS: dict[str, str] = {}  # Gymnasium id -> robot name
+MAX_EPISODE_STEPS = 250  # 10 s at the default 25 Hz control rate
+
+
+def register_robot(spec: RobotSpec, env_id: str | None = None, max_episode_steps: int = MAX_EPISODE_STEPS,
+                   overwrite: bool = False) -> RobotSpec:
+    """Make ``spec`` available by name (``get_robot``) and, with ``env_id``, to ``gym.make(env_id)``."""
+    if not isinstance(spec, RobotSpec):
+        raise TypeError(f"spec must be a RobotSpec, got {type(spec).__name__}")
+    if spec.name in ROBOTS and ROBOTS[spec.name] is not spec and not overwrite:
+        raise ValueError(f"a robot named {spec.name!r} is already registered (pass overwrite=True to replace it)")
+    ROBOTS[spec.name] = spec
+    if env_id is not None:
+        if env_id in ENV_ROBOTS and ENV_ROBOTS[env_id] != spec.name and not overwrite:
+            raise ValueError(f"env id {env_id!r} already belongs to robot {ENV_ROBOTS[env_id]!r}")
+        ENV_ROBOTS[env_id] = spec.name
+        if env_id in registry:
+            del registry[env_id]
+        register(id=env_id, entry_point="dualarm_env.env:DualArmEnv", kwargs={"robot": spec.name},
+                 max_episode_steps=max_episode_steps)
+    return spec
+
+
+def get_robot(name: str) -> RobotSpec:
+    if name not in ROBOTS:
+        raise ValueError(f"robot must be one of {tuple(ROBOTS)}, got {name!r}")
+    return ROBOTS[name]
+
+
+def env_ids() -> tuple[str, ...]:
+    """Every registered Gymnasium id of this library."""
+    return tuple(ENV_ROBOTS)
+
+
+def robot_of(env_id: str) -> RobotSpec:
+    """The robot behind a registered id (``dualarm_env:`` prefix allowed)."""
+    env_id = env_id.split(":")[-1]
+    if env_id not in ENV_ROBOTS:
+        raise ValueError(f"env id must be one of {env_ids()}, got {env_id!r}")
+    return ROBOTS[ENV_ROBOTS[env_id]]

@@ -1,0 +1,79 @@
+"""SafetyMonitor: every physics substep checked, every violation counted, nothing lost.
+
+Two kinds of violation, each with its own cost: ``collision`` (PyBullet reports a penetration between a
+link of arm 1 and a link of arm 2, or two key points closer than the sum of their envelope radii;
+PyBullet is asked only when spheres covering every collision shape (envelope.py) overlap, so the check
+stays exact) and
+``joint_limit`` (a joint outside the paper's angle limits). Over one control step the monitor records,
+per kind, how many substeps violated it and the first one that did; the step's costs are 1 per kind
+seen (``cost = cost_collision + cost_joint_limit``), whether or not the episode terminates. Cost-based
+safe RL (Lagrangian methods) trains with ``terminate_on_violation=False`` and needs exactly this.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from dualarm_env.envelope import ContactGate
+
+KINDS = ("collision", "joint_limit")
+
+
+class SafetyMonitor:
+    """``begin()`` each control step, ``check(q, min_distance)`` each substep, ``report()`` at the end."""
+
+    def __init__(self, robot, sim):
+        self.q_lower, self.q_upper, _ = robot.limits
+        self.touch = 2 * robot.envelope_radius
+        self.sim = sim
+        self.gate = ContactGate(robot)  # PyBullet is asked only when a contact is geometrically possible
+        self.begin()
+
+    def begin(self):
+        self.counts = dict.fromkeys(KINDS, 0)
+        self.first = dict.fromkeys(KINDS)
+        self.order: list[str] = []  # kinds in the order they first occurred
+        self.min_distance = np.inf
+        self.substeps = 0
+
+    def check(self, q, min_distance: float) -> bool:
+        """Record the state after one substep; True if it violates anything."""
+        index = self.substeps
+        self.substeps += 1
+        self.min_distance = min(self.min_distance, min_distance)
+        violated = False
+        if min_distance < self.touch or (self.gate.possible(q) and self.sim.arms_in_contact()):
+            violated = self._record("collision", index)
+        if _outside(q, self.q_lower, self.q_upper):
+            violated = self._record("joint_limit", index)
+        return violated
+
+    def _record(self, kind: str, index: int) -> bool:
+        if self.counts[kind] == 0:
+            self.first[kind] = index
+            self.order.append(kind)
+        self.counts[kind] += 1
+        return True
+
+    @property
+    def first_kind(self) -> str | None:
+        return self.order[0] if self.order else None
+
+    def report(self) -> dict:
+        """The step's safety entries of ``info``."""
+        costs = {f"cost_{kind}": float(self.counts[kind] > 0) for kind in KINDS}
+        return {
+            "cost": sum(costs.values()),
+            **costs,
+            "violations": {kind: {"substeps": self.counts[kind], "first_substep": self.first[kind]} for kind in KINDS},
+            "min_distance": float(self.min_distance),
+        }
+
+
+@njit(cache=True)
+def _outside(q, lower, upper):
+    for j in range(q.shape[0]):
+        if q[j] < lower[j] or q[j] > upper[j]:
+            return True
+    return False
