@@ -160,6 +160,7 @@ class DualArmEnv(gym.Env):
             self._physics_step(qdot_cmd)
             if self.monitor.check(self.q, self._substep_distance()) and self.terminate_on_violation:
                 break
+        self.sim.flush()  # PyBullet shows the step's final state to anyone who looks
         self.state = self.kinematics.state(self.q)
         errors = self._errors()
         reward = self.task.reward(errors, action, self._last_action)
@@ -177,7 +178,7 @@ class DualArmEnv(gym.Env):
         if self.mode == "kinematic":
             self.q = self.q + qdot * self.physics_dt
             self.qdot = qdot.copy()
-            self.sim.set_state(self.q, self.qdot)
+            self.sim.set_state(self.q, self.qdot, lazy=True)  # PyBullet gets it when a contact is possible
         else:
             self.sim.command_velocity(qdot)
             self.q, self.qdot = self.sim.step()

@@ -81,6 +81,7 @@ class BulletSim:
         self._efforts = [self.client.getJointInfo(self.body, j)[10] for j in self.joint_indices]
         self._filter_to_arm_pairs(children)
         self._closed = False
+        self._pending = None
 
     def _filter_to_arm_pairs(self, parent_of):
         """Enable collisions only between links of arm 1 and links of arm 2."""
@@ -95,8 +96,22 @@ class BulletSim:
                 self.client.setCollisionFilterPair(self.body, self.body, a, b, int(enable))
         self.arm_links = tuple(tuple(lk for lk in links if arm_of[lk] == k) for k in (0, 1))
 
-    def set_state(self, q, qdot):
-        """Teleport the joints (positions and velocities), and zero the motor targets in dynamic mode."""
+    def set_state(self, q, qdot, lazy: bool = False):
+        """Teleport the joints (positions and velocities), and zero the motor targets in dynamic mode.
+
+        ``lazy``: only remember the state; PyBullet gets it when something needs it (a contact query, a
+        frame, ``flush``). Kinematic rollouts then skip the ~15 us call on substeps that ask PyBullet nothing.
+        """
+        self._pending = (q, qdot)
+        if not lazy:
+            self.flush()
+
+    def flush(self):
+        """Hand a lazily set state to PyBullet."""
+        if self._pending is None:
+            return
+        q, qdot = self._pending
+        self._pending = None
         p.resetJointStatesMultiDof(self.body, self.joint_indices, [[v] for v in q],
                                    targetVelocities=[[v] for v in qdot], physicsClientId=self._id)
         if self.dynamic:
@@ -109,12 +124,14 @@ class BulletSim:
 
     def step(self):
         """One physics step (dynamic mode); returns the joint positions and velocities."""
+        self.flush()
         p.stepSimulation(physicsClientId=self._id)
         states = p.getJointStates(self.body, self.joint_indices, physicsClientId=self._id)
         return np.array([s[0] for s in states]), np.array([s[1] for s in states])
 
     def arms_in_contact(self) -> bool:
         """True when a link of arm 1 penetrates a link of arm 2 at the current state."""
+        self.flush()
         if not self.dynamic:
             p.performCollisionDetection(physicsClientId=self._id)
         return any(c[8] < 0.0 for c in p.getContactPoints(self.body, self.body, physicsClientId=self._id))
@@ -133,6 +150,7 @@ class BulletSim:
 
     def render(self, width: int, height: int, camera: dict, targets=None) -> np.ndarray:
         """An RGB frame; ``targets`` (2, m) in task space draws the references (arm 1 red, arm 2 blue)."""
+        self.flush()
         markers = self._markers()
         if targets is not None:
             for body, x in zip(markers, np.asarray(targets)):

@@ -154,3 +154,22 @@ def test_train_cli_errors_are_one_line_and_come_first(argv, match, tmp_path, cap
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and re.search(match, err), err
     assert not list((tmp_path / "runs").glob("*/*")), "no run folder: the error came before any work"
+
+
+def test_rl_zoo_trains_from_our_hyperparameter_files_and_records_video(tmp_path):
+    """rl-baselines3-zoo reads train/hyperparams/*.yml as they are; train.zoo runs its record_video."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    pytest.importorskip("rl_zoo3")
+    conf = Path(__file__).resolve().parents[1] / "train" / "hyperparams" / "ppo.yml"
+    logs = tmp_path / "logs"
+    subprocess.run([sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", "dualarm/Modular-v0",
+                    "--gym-packages", "dualarm_env", "--conf-file", str(conf), "-n", "2048", "-f", str(logs),
+                    "--eval-freq", "-1", "--seed", "0"], check=True, timeout=600, capture_output=True, cwd=tmp_path)
+    assert (logs / "ppo" / "dualarm-Modular-v0_1" / "dualarm-Modular-v0.zip").exists()
+    subprocess.run([sys.executable, "-m", "train.zoo", "record_video", "--algo", "ppo", "--env", "dualarm/Modular-v0",
+                    "-f", str(logs), "-n", "20", "--exp-id", "1", "-o", str(tmp_path / "video")], check=True,
+                   timeout=600, capture_output=True, cwd=Path(__file__).resolve().parents[1])
+    assert list((tmp_path / "video").glob("*.mp4"))

@@ -33,7 +33,8 @@ def parse_args(argv):
     p.add_argument("--algo", default=DEFAULTS["algo"], choices=ALGOS)
     p.add_argument("--shield", default=DEFAULTS["shield"], choices=SHIELDS)
     p.add_argument("--seed", type=int, default=DEFAULTS["seed"])
-    p.add_argument("--timesteps", type=int, default=DEFAULTS["timesteps"], help="target total timesteps")
+    p.add_argument("--timesteps", type=int, default=DEFAULTS["timesteps"],
+                   help="target total timesteps (default: n_timesteps of the hyperparameter file)")
     p.add_argument("--n-envs", type=int, default=None, help="parallel envs (default: from the hyperparameters)")
     p.add_argument("--pretrain", choices=["bc"], default=None, help="behaviour cloning from the RNN planner")
     p.add_argument("--bc-steps", type=int, default=DEFAULTS["bc_steps"], help="expert transitions for BC")

@@ -39,7 +39,7 @@ DEFAULTS = {
     "algo": "ppo",
     "shield": "none",
     "seed": 0,
-    "timesteps": 100_000,
+    "timesteps": None,  # None: the hyperparameter file's n_timesteps
     "n_envs": None,  # None: from the hyperparameter file
     "pretrain": None,
     "bc_steps": 10_000,  # expert transitions collected for behaviour cloning
@@ -70,11 +70,11 @@ MONITOR_KEYS = ("cost", "cost_collision", "cost_joint_limit", "shield_correction
 
 
 def load_hyperparams(algo: str, env_id: str) -> dict:
-    """The YAML entry ``train/hyperparams/{algo}.yml[env_id]``."""
+    """The YAML entry ``train/hyperparams/{algo}.yml[env_id]``, else its ``default`` entry (as the zoo)."""
     table = yaml.safe_load((HYPERPARAMS_DIR / f"{algo}.yml").read_text())
-    if env_id not in table:
+    if env_id not in table and "default" not in table:
         raise ValueError(f"no {algo} hyperparameters for {env_id!r}; known: {sorted(table)}")
-    return table[env_id]
+    return copy.deepcopy(table.get(env_id, table.get("default")))
 
 
 def resolve_config(config: dict) -> dict:
@@ -87,8 +87,8 @@ def resolve_config(config: dict) -> dict:
     for key, allowed in (("env", ENV_IDS), ("algo", ALGOS), ("shield", SHIELDS), ("pretrain", PRETRAIN)):
         if cfg[key] not in allowed:
             raise ValueError(f"{key} must be one of {list(allowed)}, got {cfg[key]!r}")
-    for key in ("timesteps", "bc_steps", "bc_epochs", "eval_episodes", "n_threads"):
-        if not (isinstance(cfg[key], int) and cfg[key] > 0):
+    for key in ("bc_steps", "bc_epochs", "eval_episodes", "n_threads") + (("timesteps",) if cfg["timesteps"] is not None else ()):
+        if isinstance(cfg[key], bool) or not (isinstance(cfg[key], int) and cfg[key] > 0):
             raise ValueError(f"{key} must be a positive int, got {cfg[key]!r}")
     for key in ("eval_freq", "checkpoint_freq", "seed"):
         if not (isinstance(cfg[key], int) and cfg[key] >= 0):
@@ -104,12 +104,16 @@ def resolve_config(config: dict) -> dict:
         raise ValueError(f"n_envs must be a positive int, got {n_envs!r}")
     cfg["n_envs"] = n_envs
     hp["n_envs"] = cfg["n_envs"]
+    if cfg["timesteps"] is None:
+        cfg["timesteps"] = int(hp.get("n_timesteps", 100_000))
+    if not isinstance(hp.get("env_kwargs", {}), dict):
+        raise TypeError(f"env_kwargs must be a mapping of DualArmEnv arguments, got {hp['env_kwargs']!r}")
     cfg["hyperparams"] = hp
     cfg["log_dir"] = str(cfg["log_dir"])
     return cfg
 
 
-EXTRA_KEYS = ("n_envs", "normalize", "policy")  # hyperparameter keys that are ours, not the algorithm's
+EXTRA_KEYS = ("n_envs", "normalize", "policy", "n_timesteps", "env_kwargs")  # the zoo's keys, not the algorithm's
 
 
 def _check_overrides(algo: str, base: dict, overrides: dict):
@@ -178,15 +182,19 @@ def make_env(env_id: str, shield: str, monitor_file: str | None = None, **env_kw
 
 
 def _vec_env(cfg, n_envs, monitor_dir=None, normalize=False, training=True):
+    """``normalize``: False, True (observations only) or VecNormalize kwargs (the zoo's dict form)."""
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    env_kwargs = cfg["hyperparams"].get("env_kwargs", {})
 
     def factory(rank):
         path = None if monitor_dir is None else str(Path(monitor_dir) / str(rank))
-        return lambda: make_env(cfg["env"], cfg["shield"], path)
+        return lambda: make_env(cfg["env"], cfg["shield"], path, **env_kwargs)
 
     venv = DummyVecEnv([factory(i) for i in range(n_envs)])
     if normalize:
-        venv = VecNormalize(venv, norm_obs=True, norm_reward=False, training=training)
+        options = {"norm_obs": True, "norm_reward": False, **(normalize if isinstance(normalize, dict) else {})}
+        venv = VecNormalize(venv, training=training, **options)
     return venv
 
 
@@ -251,7 +259,8 @@ def run(config: dict) -> dict:
     torch.set_num_threads(cfg["n_threads"])
     algo_cls = {"ppo": PPO, "sac": SAC}[cfg["algo"]]
     hp = dict(cfg["hyperparams"])
-    hp.pop("n_envs")
+    for key in ("n_envs", "n_timesteps", "env_kwargs"):
+        hp.pop(key, None)
     normalize, policy = hp.pop("normalize", False), hp.pop("policy", "MlpPolicy")
 
     env = _vec_env(cfg, cfg["n_envs"], run_dir / "monitor", normalize=normalize)

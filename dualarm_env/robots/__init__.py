@@ -1,8 +1,12 @@
 """Robot descriptions, one module each, registered by name: ``get_robot(name)`` for name in ``ROBOTS``."""
 
-from dualarm_env.robots import baxter, modular  # noqa: F401  (each registers itself)
+import importlib
+
 from dualarm_env.robots.registry import ENV_ROBOTS, ROBOTS, env_ids, get_robot, register_robot, robot_of
 from dualarm_env.robots.spec import PlannerParameters, RobotSpec, Scenario
+
+for _module in ("modular", "baxter"):  # each registers itself, in this order (the paper's)
+    importlib.import_module(f"dualarm_env.robots.{_module}")
 
 __all__ = ["ENV_ROBOTS", "ROBOTS", "PlannerParameters", "RobotSpec", "Scenario", "env_ids", "get_robot",
            "register_robot", "robot_of"]

@@ -1,9 +1,12 @@
-# PPO hyperparameters per env id (keys: SB3 PPO kwargs, plus n_envs, normalize, policy_kwargs).
+# PPO hyperparameters per env id, in rl-baselines3-zoo's format (it reads this file as it is: see README),
+# keys: SB3 PPO kwargs plus n_timesteps, n_envs, normalize, env_kwargs. `default` serves any other id.
 # Tuned on dualarm/Modular-v0 for a 2-core CPU: 4 DummyVecEnv workers, small MLPs, one torch thread.
 # Eval return 27 -> 155 in 50k steps (gamma 0.99), 28 -> 168 (gamma 0.98); n_steps 256 / batch 64 was slower.
-dualarm/Modular-v0:
+default: &default
+  n_timesteps: 500000
   n_envs: 4
-  normalize: true          # VecNormalize on observations (tracking errors are ~1e-2 m, angles ~1 rad)
+  normalize: {norm_obs: true, norm_reward: false}  # tracking errors are ~1e-2 m, angles ~1 rad
+  env_kwargs: {}           # DualArmEnv kwargs, e.g. {terminate_on_violation: false} for cost-based methods
   policy: MlpPolicy
   n_steps: 512             # x 4 envs = 2048 samples per update
   batch_size: 128
@@ -18,19 +21,6 @@ dualarm/Modular-v0:
     net_arch: [128, 128]
     log_std_init: -1.0     # std 0.37 of the [-1, 1] action: random joint-limit hits are rarer early on
 
-dualarm/Baxter-v0:
-  n_envs: 4
-  normalize: true
-  policy: MlpPolicy
-  n_steps: 512
-  batch_size: 128
-  n_epochs: 10
-  learning_rate: 3.0e-4
-  gamma: 0.98
-  gae_lambda: 0.95
-  clip_range: 0.2
-  ent_coef: 0.0
-  max_grad_norm: 0.5
-  policy_kwargs:
-    net_arch: [128, 128]
-    log_std_init: -1.0
+dualarm/Modular-v0: *default
+
+dualarm/Baxter-v0: *default

@@ -1,10 +1,13 @@
-# SAC hyperparameters per env id (keys: SB3 SAC kwargs, plus n_envs, normalize, policy_kwargs).
+# SAC hyperparameters per env id, in rl-baselines3-zoo's format (it reads this file as it is: see README),
+# keys: SB3 SAC kwargs plus n_timesteps, n_envs, normalize, env_kwargs. `default` serves any other id.
 # One gradient step per sample runs at ~60-90 fps here; train_freq 8 with 4 gradient steps is ~2x faster.
 # Tried on Modular-v0 (30k steps, eval return): gradient_steps 8 collapsed (43 -> 2), gamma 0.99 or no
 # VecNormalize learned slower than gamma 0.98 (5 -> 113 at 25k; seed 1: 11 -> 117 at 50k).
-dualarm/Modular-v0:
+default: &default
+  n_timesteps: 100000
   n_envs: 1
-  normalize: true
+  normalize: {norm_obs: true, norm_reward: false}
+  env_kwargs: {}
   policy: MlpPolicy
   buffer_size: 200000      # covers a 200k-step run; the checkpointed buffer is ~80 MB
   learning_starts: 2000
@@ -18,18 +21,6 @@ dualarm/Modular-v0:
   policy_kwargs:
     net_arch: [256, 256]
 
-dualarm/Baxter-v0:
-  n_envs: 1
-  normalize: true
-  policy: MlpPolicy
-  buffer_size: 200000
-  learning_starts: 2000
-  batch_size: 256
-  learning_rate: 3.0e-4
-  gamma: 0.98
-  tau: 0.005
-  train_freq: 8
-  gradient_steps: 4
-  ent_coef: auto_0.1     # start at 0.1, not 1: rewards are <= 1 per step
-  policy_kwargs:
-    net_arch: [256, 256]
+dualarm/Modular-v0: *default
+
+dualarm/Baxter-v0: *default
