@@ -310,3 +310,19 @@ class CollisionLimit(Contributor):
                                     builder.ineq_scale, builder.ineq_ids, builder.ineq_count, builder.id_offset)
         builder.commit_ineq("collision", count, self.ineq_capacity, ids_global=True)
         builder.info["distances"] = self.distances
+
+
+@njit(cache=True)
+def box_projection_if_free(q, a, q_lower, q_upper, qdot_max, alpha, p1, o1, f1, p2, o2, f2, D, K, squared, dist,
+                           vmax, s1, s2, candidates, lb, ub, out):
+    """The nearest-velocity QP's answer when it is a box alone, in one call: eq. (10)'s bounds, then the
+    certified pre-screen of eq. (7)'s pairs; if no pair is a candidate the QP has no row and its optimum
+    is clip(a) (written to ``out``, True). False: some row may bind, compose the full problem."""
+    lb[:] = -np.inf
+    ub[:] = np.inf
+    _escape_bounds(q, q_lower, q_upper, qdot_max, alpha, lb, ub)
+    if _collision_candidates(p1, o1, f1, p2, o2, f2, lb, ub, D, K, squared, True, dist, vmax, s1, s2, candidates):
+        return False
+    for j in range(a.shape[0]):
+        out[j] = min(max(a[j], lb[j]), ub[j])
+    return True

@@ -24,7 +24,7 @@ import numpy as np
 from numba import njit
 
 from dualarm_env.robots import RobotSpec
-from planners.contributors import CollisionLimit, EscapeVelocityLimit, NearestVelocity
+from planners.contributors import CollisionLimit, EscapeVelocityLimit, NearestVelocity, box_projection_if_free
 from planners.problem import ProblemBuilder, ProblemSettings, QPProblem
 from planners.registry import make_solver
 from planners.solvers import FEASIBILITY_TOL, DaqpSolver, Solution
@@ -51,8 +51,12 @@ class Shield:
         p = self.settings.params
         self.objective = NearestVelocity(robot.n)
         self.collision = CollisionLimit(self.robot, p.K, self.settings.collision_metric, self.settings.screen)
-        self.builder = ProblemBuilder(robot.n, [self.objective, EscapeVelocityLimit(robot, p.alpha), self.collision,
-                                                *extra], self.settings.tracking_penalty)
+        self.limit = EscapeVelocityLimit(robot, p.alpha)
+        self.builder = ProblemBuilder(robot.n, [self.objective, self.limit, self.collision, *extra],
+                                      self.settings.tracking_penalty)
+        # the common case (no row can bind) in one numba call; only for the paper's constraints, screened
+        self._fast = not extra and self.settings.screen
+        self._lb, self._ub = np.zeros(robot.n), np.zeros(robot.n)
         self.dt = dt
         self.fallbacks = self.infeasible = self.calls = 0
         self._warm: Solution | None = None
@@ -86,6 +90,16 @@ class Shield:
             self.objective.set_target(a)
         return self.builder.build(self.kinematics.state(q), self.dt)
 
+    def _box_if_free(self, q, a, out) -> bool:
+        """``box_projection_if_free`` at q with this shield's data (the problem ``problem(q, a)`` would build)."""
+        state = self.kinematics.state(q)
+        arm1, arm2 = state.arms
+        c, limit = self.collision, self.limit
+        return box_projection_if_free(
+            state.q, a, limit.q_lower, limit.q_upper, limit.qdot_max, limit.alpha, arm1.key_points, arm1.joint_origins,
+            arm1.key_frames, arm2.key_points, arm2.joint_origins, arm2.key_frames, c.D, min(c.K, 1.0 / self.dt),
+            c.squared, c.distances, c._vmax, c._s1, c._s2, c._candidates, self._lb, self._ub, out)
+
     def filter(self, env, qdot_nominal):
         """Safe velocity for the env's current state; returns (qdot_safe, info) (called by DualArmEnv)."""
         if self.dt is None:
@@ -96,9 +110,15 @@ class Shield:
         """The constrained nearest velocity to ``a`` at configuration ``q``, and what happened."""
         self.calls += 1
         a = np.asarray(a, dtype=float)
-        problem = self.problem(q, a)
         fallback, iterations = False, 0
-        if problem.G.shape[0] == 0:  # no row can bind (97-98% of calls): the projection onto the box is a clip
+        if self._fast and self.dt is not None:
+            qdot = np.empty(a.shape[0])
+            if self._box_if_free(q, a, qdot):  # no row can bind (97-98% of calls): the projection is a clip
+                correction = _scaled_distance(qdot, a, _ONES if qdot_max is None else qdot_max)
+                return qdot, {"qdot_safe": qdot, "correction": correction, "active": correction > 1e-6,
+                              "feasible": True, "fallback": False, "iterations": 0, "rows": 0}
+        problem = self.problem(q, a)
+        if problem.G.shape[0] == 0:  # no row can bind: the projection onto the box is a clip
             qdot, feasible = _clip(a, problem.lb, problem.ub), True
         else:
             solution = self._warm = self.solver.solve(problem, self._warm)
