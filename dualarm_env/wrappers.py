@@ -26,12 +26,7 @@ class SafetyShield(gym.Wrapper):
             raise TypeError(f"SafetyShield wraps a DualArmEnv, got {type(base).__name__}")
         if base.shield is not None:
             raise ValueError("this env already has a shield")
-        if shield_kwargs:
-            from planners.shield import make_shield
-
-            self._shield = make_shield(base.robot, backend, base.physics_dt, **shield_kwargs)
-        else:
-            self._shield = resolve_shield(backend, base)
+        self._shield = resolve_shield(backend, base, **shield_kwargs)
 
     @property
     def shield(self):

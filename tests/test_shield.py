@@ -191,3 +191,14 @@ def test_env_and_shield_share_one_kinematic_evaluation(env_id):
     assert np.isclose(info["min_distance"], base.kinematics.min_distance(base.q), atol=1e-12) or \
         info["min_distance"] <= base.kinematics.min_distance(base.q)
     env.close()
+
+
+def test_expert_policy_refuses_another_envs_observation():
+    modular = gym.make("dualarm/Modular-v0")
+    policy = ExpertPolicy(modular, solver="rnn")
+    baxter = gym.make("dualarm/Baxter-v0")
+    obs, _ = baxter.reset(seed=0)
+    with pytest.raises(ValueError, match="observation must have shape"):
+        policy.predict(obs)
+    modular.close()
+    baxter.close()

@@ -68,7 +68,7 @@ BAXTER = RobotSpec(
     nominal_q=_Q1 + _Q2,
     random_spread=0.3,
     workspace=((-0.5, -1.5, 0.0), (1.5, 1.5, 2.0)),
-    camera={"target": (0.3, 0.0, 1.0), "distance": 2.2, "yaw": 90.0, "pitch": -25.0},
+    camera={"target": (0.35, 0.0, 0.95), "distance": 1.6, "yaw": 180.0, "pitch": -20.0},  # both hands and targets in view
     urdf_flags=("URDF_USE_IMPLICIT_CYLINDER",),
     planner=PlannerParameters(),
 )
