@@ -3,9 +3,9 @@
 For each robot and mode, random-action rollouts at the default rates (20 physics steps per RL step)
 with no shield and with the ``rnn`` and ``qp`` backends. RL steps per second come from an uninstrumented
 rollout and are reported with the ratio shielded / unshielded (the aim: >= 0.7 on both robots). A second,
-instrumented rollout times each ``filter`` call in place (``rows``: composing the projection QP, with the
-kinematics it shares with the env; the rest: the RNN or daqp projection and, for the RNN, any exact
-fallback), with the RNN's iterations, its fallback rate (outputs that missed a row by more than 1e-9
+instrumented rollout times each ``filter`` call in place (kinematics shared with the env's own check;
+the no-row case is one numba call, the rest composes the projection QP for the RNN or daqp, and, for
+the RNN, any exact fallback), with the RNN's iterations, its fallback rate (outputs that missed a row by more than 1e-9
 and were replaced by the exact projection) and how often the shield changed the action.
 
     python benchmarks/shield_speed.py [--steps N] [--modes kinematic dynamic] [--json PATH]    (~2 min)
@@ -28,25 +28,19 @@ SHIELDS = (None, "rnn", "qp")  # no shield, the paper's network, the exact proje
 
 
 def instrument(shield, log):
-    """Time every ``filter`` call (and the ``problem`` part of it) of a Shield instance into ``log``."""
-    filter_, problem_ = shield.filter, shield.problem
-
-    def problem(q, a=None):
-        start = time.perf_counter()
-        out = problem_(q, a)
-        log["rows"].append(time.perf_counter() - start)
-        log["collision_rows"].append(out.G.shape[0])
-        return out
+    """Time every ``filter`` call of a Shield instance into ``log``, with what it reports."""
+    filter_ = shield.filter
 
     def filter(env, qdot):
         start = time.perf_counter()
         qdot_safe, info = filter_(env, qdot)
         log["call"].append(time.perf_counter() - start)
+        log["collision_rows"].append(info["rows"])
         for key in ("iterations", "fallback", "active", "feasible"):
             log[key].append(info[key])
         return qdot_safe, info
 
-    shield.problem, shield.filter = problem, filter
+    shield.filter = filter
 
 
 def _rollout(env, steps):
@@ -70,12 +64,11 @@ def rollout(env_id, shield, steps, mode):
     rate, violations = _rollout(env, steps)
     out = {"steps_per_s": rate, "violations": int(violations)}
     if shield is not None:
-        log = {k: [] for k in ("call", "rows", "collision_rows", "iterations", "fallback", "active", "feasible")}
+        log = {k: [] for k in ("call", "collision_rows", "iterations", "fallback", "active", "feasible")}
         instrument(env.unwrapped.shield, log)
         _rollout(env, max(100, steps // 4))
         fallback, with_rows = np.array(log["fallback"]), np.array(log["collision_rows"]) > 0
-        out.update(call=stats(log["call"]), rows=stats(log["rows"]),
-                   solve=stats(np.subtract(log["call"], log["rows"])), calls=len(log["call"]),
+        out.update(call=stats(log["call"]), calls=len(log["call"]),
                    collision_rows_mean=float(np.mean(log["collision_rows"])),
                    iterations_mean=float(np.mean(log["iterations"])),
                    iterations_p95=float(np.percentile(log["iterations"], 95)),
@@ -104,19 +97,19 @@ def main():
                 r["x_none"] = r["steps_per_s"] / results[f"{env_id} {mode} None"]["steps_per_s"]
 
     print(f"Shield cost per physics step in random-action rollouts ({args.steps} RL steps; us, median / p95)\n")
-    header = (f"{'env':<20}{'mode':<10}{'shield':<7}{'call':>14}{'rows':>13}{'solve':>14}{'crows':>7}{'iters':>7}"
+    header = (f"{'env':<20}{'mode':<10}{'shield':<7}{'call':>14}{'crows':>7}{'iters':>7}"
               f"{'it p95':>7}{'w/ rows':>9}{'fallback':>10}{'fb|rows':>9}{'active':>8}")
     print(header + "\n" + "-" * len(header))
     for key, r in results.items():
         env_id, mode, shield = key.split()
         if shield == "None":
             continue
-        parts = "".join(cell(r[k], w, 1) for k, w in (("call", 14), ("rows", 13), ("solve", 14)))
+        parts = cell(r["call"], 14, 1)
         print(f"{env_id:<20}{mode:<10}{shield:<7}{parts}"
               f"{r['collision_rows_mean']:>7.1f}{r['iterations_mean']:>7.1f}{r['iterations_p95']:>7.0f}"
               f"{r['with_rows_rate']:>9.1%}{r['fallback_rate']:>10.2%}{r['fallback_rate_with_rows']:>9.1%}"
               f"{r['active_rate']:>8.1%}")
-    print("\n(rows: composing the QP (kinematics shared with the env); solve: the rest of the call; crows: mean collision rows kept;"
+    print("\n(call: one filter call, kinematics shared with the env's own check; crows: mean collision rows kept;"
           "\n iters: RNN iterations per call, mean and p95; w/ rows: calls with >= 1 collision row; fallback:"
           "\n RNN outputs replaced by the exact projection, over all calls and over calls w/ rows;"
           "\n active: calls that changed the action)")
