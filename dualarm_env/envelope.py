@@ -1,12 +1,12 @@
 """Spheres that contain every collision shape of each arm, derived from the URDF (not placed by hand).
 
 For each link of an arm with collision geometry (capsules, cylinders, boxes, spheres; a link fixed to a
-chain link counts as part of it), every shape is covered by spheres: a capsule or cylinder of radius r
-and length l by n = ceil(l / 2r) spheres of radius r + s/2 centred along its axis at spacing s = l / n
-(a point at axial offset <= s/2 from a centre and radial distance <= r lies within sqrt(r^2 + (s/2)^2)
-<= r + s/2 of it; the capsule's caps reach r past the ends, also within r + s/2 of the end centres), a
-box by one sphere of its half-diagonal, a sphere by itself. Every point of every shape is then inside
-some sphere of its arm, so two arms whose spheres are all apart cannot touch.
+chain link counts as part of it), every shape is covered by spheres: a cylinder of radius r and length l
+by n spheres centred along its axis at spacing s = l / n, of radius sqrt(r^2 + (s/2)^2) (a point at axial
+offset <= s/2 from a centre and radial distance <= r is within it), n the fewest that keep the radius
+at most R = max(the robot's envelope radius, 1.12 r); a capsule like the cylinder of length l + 2r that
+contains it; a box by one sphere of its half-diagonal; a sphere by itself. Every point of every shape is then inside some sphere of its arm, so
+two arms whose spheres are all apart cannot touch.
 
 ``ContactGate`` uses this to ask PyBullet for contacts only when contact is possible (the check stays
 exact); a robot with a shape it cannot bound (a mesh) keeps asking every time.
@@ -32,14 +32,17 @@ def _origin(node):
     return _rpy_matrix(rpy), np.array(xyz)
 
 
-def _shape_spheres(geometry):
+def _shape_spheres(geometry, target_radius: float):
     """Spheres (centre in the shape frame, radius) covering one URDF geometry, or None (a mesh)."""
     shape = geometry[0]
     if shape.tag in ("capsule", "cylinder"):
         r, length = float(shape.get("radius")), float(shape.get("length"))
-        n = max(1, math.ceil(length / (2 * r)))
+        if shape.tag == "capsule":
+            length += 2 * r  # the cylinder that contains the capsule
+        R = max(target_radius, math.hypot(r, r / 2))
+        n = max(1, math.ceil(length / (2 * math.sqrt(R * R - r * r))))
         s = length / n
-        return [(np.array([0.0, 0.0, -length / 2 + s / 2 + i * s]), r + s / 2) for i in range(n)]
+        return [(np.array([0.0, 0.0, -length / 2 + s / 2 + i * s]), math.hypot(r, s / 2)) for i in range(n)]
     if shape.tag == "box":
         return [(np.zeros(3), 0.5 * float(np.linalg.norm([float(v) for v in shape.get("size").split()])))]
     if shape.tag == "sphere":
@@ -72,7 +75,7 @@ def collision_spheres(robot):
             if carrier not in chain:
                 continue  # not on this arm (the torso, the pedestal, the other arm)
             for collision in node.findall("collision"):
-                spheres = _shape_spheres(collision.find("geometry"))
+                spheres = _shape_spheres(collision.find("geometry"), robot.envelope_radius)
                 if spheres is None:
                     return None
                 Rs, ts = _origin(collision)

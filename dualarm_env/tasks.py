@@ -14,6 +14,7 @@ from dualarm_env.robots.spec import RobotSpec
 from dualarm_env.validation import real
 
 RANDOM = "random"
+START_MARGIN = 0.005  # m beyond every shield pair's distance at a random start
 
 
 class Task:
@@ -80,7 +81,9 @@ def random_task(robot: RobotSpec, rng: np.random.Generator, max_tries: int = 100
     """A random start state and a random circle per arm that starts at that arm's end effector.
 
     The start is drawn uniformly within ``random_spread`` of the robot's nominal configuration (inside
-    the joint limits with a 0.1 rad margin) and rejected until every key-point pair is at least D apart.
+    the joint limits with a 0.1 rad margin) and rejected until every pair of the shield's envelope (the
+    paper's key points and the spheres covering every collision shape) keeps its distance with
+    ``START_MARGIN`` to spare: a start never violates a shield row.
     Each circle has radius 0.02-0.10 m, angular speed 0.3-1.0 rad/s of random sign, and a random plane
     (the task plane itself for a planar robot), so the initial tracking error is zero. The circles may
     bring the arms into conflict: resolving it is the planner's or the agent's job.
@@ -89,10 +92,12 @@ def random_task(robot: RobotSpec, rng: np.random.Generator, max_tries: int = 100
     nominal = np.array(robot.nominal_q)
     lo = np.maximum(nominal - robot.random_spread, q_lower + 0.1)
     hi = np.minimum(nominal + robot.random_spread, q_upper - 0.1)
+    shield = robot.shield_robot
+    keep = shield.pair_safety_distances() + START_MARGIN
     for _ in range(max_tries):
         q0 = rng.uniform(lo, hi)
-        state = robot.kinematics.state(q0)
-        if state.pair_distances().min() >= robot.safety_distance:
+        if np.all(shield.kinematics.state(q0).pair_distances() >= keep):
+            state = robot.kinematics.state(q0)
             break
     else:
         raise RuntimeError(f"no collision-free start found in {max_tries} draws for robot {robot.name!r}")

@@ -195,8 +195,10 @@ def _pair_geometry(u0, u1, u2, D, K, squared):
 
 
 @njit(cache=True)
-def _collision_candidates(p1, o1, f1, p2, o2, f2, lb, ub, D, K, squared, screen, dist, vmax, s1, s2, candidates):
-    """Eq. (6) distances of every key-point pair (k, l) and the certified pre-screen (1): with
+def _collision_candidates(p1, o1, f1, p2, o2, f2, lb, ub, D, rho1, rho2, K, squared, screen, dist, vmax, s1, s2,
+                          candidates):
+    """Eq. (6) distances of every key-point pair (k, l), which must keep D + rho1[k] + rho2[l] (rho = 0
+    for the paper's planner: D), and the certified pre-screen (1): with
     ``screen``, a pair is a candidate only if the speed bound of its two points can close its margin,
     gain * (s_1k + s_2l) > K D_dis. No Jacobian is needed. Returns the number of candidates."""
     a, nb, n1 = p1.shape[0], p2.shape[0], o1.shape[0]
@@ -209,7 +211,7 @@ def _collision_candidates(p1, o1, f1, p2, o2, f2, lb, ub, D, K, squared, screen,
     for k in range(a):
         for l in range(nb):
             d, _, _, _, rhs, gain = _pair_geometry(p1[k, 0] - p2[l, 0], p1[k, 1] - p2[l, 1], p1[k, 2] - p2[l, 2],
-                                                   D, K, squared)
+                                                   D + rho1[k] + rho2[l], K, squared)
             dist[k, l] = d
             if not screen or gain * (s1[k] + s2[l]) > rhs:
                 candidates[count] = k * nb + l
@@ -218,8 +220,8 @@ def _collision_candidates(p1, o1, f1, p2, o2, f2, lb, ub, D, K, squared, screen,
 
 
 @njit(cache=True)
-def _collision_rows(p1, J1, p2, J2, candidates, n_candidates, vmax, D, K, squared, screen, G, h, scale, ids, start,
-                    id_offset):
+def _collision_rows(p1, J1, p2, J2, candidates, n_candidates, vmax, D, rho1, rho2, K, squared, screen, G, h, scale,
+                    ids, start, id_offset):
     """Eq. (5-7) for the candidate pairs: row [-u^T J_1k, u^T J_2l] <= K D_dis, kept (2) unless no
     velocity in the box can violate it exactly, sum_j |G_kl,j| vmax_j <= K D_dis (with ``screen``).
     (1) implies (2), so the pre-screen drops only rows (2) would drop. Rows are written unit-norm from
@@ -230,7 +232,7 @@ def _collision_rows(p1, J1, p2, J2, candidates, n_candidates, vmax, D, K, square
     for c in range(n_candidates):
         k, l = candidates[c] // nb, candidates[c] % nb
         _, u0, u1, u2, rhs, _ = _pair_geometry(p1[k, 0] - p2[l, 0], p1[k, 1] - p2[l, 1], p1[k, 2] - p2[l, 2],
-                                               D, K, squared)
+                                               D + rho1[k] + rho2[l], K, squared)
         reach, norm = 0.0, 0.0
         for j in range(n1):
             g = -(u0 * J1[k, 0, j] + u1 * J1[k, 1, j] + u2 * J1[k, 2, j])
@@ -260,8 +262,9 @@ class CollisionLimit(Contributor):
     ``metric="distance"`` (default) uses d_kl >= D, i.e. D_dis = d_kl - D, the derivation of eq. (5);
     ``"squared"`` takes eq. (4) literally, d_kl^2 >= D^2. In a loop sampled at dt the constraint gives
     d_{k+1} - D ~ (1 - K dt)(d_k - D), safe only for K dt <= 1: K is capped at 1/dt here, and only here.
-    ``robot`` fixes the key points (``robot.shield_robot`` for the shield's wider envelope); the state
-    must come from its kinematics.
+    ``robot`` fixes the key points and the distance each pair keeps (``robot.pair_safety_distances()``:
+    D for the paper's envelopes; ``robot.shield_robot`` adds spheres covering every collision shape, each
+    pair keeping the same clearance between spheres); the state must come from its kinematics.
     """
 
     def __init__(self, robot: RobotSpec, K: float, metric: str = "distance", screen: bool = True):
@@ -270,8 +273,12 @@ class CollisionLimit(Contributor):
         if metric not in COLLISION_METRICS:
             raise ValueError(f"collision_metric must be one of {COLLISION_METRICS}, got {metric!r}")
         self.K, self.squared, self.screen = float(K), metric == "squared", bool(screen)
-        self.D = robot.safety_distance
         self.a, self.b = (len(points) for points in robot.key_points)
+        if robot.point_radii is None:  # the paper's: every pair keeps D (bit for bit: D + 0 + 0)
+            self.D, self.rho1, self.rho2 = robot.safety_distance, np.zeros(self.a), np.zeros(self.b)
+        else:
+            self.D = robot.safety_distance - 2 * robot.envelope_radius
+            self.rho1, self.rho2 = (np.array(r, dtype=float) for r in robot.point_radii)
         self.ineq_capacity = self.a * self.b
         self.distances = np.zeros((self.a, self.b))
         self._vmax, self._s1, self._s2 = np.zeros(robot.n), np.zeros(self.a), np.zeros(self.b)
@@ -300,28 +307,30 @@ class CollisionLimit(Contributor):
         K = min(self.K, 1.0 / dt)
         p1, p2 = arm1.key_points, arm2.key_points
         candidates = _collision_candidates(p1, arm1.joint_origins, arm1.key_frames, p2, arm2.joint_origins,
-                                           arm2.key_frames, builder.lb, builder.ub, self.D, K, self.squared,
-                                           self.screen, self.distances, self._vmax, self._s1, self._s2,
+                                           arm2.key_frames, builder.lb, builder.ub, self.D, self.rho1, self.rho2, K,
+                                           self.squared, self.screen, self.distances, self._vmax, self._s1, self._s2,
                                            self._candidates)
         count = 0
         if candidates:  # only now are the Jacobians built
             count = _collision_rows(p1, arm1.key_jacobians, p2, arm2.key_jacobians, self._candidates, candidates,
-                                    self._vmax, self.D, K, self.squared, self.screen, builder.G, builder.h,
-                                    builder.ineq_scale, builder.ineq_ids, builder.ineq_count, builder.id_offset)
+                                    self._vmax, self.D, self.rho1, self.rho2, K, self.squared, self.screen, builder.G,
+                                    builder.h, builder.ineq_scale, builder.ineq_ids, builder.ineq_count,
+                                    builder.id_offset)
         builder.commit_ineq("collision", count, self.ineq_capacity, ids_global=True)
         builder.info["distances"] = self.distances
 
 
 @njit(cache=True)
-def box_projection_if_free(q, a, q_lower, q_upper, qdot_max, alpha, p1, o1, f1, p2, o2, f2, D, K, squared, dist,
-                           vmax, s1, s2, candidates, lb, ub, out):
+def box_projection_if_free(q, a, q_lower, q_upper, qdot_max, alpha, p1, o1, f1, p2, o2, f2, D, rho1, rho2, K, squared,
+                           dist, vmax, s1, s2, candidates, lb, ub, out):
     """The nearest-velocity QP's answer when it is a box alone, in one call: eq. (10)'s bounds, then the
     certified pre-screen of eq. (7)'s pairs; if no pair is a candidate the QP has no row and its optimum
     is clip(a) (written to ``out``, True). False: some row may bind, compose the full problem."""
     lb[:] = -np.inf
     ub[:] = np.inf
     _escape_bounds(q, q_lower, q_upper, qdot_max, alpha, lb, ub)
-    if _collision_candidates(p1, o1, f1, p2, o2, f2, lb, ub, D, K, squared, True, dist, vmax, s1, s2, candidates):
+    if _collision_candidates(p1, o1, f1, p2, o2, f2, lb, ub, D, rho1, rho2, K, squared, True, dist, vmax, s1, s2,
+                             candidates):
         return False
     for j in range(a.shape[0]):
         out[j] = min(max(a[j], lb[j]), ub[j])

@@ -8,8 +8,9 @@ holds in discrete time: with step dt, the sampled d_{k+1} - D ~ (1 - K dt)(d_k -
 q_{k+1} - q^+ <= (1 - alpha dt)(q_k - q^+), which stay safe when K dt <= 1 and alpha dt <= 1
 (CollisionLimit caps K at 1/dt).
 
-The collision rows span the paper's key points plus ``RobotSpec.coverage_key_points`` (links the paper
-leaves uncovered, such as Baxter's upper arms), so every link that can touch the other arm is enveloped.
+The collision rows span the paper's key points plus spheres that contain every collision shape of each
+arm (``RobotSpec.shield_robot``, derived from the URDF), each pair of spheres keeping the paper's
+clearance delta_d = D - 2 r between their surfaces: while the rows hold, no two links can touch.
 
 The fallback rule: whatever the backend, what leaves ``filter`` meets every bound and collision row it
 was given to ``FEASIBILITY_TOL`` (1e-9), or is flagged. A solver that is not exact (the RNN) and misses
@@ -43,7 +44,7 @@ class Shield:
                  dt: float | None = None, extra=(), **solver_options):
         if dt is not None and not (np.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
-        self.robot = robot.shield_robot  # the paper's key points + coverage
+        self.robot = robot.shield_robot  # the paper's key points + spheres covering every collision shape
         self.settings = settings or ProblemSettings(robot.planner)
         self.solver = make_solver(backend, self.settings, role="shield", **solver_options)
         self.backend = backend if isinstance(backend, str) else self.solver.name
@@ -97,8 +98,8 @@ class Shield:
         c, limit = self.collision, self.limit
         return box_projection_if_free(
             state.q, a, limit.q_lower, limit.q_upper, limit.qdot_max, limit.alpha, arm1.key_points, arm1.joint_origins,
-            arm1.key_frames, arm2.key_points, arm2.joint_origins, arm2.key_frames, c.D, min(c.K, 1.0 / self.dt),
-            c.squared, c.distances, c._vmax, c._s1, c._s2, c._candidates, self._lb, self._ub, out)
+            arm1.key_frames, arm2.key_points, arm2.joint_origins, arm2.key_frames, c.D, c.rho1, c.rho2,
+            min(c.K, 1.0 / self.dt), c.squared, c.distances, c._vmax, c._s1, c._s2, c._candidates, self._lb, self._ub, out)
 
     def filter(self, env, qdot_nominal):
         """Safe velocity for the env's current state; returns (qdot_safe, info) (called by DualArmEnv)."""

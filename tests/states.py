@@ -7,12 +7,14 @@ ROBOT_NAMES = tuple(ROBOTS)
 
 
 def near_contact(robot, rng, window=0.03, below=0.0, margin=0.2, shield=False):
-    """A configuration whose closest key points (the shield's envelope if ``shield``) are between
-    D - below and D + window apart; joints ``margin`` inside their limits (negative: beyond them)."""
+    """A configuration whose tightest key-point pair (of the shield's envelope if ``shield``) is between
+    ``below`` inside and ``window`` outside the distance it must keep; joints ``margin`` inside their
+    limits (negative: beyond them)."""
     lo, hi, _ = robot.limits
-    kinematics = robot.shield_robot.kinematics if shield else robot.kinematics
+    spec = robot.shield_robot if shield else robot
+    keep = spec.pair_safety_distances()
     while True:
         q = rng.uniform(lo + margin, hi - margin)
-        d = kinematics.state(q).pair_distances().min() - robot.safety_distance
+        d = (spec.kinematics.state(q).pair_distances() - keep).min()
         if -below < d < window:
             return q

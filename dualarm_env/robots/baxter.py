@@ -30,18 +30,6 @@ def _key_points(side):
     return (KeyPoint(f"{side}_lower_elbow"), *forearm, KeyPoint(f"{side}_lower_forearm"), *wrist, KeyPoint(f"{side}_hand_link"))
 
 
-def _coverage_points(side):
-    """The shoulder column, the upper arm and the gripper base, which the paper's 8 points leave out."""
-    return (
-        KeyPoint(f"{side}_upper_shoulder", (0.0, 0.0, 0.07)),
-        KeyPoint(f"{side}_upper_shoulder", (0.0, 0.0, 0.2)),
-        KeyPoint(f"{side}_lower_shoulder"),
-        KeyPoint(f"{side}_upper_elbow"),
-        KeyPoint(f"{side}_upper_elbow", (0.0345, 0.0, 0.13121)),  # halfway from e0 to e1
-        KeyPoint(f"{side}_hand_link", (0.0, 0.0, 0.025)),  # gripper base
-    )
-
-
 _LOWER = np.deg2rad([-90, -110, -160, 0, -160, -80, -160])
 _UPPER = np.deg2rad([90, 50, 160, 130, 150, 110, 160])
 MIRROR = np.array([-1, 1, -1, 1, -1, 1, -1])  # joint signs that mirror an arm through the x-z plane
@@ -54,7 +42,6 @@ BAXTER = RobotSpec(
     arm_joints=tuple(tuple(f"{side}_{j}" for j in JOINTS) for side in (ARM1, ARM2)),
     ee_links=(f"{ARM1}_hand_link", f"{ARM2}_hand_link"),
     key_points=(_key_points(ARM1), _key_points(ARM2)),
-    coverage_key_points=(_coverage_points(ARM1), _coverage_points(ARM2)),
     envelope_radius=0.085,
     safety_distance=0.2,
     task_axes=(0, 1, 2),

@@ -28,9 +28,6 @@ MODULAR = RobotSpec(
     arm_joints=tuple(tuple(f"{arm}_joint{i}" for i in range(1, 5)) for arm in ("arm1", "arm2")),
     ee_links=("arm1_ee", "arm2_ee"),
     key_points=(_key_points("arm1"), _key_points("arm2")),
-    # link 1 (base to joint 2) carries no key point in the paper: cover it for the shield
-    coverage_key_points=tuple((KeyPoint(f"{arm}_link1"), KeyPoint(f"{arm}_link1", (LINK_LENGTHS[0] / 2, 0.0, 0.0)))
-                              for arm in ("arm1", "arm2")),
     envelope_radius=0.05,
     safety_distance=0.15,
     task_axes=(0, 2),  # the paper's planar [x; y] is the world x-z plane

@@ -65,9 +65,8 @@ class RobotSpec:
     camera: dict = field(default_factory=dict)  # default rgb_array camera (resetDebugVisualizerCamera terms)
     urdf_flags: tuple[str, ...] = ()  # pybullet URDF_* flag names to load with
     planner: PlannerParameters = PlannerParameters()
-    # envelope centres on the links the paper's key points leave out (e.g. Baxter's upper arms), so that
-    # the shield's spheres cover every link that can touch the other arm (see ``shield_robot``)
-    coverage_key_points: tuple[tuple[KeyPoint, ...], tuple[KeyPoint, ...]] = ((), ())
+    # per arm, the radius of each key point's sphere; None: every one is envelope_radius (the paper's)
+    point_radii: tuple[tuple[float, ...], tuple[float, ...]] | None = None
 
     @cached_property
     def kinematics(self) -> DualArmKinematics:
@@ -75,11 +74,26 @@ class RobotSpec:
 
     @cached_property
     def shield_robot(self) -> RobotSpec:
-        """This robot with the paper's key points plus the coverage points: what the shield protects."""
-        if not any(self.coverage_key_points):
+        """What the shield protects: the paper's key points, then spheres that contain every collision
+        shape of each arm (derived from the URDF, dualarm_env/envelope.py), each with its own radius."""
+        from dualarm_env.envelope import collision_spheres
+
+        spheres = collision_spheres(self)
+        if spheres is None or self.point_radii is not None:  # a shape it cannot bound, or already derived
             return self
-        points = tuple(self.key_points[i] + self.coverage_key_points[i] for i in range(2))
-        return replace(self, key_points=points, coverage_key_points=((), ()))
+        points = tuple(self.key_points[i] + spheres[i][0] for i in range(2))
+        radii = tuple((self.envelope_radius,) * len(self.key_points[i]) + tuple(map(float, spheres[i][1]))
+                      for i in range(2))
+        return replace(self, key_points=points, point_radii=radii)
+
+    def pair_safety_distances(self) -> np.ndarray:
+        """(a, b): the distance each key-point pair must keep, rho_k + rho_l + (D - 2 r): D for two of the
+        paper's envelopes, the same clearance delta_d = D - 2 r between any two spheres."""
+        a, b = (len(points) for points in self.key_points)
+        if self.point_radii is None:
+            return np.full((a, b), self.safety_distance)
+        delta = self.safety_distance - 2 * self.envelope_radius
+        return delta + np.add.outer(np.array(self.point_radii[0]), np.array(self.point_radii[1]))
 
     @property
     def n(self) -> int:
