@@ -13,10 +13,10 @@ arm (``RobotSpec.shield_robot``, derived from the URDF), each pair of spheres ke
 clearance delta_d = D - 2 r between their surfaces: while the rows hold, no two links can touch.
 
 The fallback rule: whatever the backend, what leaves ``filter`` meets every bound and collision row it
-was given to ``FEASIBILITY_TOL`` (1e-9), or is flagged. A solver that is not exact (the RNN) and misses
-a row is replaced, for that call, by the exact projection (daqp; counted in ``fallbacks``). If no
-velocity satisfies all rows (the arms already inside D and unable to separate at the required rate),
-the exact solver's least-violation velocity is returned with ``feasible=False``.
+was given to ``FEASIBILITY_TOL`` (1e-9), or is the least-violating velocity. A solver that is not exact
+(the RNN) and misses a row is replaced, for that call, by the exact projection (daqp; counted in
+``fallbacks``). ``feasible=False`` means that no velocity keeps every row to ``SAFE_WITHIN`` (1e-6 m/s,
+a few nm of distance per step): the arms could not be kept safe, and nothing else.
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ from dualarm_env.robots import RobotSpec
 from planners.contributors import CollisionLimit, EscapeVelocityLimit, NearestVelocity, box_projection_if_free
 from planners.problem import ProblemBuilder, ProblemSettings, QPProblem
 from planners.registry import make_solver
-from planners.solvers import FEASIBILITY_TOL, DaqpSolver, Solution
+from planners.solvers import FEASIBILITY_TOL, SAFE_WITHIN, DaqpSolver, Solution
 
 
 class Shield:
@@ -128,7 +128,7 @@ class Shield:
                 fallback = True
                 self.fallbacks += 1
                 qdot = self.exact.solve(problem).qdot
-            feasible = problem.violation(qdot) <= FEASIBILITY_TOL
+            feasible = problem.violation(qdot) <= SAFE_WITHIN
         if not feasible:
             self.infeasible += 1
         correction = _scaled_distance(qdot, a, _ONES if qdot_max is None else qdot_max)

@@ -8,7 +8,9 @@ The exact solvers share one formulation (``ExactSolver``): variables [qdot; s+; 
 A qdot + s+ - s- = b and cost L (s+ + s-), the exact L1 penalty of the tracking slack (problem.py). If
 even the bounds and inequality rows cannot all hold (the arms already closer than D and unable to
 separate at the required rate), the inequality rows get a slack t >= 0 too, at the far higher cost
-``COLLISION_PENALTY`` t: the least-violating velocity, flagged ``feasible=False``. Nothing raises mid-run.
+``COLLISION_PENALTY`` t: the least-violating velocity. It is flagged ``feasible=False`` only if even it
+violates a row by more than ``SAFE_WITHIN``: rows infeasible by less (a few nm inside D, or the backend's
+own tolerance) count as met. Nothing raises mid-run.
 """
 
 from __future__ import annotations
@@ -23,7 +25,10 @@ from planners.problem import QPProblem
 
 COLLISION_PENALTY = 1e4  # per m/s of inequality-row violation, far above the tracking penalty
 SLACK_REGULARISATION = 1e-6  # daqp needs a strictly convex objective (1e-9 made it fail)
-FEASIBILITY_TOL = 1e-9  # a returned velocity meets every bound and row to this (m/s, unit rows)
+FEASIBILITY_TOL = 1e-9  # a returned velocity meets every bound and row to this (m/s, unit rows), else
+SAFE_WITHIN = 1e-6  # ... the least violation possible decides: up to this (m/s per unit row, i.e. 2 nm of
+# distance over a 2 ms step) the rows count as met (daqp's own primal tolerance is 1e-6); beyond it,
+# no velocity keeps the arms safe and the result is flagged infeasible
 
 
 @dataclass
@@ -164,16 +169,17 @@ class ExactSolver(Solver):
         box = box_solution(problem)
         if box is not None:
             return box
-        feasible = True
+        relaxed = False
         out = self._qp(*self.stacked(problem, relaxed=False))
         if out is None or problem.violation(np.clip(out[0][:problem.n], problem.lb, problem.ub)) > FEASIBILITY_TOL:
-            out, feasible = self._qp(*self.stacked(problem, relaxed=True)), False
+            out, relaxed = self._qp(*self.stacked(problem, relaxed=True)), True
         n, me, p = problem.n, problem.A.shape[0], problem.G.shape[0]
         if out is None:  # the backend failed on an always-feasible QP: hold still inside the bounds
             qdot = np.clip(np.zeros(n), problem.lb, problem.ub)
             return Solution.of(problem, qdot, np.zeros(me), np.zeros(p), problem.b - problem.A @ qdot, np.inf, False)
         x, y, z = out
         qdot = np.clip(x[:n], problem.lb, problem.ub)
+        feasible = not relaxed or problem.violation(qdot) <= SAFE_WITHIN
         eq_dual, ineq_dual = -y[:me], (z[:p] if p else np.zeros(0))
         slack = x[n:n + me] - x[n + me:n + 2 * me]
         residual = kkt_residual(problem, qdot, eq_dual, ineq_dual)

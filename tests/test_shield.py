@@ -202,3 +202,45 @@ def test_expert_policy_refuses_another_envs_observation():
         policy.predict(obs)
     modular.close()
     baxter.close()
+
+
+class _Row:
+    """One inequality row e_0^T qdot <= h over the joint box [-1, 1] (a test contributor)."""
+
+    phase, eq_capacity, ineq_capacity = 1, 0, 1
+
+    def __init__(self, h):
+        self.h = h
+
+    def apply(self, builder, state, dt):
+        G, h, scale, ids = builder.ineq_space(1)
+        G[0] = 0.0
+        G[0, 0], h[0], scale[0], ids[0] = 1.0, self.h, 1.0, 0
+        builder.commit_ineq("row", 1, 1)
+
+
+@pytest.mark.parametrize("name", solver_names())
+@pytest.mark.parametrize("excess, feasible", [(5e-7, True), (1e-3, False), (0.0, True)])
+def test_feasibility_is_honest(name, excess, feasible):
+    """A row that no velocity in the box meets by ``excess``: up to SAFE_WITHIN it counts as met (the
+    least-violating velocity is returned), beyond it the result says infeasible."""
+    from planners import NearestVelocity, ProblemBuilder
+    from planners.shield import SAFE_WITHIN
+
+    robot = get_robot("modular")
+    lo = np.full(robot.n, -1.0)
+
+    class Box:
+        phase, eq_capacity, ineq_capacity = 0, 0, 0
+
+        def apply(self, builder, state, dt):
+            builder.lb[:], builder.ub[:] = lo, -lo
+
+    problem = ProblemBuilder(robot.n, [NearestVelocity(robot.n), Box(), _Row(-1.0 - excess)]).build(
+        robot.kinematics.state(np.array(robot.nominal_q)), 0.002)
+    solution = make_solver(name, role="shield").solve(problem)
+    exact = make_solver("daqp").solve(problem)
+    assert exact.feasible == feasible
+    assert excess <= SAFE_WITHIN or problem.violation(exact.qdot) == pytest.approx(excess, rel=1e-3)
+    if solution.feasible and excess <= SAFE_WITHIN:
+        assert problem.violation(solution.qdot) <= SAFE_WITHIN
