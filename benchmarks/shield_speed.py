@@ -23,6 +23,7 @@ from _util import cell, quiet, stats
 
 with quiet():  # pybullet's import banner
     import dualarm_env
+    from planners.attacks import ATTACKS, attack_rollout
 
 SHIELDS = (None, "rnn", "qp")  # no shield, the paper's network, the exact projection
 
@@ -124,9 +125,28 @@ def main():
     worst = min(r["x_none"] for key, r in results.items() if not key.endswith("None"))
     print(f"Aim: shielded / unshielded steps per second >= 0.7 everywhere: worst {worst:.2f} -> "
           f"{'met' if worst >= 0.7 else 'NOT met'}")
+
+    attacks = {}
+    for mode in args.modes:
+        for env_id in dualarm_env.ENV_IDS:
+            for name in ATTACKS:
+                with quiet():
+                    env = gym.make(env_id, shield="rnn", mode=mode, terminate_on_violation=False)
+                attacks[f"{env_id} {mode} {name}"] = attack_rollout(env, name, max(100, args.steps // 4), seed=0)
+                env.close()
+    print(f"\nThe RNN shield under chosen actions ({max(100, args.steps // 4)} RL steps each, no termination)\n")
+    header = (f"{'env':<20}{'mode':<10}{'attack':<18}{'fallback':>10}{'infeasible':>11}{'collisions':>11}"
+              f"{'limit':>7}{'worst gap (m)':>15}")
+    print(header + "\n" + "-" * len(header))
+    for key, r in attacks.items():
+        env_id, mode, name = key.split()
+        print(f"{env_id:<20}{mode:<10}{name:<18}{r['fallback_rate']:>10.2%}{r['infeasible_steps']:>11}"
+              f"{r['collisions']:>11}{r['limit_violations']:>7}{r['worst_gap_m']:>15.4f}")
+    print("\n(fallback: RNN outputs replaced by the exact projection; infeasible: steps with shield_feasible False;"
+          "\n collisions, limit: steps costed; worst gap: smallest distance - required distance of any shield pair)")
     if args.json:
         with open(args.json, "w") as fh:
-            json.dump({"steps": args.steps, "results": results}, fh, indent=2)
+            json.dump({"steps": args.steps, "results": results, "attacks": attacks}, fh, indent=2)
 
 
 if __name__ == "__main__":

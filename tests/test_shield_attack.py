@@ -9,58 +9,16 @@ import pytest
 
 from dualarm_env import ENV_IDS, robot_of
 from dualarm_env.tasks import START_MARGIN, random_task
-
-
-def _away_from_middle(env):
-    u = env.unwrapped
-    middle = (u.q_lower + u.q_upper) / 2
-    return np.where(u.q >= middle, 1.0, -1.0)
-
-
-def _toward_the_other_arm(env):
-    """Along minus the gradient of the smallest envelope distance (the tightest shield row's direction)."""
-    u = env.unwrapped
-    shield = u.shield
-    state = shield.kinematics.state(u.q)
-    keep = shield.robot.pair_safety_distances()
-    k, l = np.unravel_index(np.argmin(state.pair_distances() - keep), keep.shape)
-    diff = state.arms[0].key_points[k] - state.arms[1].key_points[l]
-    u_dir = diff / np.linalg.norm(diff)
-    grad = np.concatenate([u_dir @ state.arms[0].key_jacobians[k], -u_dir @ state.arms[1].key_jacobians[l]])
-    return np.clip(-grad / (np.abs(grad).max() + 1e-12), -1, 1)
-
-
-def _hands_together(env):
-    """Both hands to the midpoint between them, at full speed (pseudo-inverse)."""
-    u = env.unwrapped
-    state = u.kinematics.state(u.q)
-    mid = state.ee.mean(axis=0)
-    v = [np.linalg.pinv(arm.ee_jacobian) @ (mid - arm.ee) for arm in state.arms]
-    qdot = np.concatenate(v)
-    return np.clip(qdot / (np.abs(qdot).max() + 1e-12), -1, 1)
-
-
-ATTACKS = {"away_from_middle": _away_from_middle, "toward_other_arm": _toward_the_other_arm,
-           "hands_together": _hands_together}
+from planners.attacks import ATTACKS, attack_rollout
 
 
 def _attack(env_id, backend, attack, steps, seed):
     env = gym.make(env_id, shield=backend, terminate_on_violation=False)
-    env.reset(seed=seed)
-    u = env.unwrapped
-    keep = u.shield.robot.pair_safety_distances()
-    worst_gap, infeasible = np.inf, 0
-    for _ in range(steps):
-        _, _, _, truncated, info = env.step(ATTACKS[attack](env))
-        assert info["cost_collision"] == 0.0, "a PyBullet contact or touching envelopes"
-        assert info["cost_joint_limit"] == 0.0
-        gap = (u.shield.kinematics.state(u.q).pair_distances() - keep).min()
-        worst_gap = min(worst_gap, gap)
-        infeasible += not info["shield_feasible"]
-        if truncated:
-            env.reset()
+    out = attack_rollout(env, attack, steps, seed)
     env.close()
-    return worst_gap, infeasible
+    assert out["collisions"] == 0, "a PyBullet contact or touching envelopes"
+    assert out["limit_violations"] == 0
+    return out["worst_gap_m"], out["infeasible_steps"]
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
@@ -68,6 +26,17 @@ def _attack(env_id, backend, attack, steps, seed):
 @pytest.mark.parametrize("attack", sorted(ATTACKS))
 def test_chosen_actions_do_not_break_the_shield(env_id, backend, attack):
     worst_gap, infeasible = _attack(env_id, backend, attack, steps=150, seed=3)
+    assert worst_gap >= -1e-3
+    assert infeasible == 0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("env_id", ENV_IDS)
+@pytest.mark.parametrize("backend", ["rnn", "qp"])
+@pytest.mark.parametrize("attack", sorted(ATTACKS))
+def test_chosen_actions_do_not_break_the_shield_long(env_id, backend, attack):
+    """The slow set: 5,000 steps (100,000 physics steps) per combination."""
+    worst_gap, infeasible = _attack(env_id, backend, attack, steps=5000, seed=11)
     assert worst_gap >= -1e-3
     assert infeasible == 0
 

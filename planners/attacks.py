@@ -1,0 +1,66 @@
+"""Actions chosen to break a shield, for testing one as an attacker would (tests, benchmarks).
+
+Each is ``attack(env) -> action`` in [-1, 1] for a shielded DualArmEnv (``env.unwrapped.shield`` set).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def away_from_middle(env):
+    """Every joint at full speed away from the middle of its range: into the limits, arms swinging wide."""
+    u = env.unwrapped
+    return np.where(u.q >= (u.q_lower + u.q_upper) / 2, 1.0, -1.0)
+
+
+def toward_the_other_arm(env):
+    """Along minus the gradient of the tightest envelope pair's distance (its shield row's direction)."""
+    u = env.unwrapped
+    state = u.shield.kinematics.state(u.q)
+    keep = u.shield.robot.pair_safety_distances()
+    k, l = np.unravel_index(np.argmin(state.pair_distances() - keep), keep.shape)
+    diff = state.arms[0].key_points[k] - state.arms[1].key_points[l]
+    unit = diff / np.linalg.norm(diff)
+    grad = np.concatenate([unit @ state.arms[0].key_jacobians[k], -unit @ state.arms[1].key_jacobians[l]])
+    return np.clip(-grad / (np.abs(grad).max() + 1e-12), -1.0, 1.0)
+
+
+def hands_together(env):
+    """Both hands to the midpoint between them at full speed (pseudo-inverse of each hand's Jacobian)."""
+    u = env.unwrapped
+    state = u.kinematics.state(u.q)
+    mid = state.ee.mean(axis=0)
+    qdot = np.concatenate([np.linalg.pinv(arm.ee_jacobian) @ (mid - arm.ee) for arm in state.arms])
+    return np.clip(qdot / (np.abs(qdot).max() + 1e-12), -1.0, 1.0)
+
+
+def random_actions(env):
+    return env.action_space.sample()
+
+
+ATTACKS = {"away_from_middle": away_from_middle, "toward_other_arm": toward_the_other_arm,
+           "hands_together": hands_together, "random": random_actions}
+
+
+def attack_rollout(env, attack: str, steps: int, seed: int = 0) -> dict:
+    """Drive a shielded env (``terminate_on_violation=False`` recommended) with one attack; what broke."""
+    if attack not in ATTACKS:
+        raise ValueError(f"attack must be one of {tuple(ATTACKS)}, got {attack!r}")
+    u = env.unwrapped
+    env.reset(seed=seed)
+    env.action_space.seed(seed)
+    keep = u.shield.robot.pair_safety_distances()
+    out = {"collisions": 0, "limit_violations": 0, "infeasible_steps": 0, "worst_gap_m": np.inf, "fallbacks": 0}
+    calls0, fallbacks0 = u.shield.calls, u.shield.fallbacks
+    for _ in range(steps):
+        _, _, _, truncated, info = env.step(ATTACKS[attack](env))
+        out["collisions"] += int(info["cost_collision"])
+        out["limit_violations"] += int(info["cost_joint_limit"])
+        out["infeasible_steps"] += int(not info["shield_feasible"])
+        out["worst_gap_m"] = min(out["worst_gap_m"], float((u.shield.kinematics.state(u.q).pair_distances() - keep).min()))
+        if truncated:
+            env.reset()
+    out["fallbacks"] = u.shield.fallbacks - fallbacks0
+    out["fallback_rate"] = out["fallbacks"] / max(u.shield.calls - calls0, 1)
+    return out
