@@ -23,7 +23,6 @@ import sys
 from collections import defaultdict
 from pathlib import Path
 
-import gymnasium as gym
 import numpy as np
 import yaml
 
@@ -57,7 +56,10 @@ def find_runs(root: Path) -> list[dict]:
 
 
 def group_of(cfg: dict) -> str:
-    return f"{cfg['algo']}{'+bc' if cfg.get('pretrain') else ''} / shield {cfg['shield']}"
+    """One group per method: algorithm (+ BC pretraining), shield, constraint, residual."""
+    extra = "".join(f" / {name}" for name in (cfg.get("constraint", "none"),) if name != "none")
+    residual = " / residual" if cfg.get("residual") else ""
+    return f"{cfg['algo']}{'+bc' if cfg.get('pretrain') else ''} / shield {cfg['shield']}{extra}{residual}"
 
 
 class AgentPolicy:
@@ -66,7 +68,7 @@ class AgentPolicy:
     def __init__(self, run_dir: Path, algo: str):
         from stable_baselines3 import PPO, SAC
 
-        self.model = {"ppo": PPO, "sac": SAC}[algo].load(run_dir / "model.zip", device="cpu")
+        self.model = {"ppo": PPO, "sac": SAC, "bc": PPO}[algo].load(run_dir / "model.zip", device="cpu")
         stats = run_dir / "vecnormalize.pkl"
         self.normalizer = pickle.loads(stats.read_bytes()) if stats.exists() else None
 
@@ -107,8 +109,10 @@ def rollout(env, policy, seed: int) -> dict:
     }
 
 
-def evaluate_one(env_id: str, shield: str, make_policy, seeds) -> list[dict]:
-    env = gym.make(env_id, shield=None if shield == "none" else shield)
+def evaluate_one(env_id: str, shield: str, make_policy, seeds, residual: bool = False) -> list[dict]:
+    from train.methods import policy_env
+
+    env = policy_env(env_id, shield, residual)
     policy = make_policy(env)
     episodes = [rollout(env, policy, seed) for seed in seeds]
     env.close()
@@ -265,7 +269,7 @@ def evaluate_all(runs_root: Path, out: Path, seeds, planners=PLANNER_SOLVERS) ->
     for cfg in runs:
         print(f"evaluating {cfg['run_dir']} ({len(seeds)} episodes)", flush=True)
         eps = evaluate_one(cfg["env"], cfg["shield"], lambda env, d=cfg["run_dir"], a=cfg["algo"]: AgentPolicy(d, a),
-                           seeds)
+                           seeds, residual=bool(cfg.get("residual")))
         episodes += [{"env": cfg["env"], "kind": "agent", "group": group_of(cfg), "run": str(cfg["run_dir"]), **e}
                      for e in eps]
     for env_id in env_ids:

@@ -24,7 +24,8 @@ COST_COLUMNS = {"cost", "cost_collision", "cost_joint_limit", "shield_correction
 
 
 def run_dir(root, algo, shield):
-    return root / algo / f"Modular-v0_{shield}_s0"
+    bc = "-bc" if "--pretrain" in RUNS.get((algo, shield), []) else ""
+    return root / algo / f"Modular-v0_{shield}{bc}_s0"
 
 
 @pytest.fixture(scope="module")
@@ -71,14 +72,14 @@ def test_resume_continues_to_target(runs):
 
     d = run_dir(runs, "sac", "none")
     before = len(np.load(d / "evaluations.npz")["timesteps"])
-    results = run({"algo": "sac", "shield": "none", "log_dir": str(runs), "timesteps": 500, "resume": True,
-                   "progress_bar": False})
+    results = run({"algo": "sac", "shield": "none", "pretrain": "bc", "log_dir": str(runs), "timesteps": 500,
+                   "resume": True, "progress_bar": False})
     assert 500 <= results["timesteps"] < 500 + 8  # SAC collects train_freq=8 steps at a time
     assert len(np.load(d / "evaluations.npz")["timesteps"]) > before  # earlier evaluations kept
     assert len((d / "command.txt").read_text().splitlines()) == 2
     assert (d / "monitor" / "0.monitor.csv").read_text().count("#{") == 1  # appended, not rewritten
     with pytest.raises(FileExistsError, match="resume"):
-        run({"algo": "sac", "shield": "none", "log_dir": str(runs), "timesteps": 500})
+        run({"algo": "sac", "shield": "none", "pretrain": "bc", "log_dir": str(runs), "timesteps": 500})
 
 
 def test_evaluate_agents_table(runs):
@@ -173,3 +174,76 @@ def test_rl_zoo_trains_from_our_hyperparameter_files_and_records_video(tmp_path)
                     "-f", str(logs), "-n", "20", "--exp-id", "1", "-o", str(tmp_path / "video")], check=True,
                    timeout=600, capture_output=True, cwd=Path(__file__).resolve().parents[1])
     assert list((tmp_path / "video").glob("*.mp4"))
+
+
+def test_penalty_changes_the_reward_by_exactly_cost_weight_times_cost():
+    import gymnasium as gym
+
+    from train.methods import CostPenalty
+
+    plain = gym.make("dualarm/Modular-v0", task="tracking", terminate_on_violation=False)
+    shaped = CostPenalty(gym.make("dualarm/Modular-v0", task="tracking", terminate_on_violation=False), 2.5)
+    plain.reset(seed=0)
+    shaped.reset(seed=0)
+    action = np.zeros(plain.action_space.shape)
+    action[3] = 1.0  # arm 1's last joint into its limit: costs come
+    costly = 0
+    for _ in range(40):
+        _, r0, *_, info0 = plain.step(action)
+        _, r1, *_, info1 = shaped.step(action)
+        assert r1 == pytest.approx(r0 - 2.5 * info0["cost"], abs=1e-12) and info1["task_reward"] == r0
+        costly += info0["cost"] > 0
+    assert costly > 5
+    with pytest.raises(ValueError, match="cost_weight"):
+        CostPenalty(plain, -1.0)
+
+
+def test_residual_at_zero_correction_reproduces_the_expert():
+    import gymnasium as gym
+
+    from planners import ExpertPolicy
+    from train.methods import ResidualOnExpert
+
+    residual = ResidualOnExpert(gym.make("dualarm/Baxter-v0"))
+    plain = gym.make("dualarm/Baxter-v0")
+    expert = ExpertPolicy(plain)
+    obs_r, _ = residual.reset(seed=4)
+    obs_p, _ = plain.reset(seed=4)
+    for _ in range(30):
+        action, _ = expert.predict(obs_p)
+        obs_p, r_p, *_ = plain.step(action)
+        obs_r, r_r, *_, info = residual.step(np.zeros(residual.action_space.shape))
+        np.testing.assert_array_equal(info["action_expert"], action)
+        np.testing.assert_array_equal(obs_r, obs_p)
+        assert r_r == r_p
+
+
+def test_each_method_trains_end_to_end_and_is_evaluated(tmp_path):
+    """Cost shaping, residual RL behind the shield and imitation only: a tiny run each, then evaluate agents."""
+    from evaluate.__main__ import main as evaluate_main
+
+    runs = {  # run folder -> CLI
+        "ppo/Modular-v0_none-penalty_s0": ["--algo", "ppo", "--constraint", "penalty", "--cost-weight", "5"],
+        "ppo/Modular-v0_qp-residual_s0": ["--algo", "ppo", "--shield", "qp", "--residual"],
+        "bc/Modular-v0_none_s0": ["--algo", "bc", "--bc-steps", "300", "--bc-epochs", "3"],
+    }
+    procs = [subprocess.Popen([sys.executable, "-m", "train", "--log-dir", str(tmp_path), "--n-envs", "1",
+                               "-p", "n_steps=64", "-p", "batch_size=64", *TINY, *cli], stdout=subprocess.PIPE,
+                              stderr=subprocess.STDOUT, text=True) for cli in runs.values()]
+    for proc in procs:
+        out, _ = proc.communicate(timeout=300)
+        assert proc.returncode == 0, out
+    import yaml
+
+    for folder in runs:
+        cfg = yaml.safe_load((tmp_path / folder / "config.yml").read_text())
+        assert (tmp_path / folder / "model.zip").exists()
+        assert {"constraint", "cost_weight", "residual", "env_kwargs"} <= set(cfg)
+    penalty = yaml.safe_load((tmp_path / "ppo/Modular-v0_none-penalty_s0/config.yml").read_text())
+    assert penalty["env_kwargs"]["terminate_on_violation"] is False and penalty["cost_weight"] == 5.0
+    out = tmp_path / "agents"
+    assert evaluate_main(["agents", "--runs", str(tmp_path), "--out", str(out), "--episodes", "1",
+                          "--planners", "rnn"]) == 0
+    table = (out / "agents.md").read_text()
+    for group in ("ppo / shield none / penalty", "ppo / shield qp / residual", "bc / shield none"):
+        assert group in table

@@ -4,6 +4,9 @@
     python -m train --algo ppo --shield none --timesteps 100000 --n-envs 4 --pretrain bc
     python -m train --algo ppo --shield rnn --timesteps 400000 --resume      # continue a run in chunks
     python -m train --algo sac -p learning_rate=1e-4 -p gradient_steps=8     # override hyperparameters
+    python -m train --algo ppo --constraint penalty --cost-weight 10          # cost shaping (no termination)
+    python -m train --algo ppo --shield rnn --residual                        # residual RL on the planner
+    python -m train --algo bc --bc-steps 20000                                # imitation of the planner only
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ import yaml
 
 from dualarm_env import ENV_IDS
 from train.core import ALGOS, DEFAULTS, SHIELDS, run
+from train.methods import CONSTRAINTS
 
 
 def _override(text: str):
@@ -37,6 +41,12 @@ def parse_args(argv):
                    help="target total timesteps (default: n_timesteps of the hyperparameter file)")
     p.add_argument("--n-envs", type=int, default=None, help="parallel envs (default: from the hyperparameters)")
     p.add_argument("--pretrain", choices=["bc"], default=None, help="behaviour cloning from the RNN planner")
+    p.add_argument("--constraint", default=DEFAULTS["constraint"], choices=CONSTRAINTS,
+                   help="how costs enter training: none, or penalty (reward - cost_weight * cost)")
+    p.add_argument("--cost-weight", type=float, default=DEFAULTS["cost_weight"], help="penalty per unit cost")
+    p.add_argument("--residual", action="store_true", help="the policy's action adds to the RNN planner's")
+    p.add_argument("-e", "--env-kwargs", type=_override, action="append", default=[], metavar="KEY=VALUE",
+                   help="a DualArmEnv argument for training (repeatable), e.g. -e terminate_on_violation=false")
     p.add_argument("--bc-steps", type=int, default=DEFAULTS["bc_steps"], help="expert transitions for BC")
     p.add_argument("--bc-epochs", type=int, default=DEFAULTS["bc_epochs"])
     p.add_argument("--log-dir", default=DEFAULTS["log_dir"], help="root of the run folders (default: runs/)")
@@ -55,7 +65,7 @@ def parse_args(argv):
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
     args = parse_args(argv)
-    config = {**vars(args), "hyperparams": dict(args.hyperparams),
+    config = {**vars(args), "hyperparams": dict(args.hyperparams), "env_kwargs": dict(args.env_kwargs),
               "command": shlex.join(["python", "-m", "train", *argv])}
     try:
         results = run(config)

@@ -28,8 +28,9 @@ import yaml
 from dualarm_env import ENV_IDS  # importing dualarm_env registers the ids
 from dualarm_env.validation import writable_folder
 from planners import solver_names
+from train.methods import CONSTRAINTS, CostPenalty, method_tag, policy_env
 
-ALGOS = ("ppo", "sac")
+ALGOS = ("ppo", "sac", "bc")  # bc: imitation of the RNN planner only (a PPO policy, no RL)
 SHIELDS = ("none", *solver_names())  # every registered solver serves as a shield backend
 PRETRAIN = (None, "bc")
 HYPERPARAMS_DIR = Path(__file__).parent / "hyperparams"
@@ -38,6 +39,10 @@ DEFAULTS = {
     "env": "dualarm/Modular-v0",
     "algo": "ppo",
     "shield": "none",
+    "constraint": "none",  # none | penalty (reward - cost_weight * cost); see train/methods.py
+    "cost_weight": 1.0,
+    "residual": False,  # the policy's action is added to the RNN planner's
+    "env_kwargs": {},  # DualArmEnv kwargs on top of the hyperparameter file's
     "seed": 0,
     "timesteps": None,  # None: the hyperparameter file's n_timesteps
     "n_envs": None,  # None: from the hyperparameter file
@@ -84,20 +89,33 @@ def resolve_config(config: dict) -> dict:
         raise ValueError(f"unknown config keys {sorted(unknown)}; allowed: {sorted(DEFAULTS)}")
     cfg = {**copy.deepcopy(DEFAULTS), **copy.deepcopy(config)}
     cfg["shield"] = "none" if cfg["shield"] is None else cfg["shield"]
-    for key, allowed in (("env", ENV_IDS), ("algo", ALGOS), ("shield", SHIELDS), ("pretrain", PRETRAIN)):
+    for key, allowed in (("env", ENV_IDS), ("algo", ALGOS), ("shield", SHIELDS), ("pretrain", PRETRAIN),
+                         ("constraint", CONSTRAINTS)):
         if cfg[key] not in allowed:
             raise ValueError(f"{key} must be one of {list(allowed)}, got {cfg[key]!r}")
     for key in ("bc_steps", "bc_epochs", "eval_episodes", "n_threads") + (("timesteps",) if cfg["timesteps"] is not None else ()):
         if isinstance(cfg[key], bool) or not (isinstance(cfg[key], int) and cfg[key] > 0):
             raise ValueError(f"{key} must be a positive int, got {cfg[key]!r}")
+    if not isinstance(cfg["residual"], bool):
+        raise TypeError(f"residual must be True or False, got {cfg['residual']!r}")
+    if cfg["algo"] == "bc" and (cfg["pretrain"] or cfg["constraint"] != "none" or cfg["residual"]):
+        raise ValueError("algo 'bc' is imitation only: it takes no pretrain, constraint or residual")
+    if cfg["residual"] and cfg["pretrain"]:
+        raise ValueError("residual starts at zero correction: pretrain bc would teach it the expert twice")
+    if isinstance(cfg["cost_weight"], bool) or not isinstance(cfg["cost_weight"], (int, float)) \
+            or not cfg["cost_weight"] >= 0:
+        raise ValueError(f"cost_weight must be a number >= 0, got {cfg['cost_weight']!r}")
+    if not isinstance(cfg["env_kwargs"], dict):
+        raise TypeError(f"env_kwargs must be a mapping of DualArmEnv arguments, got {cfg['env_kwargs']!r}")
     for key in ("eval_freq", "checkpoint_freq", "seed"):
         if not (isinstance(cfg[key], int) and cfg[key] >= 0):
             raise ValueError(f"{key} must be a non-negative int, got {cfg[key]!r}")
     problem = writable_folder(cfg["log_dir"])
     if problem:
         raise ValueError(f"log_dir: {problem}")
-    base = load_hyperparams(cfg["algo"], cfg["env"])
-    _check_overrides(cfg["algo"], base, cfg["hyperparams"])
+    hp_algo = "ppo" if cfg["algo"] == "bc" else cfg["algo"]  # BC trains a PPO policy network
+    base = load_hyperparams(hp_algo, cfg["env"])
+    _check_overrides(hp_algo, base, cfg["hyperparams"])
     hp = {**base, **cfg["hyperparams"]}
     n_envs = hp.get("n_envs", 1) if cfg["n_envs"] is None else cfg["n_envs"]
     if isinstance(n_envs, bool) or not isinstance(n_envs, int) or n_envs < 1:
@@ -108,6 +126,11 @@ def resolve_config(config: dict) -> dict:
         cfg["timesteps"] = int(hp.get("n_timesteps", 100_000))
     if not isinstance(hp.get("env_kwargs", {}), dict):
         raise TypeError(f"env_kwargs must be a mapping of DualArmEnv arguments, got {hp['env_kwargs']!r}")
+    env_kwargs = {**hp.get("env_kwargs", {}), **cfg["env_kwargs"]}
+    if cfg["constraint"] != "none":  # cost-based methods learn from costs, not from episode endings
+        env_kwargs.setdefault("terminate_on_violation", False)
+    cfg["env_kwargs"] = env_kwargs
+    hp.pop("env_kwargs", None)
     cfg["hyperparams"] = hp
     cfg["log_dir"] = str(cfg["log_dir"])
     return cfg
@@ -135,8 +158,9 @@ def _check_overrides(algo: str, base: dict, overrides: dict):
 
 
 def run_dir_of(cfg: dict) -> Path:
-    """``{log_dir}/{algo}/{envname}_{shield}_s{seed}``, envname without the ``dualarm/`` prefix."""
-    return Path(cfg["log_dir"]) / cfg["algo"] / f"{cfg['env'].split('/')[-1]}_{cfg['shield']}_s{cfg['seed']}"
+    """``{log_dir}/{algo}/{envname}_{method}_s{seed}``: envname without the ``dualarm/`` prefix, method
+    the shield then any constraint, residual and pretraining (``methods.method_tag``)."""
+    return Path(cfg["log_dir"]) / cfg["algo"] / f"{cfg['env'].split('/')[-1]}_{method_tag(cfg)}_s{cfg['seed']}"
 
 
 def command_of(cfg: dict) -> str:
@@ -146,6 +170,10 @@ def command_of(cfg: dict) -> str:
              f"--log-dir {cfg['log_dir']}"]
     if cfg["pretrain"]:
         parts.append(f"--pretrain {cfg['pretrain']}")
+    if cfg["constraint"] != "none":
+        parts.append(f"--constraint {cfg['constraint']} --cost-weight {cfg['cost_weight']}")
+    if cfg["residual"]:
+        parts.append("--residual")
     return " ".join(parts + (["--resume"] if cfg["resume"] else []))
 
 
@@ -171,11 +199,15 @@ class EpisodeSafety(gym.Wrapper):
         return obs, reward, terminated, truncated, info
 
 
-def make_env(env_id: str, shield: str, monitor_file: str | None = None, **env_kwargs):
-    """gym.make(env_id, shield) -> EpisodeSafety -> Monitor (CSV with the cost columns when a file is given)."""
+def make_env(env_id: str, shield: str, monitor_file: str | None = None, residual: bool = False,
+             cost_weight: float | None = None, **env_kwargs):
+    """The policy's env (``methods.policy_env``) -> CostPenalty (with ``cost_weight``) -> EpisodeSafety ->
+    Monitor (CSV with the cost columns when a file is given)."""
     from stable_baselines3.common.monitor import Monitor
 
-    env = gym.make(env_id, shield=None if shield == "none" else shield, **env_kwargs)
+    env = policy_env(env_id, shield, residual, **env_kwargs)
+    if cost_weight is not None:
+        env = CostPenalty(env, cost_weight)
     append = monitor_file is not None and Path(monitor_file + ".monitor.csv").exists()  # a resumed run
     return Monitor(EpisodeSafety(env), filename=monitor_file, info_keywords=MONITOR_KEYS,
                    override_existing=not append)
@@ -185,11 +217,12 @@ def _vec_env(cfg, n_envs, monitor_dir=None, normalize=False, training=True):
     """``normalize``: False, True (observations only) or VecNormalize kwargs (the zoo's dict form)."""
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
-    env_kwargs = cfg["hyperparams"].get("env_kwargs", {})
+    env_kwargs = cfg["env_kwargs"] if training else {}  # evaluation: the standard env, as every method's
+    weight = cfg["cost_weight"] if training and cfg["constraint"] == "penalty" else None
 
     def factory(rank):
         path = None if monitor_dir is None else str(Path(monitor_dir) / str(rank))
-        return lambda: make_env(cfg["env"], cfg["shield"], path, **env_kwargs)
+        return lambda: make_env(cfg["env"], cfg["shield"], path, cfg["residual"], weight, **env_kwargs)
 
     venv = DummyVecEnv([factory(i) for i in range(n_envs)])
     if normalize:
@@ -257,7 +290,7 @@ def run(config: dict) -> dict:
     with open(run_dir / "command.txt", "a") as f:
         f.write((cfg["command"] or command_of(cfg)) + "\n")
     torch.set_num_threads(cfg["n_threads"])
-    algo_cls = {"ppo": PPO, "sac": SAC}[cfg["algo"]]
+    algo_cls = {"ppo": PPO, "sac": SAC, "bc": PPO}[cfg["algo"]]
     hp = dict(cfg["hyperparams"])
     for key in ("n_envs", "n_timesteps", "env_kwargs"):
         hp.pop(key, None)
@@ -278,7 +311,7 @@ def run(config: dict) -> dict:
     else:
         model = algo_cls(policy, env, seed=cfg["seed"], device=cfg["device"], tensorboard_log=tb,
                          verbose=cfg["verbose"], **hp)
-        if cfg["pretrain"] == "bc":
+        if cfg["pretrain"] == "bc" or cfg["algo"] == "bc":
             from train.bc import collect_expert, pretrain
 
             obs, actions = collect_expert(cfg["env"], cfg["bc_steps"], seed=cfg["seed"] + 20_000)
@@ -286,7 +319,11 @@ def run(config: dict) -> dict:
 
     callbacks = _callbacks(cfg, run_dir, eval_env, resumed=checkpoint is not None)
     safety, evaluation, saver = callbacks
-    remaining = max(cfg["timesteps"] - model.num_timesteps, 0)
+    remaining = 0 if cfg["algo"] == "bc" else max(cfg["timesteps"] - model.num_timesteps, 0)
+    if cfg["algo"] == "bc":  # no learn(): give the model the logger learn() would have set up
+        from stable_baselines3.common.logger import configure
+
+        model.set_logger(configure(tb, ["csv", "tensorboard"]))
     start, steps0 = time.perf_counter(), model.num_timesteps
     if remaining:
         model.learn(remaining, callback=list(callbacks), tb_log_name=cfg["algo"], progress_bar=cfg["progress_bar"],
@@ -303,7 +340,7 @@ def run(config: dict) -> dict:
     results = {
         "run_dir": str(run_dir),
         "env": cfg["env"], "algo": cfg["algo"], "shield": cfg["shield"], "seed": cfg["seed"],
-        "pretrain": cfg["pretrain"],
+        "pretrain": cfg["pretrain"], "constraint": cfg["constraint"], "residual": cfg["residual"],
         "timesteps": int(model.num_timesteps),
         "wall_time": round(wall, 2),
         "fps": round((model.num_timesteps - steps0) / wall, 1) if model.num_timesteps > steps0 else None,

@@ -1,0 +1,72 @@
+"""The training methods beside the shield: cost shaping and residual RL on the planner, as wrappers, and
+the env a policy acts in (the same for training and evaluation).
+
+- ``CostPenalty(env, cost_weight)``: reward - cost_weight * cost, the cost-shaping baseline of the safe-RL
+  libraries (OmniSafe, FSRL); it trains with ``terminate_on_violation=False`` so costs, not endings, teach.
+- ``ResidualOnExpert(env)``: the policy's action is added to the RNN planner's (then clipped and, if the
+  env is shielded, filtered): residual RL; a policy that outputs 0 is the planner.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+
+from dualarm_env.validation import real
+
+CONSTRAINTS = ("none", "penalty")  # how costs enter training (the shield is a separate choice)
+
+
+class CostPenalty(gym.Wrapper):
+    """``reward - cost_weight * info["cost"]``; the task's own reward stays in ``info["task_reward"]``."""
+
+    def __init__(self, env: gym.Env, cost_weight: float = 1.0):
+        super().__init__(env)
+        self.cost_weight = real("cost_weight", cost_weight, 0.0, low_open=False)
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        info["task_reward"] = reward
+        return obs, reward - self.cost_weight * float(info["cost"]), terminated, truncated, info
+
+
+class ResidualOnExpert(gym.Wrapper):
+    """Acts ``clip(a + expert(obs), -1, 1)`` with the planner as expert (``planners.ExpertPolicy``);
+    ``info["action_expert"]`` records the expert's part. The action space stays [-1, 1]^n."""
+
+    def __init__(self, env: gym.Env, solver: str = "rnn"):
+        super().__init__(env)
+        from planners.policy import ExpertPolicy
+
+        self.expert = ExpertPolicy(env, solver=solver)
+        self._obs = None
+
+    def reset(self, **kwargs):
+        self._obs, info = self.env.reset(**kwargs)
+        self.expert.reset()
+        return self._obs, info
+
+    def step(self, action):
+        expert, _ = self.expert.predict(self._obs)
+        combined = np.clip(np.asarray(action, dtype=np.float32) + expert, -1.0, 1.0)
+        self._obs, reward, terminated, truncated, info = self.env.step(combined)
+        info["action_expert"] = expert
+        return self._obs, reward, terminated, truncated, info
+
+
+def policy_env(env_id: str, shield: str = "none", residual: bool = False, **env_kwargs) -> gym.Env:
+    """The env a policy of this method acts in: shielded or not, residual on the planner or not."""
+    env = gym.make(env_id, shield=None if shield == "none" else shield, **env_kwargs)
+    return ResidualOnExpert(env) if residual else env
+
+
+def method_tag(cfg: dict) -> str:
+    """The run folder's method part: the shield, then any constraint, residual and BC pretraining."""
+    parts = [cfg["shield"]]
+    if cfg.get("constraint", "none") != "none":
+        parts.append(cfg["constraint"])
+    if cfg.get("residual"):
+        parts.append("residual")
+    if cfg.get("pretrain"):
+        parts.append(cfg["pretrain"])
+    return "-".join(parts)
