@@ -65,10 +65,10 @@ def group_of(cfg: dict) -> str:
 class AgentPolicy:
     """A trained SB3 model (+ its VecNormalize statistics) with the ExpertPolicy interface."""
 
-    def __init__(self, run_dir: Path, algo: str):
-        from stable_baselines3 import PPO, SAC
+    def __init__(self, run_dir: Path, algo: str, constraint: str = "none"):
+        from train.methods import algo_class
 
-        self.model = {"ppo": PPO, "sac": SAC, "bc": PPO}[algo].load(run_dir / "model.zip", device="cpu")
+        self.model = algo_class(algo, constraint).load(run_dir / "model.zip", device="cpu")
         stats = run_dir / "vecnormalize.pkl"
         self.normalizer = pickle.loads(stats.read_bytes()) if stats.exists() else None
 
@@ -268,8 +268,9 @@ def evaluate_all(runs_root: Path, out: Path, seeds, planners=PLANNER_SOLVERS) ->
     episodes = []
     for cfg in runs:
         print(f"evaluating {cfg['run_dir']} ({len(seeds)} episodes)", flush=True)
-        eps = evaluate_one(cfg["env"], cfg["shield"], lambda env, d=cfg["run_dir"], a=cfg["algo"]: AgentPolicy(d, a),
-                           seeds, residual=bool(cfg.get("residual")))
+        eps = evaluate_one(cfg["env"], cfg["shield"],
+                           lambda env, d=cfg["run_dir"], a=cfg["algo"], c=cfg.get("constraint", "none"):
+                           AgentPolicy(d, a, c), seeds, residual=bool(cfg.get("residual")))
         episodes += [{"env": cfg["env"], "kind": "agent", "group": group_of(cfg), "run": str(cfg["run_dir"]), **e}
                      for e in eps]
     for env_id in env_ids:

@@ -226,6 +226,7 @@ def test_each_method_trains_end_to_end_and_is_evaluated(tmp_path):
         "ppo/Modular-v0_none-penalty_s0": ["--algo", "ppo", "--constraint", "penalty", "--cost-weight", "5"],
         "ppo/Modular-v0_qp-residual_s0": ["--algo", "ppo", "--shield", "qp", "--residual"],
         "bc/Modular-v0_none_s0": ["--algo", "bc", "--bc-steps", "300", "--bc-epochs", "3"],
+        "ppo/Modular-v0_none-lagrangian_s0": ["--algo", "ppo", "--constraint", "lagrangian", "--cost-limit", "0.5"],
     }
     procs = [subprocess.Popen([sys.executable, "-m", "train", "--log-dir", str(tmp_path), "--n-envs", "1",
                                "-p", "n_steps=64", "-p", "batch_size=64", *TINY, *cli], stdout=subprocess.PIPE,
@@ -245,5 +246,59 @@ def test_each_method_trains_end_to_end_and_is_evaluated(tmp_path):
     assert evaluate_main(["agents", "--runs", str(tmp_path), "--out", str(out), "--episodes", "1",
                           "--planners", "rnn"]) == 0
     table = (out / "agents.md").read_text()
-    for group in ("ppo / shield none / penalty", "ppo / shield qp / residual", "bc / shield none"):
+    for group in ("ppo / shield none / penalty", "ppo / shield qp / residual", "bc / shield none",
+                  "ppo / shield none / lagrangian"):
         assert group in table
+
+
+def test_lagrange_multiplier_rises_above_the_limit_and_falls_to_zero_below():
+    from train.lagrangian import LagrangeMultiplier
+
+    lam = LagrangeMultiplier(cost_limit=5.0, lr=0.1, init=0.0)
+    values = [lam.update(9.0) for _ in range(10)]  # measured episode cost 9 > 5
+    assert np.all(np.diff(values) > 0) and values[-1] == pytest.approx(4.0)  # 10 steps of 0.1 * 4
+    values = [lam.update(1.0) for _ in range(20)]  # 1 < 5: down by 0.4 a step, then held at zero
+    assert np.all(np.diff(values) <= 0) and values[-1] == 0.0 and values[10] == 0.0 and values[8] > 0.1
+    with pytest.raises(ValueError, match="cost_limit"):
+        LagrangeMultiplier(cost_limit=-1.0)
+
+
+def test_ppo_lagrangian_combines_advantages_with_the_multiplier():
+    """On a rollout whose episodes cost more than the limit, lambda rises and the policy's advantage is
+    (A_r - lambda A_c) / (1 + lambda) with A_c from the cost critic (checked against a recomputation)."""
+    import gymnasium as gym
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from train.core import EpisodeSafety
+    from train.lagrangian import PPOLagrangian
+
+    def make():
+        from stable_baselines3.common.monitor import Monitor
+
+        env = gym.make("dualarm/Modular-v0", terminate_on_violation=False, max_episode_steps=32)
+        return Monitor(EpisodeSafety(env))
+
+    model = PPOLagrangian("MlpPolicy", DummyVecEnv([make]), cost_limit=0.0, lambda_lr=0.5, lambda_init=0.0,
+                          n_steps=64, batch_size=64, n_epochs=1, seed=0)
+    captured = {}
+    original = type(model).__mro__[1].train  # PPO.train: see the advantages it is given
+
+    def spy(self):
+        captured["advantages"] = self.rollout_buffer.advantages.copy()
+        return original(self)
+
+    type(model).__mro__[1].train, restore = spy, original
+    try:
+        model.learn(64)
+    finally:
+        type(model).__mro__[1].train = restore
+    rec = model._recorder
+    assert rec.costs.sum() > 0 and rec.episode_costs, "random actions should cost something"
+    lam = model.multiplier.value
+    assert lam == pytest.approx(0.5 * np.mean(rec.episode_costs))
+    parts = model._advantages
+    assert parts["lambda"] == lam > 0
+    expected = (parts["reward"] - lam * parts["cost"]) / (1 + lam)
+    np.testing.assert_allclose(captured["advantages"], expected, rtol=1e-5, atol=1e-6)
+    costly = rec.costs > 0
+    assert np.all(parts["cost"][costly] != 0.0)  # steps with costs carry cost advantage

@@ -42,8 +42,12 @@ def parse_args(argv):
     p.add_argument("--n-envs", type=int, default=None, help="parallel envs (default: from the hyperparameters)")
     p.add_argument("--pretrain", choices=["bc"], default=None, help="behaviour cloning from the RNN planner")
     p.add_argument("--constraint", default=DEFAULTS["constraint"], choices=CONSTRAINTS,
-                   help="how costs enter training: none, or penalty (reward - cost_weight * cost)")
+                   help="how costs enter training: none, penalty (reward - cost_weight * cost) or lagrangian "
+                        "(PPO-Lagrangian toward --cost-limit)")
     p.add_argument("--cost-weight", type=float, default=DEFAULTS["cost_weight"], help="penalty per unit cost")
+    p.add_argument("--cost-limit", type=float, default=DEFAULTS["cost_limit"],
+                   help="lagrangian: allowed expected cost per episode")
+    p.add_argument("--lambda-lr", type=float, default=DEFAULTS["lambda_lr"], help="lagrangian: multiplier step")
     p.add_argument("--residual", action="store_true", help="the policy's action adds to the RNN planner's")
     p.add_argument("-e", "--env-kwargs", type=_override, action="append", default=[], metavar="KEY=VALUE",
                    help="a DualArmEnv argument for training (repeatable), e.g. -e terminate_on_violation=false")

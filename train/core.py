@@ -28,7 +28,7 @@ import yaml
 from dualarm_env import ENV_IDS  # importing dualarm_env registers the ids
 from dualarm_env.validation import writable_folder
 from planners import solver_names
-from train.methods import CONSTRAINTS, CostPenalty, method_tag, policy_env
+from train.methods import CONSTRAINTS, CostPenalty, algo_class, method_tag, policy_env
 
 ALGOS = ("ppo", "sac", "bc")  # bc: imitation of the RNN planner only (a PPO policy, no RL)
 SHIELDS = ("none", *solver_names())  # every registered solver serves as a shield backend
@@ -41,6 +41,8 @@ DEFAULTS = {
     "shield": "none",
     "constraint": "none",  # none | penalty (reward - cost_weight * cost); see train/methods.py
     "cost_weight": 1.0,
+    "cost_limit": 1.0,  # lagrangian: allowed expected cost per episode (cost: 1 per step and violation kind)
+    "lambda_lr": 0.035,  # lagrangian: the multiplier's step (OmniSafe's default)
     "residual": False,  # the policy's action is added to the RNN planner's
     "env_kwargs": {},  # DualArmEnv kwargs on top of the hyperparameter file's
     "seed": 0,
@@ -105,6 +107,10 @@ def resolve_config(config: dict) -> dict:
     if isinstance(cfg["cost_weight"], bool) or not isinstance(cfg["cost_weight"], (int, float)) \
             or not cfg["cost_weight"] >= 0:
         raise ValueError(f"cost_weight must be a number >= 0, got {cfg['cost_weight']!r}")
+    for key in ("cost_limit", "lambda_lr"):
+        if isinstance(cfg[key], bool) or not isinstance(cfg[key], (int, float)) or not cfg[key] >= 0:
+            raise ValueError(f"{key} must be a number >= 0, got {cfg[key]!r}")
+    algo_class(cfg["algo"], cfg["constraint"])  # an unsupported pair fails here, before any work
     if not isinstance(cfg["env_kwargs"], dict):
         raise TypeError(f"env_kwargs must be a mapping of DualArmEnv arguments, got {cfg['env_kwargs']!r}")
     for key in ("eval_freq", "checkpoint_freq", "seed"):
@@ -278,7 +284,6 @@ def _prepare_folder(cfg, run_dir: Path):
 def run(config: dict) -> dict:
     """Train one agent as ``config`` says (see ``DEFAULTS``); return the run folder and its metrics."""
     import torch
-    from stable_baselines3 import PPO, SAC
     from stable_baselines3.common.vec_env import VecNormalize
 
     cfg = resolve_config(config)
@@ -290,7 +295,7 @@ def run(config: dict) -> dict:
     with open(run_dir / "command.txt", "a") as f:
         f.write((cfg["command"] or command_of(cfg)) + "\n")
     torch.set_num_threads(cfg["n_threads"])
-    algo_cls = {"ppo": PPO, "sac": SAC, "bc": PPO}[cfg["algo"]]
+    algo_cls = algo_class(cfg["algo"], cfg["constraint"])
     hp = dict(cfg["hyperparams"])
     for key in ("n_envs", "n_timesteps", "env_kwargs"):
         hp.pop(key, None)
@@ -309,6 +314,8 @@ def run(config: dict) -> dict:
             model.load_replay_buffer(buffer)
         env.seed(cfg["seed"] + model.num_timesteps)  # fresh tasks, not a replay of the first chunk
     else:
+        if cfg["constraint"] == "lagrangian":
+            hp.update(cost_limit=cfg["cost_limit"], lambda_lr=cfg["lambda_lr"])
         model = algo_cls(policy, env, seed=cfg["seed"], device=cfg["device"], tensorboard_log=tb,
                          verbose=cfg["verbose"], **hp)
         if cfg["pretrain"] == "bc" or cfg["algo"] == "bc":
@@ -350,6 +357,8 @@ def run(config: dict) -> dict:
         "eval_history": {"timesteps": [int(t) for t in evaluation.evaluations_timesteps],
                          "mean_return": [float(np.mean(r)) for r in evaluation.evaluations_results]},
     }
+    if hasattr(model, "multiplier"):
+        results["lagrange_multiplier"] = model.multiplier.value
     if bc is not None:
         results["bc"] = bc
     elif (run_dir / "results.json").exists():  # keep the BC record of the first chunk

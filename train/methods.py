@@ -5,6 +5,7 @@ the env a policy acts in (the same for training and evaluation).
   libraries (OmniSafe, FSRL); it trains with ``terminate_on_violation=False`` so costs, not endings, teach.
 - ``ResidualOnExpert(env)``: the policy's action is added to the RNN planner's (then clipped and, if the
   env is shielded, filtered): residual RL; a policy that outputs 0 is the planner.
+- ``lagrangian``: PPO-Lagrangian (train/lagrangian.py), a cost critic and a multiplier toward a cost limit.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ import numpy as np
 
 from dualarm_env.validation import real
 
-CONSTRAINTS = ("none", "penalty")  # how costs enter training (the shield is a separate choice)
+CONSTRAINTS = ("none", "penalty", "lagrangian")  # how costs enter training (the shield is a separate choice)
 
 
 class CostPenalty(gym.Wrapper):
@@ -70,3 +71,16 @@ def method_tag(cfg: dict) -> str:
     if cfg.get("pretrain"):
         parts.append(cfg["pretrain"])
     return "-".join(parts)
+
+
+def algo_class(algo: str, constraint: str = "none"):
+    """The SB3 class that trains (and loads) a run of this method."""
+    from stable_baselines3 import PPO, SAC
+
+    if constraint == "lagrangian":
+        if algo != "ppo":
+            raise ValueError(f"constraint 'lagrangian' is implemented for algo 'ppo' (PPO-Lagrangian), got {algo!r}")
+        from train.lagrangian import PPOLagrangian
+
+        return PPOLagrangian
+    return {"ppo": PPO, "sac": SAC, "bc": PPO}[algo]
