@@ -268,9 +268,9 @@ def evaluate_all(runs_root: Path, out: Path, seeds, planners=PLANNER_SOLVERS) ->
     episodes = []
     for cfg in runs:
         print(f"evaluating {cfg['run_dir']} ({len(seeds)} episodes)", flush=True)
-        eps = evaluate_one(cfg["env"], cfg["shield"],
-                           lambda env, d=cfg["run_dir"], a=cfg["algo"], c=cfg.get("constraint", "none"):
-                           AgentPolicy(d, a, c), seeds, residual=bool(cfg.get("residual")))
+        agent = AgentPolicy(cfg["run_dir"], cfg["algo"], cfg.get("constraint", "none"))
+        eps = evaluate_one(cfg["env"], cfg["shield"], lambda env, policy=agent: policy, seeds,
+                           residual=bool(cfg.get("residual")))
         episodes += [{"env": cfg["env"], "kind": "agent", "group": group_of(cfg), "run": str(cfg["run_dir"]), **e}
                      for e in eps]
     for env_id in env_ids:
