@@ -222,14 +222,18 @@ def test_each_method_trains_end_to_end_and_is_evaluated(tmp_path):
     """Cost shaping, residual RL behind the shield and imitation only: a tiny run each, then evaluate agents."""
     from evaluate.__main__ import main as evaluate_main
 
+    small = ["-p", "n_steps=64", "-p", "batch_size=64"]  # PPO's rollout
     runs = {  # run folder -> CLI
-        "ppo/Modular-v0_none-penalty_s0": ["--algo", "ppo", "--constraint", "penalty", "--cost-weight", "5"],
-        "ppo/Modular-v0_qp-residual_s0": ["--algo", "ppo", "--shield", "qp", "--residual"],
+        "ppo/Modular-v0_none-penalty_s0": ["--algo", "ppo", "--constraint", "penalty", "--cost-weight", "5", *small],
+        "ppo/Modular-v0_qp-residual_s0": ["--algo", "ppo", "--shield", "qp", "--residual", *small],
         "bc/Modular-v0_none_s0": ["--algo", "bc", "--bc-steps", "300", "--bc-epochs", "3"],
-        "ppo/Modular-v0_none-lagrangian_s0": ["--algo", "ppo", "--constraint", "lagrangian", "--cost-limit", "0.5"],
+        "ppo/Modular-v0_none-lagrangian_s0": ["--algo", "ppo", "--constraint", "lagrangian", "--cost-limit", "0.5",
+                                              *small],
+        "sac/Modular-v0_none-lagrangian_s0": ["--algo", "sac", "--constraint", "lagrangian", "-p", "learning_starts=100",
+                                              "-p", "buffer_size=2000"],
     }
     procs = [subprocess.Popen([sys.executable, "-m", "train", "--log-dir", str(tmp_path), "--n-envs", "1",
-                               "-p", "n_steps=64", "-p", "batch_size=64", *TINY, *cli], stdout=subprocess.PIPE,
+                               *TINY, *cli], stdout=subprocess.PIPE,
                               stderr=subprocess.STDOUT, text=True) for cli in runs.values()]
     for proc in procs:
         out, _ = proc.communicate(timeout=300)
@@ -247,7 +251,7 @@ def test_each_method_trains_end_to_end_and_is_evaluated(tmp_path):
                           "--planners", "rnn"]) == 0
     table = (out / "agents.md").read_text()
     for group in ("ppo / shield none / penalty", "ppo / shield qp / residual", "bc / shield none",
-                  "ppo / shield none / lagrangian"):
+                  "ppo / shield none / lagrangian", "sac / shield none / lagrangian"):
         assert group in table
 
 
@@ -302,3 +306,26 @@ def test_ppo_lagrangian_combines_advantages_with_the_multiplier():
     np.testing.assert_allclose(captured["advantages"], expected, rtol=1e-5, atol=1e-6)
     costly = rec.costs > 0
     assert np.all(parts["cost"][costly] != 0.0)  # steps with costs carry cost advantage
+
+
+def test_sac_lagrangian_learns_a_cost_critic_and_raises_lambda():
+    import gymnasium as gym
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from train.core import EpisodeSafety
+    from train.lagrangian import SACLagrangian
+
+    def make():
+        env = gym.make("dualarm/Modular-v0", terminate_on_violation=False, max_episode_steps=32)
+        return Monitor(EpisodeSafety(env))
+
+    model = SACLagrangian("MlpPolicy", DummyVecEnv([make]), cost_limit=0.0, lambda_lr=0.5, lambda_init=0.0,
+                          learning_starts=64, buffer_size=1000, batch_size=32, train_freq=8, gradient_steps=2,
+                          cost_net_arch=(32,), policy_kwargs={"net_arch": [32]}, seed=0)
+    before = [p.detach().clone() for p in model.cost_critic.parameters()]
+    model.learn(256)
+    assert model.multiplier.value > 0, "random actions cost more than a limit of 0"
+    assert model.replay_buffer.costs[: model.replay_buffer.pos].sum() > 0
+    after = list(model.cost_critic.parameters())
+    assert any(not np.allclose(a.detach().numpy(), b.numpy()) for a, b in zip(after, before))

@@ -78,9 +78,9 @@ def algo_class(algo: str, constraint: str = "none"):
     from stable_baselines3 import PPO, SAC
 
     if constraint == "lagrangian":
-        if algo != "ppo":
-            raise ValueError(f"constraint 'lagrangian' is implemented for algo 'ppo' (PPO-Lagrangian), got {algo!r}")
-        from train.lagrangian import PPOLagrangian
+        if algo not in ("ppo", "sac"):
+            raise ValueError(f"constraint 'lagrangian' needs algo 'ppo' or 'sac', got {algo!r}")
+        from train.lagrangian import PPOLagrangian, SACLagrangian
 
-        return PPOLagrangian
+        return {"ppo": PPOLagrangian, "sac": SACLagrangian}[algo]
     return {"ppo": PPO, "sac": SAC, "bc": PPO}[algo]
