@@ -7,6 +7,7 @@
     python -m train --algo ppo --constraint penalty --cost-weight 10          # cost shaping (no termination)
     python -m train --algo ppo --shield rnn --residual                        # residual RL on the planner
     python -m train --algo bc --bc-steps 20000                                # imitation of the planner only
+    python -m train sweep train/sweeps/modular.yml [--backend local|ray] [--workers N] [--address ADDR]
 """
 
 from __future__ import annotations
@@ -68,6 +69,10 @@ def parse_args(argv):
 
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
+    if argv and argv[0] == "sweep":
+        from train.sweep import main as sweep_main
+
+        return sweep_main(argv[1:])
     args = parse_args(argv)
     config = {**vars(args), "hyperparams": dict(args.hyperparams), "env_kwargs": dict(args.env_kwargs),
               "command": shlex.join(["python", "-m", "train", *argv])}

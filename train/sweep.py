@@ -1,0 +1,198 @@
+"""Sweeps: the grid a YAML file declares, one ``train.run(config)`` per trial, local or on Ray Tune.
+
+    python -m train sweep SWEEP.yml [--backend local|ray] [--workers N] [--address ADDR]
+
+The file (see ``train/sweeps/``)::
+
+    log_dir: runs/benchmark          # every trial's run folder goes under it, exactly as one run writes it
+    envs: [dualarm/Modular-v0]
+    seeds: [0, 1, 2]
+    methods:                         # one entry per method: any train config keys (algo, shield, ...)
+      - {algo: ppo, shield: rnn}
+      - {algo: sac, constraint: lagrangian}
+    budgets: {ppo: 500000, sac: 100000}   # timesteps per algorithm (optional)
+    overrides: {eval_freq: 20000, eval_episodes: 10, progress_bar: false}   # every trial (optional)
+
+Trials = envs x methods x seeds. Re-running the same command skips finished trials (their
+``results.json`` reaches the budget) and resumes unfinished ones from their checkpoints, under either
+backend. ``local`` (default) is a process pool with one torch thread per trial; ``ray`` runs the same
+trials under Ray Tune on this machine or on the cluster at ``--address`` (``pip install -e
+".[distributed]"``; multi-node clusters need the log_dir on storage every node sees).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+
+import yaml
+
+BACKENDS = ("local", "ray")
+SPEC_KEYS = ("log_dir", "envs", "seeds", "methods", "budgets", "overrides")
+
+
+def load_spec(path) -> dict:
+    """The sweep file, checked: unknown keys and empty lists are errors naming what is allowed."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"sweep file {path} does not exist")
+    spec = yaml.safe_load(path.read_text()) or {}
+    if not isinstance(spec, dict):
+        raise TypeError(f"{path}: a sweep file is a mapping with keys {SPEC_KEYS}")
+    unknown = set(spec) - set(SPEC_KEYS)
+    if unknown:
+        raise ValueError(f"{path}: unknown keys {sorted(unknown)}; allowed: {SPEC_KEYS}")
+    for key in ("envs", "seeds", "methods"):
+        if not isinstance(spec.get(key), list) or not spec[key]:
+            raise ValueError(f"{path}: {key!r} must be a non-empty list")
+    if not all(isinstance(m, dict) for m in spec["methods"]):
+        raise ValueError(f"{path}: every entry of 'methods' must be a mapping of train config keys")
+    return {"log_dir": "runs/sweep", "budgets": {}, "overrides": {}, **spec}
+
+
+def trials(spec: dict) -> list[dict]:
+    """One resolved train config per (env, method, seed), validated before anything runs."""
+    from train.core import resolve_config
+
+    out = []
+    for env in spec["envs"]:
+        for method in spec["methods"]:
+            for seed in spec["seeds"]:
+                cfg = {**spec["overrides"], **method, "env": env, "seed": seed, "log_dir": spec["log_dir"]}
+                algo = cfg.get("algo", "ppo")
+                if algo in spec["budgets"] and algo != "bc":  # bc takes no RL steps
+                    cfg["timesteps"] = int(spec["budgets"][algo])
+                resolve_config(cfg)  # a bad trial fails the sweep at once, naming the key
+                out.append(cfg)
+    return out
+
+
+def state_of(cfg: dict) -> str:
+    """"done" (results reach the budget), "partial" (a checkpoint to resume) or "new"."""
+    from train.core import resolve_config, run_dir_of
+
+    resolved = resolve_config(cfg)
+    folder = run_dir_of(resolved)
+    results = folder / "results.json"
+    if results.exists():
+        done = json.loads(results.read_text())
+        if done.get("timesteps", 0) >= resolved["timesteps"] or resolved["algo"] == "bc":
+            return "done"
+    if (folder / "checkpoints" / "model_last.zip").exists():
+        return "partial"
+    return "new"
+
+
+def run_trial(cfg: dict) -> dict:
+    """One trial as ``train.run`` (resumed from its checkpoint if it has one, restarted if it has none)."""
+    os.environ.setdefault("OMP_NUM_THREADS", "1")  # two trials' torch threads would fight over 2 cores
+    from train.core import run, run_dir_of
+
+    state = state_of(cfg)
+    if state == "done":
+        from train.core import resolve_config
+
+        return {**json.loads((run_dir_of(resolve_config(cfg)) / "results.json").read_text()), "state": "skipped"}
+    start = time.perf_counter()
+    results = run({**cfg, "resume": state == "partial", "overwrite": state == "new", "progress_bar": False})
+    results.pop("eval_history", None)
+    return {**results, "state": "resumed" if state == "partial" else "trained", "trial_s": time.perf_counter() - start}
+
+
+def _line(i: int, total: int, cfg: dict, result: dict) -> str:
+    from train.methods import method_tag
+
+    name = f"{cfg['env'].split('/')[-1]} {cfg.get('algo', 'ppo')} {method_tag({'shield': 'none', **cfg})} s{cfg['seed']}"
+    return (f"[{i}/{total}] {name:<42} {result['state']:<8} steps {result.get('timesteps', 0):>8} "
+            f"return {result.get('final_eval_return', float('nan')):8.1f} "
+            f"collisions {result.get('train_collisions', 0):>5} limits {result.get('train_joint_limit_violations', 0):>5}")
+
+
+def run_local(configs: list[dict], workers: int) -> list[dict]:
+    results = [None] * len(configs)
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        futures = {pool.submit(run_trial, cfg): i for i, cfg in enumerate(configs)}
+        for done, future in enumerate(as_completed(futures), 1):
+            i = futures[future]
+            results[i] = future.result()
+            print(_line(done, len(configs), configs[i], results[i]), flush=True)
+    return results
+
+
+def run_ray(configs: list[dict], workers: int, address: str | None, log_dir: str) -> list[dict]:
+    if not address:  # a local instance: no token authentication, no usage stats (set before ray is imported)
+        os.environ.setdefault("RAY_AUTH_MODE", "disabled")
+    os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+    try:
+        import ray
+        from ray import tune
+    except ImportError as error:
+        raise ValueError("--backend ray needs Ray Tune: pip install -e \".[distributed]\"") from error
+    root = Path(log_dir).resolve()
+    if address:
+        ray.init(address=address, include_dashboard=False, runtime_env={"working_dir": str(Path.cwd())})
+    else:
+        ray.init(num_cpus=workers, include_dashboard=False, _temp_dir=str(Path("/tmp") / "dualarm_ray"))
+    try:
+        def trainable(config):
+            os.chdir(config["cwd"])
+            tune.report({"result": json.dumps(run_trial(config["trial"]))})
+
+        space = {"trial": tune.grid_search(configs), "cwd": str(Path.cwd())}
+        tuner = tune.Tuner(tune.with_resources(trainable, {"cpu": 1}), param_space=space,
+                           run_config=tune.RunConfig(storage_path=str(root / "ray"), name="sweep", verbose=0))
+        grid = tuner.fit()
+        by_trial = {}
+        for result in grid:
+            if result.error:
+                raise RuntimeError(f"a trial failed under Ray: {result.error}")
+            by_trial[json.dumps(result.config["trial"], sort_keys=True)] = json.loads(result.metrics["result"])
+        results = [by_trial[json.dumps(cfg, sort_keys=True)] for cfg in configs]
+        for i, (cfg, result) in enumerate(zip(configs, results), 1):
+            print(_line(i, len(configs), cfg, result), flush=True)
+        return results
+    finally:
+        ray.shutdown()
+
+
+def summary(configs, results) -> str:
+    lines = ["", f"{'trial':<50}{'state':>9}{'steps':>10}{'return':>9}{'collisions':>11}{'limits':>8}{'wall s':>9}"]
+    for cfg, r in zip(configs, results):
+        lines.append(f"{_line(0, 0, cfg, r).split('] ', 1)[1][:42]:<50}{r['state']:>9}{r.get('timesteps', 0):>10}"
+                     f"{r.get('final_eval_return', float('nan')):>9.1f}{r.get('train_collisions', 0):>11}"
+                     f"{r.get('train_joint_limit_violations', 0):>8}{r.get('wall_time', 0.0):>9.0f}")
+    return "\n".join(lines)
+
+
+def main(argv) -> int:
+    p = argparse.ArgumentParser(prog="python -m train sweep", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("spec", help="the sweep's YAML file")
+    p.add_argument("--backend", choices=BACKENDS, default="local")
+    p.add_argument("--workers", type=int, default=2, help="trials at a time (default 2)")
+    p.add_argument("--address", help="ray: an existing cluster (ray://host:10001 or host:6379)")
+    args = p.parse_args(argv)
+    if args.workers < 1:
+        p.error(f"--workers must be >= 1, got {args.workers}")
+    if args.address and args.backend != "ray":
+        p.error("--address needs --backend ray")
+    try:
+        spec = load_spec(args.spec)
+        configs = trials(spec)
+        states = [state_of(cfg) for cfg in configs]
+        print(f"{len(configs)} trials: {states.count('done')} done, {states.count('partial')} to resume, "
+              f"{states.count('new')} new ({args.backend}, {args.workers} at a time)", flush=True)
+        if args.backend == "local":
+            results = run_local(configs, args.workers)
+        else:
+            results = run_ray(configs, args.workers, args.address, spec["log_dir"])
+    except (ValueError, TypeError) as error:
+        print(f"python -m train sweep: error: {error}", file=sys.stderr)
+        return 2
+    print(summary(configs, results))
+    return 0

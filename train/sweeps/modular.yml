@@ -1,0 +1,19 @@
+# The benchmark on dualarm/Modular-v0 (random tasks): every method against the planners, 3 seeds.
+#   python -m train sweep train/sweeps/modular.yml            (resumable: run the same command again)
+# Budgets: the issue's minimums (PPO 500k, SAC 100k steps); raise them where the curves still rise.
+log_dir: runs/benchmark
+envs: [dualarm/Modular-v0]
+seeds: [0, 1, 2]
+methods:
+  - {algo: ppo, shield: none}
+  - {algo: ppo, shield: rnn}
+  - {algo: ppo, constraint: lagrangian, cost_limit: 1.0}
+  - {algo: ppo, constraint: penalty, cost_weight: 1.0}
+  - {algo: ppo, shield: rnn, residual: true}
+  - {algo: sac, shield: none}
+  - {algo: sac, shield: rnn}
+  - {algo: sac, constraint: lagrangian, cost_limit: 1.0}
+  - {algo: bc, bc_steps: 50000, bc_epochs: 30}
+  - {algo: ppo, shield: rnn, pretrain: bc, bc_steps: 50000, bc_epochs: 30}
+budgets: {ppo: 500000, sac: 100000}
+overrides: {eval_freq: 20000, eval_episodes: 10, checkpoint_freq: 20000}
