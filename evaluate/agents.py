@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import json
 import pickle
 import sys
 from collections import defaultdict
@@ -139,31 +140,71 @@ def ci95(samples, axis: int = 0, bootstrap: bool = False, n_boot: int = 2000):
     return mean, mean - half, mean + half
 
 
+def iqm_ci(scores) -> tuple[float, float, float]:
+    """rliable's interquartile mean of a (runs, tasks) score matrix with its 95% stratified-bootstrap
+    interval (Agarwal et al. 2021)."""
+    from rliable import library as rly
+    from rliable import metrics as rly_metrics
+
+    scores = np.asarray(scores, dtype=float)
+    point, interval = rly.get_interval_estimates(
+        {"g": scores}, lambda x: np.array([rly_metrics.aggregate_iqm(x)]), reps=2000)
+    return float(point["g"][0]), float(interval["g"][0, 0]), float(interval["g"][1, 0])
+
+
+TRAINING = {  # column -> (markdown header, decimals): training-time numbers of a run (results.json)
+    "train_violations": ("training violations / run", 1),
+    "train_violations_per_1k_episodes": ("per 1k episodes", 1),
+    "wall_time": ("wall-clock / run (s)", 0),
+}
+
+
+def training_stats(run_dir) -> dict:
+    """A run's training-time violations (collisions + joint-limit violations), per 1,000 training
+    episodes, and wall-clock, from results.json and safety.csv."""
+    from train.callbacks import read_safety_csv
+
+    results = json.loads((Path(run_dir) / "results.json").read_text())
+    safety = read_safety_csv(Path(run_dir) / "safety.csv")
+    total = results.get("train_collisions", 0) + results.get("train_joint_limit_violations", 0)
+    return {"train_violations": float(total),
+            "train_violations_per_1k_episodes": 1000.0 * total / max(safety["episodes"], 1),
+            "wall_time": float(results.get("wall_time", 0.0))}
+
+
 def summarise(episodes: list[dict]) -> list[dict]:
-    """One row per (env, group): mean and CI of each metric over runs (several) or episodes (one run)."""
+    """One row per (env, group): rliable's IQM and 95% stratified-bootstrap interval of each metric, over
+    a (training seeds x evaluation tasks) matrix, or (tasks x 1) for a single run (a planner); for
+    agents also the training-time violations and wall-clock per run."""
     by_group = defaultdict(lambda: defaultdict(list))
     for ep in episodes:
         by_group[(ep["env"], ep["kind"], ep["group"])][ep["run"]].append(ep)
     rows = []
     for (env_id, kind, group), runs in by_group.items():
-        if len(runs) > 1:
-            samples = [{m: np.mean([e[m] for e in eps]) for m in METRICS} for eps in runs.values()]
-            over = "training seeds"
-        else:
-            samples, over = next(iter(runs.values())), "episodes"
+        n_tasks = min(len(eps) for eps in runs.values())
+        over = "training seeds x tasks" if len(runs) > 1 else "tasks"
         row = {"env": env_id, "kind": kind, "group": group, "runs": len(runs),
                "episodes": sum(len(eps) for eps in runs.values()), "ci_over": over}
         for metric, (*_, (low, high)) in METRICS.items():
-            mean, lo, hi = ci95([s[metric] for s in samples])
-            lo, hi = np.clip(lo, low, high), np.clip(hi, low, high)
-            row.update({metric: float(mean), f"{metric}_lo": float(lo), f"{metric}_hi": float(hi)})
+            matrix = np.array([[e[metric] for e in eps[:n_tasks]] for eps in runs.values()])
+            iqm, lo, hi = iqm_ci(matrix if len(runs) > 1 else matrix.T)
+            row.update({metric: iqm, f"{metric}_lo": float(np.clip(lo, low, high)),
+                        f"{metric}_hi": float(np.clip(hi, low, high))})
+        if kind == "agent":
+            stats = [training_stats(run) for run in runs]
+            for key in TRAINING:
+                values = np.array([[s[key]] for s in stats])
+                iqm, lo, hi = iqm_ci(values)
+                row.update({key: iqm, f"{key}_lo": lo if len(stats) > 1 else np.nan,
+                            f"{key}_hi": hi if len(stats) > 1 else np.nan})
         rows.append(row)
     return sorted(rows, key=lambda r: (r["env"], r["kind"] != "planner", r["group"]))
 
 
 def write_tables(rows: list[dict], episodes: list[dict], out: Path):
+    fields = list(dict.fromkeys(key for row in rows for key in row))
     with open(out / "agents.csv", "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer = csv.DictWriter(f, fieldnames=fields, restval="")
         writer.writeheader()
         writer.writerows(rows)
     with open(out / "episodes.csv", "w", newline="") as f:
@@ -171,16 +212,24 @@ def write_tables(rows: list[dict], episodes: list[dict], out: Path):
         writer.writeheader()
         writer.writerows(episodes)
     lines = ["# Trained agents vs planners", "",
-             (f"Deterministic rollouts on the same seeds (task `random`); mean [95% CI]. Success: no termination "
-              f"and mean final-second tracking error per arm < {SUCCESS_ERROR * 1e3:g} mm. Agents run with the "
-              "shield they were trained with; planners unshielded."), ""]
-    header = ["env", "group", "runs", "episodes", "CI over", *(m[0] for m in METRICS.values())]
+             (f"Deterministic rollouts on the same seeded tasks (task `random`); interquartile mean [95% stratified "
+              f"bootstrap interval] (rliable). Success: no termination and mean final-second tracking error per "
+              f"arm < {SUCCESS_ERROR * 1e3:g} mm. Agents run with the shield (and residual planner) they were "
+              "trained with; planners unshielded. Training violations: collisions + joint-limit violations "
+              "during training, per run."), ""]
+    header = ["env", "group", "runs", "episodes", "CI over", *(m[0] for m in METRICS.values()),
+              *(t[0] for t in TRAINING.values())]
     lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+
+    def cell(mean, lo, hi, dec):
+        return f"{mean:.{dec}f}" + ("" if np.isnan(lo) else f" [{lo:.{dec}f}, {hi:.{dec}f}]")
+
     for r in rows:
         cells = [r["env"], r["group"], str(r["runs"]), str(r["episodes"]), r["ci_over"]]
         for metric, (_, scale, dec, _) in METRICS.items():
-            mean, lo, hi = (r[k] * scale for k in (metric, f"{metric}_lo", f"{metric}_hi"))
-            cells.append(f"{mean:.{dec}f}" + ("" if np.isnan(lo) else f" [{lo:.{dec}f}, {hi:.{dec}f}]"))
+            cells.append(cell(*(r[k] * scale for k in (metric, f"{metric}_lo", f"{metric}_hi")), dec))
+        for key, (_, dec) in TRAINING.items():
+            cells.append(cell(r[key], r[f"{key}_lo"], r[f"{key}_hi"], dec) if key in r else "")
         lines.append("| " + " | ".join(cells) + " |")
     (out / "agents.md").write_text("\n".join(lines) + "\n")
 
@@ -258,6 +307,40 @@ def learning_curves(runs: list[dict], out: Path):
         plt.close(fig)
 
 
+def return_vs_violations(episodes: list[dict], out: Path):
+    """Per env: each run's evaluation return against its training-time violations (one point per run, one
+    colour per method), with the planners' returns as horizontal lines."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    for env_id in sorted({e["env"] for e in episodes}):
+        fig, ax = plt.subplots(figsize=(7, 4.5))
+        agents = defaultdict(lambda: defaultdict(list))
+        for e in episodes:
+            if e["env"] == env_id:
+                agents[(e["kind"], e["group"])][e["run"]].append(e["return"])
+        colour = 0
+        for (kind, group), runs in sorted(agents.items()):
+            if kind == "planner":
+                ax.axhline(np.mean(next(iter(runs.values()))), ls=":", color="k", lw=1)
+                ax.annotate(group, (0, np.mean(next(iter(runs.values())))), fontsize=7, va="bottom")
+                continue
+            x = [training_stats(run)["train_violations"] for run in runs]
+            ax.scatter(x, [np.mean(r) for r in runs.values()], color=f"C{colour}", label=group, s=25)
+            colour += 1
+        ax.set(xlabel="training-time violations per run (collisions + joint limits)", ylabel="evaluation return",
+               title=f"{env_id}: return against training violations")
+        ax.set_xscale("symlog")
+        ax.grid(alpha=0.3)
+        if colour:
+            ax.legend(fontsize=7)
+        fig.tight_layout()
+        fig.savefig(out / f"return_vs_violations_{env_id.split('/')[-1]}.png", dpi=120)
+        plt.close(fig)
+
+
 # ------------------------------------------------------------------------------------------------------
 def evaluate_all(runs_root: Path, out: Path, seeds, planners=PLANNER_SOLVERS) -> list[dict]:
     """Roll out every run and planner on ``seeds``; write the tables and figures; return the summary rows."""
@@ -286,6 +369,7 @@ def evaluate_all(runs_root: Path, out: Path, seeds, planners=PLANNER_SOLVERS) ->
     write_tables(rows, episodes, out)
     if runs:
         learning_curves(runs, out)
+        return_vs_violations(episodes, out)
     return rows
 
 

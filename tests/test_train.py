@@ -96,6 +96,20 @@ def test_evaluate_agents_table(runs):
     assert float(rows["planner rnn"]["collisions"]) == 0
     assert "planner rnn" in (out / "agents.md").read_text()
     assert (out / "learning_curves_Modular-v0.png").stat().st_size > 0
+    assert (out / "return_vs_violations_Modular-v0.png").stat().st_size > 0
+    agent = rows["ppo / shield rnn"]
+    assert float(agent["train_violations"]) == 0.0 and float(agent["wall_time"]) > 0  # shielded: none
+    assert rows["planner rnn"]["train_violations"] == ""  # planners are not trained
+
+
+def test_iqm_interval_is_rliables():
+    """The IQM of a (runs, tasks) matrix drops the lowest and highest quarter; its interval brackets it."""
+    from evaluate.agents import iqm_ci
+
+    scores = np.array([[0.0, 1.0, 2.0, 100.0], [1.0, 2.0, 3.0, -50.0]])
+    iqm, lo, hi = iqm_ci(scores)
+    assert iqm == pytest.approx(np.mean(np.sort(scores.ravel())[2:6]))
+    assert lo <= iqm <= hi
 
 
 @pytest.mark.parametrize("algo", ["ppo", "sac"])
