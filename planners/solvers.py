@@ -170,9 +170,9 @@ class ExactSolver(Solver):
         if box is not None:
             return box
         relaxed = False
-        out = self._qp(*self.stacked(problem, relaxed=False))
+        out = self._solve_stacked(problem, relaxed=False)
         if out is None or problem.violation(np.clip(out[0][:problem.n], problem.lb, problem.ub)) > FEASIBILITY_TOL:
-            out, relaxed = self._qp(*self.stacked(problem, relaxed=True)), True
+            out, relaxed = self._solve_stacked(problem, relaxed=True), True
         n, me, p = problem.n, problem.A.shape[0], problem.G.shape[0]
         if out is None:  # the backend failed on an always-feasible QP: hold still inside the bounds
             qdot = np.clip(np.zeros(n), problem.lb, problem.ub)
@@ -200,8 +200,50 @@ class ExactSolver(Solver):
         ub = np.concatenate([problem.ub, np.full(size - n, np.inf)])
         return P, q, G, problem.h if p else None, A, problem.b if me else None, lb, ub
 
+    def _solve_stacked(self, problem: QPProblem, relaxed: bool):
+        return self._qp(*self.stacked(problem, relaxed))
+
     def _qp(self, P, q, G, h, A, b, lb, ub):
         raise NotImplementedError
+
+
+@njit(cache=True)
+def _daqp_stack(H, c, A, b, G, h, lb, ub, L, reg, penalty, relaxed):
+    """``DaqpSolver.daqp_arrays(*ExactSolver.stacked(problem, relaxed))`` in one pass, same numbers."""
+    n, me, p = H.shape[0], A.shape[0], G.shape[0]
+    extra = p if relaxed else 0
+    size = n + 2 * me + extra
+    Hm = np.zeros((size, size))
+    f = np.zeros(size)
+    for j in range(size):
+        Hm[j, j] = H[j] if j < n else reg
+    for j in range(n):
+        f[j] = c[j]
+    for j in range(n, n + 2 * me):
+        f[j] = L
+    for j in range(n + 2 * me, size):
+        f[j] = penalty
+    rows = p + me
+    Atot = np.zeros((rows, size))
+    bupper = np.empty(size + rows)
+    blower = np.empty(size + rows)
+    sense = np.zeros(size + rows, dtype=np.int32)
+    for j in range(size):
+        blower[j] = lb[j] if j < n else 0.0
+        bupper[j] = ub[j] if j < n else np.inf
+    for i in range(p):  # G qdot (- t_i) <= h
+        for j in range(n):
+            Atot[i, j] = G[i, j]
+        if relaxed:
+            Atot[i, n + 2 * me + i] = -1.0
+        bupper[size + i], blower[size + i] = h[i], -1e30
+    for i in range(me):  # A qdot + s+ - s- = b
+        for j in range(n):
+            Atot[p + i, j] = A[i, j]
+        Atot[p + i, n + i], Atot[p + i, n + me + i] = 1.0, -1.0
+        bupper[size + p + i], blower[size + p + i] = b[i], -1e30
+        sense[size + p + i] = 5
+    return Hm, f, Atot, bupper, blower, sense
 
 
 class DaqpSolver(ExactSolver):
@@ -215,12 +257,19 @@ class DaqpSolver(ExactSolver):
         self.settings = settings
 
     def _qp(self, P, q, G, h, A, b, lb, ub):
+        return self._daqp(self.daqp_arrays(P, q, G, h, A, b, lb, ub), lb.size, 0 if G is None else G.shape[0])
+
+    def _solve_stacked(self, problem: QPProblem, relaxed: bool):
+        arrays = _daqp_stack(problem.H, problem.c, problem.A, problem.b, problem.G, problem.h, problem.lb, problem.ub,
+                             problem.tracking_penalty, SLACK_REGULARISATION, COLLISION_PENALTY, relaxed)
+        return self._daqp(arrays, arrays[0].shape[0], problem.G.shape[0])
+
+    def _daqp(self, arrays, ms, mineq):
         import daqp
 
-        x, _, exitflag, info = daqp.solve(*self.daqp_arrays(P, q, G, h, A, b, lb, ub), **self.settings)
+        x, _, exitflag, info = daqp.solve(*arrays, **self.settings)
         if exitflag <= 0:
             return None
-        ms, mineq = lb.size, 0 if G is None else G.shape[0]
         lam = info["lam"]
         return x, lam[ms + mineq:], lam[ms:ms + mineq]
 

@@ -503,3 +503,22 @@ def test_prescreen_keeps_a_row_whose_margin_its_bound_barely_covers():
     screened = ProblemBuilder(robot.n, [NearestVelocity(robot.n), EscapeVelocityLimit(robot, 10.0),
                                         CollisionLimit(robot, K)]).build(robot.kinematics.state(q), 0.5 / K)
     assert pair in screened.ineq_ids
+
+
+@pytest.mark.parametrize("name", ROBOT_NAMES)
+def test_daqp_fast_stacking_is_the_generic_formulation(name):
+    """DaqpSolver's one-pass numba stacking gives daqp the very arrays the shared formulation gives."""
+    from planners import DaqpSolver
+    from planners.solvers import COLLISION_PENALTY, SLACK_REGULARISATION, _daqp_stack
+
+    robot = get_robot(name)
+    rng = np.random.default_rng(12)
+    for _ in range(10):
+        _, state, x_d, xdot_d = _reference(robot, rng, window=0.01)
+        problem = build_problem(robot, state, x_d, xdot_d, ProblemSettings(robot.planner), DT)
+        for relaxed in (False, True):
+            generic = DaqpSolver.daqp_arrays(*DaqpSolver.stacked(problem, relaxed))
+            fast = _daqp_stack(problem.H, problem.c, problem.A, problem.b, problem.G, problem.h, problem.lb,
+                               problem.ub, problem.tracking_penalty, SLACK_REGULARISATION, COLLISION_PENALTY, relaxed)
+            for a, b in zip(generic, fast):
+                np.testing.assert_array_equal(a, b)
