@@ -87,28 +87,17 @@ class ArmState:
     so a check that needs no Jacobian (the shield's certified pre-screen far from contact) costs none.
     """
 
-    __slots__ = ("_jacobians", "frames", "joint_axes", "joint_origins", "points")
+    __slots__ = ("_jacobians", "ee", "frames", "joint_axes", "joint_origins", "key_frames", "key_points", "points")
 
     def __init__(self, points, joint_origins, joint_axes, frames):
         self.points = points  # (1 + a, 3): the end effector, then the key points
         self.joint_origins = joint_origins  # (n, 3) world positions of the revolute joints (on their axes)
         self.joint_axes = joint_axes  # (n, 3) their unit axes in the world frame
         self.frames = frames  # (1 + a,) how many joints move each point (the first f joints of the chain)
+        self.ee = points[0]  # (3,) end-effector position x_i (eq. 1)
+        self.key_points = points[1:]  # (a, 3) envelope-sphere centres A_i(k)
+        self.key_frames = frames[1:]
         self._jacobians = None
-
-    @property
-    def ee(self) -> np.ndarray:
-        """(3,) end-effector position x_i (eq. 1)."""
-        return self.points[0]
-
-    @property
-    def key_points(self) -> np.ndarray:
-        """(a, 3) envelope-sphere centres A_i(k)."""
-        return self.points[1:]
-
-    @property
-    def key_frames(self) -> np.ndarray:
-        return self.frames[1:]
 
     @property
     def jacobians(self) -> np.ndarray:
