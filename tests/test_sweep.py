@@ -81,3 +81,14 @@ def test_bad_sweep_files_fail_before_any_trial(text, match, tmp_path):
     spec.write_text(text)
     out = _sweep(spec)
     assert out.returncode == 2 and match in out.stderr and len(out.stderr.strip().splitlines()) == 1
+
+
+def test_the_shipped_sweep_files_resolve():
+    """Every file in train/sweeps/ names valid trials (the benchmark's grids: 10 methods x 3 seeds)."""
+    from pathlib import Path
+
+    from train.sweep import load_spec, trials
+
+    files = sorted((Path(__file__).resolve().parents[1] / "train" / "sweeps").glob("*.yml"))
+    counts = {f.stem: len(trials(load_spec(f))) for f in files}
+    assert counts["modular"] == counts["baxter"] == 30 and counts["readme_small"] == 12
