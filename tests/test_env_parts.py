@@ -262,3 +262,13 @@ def test_evaluate_cli_errors_are_one_line_and_come_first(argv, match, tmp_path, 
     err = capsys.readouterr().err.strip().splitlines()
     assert match in err[-1] and err[-1].startswith("python -m evaluate: error:")
     assert not (tmp_path / "out" / "summary.md").exists()
+
+
+def test_the_readme_quick_start_runs():
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    block = text.split("## Quick start", 1)[1].split("```python", 1)[1].split("```", 1)[0]
+    namespace = {}
+    exec(block, namespace)  # noqa: S102  (our own README, to keep its first example honest)
+    assert namespace["action"].shape == (8,)
