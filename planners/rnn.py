@@ -40,7 +40,7 @@ MODES = ("coupled", "converged")
 
 
 @njit(cache=True)
-def _integrate(qdot, l1, l2, H, c, A, b, G, h, lb, ub, prio, margin, r, L, steps, tol, check_every, noise, v):
+def _integrate(qdot, l1, l2, H, c, A, b, G, h, lb, ub, prio, margin, r, L, steps, tol, check_every, noise):
     """``steps`` semi-implicit steps of eq. (14) with rows G scaled by ``prio`` (duals l2 in that
     scale), or fewer once the KKT residual is below tol. Updates qdot, l1, l2 in place."""
     n, me, p = qdot.shape[0], A.shape[0], G.shape[0]
@@ -70,26 +70,7 @@ def _integrate(qdot, l1, l2, H, c, A, b, G, h, lb, ub, prio, margin, r, L, steps
                 l2[i] = 0.0
         done = step + 1
         if tol > 0.0 and (done % check_every == 0 or done == steps):
-            worst = 0.0
-            for j in range(n):
-                s = -c[j]
-                for i in range(me):
-                    s += A[i, j] * l1[i]
-                for i in range(p):
-                    s -= (G[i, j] * prio) * l2[i]
-                v[j] = s
-                worst = max(worst, abs(qdot[j] - min(max(s / H[j], lb[j]), ub[j])))
-            for i in range(me):
-                s = b[i]
-                for j in range(n):
-                    s -= A[i, j] * qdot[j]
-                worst = max(worst, abs(l1[i] - min(max(l1[i] + s, -L), L)))
-            for i in range(p):
-                g = -((h[i] - margin) * prio)
-                for j in range(n):
-                    g += (G[i, j] * prio) * qdot[j]
-                worst = max(worst, abs(l2[i] - max(l2[i] + g, 0.0)))
-            if worst < tol:
+            if _kkt_residual(H, c, A, b, G, h, lb, ub, L, qdot, l1, l2, prio, margin) < tol:
                 break
     return done
 
@@ -117,8 +98,7 @@ def _tick(qdot, warm_eq, warm_by_id, ids, eq_scale, ineq_scale, size, H, c, A, b
         r, tol = dt / epsilon / steps, 0.0
     else:
         steps, r = max_steps, r_max
-    done = _integrate(qdot, l1, l2, H, c, A, b, G, h, lb, ub, prio, margin, r, L, steps, tol, check_every, noise,
-                      command)
+    done = _integrate(qdot, l1, l2, H, c, A, b, G, h, lb, ub, prio, margin, r, L, steps, tol, check_every, noise)
     for i in range(p):
         l2[i] *= prio
     for j in range(n):
@@ -128,7 +108,7 @@ def _tick(qdot, warm_eq, warm_by_id, ids, eq_scale, ineq_scale, size, H, c, A, b
         for j in range(n):
             s -= A[i, j] * qdot[j]
         slack[i] = s
-    residual = _kkt_residual(H, c, A, b, G, h, lb, ub, L, qdot, l1, l2)
+    residual = _kkt_residual(H, c, A, b, G, h, lb, ub, L, qdot, l1, l2, 1.0, 0.0)
     eq_paper, by_id = _paper_duals(l1, eq_scale, l2, ineq_scale, ids, size)
     return command, slack, l1, l2, eq_paper, by_id, done, residual
 

@@ -94,7 +94,9 @@ def _gather(eq_paper, eq_scale, by_id, ids, ineq_scale):
 
 
 @njit(cache=True)
-def _kkt_residual(H, c, A, b, G, h, lb, ub, L, qdot, l1, l2):
+def _kkt_residual(H, c, A, b, G, h, lb, ub, L, qdot, l1, l2, prio, margin):
+    """The natural residual below, for rows prio G qdot <= prio (h - margin) with duals l2 in that scale
+    (the RNN's view of the problem; prio = 1, margin = 0: the problem itself)."""
     n, me, p = qdot.shape[0], A.shape[0], G.shape[0]
     worst = 0.0
     for j in range(n):
@@ -102,7 +104,7 @@ def _kkt_residual(H, c, A, b, G, h, lb, ub, L, qdot, l1, l2):
         for i in range(me):
             v += A[i, j] * l1[i]
         for i in range(p):
-            v -= G[i, j] * l2[i]
+            v -= (G[i, j] * prio) * l2[i]
         worst = max(worst, abs(qdot[j] - min(max(v / H[j], lb[j]), ub[j])))
     for i in range(me):
         r = b[i]
@@ -110,9 +112,9 @@ def _kkt_residual(H, c, A, b, G, h, lb, ub, L, qdot, l1, l2):
             r -= A[i, j] * qdot[j]
         worst = max(worst, abs(l1[i] - min(max(l1[i] + r, -L), L)))
     for i in range(p):
-        g = -h[i]
+        g = -((h[i] - margin) * prio)
         for j in range(n):
-            g += G[i, j] * qdot[j]
+            g += (G[i, j] * prio) * qdot[j]
         worst = max(worst, abs(l2[i] - max(l2[i] + g, 0.0)))
     return worst
 
@@ -122,7 +124,7 @@ def kkt_residual(problem: QPProblem, qdot, lambda1, lambda2) -> float:
     lambda1 lives in the box |lambda1| <= L of the exact tracking penalty."""
     return float(_kkt_residual(problem.H, problem.c, problem.A, problem.b, problem.G, problem.h, problem.lb,
                                problem.ub, problem.tracking_penalty, np.asarray(qdot, dtype=float),
-                               np.asarray(lambda1, dtype=float), np.asarray(lambda2, dtype=float)))
+                               np.asarray(lambda1, dtype=float), np.asarray(lambda2, dtype=float), 1.0, 0.0))
 
 
 class Solver:
