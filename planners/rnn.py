@@ -69,9 +69,9 @@ def _integrate(qdot, l1, l2, H, c, A, b, G, h, lb, ub, prio, margin, r, L, steps
             if l2[i] < 1e-200:  # inactive duals decay geometrically: flush them before subnormals
                 l2[i] = 0.0
         done = step + 1
-        if tol > 0.0 and (done % check_every == 0 or done == steps):
-            if _kkt_residual(H, c, A, b, G, h, lb, ub, L, qdot, l1, l2, prio, margin) < tol:
-                break
+        checking = tol > 0.0 and (done % check_every == 0 or done == steps)
+        if checking and _kkt_residual(H, c, A, b, G, h, lb, ub, L, qdot, l1, l2, prio, margin) < tol:
+            break
     return done
 
 
