@@ -296,7 +296,7 @@ class CollisionLimit(Contributor):
         return 2.0 * state.pair_distances() * bound if self.squared else bound
 
     def gain(self, dt: float) -> float:
-        """The collision gain used at control step dt: min(K, 1/dt) (``apply`` inlines it)."""
+        """The collision gain used at control step dt: min(K, 1/dt)."""
         return min(self.K, 1.0 / dt)
 
     def apply(self, builder, state, dt):
@@ -304,7 +304,7 @@ class CollisionLimit(Contributor):
         if arm1.key_points.shape[0] != self.a or arm2.key_points.shape[0] != self.b:
             raise ValueError(f"the state has {arm1.key_points.shape[0]} x {arm2.key_points.shape[0]} key points, "
                              f"this limit {self.a} x {self.b}: build the state with the same robot's kinematics")
-        K = min(self.K, 1.0 / dt)
+        K = self.gain(dt)
         p1, p2 = arm1.key_points, arm2.key_points
         candidates = _collision_candidates(p1, arm1.joint_origins, arm1.key_frames, p2, arm2.joint_origins,
                                            arm2.key_frames, builder.lb, builder.ub, self.D, self.rho1, self.rho2, K,

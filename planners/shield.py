@@ -99,7 +99,7 @@ class Shield:
         return box_projection_if_free(
             state.q, a, limit.q_lower, limit.q_upper, limit.qdot_max, limit.alpha, arm1.key_points, arm1.joint_origins,
             arm1.key_frames, arm2.key_points, arm2.joint_origins, arm2.key_frames, c.D, c.rho1, c.rho2,
-            min(c.K, 1.0 / self.dt), c.squared, c.distances, c._vmax, c._s1, c._s2, c._candidates, self._lb, self._ub, out)
+            c.gain(self.dt), c.squared, c.distances, c._vmax, c._s1, c._s2, c._candidates, self._lb, self._ub, out)
 
     def filter(self, env, qdot_nominal):
         """Safe velocity for the env's current state; returns (qdot_safe, info) (called by DualArmEnv)."""

@@ -69,12 +69,6 @@ class Solution:
         return cls(qdot, eq_dual, ineq_dual, slack, float(residual), bool(feasible), int(iterations),
                    eq_paper, by_id, state or {})
 
-    def warm_duals(self, problem: QPProblem):
-        """This solution's duals gathered onto ``problem``'s rows, in its unit-row scale (warm start)."""
-        if self.eq_dual_paper.shape != problem.eq_scale.shape or self.ineq_dual_by_id.shape[0] != problem.ineq_size:
-            return np.zeros(problem.eq_scale.shape), np.zeros(problem.h.shape)
-        return _gather(self.eq_dual_paper, problem.eq_scale, self.ineq_dual_by_id, problem.ineq_ids, problem.ineq_scale)
-
 
 @njit(cache=True)
 def _paper_duals(eq_dual, eq_scale, ineq_dual, ineq_scale, ids, size):

@@ -173,23 +173,24 @@ def test_env_and_shield_share_one_kinematic_evaluation(env_id):
     base = env.unwrapped
     assert base._shared_kinematics is base.shield.kinematics
     env.reset(seed=1)
-    calls = []
-    original = type(base.shield.kinematics.arms[0]).state
+    from dualarm_env import kinematics
 
-    def counting(chain, q):
+    calls, original = [], kinematics._two_chains
+
+    def counting(*args):
         calls.append(1)
-        return original(chain, q)
+        return original(*args)
 
-    type(base.shield.kinematics.arms[0]).state = counting
+    kinematics._two_chains = counting  # every forward pass of a DualArmKinematics goes through it
     try:
-        _, _, _, _, info = env.step(np.zeros(env.action_space.shape))
+        env.step(np.full(env.action_space.shape, 0.1))
     finally:
-        type(base.shield.kinematics.arms[0]).state = original
-    # one evaluation per substep for the shield's envelope (two arms each), + one for the observation
-    # (the robot's own kinematics), + at most one for the first substep's state
-    assert len(calls) <= 2 * (base.n_substeps + 2)
-    assert np.isclose(info["min_distance"], base.kinematics.min_distance(base.q), atol=1e-12) or \
-        info["min_distance"] <= base.kinematics.min_distance(base.q)
+        kinematics._two_chains = original
+    # one pass per substep for the shield's envelope, one for the observation (the robot's own
+    # kinematics), and perhaps one for the first substep (a random start already evaluated it);
+    # without sharing it would be two per substep
+    assert len(calls) <= base.n_substeps + 2
+    np.testing.assert_allclose(base._substep_distance(), base.kinematics.min_distance(base.q), atol=1e-12)
     env.close()
 
 

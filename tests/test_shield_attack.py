@@ -21,22 +21,13 @@ def _attack(env_id, backend, attack, steps, seed):
     return out["worst_gap_m"], out["infeasible_steps"]
 
 
+@pytest.mark.parametrize("steps, seed", [(150, 3), pytest.param(5000, 11, marks=pytest.mark.slow, id="long")])
 @pytest.mark.parametrize("env_id", ENV_IDS)
 @pytest.mark.parametrize("backend", ["rnn", "qp"])
 @pytest.mark.parametrize("attack", sorted(ATTACKS))
-def test_chosen_actions_do_not_break_the_shield(env_id, backend, attack):
-    worst_gap, infeasible = _attack(env_id, backend, attack, steps=150, seed=3)
-    assert worst_gap >= -1e-3
-    assert infeasible == 0
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("env_id", ENV_IDS)
-@pytest.mark.parametrize("backend", ["rnn", "qp"])
-@pytest.mark.parametrize("attack", sorted(ATTACKS))
-def test_chosen_actions_do_not_break_the_shield_long(env_id, backend, attack):
-    """The slow set: 5,000 steps (100,000 physics steps) per combination."""
-    worst_gap, infeasible = _attack(env_id, backend, attack, steps=5000, seed=11)
+def test_chosen_actions_do_not_break_the_shield(env_id, backend, attack, steps, seed):
+    """150 steps each by default; the slow set, 5,000 steps (100,000 physics steps) per combination."""
+    worst_gap, infeasible = _attack(env_id, backend, attack, steps=steps, seed=seed)
     assert worst_gap >= -1e-3
     assert infeasible == 0
 
