@@ -12,7 +12,9 @@ Robot/Task/Env):
 The action is a joint-velocity command for both arms in [-1, 1], scaled to the velocity limits and held
 over the physics substeps of one control step. In ``mode="kinematic"`` the commanded velocities are
 integrated exactly (q += qdot dt, as in the paper's simulations); in ``mode="dynamic"`` PyBullet's
-velocity motors drive the joints.
+velocity motors drive the joints, with the URDF's effort limits, on top of gravity compensation (as
+Baxter's own joint controllers do; ``gravity_compensation=False`` lets gravity act, which the URDF's
+efforts cannot always hold: an outstretched Baxter arm falls through its s1 motor).
 
 Planners read what they need through documented attributes (README, "Planning interface"): ``robot``,
 ``kinematics``, ``reference`` (x_d(t), xdot_d(t)), ``q``, ``qdot``, ``sim_time``.
@@ -62,7 +64,8 @@ class DualArmEnv(gym.Env):
     def __init__(self, robot: str = "modular", task: str = "random", shield=None, mode: str = "kinematic",
                  control_dt: float = 0.04, physics_dt: float = 0.002, render_mode: str | None = None,
                  width: int = 480, height: int = 360, camera: dict | None = None, reward_scale: float = 0.1,
-                 action_rate_weight: float = 0.01, terminate_on_violation: bool = True):
+                 action_rate_weight: float = 0.01, terminate_on_violation: bool = True,
+                 gravity_compensation: bool = True):
         self._closed = True  # until the simulator exists
         self.robot = get_robot(robot)
         self.task = make_task(task, self.robot, reward_scale=reward_scale, action_rate_weight=action_rate_weight)
@@ -85,6 +88,7 @@ class DualArmEnv(gym.Env):
         self.height = integer("height", height, 1, MAX_IMAGE_SIZE)
         self.camera = _camera({**self.robot.camera, **_camera(camera or {}, partial=True)})
         self.terminate_on_violation = boolean("terminate_on_violation", terminate_on_violation)
+        self.gravity_compensation = boolean("gravity_compensation", gravity_compensation)
         self.reward_scale, self.action_rate_weight = self.task.reward_scale, self.task.action_rate_weight
         self.metadata = {**self.metadata, "render_fps": max(1, round(1 / self.control_dt))}
         self.kinematics = self.robot.kinematics
@@ -97,7 +101,8 @@ class DualArmEnv(gym.Env):
         self.observation_layout = self.observation_spec.layout
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(self.robot.n,), dtype=np.float32)
 
-        self.sim = BulletSim(self.robot, self.physics_dt, gui=render_mode == "human", dynamic=self.mode == "dynamic")
+        self.sim = BulletSim(self.robot, self.physics_dt, gui=render_mode == "human", dynamic=self.mode == "dynamic",
+                             gravity=not self.gravity_compensation)
         self._closed = False
         self.monitor = SafetyMonitor(self.robot, self.sim)
         self.q = np.array(self.robot.nominal_q, dtype=float)

@@ -44,12 +44,16 @@ with silenced_output():
 from dualarm_env.robots.spec import RobotSpec
 
 _gui_owner = None  # PyBullet allows one GUI connection per process
+# dynamic mode: PyBullet's default 50 leaves the modular robot's distal joints up to 0.2 rad/s off their
+# velocity command; 200 bring every joint within 0.02 (tests/test_motor_model.py)
+SOLVER_ITERATIONS = 200
 
 
 class BulletSim:
     """One PyBullet client holding one dual-arm robot."""
 
-    def __init__(self, robot: RobotSpec, physics_dt: float, gui: bool = False, dynamic: bool = False):
+    def __init__(self, robot: RobotSpec, physics_dt: float, gui: bool = False, dynamic: bool = False,
+                 gravity: bool = True):
         global _gui_owner
         if gui and _gui_owner is not None:
             raise RuntimeError(
@@ -65,7 +69,9 @@ class BulletSim:
         self.robot = robot
         self.dynamic = dynamic
         self.client.setTimeStep(physics_dt)
-        self.client.setGravity(0, 0, -9.81 if dynamic else 0.0)
+        self.client.setGravity(0, 0, -9.81 if dynamic and gravity else 0.0)  # no gravity: compensated
+        if dynamic:  # the velocity motors are constraints, solved iteratively: enough passes to follow them
+            self.client.setPhysicsEngineParameter(numSolverIterations=SOLVER_ITERATIONS)
         flags = p.URDF_USE_SELF_COLLISION | p.URDF_USE_INERTIA_FROM_FILE
         for name in robot.urdf_flags:
             flags |= getattr(p, name)

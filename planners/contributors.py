@@ -86,8 +86,8 @@ class SecondaryObjective(Contributor):
 def _escape_bounds(q, q_lower, q_upper, qdot_max, alpha, lb, ub):
     for j in range(q.shape[0]):
         v = qdot_max[j]
-        lo = min(max(alpha * (q_lower[j] - q[j]), -v), v)
-        hi = min(max(alpha * (q_upper[j] - q[j]), -v), v)
+        lo = min(max(alpha[j] * (q_lower[j] - q[j]), -v), v)
+        hi = min(max(alpha[j] * (q_upper[j] - q[j]), -v), v)
         lb[j] = max(lb[j], min(lo, hi))
         ub[j] = min(ub[j], max(lo, hi))
 
@@ -97,15 +97,17 @@ class EscapeVelocityLimit(Contributor):
 
     Outside a limit the bound points back inside at up to the velocity limit, so lb <= ub always. The
     sampled bound q_{k+1} - q^+ <= (1 - alpha dt)(q_k - q^+) keeps the limit when alpha dt <= 1.
+    ``alpha`` is one gain or one per joint (the shield's dynamic mode lowers it where a motor is slow).
     """
 
     phase = BOUNDS
 
-    def __init__(self, robot: RobotSpec, alpha: float):
-        if not (np.isfinite(alpha) and alpha > 0):
-            raise ValueError(f"alpha must be positive, got {alpha!r}")
+    def __init__(self, robot: RobotSpec, alpha):
+        alpha = np.broadcast_to(np.asarray(alpha, dtype=float), (robot.n,)).copy()
+        if not (np.all(np.isfinite(alpha)) and np.all(alpha > 0)):
+            raise ValueError(f"alpha must be positive (one value or one per joint), got {alpha!r}")
         self.q_lower, self.q_upper, self.qdot_max = robot.limits
-        self.alpha = float(alpha)
+        self.alpha = alpha
 
     def apply(self, builder, state, dt):
         _escape_bounds(state.q, self.q_lower, self.q_upper, self.qdot_max, self.alpha, builder.lb, builder.ub)
@@ -114,8 +116,53 @@ class EscapeVelocityLimit(Contributor):
 def escape_velocity_bounds(robot: RobotSpec, q, alpha: float):
     """Eq. (10) on its own: (lb, ub) at q."""
     lb, ub = np.full(robot.n, -np.inf), np.full(robot.n, np.inf)
-    _escape_bounds(np.asarray(q, dtype=float), *robot.limits, float(alpha), lb, ub)
+    _escape_bounds(np.asarray(q, dtype=float), *robot.limits, EscapeVelocityLimit(robot, alpha).alpha, lb, ub)
     return lb, ub
+
+
+@njit(cache=True)
+def _reachable_bounds(qdot, step, lb, ub):
+    """[lb, ub] intersected with [qdot - step, qdot + step]; where they do not meet, the reachable value
+    nearest [lb, ub] (the motor brakes, or speeds up, at its full rate)."""
+    for j in range(qdot.shape[0]):
+        lo, hi = qdot[j] - step[j], qdot[j] + step[j]
+        if hi < lb[j]:
+            lb[j] = ub[j] = hi
+        elif lo > ub[j]:
+            lb[j] = ub[j] = lo
+        else:
+            lb[j] = max(lb[j], lo)
+            ub[j] = min(ub[j], hi)
+
+
+class MotorLimit(Contributor):
+    """What the velocity motors can reach in one step: |qdot_cmd - qdot| <= a dt (the shield's dynamic
+    mode; ``acceleration`` a per joint, rad/s^2). ``set_velocity(qdot)`` (the measured joint velocity)
+    before each build; until then, or with ``active = False``, it adds nothing."""
+
+    phase = BOUNDS
+
+    def __init__(self, robot: RobotSpec, acceleration):
+        acceleration = np.broadcast_to(np.asarray(acceleration, dtype=float), (robot.n,)).copy()
+        if not np.all(acceleration > 0):
+            raise ValueError(f"acceleration must be positive (one value or one per joint), got {acceleration!r}")
+        self.acceleration = acceleration
+        self.qdot = np.zeros(robot.n)
+        self.active = False
+        self._step = np.full(robot.n, np.inf)
+
+    def set_velocity(self, qdot):
+        self.qdot[:] = qdot
+        self.active = True
+
+    def step(self, dt: float) -> np.ndarray:
+        """Per joint, how far the command may be from the measured velocity (inf when inactive)."""
+        self._step[:] = self.acceleration * dt if self.active else np.inf
+        return self._step
+
+    def apply(self, builder, state, dt):
+        if self.active:
+            _reachable_bounds(self.qdot, self.step(dt), builder.lb, builder.ub)
 
 
 # --- rows ------------------------------------------------------------------------------------------
@@ -273,6 +320,7 @@ class CollisionLimit(Contributor):
         if metric not in COLLISION_METRICS:
             raise ValueError(f"collision_metric must be one of {COLLISION_METRICS}, got {metric!r}")
         self.K, self.squared, self.screen = float(K), metric == "squared", bool(screen)
+        self.max_gain = np.inf  # a further cap (the shield's dynamic mode: what the motors can follow)
         self.a, self.b = (len(points) for points in robot.key_points)
         if robot.point_radii is None:  # the paper's: every pair keeps D (bit for bit: D + 0 + 0)
             self.D, self.rho1, self.rho2 = robot.safety_distance, np.zeros(self.a), np.zeros(self.b)
@@ -296,8 +344,8 @@ class CollisionLimit(Contributor):
         return 2.0 * state.pair_distances() * bound if self.squared else bound
 
     def gain(self, dt: float) -> float:
-        """The collision gain used at control step dt: min(K, 1/dt)."""
-        return min(self.K, 1.0 / dt)
+        """The collision gain used at control step dt: min(K, 1/dt, max_gain)."""
+        return min(self.K, 1.0 / dt, self.max_gain)
 
     def apply(self, builder, state, dt):
         arm1, arm2 = state.arms
@@ -321,14 +369,16 @@ class CollisionLimit(Contributor):
 
 
 @njit(cache=True)
-def box_projection_if_free(q, a, q_lower, q_upper, qdot_max, alpha, p1, o1, f1, p2, o2, f2, D, rho1, rho2, K, squared,
-                           dist, vmax, s1, s2, candidates, lb, ub, out):
-    """The nearest-velocity QP's answer when it is a box alone, in one call: eq. (10)'s bounds, then the
-    certified pre-screen of eq. (7)'s pairs; if no pair is a candidate the QP has no row and its optimum
-    is clip(a) (written to ``out``, True). False: some row may bind, compose the full problem."""
+def box_projection_if_free(q, a, q_lower, q_upper, qdot_max, alpha, qdot, step, p1, o1, f1, p2, o2, f2, D, rho1, rho2,
+                           K, squared, dist, vmax, s1, s2, candidates, lb, ub, out):
+    """The nearest-velocity QP's answer when it is a box alone, in one call: eq. (10)'s bounds, the motors'
+    reach (``MotorLimit``; step inf: none), then the certified pre-screen of eq. (7)'s pairs; if no pair
+    is a candidate the QP has no row and its optimum is clip(a) (written to ``out``, True). False: some
+    row may bind, compose the full problem."""
     lb[:] = -np.inf
     ub[:] = np.inf
     _escape_bounds(q, q_lower, q_upper, qdot_max, alpha, lb, ub)
+    _reachable_bounds(qdot, step, lb, ub)
     if _collision_candidates(p1, o1, f1, p2, o2, f2, lb, ub, D, rho1, rho2, K, squared, True, dist, vmax, s1, s2,
                              candidates):
         return False

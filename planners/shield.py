@@ -8,6 +8,19 @@ holds in discrete time: with step dt, the sampled d_{k+1} - D ~ (1 - K dt)(d_k -
 q_{k+1} - q^+ <= (1 - alpha dt)(q_k - q^+), which stay safe when K dt <= 1 and alpha dt <= 1
 (CollisionLimit caps K at 1/dt).
 
+Dynamic mode (PyBullet's velocity motors drive the joints) needs one more assumption, the motor model:
+the motors, with the URDF's efforts and gravity compensated, follow a command that changes by at most
+a_j dt per physics step (``RobotSpec.motor_acceleration``) to within a small tracking error (measured
+in tests/test_motor_model.py: <= 0.055 rad/s, p99 <= 0.04). The shield then
+- keeps every command within a_j dt of the previous one (``MotorLimit``), so the motors can follow it;
+- lowers the gains so that riding a bound never asks for more than that: alpha_j <= a_j / qdot_max_j, and
+  K <= min_j a_j / qdot_max_j (riding d - D = h with J qdot = -K h asks the approach speed
+  s = -J qdot to fall at K s <= K sum_j |J_j| qdot_max_j <= sum_j |J_j| a_j, what the reach allows);
+- keeps margins for the tracking error: ``DYNAMIC_JOINT_MARGIN`` inside each limit and
+  ``DYNAMIC_CLEARANCE_MARGIN`` on every pair's distance.
+The argument covers one binding row at a time; several at once can conflict inside the reach, and then
+the least-violating command is used and the step reported infeasible (never seen in the attack tests).
+
 The collision rows span the paper's key points plus spheres that contain every collision shape of each
 arm (``RobotSpec.shield_robot``, derived from the URDF), each pair of spheres keeping the paper's
 clearance delta_d = D - 2 r between their surfaces: while the rows hold, no two links can touch.
@@ -24,8 +37,15 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from dualarm_env.env import MODES
 from dualarm_env.robots import RobotSpec
-from planners.contributors import CollisionLimit, EscapeVelocityLimit, NearestVelocity, box_projection_if_free
+from planners.contributors import (
+    CollisionLimit,
+    EscapeVelocityLimit,
+    MotorLimit,
+    NearestVelocity,
+    box_projection_if_free,
+)
 from planners.problem import ProblemBuilder, ProblemSettings, QPProblem
 from planners.registry import make_solver
 from planners.solvers import FEASIBILITY_TOL, SAFE_WITHIN, DaqpSolver, Solution
@@ -41,9 +61,11 @@ class Shield:
     """
 
     def __init__(self, robot: RobotSpec, backend="rnn", settings: ProblemSettings | None = None,
-                 dt: float | None = None, extra=(), **solver_options):
+                 dt: float | None = None, extra=(), mode: str | None = None, **solver_options):
         if dt is not None and not (np.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
+        if mode not in (None, *MODES):
+            raise ValueError(f"mode must be None (the env's) or one of {MODES}, got {mode!r}")
         self.robot = robot.shield_robot  # the paper's key points + spheres covering every collision shape
         self.settings = settings or ProblemSettings(robot.planner)
         self.solver = make_solver(backend, self.settings, role="shield", **solver_options)
@@ -53,14 +75,22 @@ class Shield:
         self.objective = NearestVelocity(robot.n)
         self.collision = CollisionLimit(self.robot, p.K, self.settings.collision_metric, self.settings.screen)
         self.limit = EscapeVelocityLimit(robot, p.alpha)
-        self.builder = ProblemBuilder(robot.n, [self.objective, self.limit, self.collision, *extra],
+        self.motor = MotorLimit(robot, robot.motor_acceleration)
+        self.builder = ProblemBuilder(robot.n, [self.objective, self.limit, self.motor, self.collision, *extra],
                                       self.settings.tracking_penalty)
+        # dynamic mode: no bound or row may ask a motor to change its velocity faster than it can
+        self._motor_gains = np.minimum(p.alpha, self.motor.acceleration / robot.limits[2])
+        self._limits, self._clearance = robot.limits, self.collision.D
+        self.mode, self._mode_from_env = None, False
+        if mode is not None:
+            self.set_mode(mode)
         # the common case (no row can bind) in one numba call; only for the paper's constraints, screened
         self._fast = not extra and self.settings.screen
         self._lb, self._ub = np.zeros(robot.n), np.zeros(robot.n)
         self.dt = dt
         self.fallbacks = self.infeasible = self.calls = 0
         self._warm: Solution | None = None
+        self._last_command: np.ndarray | None = None
 
     @property
     def kinematics(self):
@@ -72,17 +102,39 @@ class Shield:
         """The collision gain at the shield's step: min(K, 1/dt)."""
         return self.collision.K if self.dt is None else self.collision.gain(self.dt)
 
+    def set_mode(self, mode: str):
+        """"kinematic": the paper's bounds and gains. "dynamic": the command must also be reachable by the
+        motors in one step (MotorLimit), and alpha_j <= a_j / qdot_max_j, K <= min_j a_j / qdot_max_j."""
+        if mode not in MODES:
+            raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+        self.mode = mode
+        dynamic = mode == "dynamic"
+        lower, upper, _ = self._limits
+        margin = DYNAMIC_JOINT_MARGIN if dynamic else 0.0
+        self.limit.q_lower, self.limit.q_upper = lower + margin, upper - margin
+        self.limit.alpha[:] = self._motor_gains if dynamic else self.settings.params.alpha
+        self.collision.D = self._clearance + (DYNAMIC_CLEARANCE_MARGIN if dynamic else 0.0)
+        self.collision.max_gain = float(self._motor_gains.min()) if dynamic else np.inf
+        self.motor.active = False
+
     def reset(self, env=None):
-        """Forget the warm start; ``env`` (a DualArmEnv) fixes the physics step if not given."""
-        if env is not None and self.dt is None:
-            self.dt = env.physics_dt
+        """Forget the warm start; ``env`` (a DualArmEnv) fixes the physics step and the mode if not given."""
+        if env is not None:
+            if self.dt is None:
+                self.dt = env.physics_dt
+            if self.mode is None or self._mode_from_env:
+                self.set_mode(env.mode)
+                self._mode_from_env = True
         self._warm = None
+        self._last_command = None
         self.solver.reset()
 
-    def problem(self, q, a=None) -> QPProblem:
-        """The projection QP at configuration q for action a (a view: the next call overwrites it)."""
+    def problem(self, q, a=None, qdot=None) -> QPProblem:
+        """The projection QP at configuration q (and, in dynamic mode, measured velocity qdot) for action a
+        (a view: the next call overwrites it)."""
         if self.dt is None:
             raise ValueError("the shield's dt is unknown: pass dt= or call reset(env) first")
+        self._set_velocity(qdot)
         if a is None:
             self.objective.target[:] = 0.0
         elif isinstance(a, np.ndarray) and a.shape == self.objective.target.shape:
@@ -97,28 +149,48 @@ class Shield:
         arm1, arm2 = state.arms
         c, limit = self.collision, self.limit
         return box_projection_if_free(
-            state.q, a, limit.q_lower, limit.q_upper, limit.qdot_max, limit.alpha, arm1.key_points, arm1.joint_origins,
+            state.q, a, limit.q_lower, limit.q_upper, limit.qdot_max, limit.alpha, self.motor.qdot,
+            self.motor.step(self.dt), arm1.key_points, arm1.joint_origins,
             arm1.key_frames, arm2.key_points, arm2.joint_origins, arm2.key_frames, c.D, c.rho1, c.rho2,
             c.gain(self.dt), c.squared, c.distances, c._vmax, c._s1, c._s2, c._candidates, self._lb, self._ub, out)
 
     def filter(self, env, qdot_nominal):
         """Safe velocity for the env's current state; returns (qdot_safe, info) (called by DualArmEnv)."""
-        if self.dt is None:
-            self.dt = env.physics_dt
-        return self.project(env.q, qdot_nominal, env.qdot_max)
+        if self.dt is None or self.mode is None:
+            self.reset(env)
+        return self.project(env.q, qdot_nominal, env.qdot_max, env.qdot)
 
-    def project(self, q, a, qdot_max=None):
-        """The constrained nearest velocity to ``a`` at configuration ``q``, and what happened."""
+    def _set_velocity(self, qdot):
+        """Dynamic mode: the motors' reach is centred on the last command (the velocity they track); the
+        first call after a reset starts from the measured velocity. Centring on the measured velocity
+        instead would let a joint that runs ahead of its command drag the next command with it."""
+        if self.mode != "dynamic":
+            return
+        if self._last_command is None:
+            if qdot is None:
+                raise ValueError("a dynamic-mode shield needs the measured joint velocity: pass qdot=")
+            self._last_command = np.array(qdot, dtype=float)
+        self.motor.set_velocity(self._last_command)
+
+    def _remember(self, qdot):
+        if self.mode == "dynamic":
+            self._last_command[:] = qdot
+
+    def project(self, q, a, qdot_max=None, qdot=None):
+        """The constrained nearest velocity to ``a`` at configuration ``q`` (and joint velocity ``qdot``,
+        needed in dynamic mode), and what happened."""
         self.calls += 1
         a = np.asarray(a, dtype=float)
         fallback, iterations = False, 0
+        self._set_velocity(qdot)
         if self._fast and self.dt is not None:
             qdot = np.empty(a.shape[0])
             if self._box_if_free(q, a, qdot):  # no row can bind (97-98% of calls): the projection is a clip
                 correction = _scaled_distance(qdot, a, _ONES if qdot_max is None else qdot_max)
+                self._remember(qdot)
                 return qdot, {"qdot_safe": qdot, "correction": correction, "active": correction > 1e-6,
                               "feasible": True, "fallback": False, "iterations": 0, "rows": 0}
-        problem = self.problem(q, a)
+        problem = self.problem(q, a, qdot)
         if problem.G.shape[0] == 0:  # no row can bind: the projection onto the box is a clip
             qdot, feasible = _clip(a, problem.lb, problem.ub), True
         else:
@@ -131,6 +203,7 @@ class Shield:
             feasible = problem.violation(qdot) <= SAFE_WITHIN
         if not feasible:
             self.infeasible += 1
+        self._remember(qdot)
         correction = _scaled_distance(qdot, a, _ONES if qdot_max is None else qdot_max)
         return qdot, {
             "qdot_safe": qdot,
@@ -144,6 +217,8 @@ class Shield:
 
 
 _ONES = np.ones(1)
+DYNAMIC_JOINT_MARGIN = 1e-3  # rad inside each limit, for the motors' tracking error (dynamic mode)
+DYNAMIC_CLEARANCE_MARGIN = 2e-3  # m added to every pair's distance, for the same reason
 
 
 @njit(cache=True)

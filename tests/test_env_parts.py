@@ -151,6 +151,7 @@ def test_both_kinds_are_counted_in_one_step():
         ({"action_rate_weight": -5}, ValueError, "action_rate_weight must be"),
         ({"action_rate_weight": float("nan")}, ValueError, "action_rate_weight must be"),
         ({"terminate_on_violation": "no"}, TypeError, "terminate_on_violation must be True or False"),
+        ({"gravity_compensation": 1}, TypeError, "gravity_compensation must be True or False"),
         ({"camera": {"yaw": "x"}}, TypeError, r"camera\['yaw'\] must be a number"),
         ({"camera": {"target": (0, 0)}}, ValueError, r"camera\['target'\] must be 3 numbers"),
         ({"camera": {"foo": 1}}, ValueError, "camera keys must be among"),

@@ -1,7 +1,5 @@
-"""The shield under actions chosen to break it (kinematic mode): every link covered, safe starts.
-
-Dynamic mode is not covered yet (the motors lag the command; see README, known limitations).
-"""
+"""The shield under actions chosen to break it, in both simulation modes: every link covered, the limits
+and D held, safe starts, honest feasibility."""
 
 import gymnasium as gym
 import numpy as np
@@ -12,8 +10,8 @@ from dualarm_env.tasks import START_MARGIN, random_task
 from planners.attacks import ATTACKS, attack_rollout
 
 
-def _attack(env_id, backend, attack, steps, seed):
-    env = gym.make(env_id, shield=backend, terminate_on_violation=False)
+def _attack(env_id, backend, attack, steps, seed, **kwargs):
+    env = gym.make(env_id, shield=backend, terminate_on_violation=False, **kwargs)
     out = attack_rollout(env, attack, steps, seed)
     env.close()
     assert out["collisions"] == 0, "a PyBullet contact or touching envelopes"
@@ -22,14 +20,43 @@ def _attack(env_id, backend, attack, steps, seed):
 
 
 @pytest.mark.parametrize("steps, seed", [(150, 3), pytest.param(5000, 11, marks=pytest.mark.slow, id="long")])
+@pytest.mark.parametrize("mode", ["kinematic", "dynamic"])
 @pytest.mark.parametrize("env_id", ENV_IDS)
 @pytest.mark.parametrize("backend", ["rnn", "qp"])
 @pytest.mark.parametrize("attack", sorted(ATTACKS))
-def test_chosen_actions_do_not_break_the_shield(env_id, backend, attack, steps, seed):
-    """150 steps each by default; the slow set, 5,000 steps (100,000 physics steps) per combination."""
-    worst_gap, infeasible = _attack(env_id, backend, attack, steps=steps, seed=seed)
+def test_chosen_actions_do_not_break_the_shield(env_id, backend, attack, mode, steps, seed):
+    """150 steps each by default; the slow set, 5,000 steps (100,000 physics steps) per combination.
+    PyBullet contacts and joint limits are checked at every physics step (SafetyMonitor), the envelope
+    gaps at every RL step (every physics step in the test below)."""
+    worst_gap, infeasible = _attack(env_id, backend, attack, steps=steps, seed=seed, mode=mode)
     assert worst_gap >= -1e-3
     assert infeasible == 0
+
+
+@pytest.mark.parametrize("mode", ["kinematic", "dynamic"])
+@pytest.mark.parametrize("rates", [(0.002, 0.002), (0.005, 0.015), (0.001, 0.037)], ids=["every-step", "odd", "fine"])
+@pytest.mark.parametrize("attack", ["toward_other_arm", "hands_together", "away_from_middle"])
+def test_chosen_actions_at_other_rates(attack, rates, mode):
+    """Other physics steps and RL rates: one physics step per RL step (every envelope gap checked at
+    every physics step), a coarse physics step, and 37 substeps of 1 ms."""
+    physics_dt, control_dt = rates
+    worst_gap, infeasible = _attack("dualarm/Baxter-v0", "qp", attack, steps=round(4.0 / control_dt), seed=5,
+                                    mode=mode, physics_dt=physics_dt, control_dt=control_dt)
+    assert worst_gap >= -1e-3
+    assert infeasible == 0
+
+
+@pytest.mark.parametrize("mode", ["kinematic", "dynamic"])
+def test_regression_baxter_seed_377_no_false_alarm(mode):
+    """From reset(seed=377) with zero actions the qp backend once reported shield_feasible=False on 770 of
+    800 calls with correction 0 (a row 4 nm inside D rejected by the 1e-9 check)."""
+    env = gym.make("dualarm/Baxter-v0", shield="qp", mode=mode)
+    env.reset(seed=377)
+    for _ in range(40):
+        _, _, terminated, _, info = env.step(np.zeros(env.action_space.shape))
+        assert info["shield_feasible"] and not terminated
+        assert info["shield_correction"] < 1e-6
+    env.close()
 
 
 @pytest.mark.parametrize("backend", ["rnn", "qp"])

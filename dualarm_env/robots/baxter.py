@@ -58,6 +58,8 @@ BAXTER = RobotSpec(
     camera={"target": (0.35, 0.0, 0.95), "distance": 1.6, "yaw": 180.0, "pitch": -20.0},  # both hands and targets in view
     urdf_flags=("URDF_USE_IMPLICIT_CYLINDER",),
     planner=PlannerParameters(),
+    # dynamic mode: the heavy shoulder joints (s0, s1) get half the others' rate (tests/test_motor_model.py)
+    motor_acceleration=(10.0, 10.0, 20.0, 20.0, 20.0, 20.0, 20.0) * 2,
 )
 
 register_robot(BAXTER, env_id="dualarm/Baxter-v0")

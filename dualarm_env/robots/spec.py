@@ -67,6 +67,9 @@ class RobotSpec:
     planner: PlannerParameters = PlannerParameters()
     # per arm, the radius of each key point's sphere; None: every one is envelope_radius (the paper's)
     point_radii: tuple[tuple[float, ...], tuple[float, ...]] | None = None
+    # rad/s^2 per joint (or one for all): the change of velocity per second the shield asks of the velocity
+    # motors in dynamic mode, which they follow (tests/test_motor_model.py measures how closely)
+    motor_acceleration: float | tuple[float, ...] = 20.0
 
     @cached_property
     def kinematics(self) -> DualArmKinematics:
