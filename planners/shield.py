@@ -29,7 +29,9 @@ The fallback rule: whatever the backend, what leaves ``filter`` meets every boun
 was given to ``FEASIBILITY_TOL`` (1e-9), or is the least-violating velocity. A solver that is not exact
 (the RNN) and misses a row is replaced, for that call, by the exact projection (daqp; counted in
 ``fallbacks``). ``feasible=False`` means that no velocity keeps every row to ``SAFE_WITHIN`` (1e-6 m/s,
-a few nm of distance per step): the arms could not be kept safe, and nothing else.
+a few nm of distance per step; in dynamic mode ``DYNAMIC_SAFE_WITHIN``, 1e-4 m/s, far below what the
+motors' tracking error already moves and the margins absorb): the arms could not be kept safe, and
+nothing else. (Rows that ride together can conflict inside the motors' reach by ~1e-6 m/s.)
 """
 
 from __future__ import annotations
@@ -200,7 +202,7 @@ class Shield:
                 fallback = True
                 self.fallbacks += 1
                 qdot = self.exact.solve(problem).qdot
-            feasible = problem.violation(qdot) <= SAFE_WITHIN
+            feasible = problem.violation(qdot) <= (DYNAMIC_SAFE_WITHIN if self.mode == "dynamic" else SAFE_WITHIN)
         if not feasible:
             self.infeasible += 1
         self._remember(qdot)
@@ -219,6 +221,7 @@ class Shield:
 _ONES = np.ones(1)
 DYNAMIC_JOINT_MARGIN = 1e-3  # rad inside each limit, for the motors' tracking error (dynamic mode)
 DYNAMIC_CLEARANCE_MARGIN = 2e-3  # m added to every pair's distance, for the same reason
+DYNAMIC_SAFE_WITHIN = 1e-4  # m/s: a row missed by less is met (0.2 um per 2 ms step, inside the margins)
 
 
 @njit(cache=True)
