@@ -92,3 +92,22 @@ def test_the_shipped_sweep_files_resolve():
     files = sorted((Path(__file__).resolve().parents[1] / "train" / "sweeps").glob("*.yml"))
     counts = {f.stem: len(trials(load_spec(f))) for f in files}
     assert counts["modular"] == counts["baxter"] == 30 and counts["readme_small"] == 12
+
+
+def test_a_failing_trial_is_reported_and_the_others_go_on(tmp_path):
+    spec = tmp_path / "fail.yml"
+    spec.write_text(f"""
+log_dir: {tmp_path / 'fail'}
+envs: [dualarm/Modular-v0]
+seeds: [0]
+methods:
+  - {{algo: ppo, n_envs: 1, hyperparams: {{n_steps: 64, batch_size: 1}}}}
+  - {{algo: ppo, n_envs: 1, constraint: penalty, hyperparams: {{n_steps: 64, batch_size: 64}}}}
+budgets: {{ppo: 128}}
+overrides: {{eval_freq: 128, eval_episodes: 1, checkpoint_freq: 64}}
+""")
+    out = _sweep(spec, "--workers", "2")
+    assert out.returncode == 1
+    assert "failed" in out.stdout and "trained" in out.stdout
+    assert "run the same command again" in out.stderr
+    assert len(list((tmp_path / "fail").glob("ppo/*/results.json"))) == 1

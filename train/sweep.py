@@ -108,18 +108,25 @@ def _line(i: int, total: int, cfg: dict, result: dict) -> str:
     from train.methods import method_tag
 
     name = f"{cfg['env'].split('/')[-1]} {cfg.get('algo', 'ppo')} {method_tag({'shield': 'none', **cfg})} s{cfg['seed']}"
+    if result["state"] == "failed":
+        return f"[{i}/{total}] {name:<42} failed   {result['error']}"
     return (f"[{i}/{total}] {name:<42} {result['state']:<8} steps {result.get('timesteps', 0):>8} "
             f"return {result.get('final_eval_return', float('nan')):8.1f} "
             f"collisions {result.get('train_collisions', 0):>5} limits {result.get('train_joint_limit_violations', 0):>5}")
 
 
 def run_local(configs: list[dict], workers: int) -> list[dict]:
+    """A fresh process per trial (nothing one trial imported or left behind reaches the next); a trial
+    that fails is reported with its error and the others go on (re-running the sweep retries it)."""
     results = [None] * len(configs)
-    with ProcessPoolExecutor(max_workers=workers) as pool:
+    with ProcessPoolExecutor(max_workers=workers, max_tasks_per_child=1) as pool:
         futures = {pool.submit(run_trial, cfg): i for i, cfg in enumerate(configs)}
         for done, future in enumerate(as_completed(futures), 1):
             i = futures[future]
-            results[i] = future.result()
+            try:
+                results[i] = future.result()
+            except Exception as error:  # noqa: BLE001 - any failure of one trial is reported, not fatal
+                results[i] = {"state": "failed", "error": f"{type(error).__name__}: {error}"}
             print(_line(done, len(configs), configs[i], results[i]), flush=True)
     return results
 
@@ -195,4 +202,7 @@ def main(argv) -> int:
         print(f"python -m train sweep: error: {error}", file=sys.stderr)
         return 2
     print(summary(configs, results))
-    return 0
+    failed = sum(r["state"] == "failed" for r in results)
+    if failed:
+        print(f"{failed} trial(s) failed (see above); run the same command again to retry them", file=sys.stderr)
+    return 1 if failed else 0
