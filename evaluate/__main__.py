@@ -14,8 +14,7 @@ import sys
 from pathlib import Path
 
 from dualarm_env.validation import writable_folder
-from evaluate import figures
-from evaluate.paper import RunSpec, execute, paper_runs
+from evaluate.paper import RunSpec, execute, paper_runs, run_one
 from evaluate.scenarios import PAPER_SCENARIOS
 from planners import planner_names
 
@@ -31,7 +30,7 @@ def main(argv=None):
     parser.add_argument("--robot", choices=sorted(PAPER_SCENARIOS), help="one run: the robot")
     parser.add_argument("--scenario", help="one run: regulation | tracking (modular), circles (baxter)")
     parser.add_argument("--planner", choices=planner_names(), help="one run: the planner")
-    parser.add_argument("--duration", type=float, help="seconds (default: the scenario's, 10 modular, 4 pi Baxter)")
+    parser.add_argument("--duration", type=float, help="seconds (default: the scenario's, 10 modular, 15 Baxter)")
     parser.add_argument("--noise", type=float, default=0.0, help="std (rad/s) of joint-velocity feedback noise (RNN)")
     parser.add_argument("--out", type=Path, default=Path("results"), help="output folder (default: results/)")
     parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
@@ -52,16 +51,10 @@ def main(argv=None):
         parser.error(f"--out {problem}")
     if all(single):
         from dualarm_env import get_robot
-        from evaluate.scenarios import run_scenario
 
         duration = args.duration or get_robot(args.robot).scenarios[args.scenario].duration
-        result = run_scenario(args.robot, args.scenario, args.planner, duration, args.noise,
-                              progress=_bar(duration, RunSpec(args.robot, args.scenario, args.planner, duration,
-                                                              args.noise).name))
-        args.out.mkdir(parents=True, exist_ok=True)
-        (args.out / "metrics.json").write_text(json.dumps(result.metrics, indent=2))
-        if not args.no_figures:
-            figures.run_figure(result, args.out / "run.png")
+        spec = RunSpec(args.robot, args.scenario, args.planner, duration, args.noise)
+        result = run_one(spec, args.out, not args.no_figures, _bar(duration, spec.name))
         print(json.dumps(result.metrics, indent=2))
         return 0
     execute(paper_runs(args.duration), args.out, figures_on=not args.no_figures)

@@ -107,3 +107,31 @@ def joint_range_figure(result, path: Path):
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
+
+
+def snapshot_figure(snapshots: dict, path: Path, title: str = ""):
+    """Fig. 11 style: PyBullet frames at a few instants side by side (targets: arm 1 red, arm 2 blue)."""
+    times = sorted(snapshots)
+    fig, axes = plt.subplots(1, len(times), figsize=(4.2 * len(times), 3.6), squeeze=False)
+    for ax, t in zip(axes[0], times):
+        ax.imshow(snapshots[t])
+        ax.set_title(f"t = {t:g} s")
+        ax.axis("off")
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def write_animation(frames, path: Path, fps: float):
+    """The frames as a video: MP4 (imageio's ffmpeg) or GIF, by the path's suffix."""
+    import imageio.v2 as imageio
+
+    path = Path(path)
+    if path.suffix == ".mp4":
+        imageio.mimwrite(path, list(frames), fps=fps, macro_block_size=8)
+    elif path.suffix == ".gif":
+        imageio.mimwrite(path, list(frames), duration=1000 / fps, loop=0)
+    else:
+        raise ValueError(f"animation path must end in .mp4 or .gif, got {path.name!r}")

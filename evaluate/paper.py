@@ -16,6 +16,8 @@ from planners import PLANNERS
 
 PAPER_NOISE_COVARIANCES = (2, 10, 20, 50)  # Section III-A-4: white noise on the joint-velocity feedback
 NOISE_SCENARIO = ("modular", "tracking")  # where the paper adds the noise
+SNAPSHOT_TIMES = {"baxter": (0.0, 5.0, 10.0, 15.0)}  # Fig. 11's instants, per robot rendered
+VIDEO_FPS = 10.0  # the animation of each rendered run
 
 
 @dataclass(frozen=True)
@@ -54,18 +56,28 @@ def execute(runs: list[RunSpec], out: Path, figures_on: bool = True):
     with tqdm(total=total, unit="tick", desc="paper scenarios", mininterval=2.0) as bar:
         for spec in runs:
             bar.set_postfix_str(spec.name)
-            result = run_scenario(spec.robot, spec.scenario, spec.planner, spec.duration, spec.noise,
-                                  progress=bar.update)
-            folder = out / spec.name
-            folder.mkdir(exist_ok=True)
-            (folder / "metrics.json").write_text(json.dumps(result.metrics, indent=2))
-            if figures_on:
-                figures.run_figure(result, folder / "run.png")
-            results[spec.name] = result
+            results[spec.name] = run_one(spec, out / spec.name, figures_on, bar.update)
     if figures_on:
         _comparison_figures(results, out)
     (out / "summary.md").write_text(summary_markdown(results))
     return results
+
+
+def run_one(spec: RunSpec, folder: Path, figures_on: bool = True, progress=None):
+    """One run: ``folder/metrics.json``, and with figures ``run.png`` and, for rendered robots (Baxter),
+    ``snapshots.png`` (Fig. 11's instants) and ``animation.mp4`` of the whole run."""
+    rendered = figures_on and spec.robot in SNAPSHOT_TIMES and not spec.noise
+    snapshots = tuple(t for t in SNAPSHOT_TIMES.get(spec.robot, ()) if t <= spec.duration) if rendered else ()
+    result = run_scenario(spec.robot, spec.scenario, spec.planner, spec.duration, spec.noise, progress=progress,
+                          snapshot_times=snapshots, video_fps=VIDEO_FPS if rendered else 0.0)
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "metrics.json").write_text(json.dumps(result.metrics, indent=2))
+    if figures_on:
+        figures.run_figure(result, folder / "run.png")
+    if result.frames is not None:
+        figures.snapshot_figure(result.frames["snapshots"], folder / "snapshots.png", spec.name)
+        figures.write_animation(result.frames["video"], folder / "animation.mp4", VIDEO_FPS)
+    return result
 
 
 def _comparison_figures(results, out: Path):
@@ -138,4 +150,8 @@ def summary_markdown(results) -> str:
             f"{m['joint_limit_violation_rad']:.3f} | {m['max_joint_speed_rad_s']:.2f} | "
             f"{m['step_time_us']['median']:.0f} | {paper} |"
         )
-    return "\n".join(lines) + "\n" + EXPLANATIONS
+    rendered = [name for name, r in results.items() if r.frames is not None]
+    media = "".join(f"- {name}: [snapshots]({name}/snapshots.png), [animation]({name}/animation.mp4)\n"
+                    for name in rendered)
+    media = f"\nPyBullet snapshots (Fig. 11 style) and animations, targets drawn (arm 1 red, arm 2 blue):\n{media}" if media else ""
+    return "\n".join(lines) + "\n" + media + EXPLANATIONS

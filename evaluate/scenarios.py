@@ -19,14 +19,18 @@ SETTLE_FRACTION = 0.8  # steady state: the last 20% of a run
 class RunResult:
     metrics: dict
     traces: dict  # name -> array over ticks
+    # PyBullet frames (targets drawn): "snapshots" {t: image} and "video" [images] at "fps"; None if not asked
+    frames: dict | None = None
 
 
 def run_scenario(robot: str, scenario: str, planner: str, duration: float = 10.0, noise: float = 0.0,
-                 control_dt: float = CONTROL_DT, solution_error: bool = True, progress=None) -> RunResult:
+                 control_dt: float = CONTROL_DT, solution_error: bool = True, progress=None,
+                 snapshot_times=(), video_fps: float = 0.0) -> RunResult:
     """Track the scenario's references for ``duration`` s; returns metrics.json content and traces.
 
     ``noise`` is the standard deviation (rad/s) of white noise on the RNN's joint-velocity feedback.
     ``solution_error`` also solves each tick's QP exactly, to report ||qdot - qdot*|| (slower).
+    ``snapshot_times`` (s) and ``video_fps`` render PyBullet frames with the targets drawn (``frames``).
     """
     spec = get_robot(robot)
     if scenario not in spec.scenarios:
@@ -37,13 +41,30 @@ def run_scenario(robot: str, scenario: str, planner: str, duration: float = 10.0
         raise ValueError(f"noise must be a standard deviation >= 0 (rad/s), got {noise!r}")
     if noise and planner != "rnn":
         raise ValueError(f"noise perturbs the RNN's velocity feedback: it needs planner 'rnn', got {planner!r}")
+    snapshot_times = sorted(float(t) for t in snapshot_times)
+    if any(not (0 <= t <= duration) for t in snapshot_times):
+        raise ValueError(f"snapshot_times must lie in [0, duration = {duration}] s, got {snapshot_times}")
+    if not (np.isfinite(video_fps) and 0 <= video_fps <= 1 / control_dt):
+        raise ValueError(f"video_fps must be in [0, {1 / control_dt:g}] frames/s, got {video_fps!r}")
     solver = make_planner(planner, spec, **({"velocity_noise": noise} if noise else {}))
     reference_qp = QPPlanner(spec, "qp", solver.settings) if solution_error and planner != "qp" else None
+    rendering = bool(snapshot_times) or video_fps > 0
     env = DualArmEnv(robot=robot, task=scenario, mode="kinematic", control_dt=control_dt, physics_dt=control_dt,
-                     terminate_on_violation=False)
+                     terminate_on_violation=False, render_mode="rgb_array" if rendering else None)
     env.reset(seed=0)
     solver.reset()
     steps = round(duration / control_dt)
+    frames = {"snapshots": {}, "video": [], "fps": video_fps} if rendering else None
+    video_every = round(1 / (video_fps * control_dt)) if video_fps else 0
+
+    def capture(tick):  # after ``tick`` ticks, at t = tick * control_dt
+        while snapshot_times and snapshot_times[0] <= tick * control_dt + 1e-9:
+            frames["snapshots"][snapshot_times.pop(0)] = env.render()
+        if video_every and tick % video_every == 0:
+            frames["video"].append(env.render())
+
+    if rendering:
+        capture(0)
     _, _, qdot_max = spec.limits
     keys = ("t", "error", "min_distance", "residual", "solution_error", "lambda1", "lambda2", "qdot", "q",
             "slack", "step_time")
@@ -68,12 +89,14 @@ def run_scenario(robot: str, scenario: str, planner: str, duration: float = 10.0
         traces["q"].append(env.q.copy())
         traces["error"].append(info["tracking_error"])
         traces["min_distance"].append(info["min_distance"])
+        if rendering:
+            capture(i + 1)
         if progress is not None and i % 100 == 0:
             progress(100)
     env.close()
     traces = {k: np.asarray(v) for k, v in traces.items()}
     traces["t"] = traces["t"] + control_dt  # errors and distances are measured after each step
-    return RunResult(_metrics(spec, scenario, planner, duration, noise, traces, control_dt), traces)
+    return RunResult(_metrics(spec, scenario, planner, duration, noise, traces, control_dt), traces, frames)
 
 
 def _metrics(spec, scenario, planner, duration, noise, traces, control_dt):

@@ -12,6 +12,9 @@ at most --branches survive a layer. Each sample reports the span [t_back, t_forw
 that cannot be extended is a dead end of every branch found, evidence (not a proof) that the paper's local,
 continuous scheme cannot get through there, whatever its objective.
 
+``--give-way EPS`` lets each hand be up to EPS from its target: the least EPS whose spans reach --until
+is the least tracking departure that lets a continuous motion through.
+
 ``--reading paper``: the left hand tracks x_1d (the paper's theta_1(0) fits the left arm);
 ``current``: the right hand tracks x_1d (dualarm/Baxter-v0's "circles" scenario today).
 """
@@ -43,7 +46,7 @@ def references(reading: str):
 
 
 class Search:
-    def __init__(self, reading: str, step: float, branches: int, tries: int, seed: int):
+    def __init__(self, reading: str, step: float, branches: int, tries: int, seed: int, give_way: float = 0.0):
         self.robot = get_robot("baxter")
         self.k = self.robot.kinematics
         self.lo, self.hi, self.vmax = self.robot.limits
@@ -51,18 +54,23 @@ class Search:
         self.target = references(reading)
         self.step, self.branches, self.tries = step, branches, tries
         self.rng = np.random.default_rng(seed)
+        self.give_way = give_way  # m: how far each hand may be from its target (0: exactly on it)
 
     def ik(self, x, start, anchor, parent=None):
         """A configuration with the hands at x, pairs >= D, inside the limits (and the parent's reach)."""
         lo, hi = self.lo + 0.01, self.hi - 0.01
         if parent is not None:
             lo, hi = np.maximum(lo, parent - self.vmax * self.step), np.minimum(hi, parent + self.vmax * self.step)
-        cons = [{"type": "eq", "fun": lambda z: (self.k.state(z).ee - x).ravel()},
-                {"type": "ineq", "fun": lambda z: self.k.state(z).pair_distances().ravel() - self.D}]
+        if self.give_way > 0:
+            hands = {"type": "ineq", "fun": lambda z: self.give_way ** 2 - np.sum((self.k.state(z).ee - x) ** 2, axis=1)}
+        else:
+            hands = {"type": "eq", "fun": lambda z: (self.k.state(z).ee - x).ravel()}
+        cons = [hands, {"type": "ineq", "fun": lambda z: self.k.state(z).pair_distances().ravel() - self.D}]
         res = minimize(lambda z: np.sum((z - anchor) ** 2), np.clip(start, lo, hi), method="SLSQP",
                        bounds=list(zip(lo, hi)), constraints=cons, options={"maxiter": 200, "ftol": 1e-9})
         s = self.k.state(res.x)
-        ok = np.linalg.norm(s.ee - x, axis=1).max() < 1e-4 and s.pair_distances().min() >= self.D - 1e-4
+        ok = (np.linalg.norm(s.ee - x, axis=1).max() < self.give_way + 1e-4
+              and s.pair_distances().min() >= self.D - 1e-4)
         return res.x if ok else None
 
     def clear_segment(self, a, b) -> bool:
@@ -105,11 +113,16 @@ def main(argv=None):
     p.add_argument("--tries", type=int, default=3, help="IK solves per parent and layer")
     p.add_argument("--reading", choices=("paper", "current"), default="paper")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--give-way", type=float, default=0.0,
+                   help="m each hand may be from its target (0: exactly on it); the least that lets a span reach "
+                        "--until is the least tracking departure a continuous motion needs")
     p.add_argument("--save", help="save each sample's first layer (a start state) to PREFIX_{i}.npy")
     a = p.parse_args(argv)
     if not (0 <= a.time <= a.until) or a.step <= 0 or a.samples < 1 or a.branches < 1 or a.tries < 1:
         p.error("need 0 <= --time <= --until, --step > 0 and positive --samples, --branches, --tries")
-    search = Search(a.reading, a.step, a.branches, a.tries, a.seed)
+    if not (0 <= a.give_way < 1):
+        p.error("--give-way must be in [0, 1) m")
+    search = Search(a.reading, a.step, a.branches, a.tries, a.seed, a.give_way)
     start = time.time()
     for i in range(1, a.samples + 1):
         q = search.sample(a.time)

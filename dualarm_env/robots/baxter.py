@@ -48,14 +48,14 @@ BAXTER = RobotSpec(
     q_lower=tuple(np.tile(_LOWER, 2)),
     q_upper=tuple(np.tile(_UPPER, 2)),
     qdot_max=(2.0,) * 14,
-    # x1d = [0.4 - 0.15 cos 0.5t, -0.15 sin 0.5t, 1], x2d its mirror; the paper shows one period (4 pi s)
+    # x1d = [0.4 - 0.15 cos 0.5t, -0.15 sin 0.5t, 1], x2d its mirror; the period is 4 pi s, Fig. 11 runs to 15 s
     scenarios={"circles": Scenario(_Q1 + _Q2, lambda ee0: DualReference((
         ellipse((0.4, 0, 1), (-0.15, 0, 0), (0, -0.15, 0), 0.5), ellipse((0.4, 0, 1), (0.15, 0, 0), (0, 0.15, 0), 0.5))),
-        4 * np.pi, "both hands go round one circle, opposite each other (Section III-B)")},
+        15.0, "both hands go round one circle, opposite each other (Section III-B); 15 s, as far as Fig. 11 shows")},
     nominal_q=_Q1 + _Q2,
     random_spread=0.3,
     workspace=((-0.5, -1.5, 0.0), (1.5, 1.5, 2.0)),
-    camera={"target": (0.35, 0.0, 0.95), "distance": 1.6, "yaw": 180.0, "pitch": -20.0},  # both hands and targets in view
+    camera={"target": (0.4, 0.0, 1.0), "distance": 1.5, "yaw": 90.0, "pitch": -35.0},  # from the front: the crossing in view
     urdf_flags=("URDF_USE_IMPLICIT_CYLINDER",),
     planner=PlannerParameters(),
     # dynamic mode: the heavy shoulder joints (s0, s1) get half the others' rate (tests/test_motor_model.py)
