@@ -124,8 +124,14 @@ Where our numbers differ from the paper's, and why:
 - **Baxter's circles make the arms cross.** x1d and x2d are opposite points of one circle: after ~7.5 s the
   hands must pass to the other arm's side. Every planner that keeps D and the paper's joint limits (RNN, QP)
   stalls there and lets tracking give way (its slack is reported); JMPI keeps tracking only by driving a
-  joint ~2.2 rad past its limit. Before the crossing (0-7.5 s, as in the tests) RNN and QP track to
+  joint past its limit. Before the crossing (0-7.5 s, as in the tests) RNN and QP track to
   < 1e-3 m with the distance held at D, as the paper describes for t = 1.5-7 s.
+- **No continuous motion through the crossing was found.** `scripts/baxter_continuation.py` searches
+  joint paths with both hands on target, D and the limits held, at <= 2 rad/s: from every start sampled
+  at t = 0 they dead-end at 8.8 s (this reading) or by 3.9 s (the left hand tracking x1d). The least
+  departure found (`scripts/baxter_reconfiguration.py`) reconfigures once, the hands up to 0.45 m off
+  for ~3 s, and tracks exactly again until the next crossing (~15 s). The paper's Fig. 11 shows tracking
+  to 15 s; with the official kinematics and its limits we could not reproduce it.
 """
 
 

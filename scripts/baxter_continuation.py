@@ -77,24 +77,31 @@ class Search:
         return all(self.k.state(a + f * (b - a)).pair_distances().min() >= self.D for f in (0.25, 0.5, 0.75))
 
     def reach(self, q, t, direction: int, limit: float):
-        """Layers from (t, q) toward ``limit``; returns the last time reached and that layer."""
-        layer = [q]
+        """Layers from (t, q) toward ``limit``; returns the last time reached, that layer, and one path
+        [(t, q), ...] from q to a configuration of that layer (in time order of the search)."""
+        layer, history = [q], [[(q, -1)]]
         while (limit - t) * direction > 1e-9:
             t_next = t + direction * self.step
             x, new = self.target(t_next), []
-            for parent in layer:
+            for index, parent in enumerate(layer):
                 for j in range(self.tries):
                     anchor = parent if j == 0 else parent + self.rng.uniform(-1, 1, parent.shape) * self.vmax * self.step
                     z = self.ik(x, parent, anchor, parent)
-                    if z is None or any(np.abs(z - n).max() < 0.02 for n in new) or not self.clear_segment(parent, z):
+                    if z is None or any(np.abs(z - n).max() < 0.02 for n, _ in new) or not self.clear_segment(parent, z):
                         continue
-                    new.append(z)
+                    new.append((z, index))
             if not new:
-                return t, layer
+                break
             if len(new) > self.branches:
                 new = [new[i] for i in self.rng.choice(len(new), self.branches, replace=False)]
-            layer, t = new, t_next
-        return t, layer
+            history.append(new)
+            layer, t = [z for z, _ in new], t_next
+        path, index = [], 0
+        for depth in range(len(history) - 1, -1, -1):  # back from the last layer's first configuration
+            z, parent = history[depth][index]
+            path.append((t - direction * self.step * (len(history) - 1 - depth), z))
+            index = parent
+        return t, layer, path[::-1]
 
     def sample(self, t):
         while True:
@@ -116,7 +123,7 @@ def main(argv=None):
     p.add_argument("--give-way", type=float, default=0.0,
                    help="m each hand may be from its target (0: exactly on it); the least that lets a span reach "
                         "--until is the least tracking departure a continuous motion needs")
-    p.add_argument("--save", help="save each sample's first layer (a start state) to PREFIX_{i}.npy")
+    p.add_argument("--save", help="save one path of each sample, rows [t, q...], to PREFIX_{i}.npy")
     a = p.parse_args(argv)
     if not (0 <= a.time <= a.until) or a.step <= 0 or a.samples < 1 or a.branches < 1 or a.tries < 1:
         p.error("need 0 <= --time <= --until, --step > 0 and positive --samples, --branches, --tries")
@@ -126,14 +133,15 @@ def main(argv=None):
     start = time.time()
     for i in range(1, a.samples + 1):
         q = search.sample(a.time)
-        back, first = search.reach(q, a.time, -1, 0.0)
-        forward, _ = search.reach(q, a.time, +1, a.until)
+        back, _, back_path = search.reach(q, a.time, -1, 0.0)
+        forward, _, forward_path = search.reach(q, a.time, +1, a.until)
         s = search.k.state(q)
         print(f"sample {i}: reaches [{back:5.2f}, {forward:5.2f}] s; elbows z right/left "
               f"{s.arms[0].key_points[0][2]:.2f}/{s.arms[1].key_points[0][2]:.2f}; q {np.round(q, 2).tolist()} "
               f"({time.time() - start:.0f} s)", flush=True)
-        if a.save:
-            np.save(f"{a.save}_{i}.npy", first[0])
+        if a.save:  # rows [t, q...] in time order, from t_back to t_forward
+            path = back_path[::-1] + forward_path[1:]
+            np.save(f"{a.save}_{i}.npy", np.array([np.r_[t, z] for t, z in path]))
 
 
 if __name__ == "__main__":

@@ -1,6 +1,7 @@
 """scripts/baxter_continuation.py: the reachability search behind the Baxter circles' evidence."""
 
 import importlib.util
+from itertools import pairwise
 from pathlib import Path
 
 import numpy as np
@@ -19,8 +20,11 @@ def test_every_layer_the_search_keeps_is_on_target_clear_and_reachable():
     m = _module()
     search = m.Search("paper", step=0.2, branches=3, tries=2, seed=0)
     q = search.sample(1.0)
-    t, layer = search.reach(q, 1.0, +1, 1.4)
+    t, layer, path = search.reach(q, 1.0, +1, 1.4)
     assert abs(t - 1.4) < 1e-9 and layer
+    assert [round(s, 9) for s, _ in path] == [1.0, 1.2, 1.4] and path[0][1] is q
+    for (_, a), (_, b) in pairwise(path):  # each step of the path within the joints' reach
+        assert np.abs(b - a).max() <= search.vmax.max() * search.step + 1e-9
     for z in layer:
         s = search.k.state(z)
         assert np.linalg.norm(s.ee - search.target(t), axis=1).max() < 1e-4
