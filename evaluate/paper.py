@@ -85,7 +85,8 @@ def _comparison_figures(results, out: Path):
         "jmpi_vs_rnn_regulation.png": ("modular_regulation_rnn", "modular_regulation_jmpi"),
         "jmpi_vs_rnn_tracking.png": ("modular_tracking_rnn", "modular_tracking_jmpi"),
         "noise.png": tuple(k for k in results if k.startswith("modular_tracking_rnn")),
-        "baxter_planners.png": tuple(k for k in results if k.startswith("baxter_circles")),
+        "baxter_planners.png": tuple(f"baxter_circles_{planner}" for planner in PLANNERS),
+        "baxter_planners_right_first.png": tuple(f"baxter_circles_right_first_{planner}" for planner in PLANNERS),
     }
     for filename, names in groups.items():
         chosen = [results[n] for n in names if n in results]
@@ -121,17 +122,16 @@ Where our numbers differ from the paper's, and why:
 - **Noise.** The paper gives covariances (2, 10, 20, 50) without units or sampling rate; we add white
   noise of that variance (rad/s)^2 to the RNN's joint-velocity feedback once per 1 ms tick. See the
   noise rows for how the largest error after 1 s compares with the paper's 0.02 m at each level.
-- **Baxter's circles make the arms cross.** x1d and x2d are opposite points of one circle: after ~7.5 s the
-  hands must pass to the other arm's side. Every planner that keeps D and the paper's joint limits (RNN, QP)
-  stalls there and lets tracking give way (its slack is reported); JMPI keeps tracking only by driving a
-  joint past its limit. Before the crossing (0-7.5 s, as in the tests) RNN and QP track to
-  < 1e-3 m with the distance held at D, as the paper describes for t = 1.5-7 s.
-- **No continuous motion through the crossing was found.** `scripts/baxter_continuation.py` searches
-  joint paths with both hands on target, D and the limits held, at <= 2 rad/s: from every start sampled
-  at t = 0 they dead-end at 8.8 s (this reading) or by 3.9 s (the left hand tracking x1d). The least
-  departure found (`scripts/baxter_reconfiguration.py`) reconfigures once, the hands up to 0.45 m off
-  for ~3 s, and tracks exactly again until the next crossing (~15 s). The paper's Fig. 11 shows tracking
-  to 15 s; with the official kinematics and its limits we could not reproduce it.
+- **Baxter's circles make the arms cross** once per period (x1d and x2d are opposite points of one circle).
+  `circles` is the paper's reading (the left hand tracks x1d; the env's arm 1 is the right arm, on x2d).
+  No start with both hands on target at t = 0 can be tracked past 3.9 s there
+  (`scripts/baxter_continuation.py`: every continuous motion with D and the limits held dead-ends), so
+  the start is the first configuration of a branch that runs from 3.7 to 16.4 s: the hands start 0.24 m
+  off and are on target by ~3.5 s, then RNN and QP track to the end of the 15 s with D and the limits
+  held. The next crossing (~16 s) needs a reconfiguration (`scripts/baxter_reconfiguration.py`: the
+  least departure found costs the hands up to 0.45 m for ~3 s). In the previous reading
+  (`circles_right_first`) every planner that keeps D and the limits stalls at the crossing (~8.7 s; the
+  continuations all dead-end at 8.8 s); JMPI keeps tracking only by driving a joint past its limit.
 """
 
 

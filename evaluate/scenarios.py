@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from dualarm_env import ROBOTS, DualArmEnv, get_robot
-from planners import QPPlanner, make_planner
+from planners import QPPlanner, SecondaryObjective, make_planner
 
 PAPER_SCENARIOS = {name: tuple(robot.scenarios) for name, robot in ROBOTS.items()}  # from the robot registry
 CONTROL_DT = 1e-3  # the paper's planners run at ~1 kHz
@@ -46,7 +46,11 @@ def run_scenario(robot: str, scenario: str, planner: str, duration: float = 10.0
         raise ValueError(f"snapshot_times must lie in [0, duration = {duration}] s, got {snapshot_times}")
     if not (np.isfinite(video_fps) and 0 <= video_fps <= 1 / control_dt):
         raise ValueError(f"video_fps must be in [0, {1 / control_dt:g}] frames/s, got {video_fps!r}")
-    solver = make_planner(planner, spec, **({"velocity_noise": noise} if noise else {}))
+    options = {"velocity_noise": noise} if noise else {}
+    chosen = spec.scenarios[scenario]
+    if chosen.preference is not None and chosen.preference_weight and planner != "jmpi":  # JMPI has its own
+        options["extra"] = [SecondaryObjective(chosen.preference, chosen.preference_weight)]
+    solver = make_planner(planner, spec, **options)
     reference_qp = QPPlanner(spec, "qp", solver.settings) if solution_error and planner != "qp" else None
     rendering = bool(snapshot_times) or video_fps > 0
     env = DualArmEnv(robot=robot, task=scenario, mode="kinematic", control_dt=control_dt, physics_dt=control_dt,

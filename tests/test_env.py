@@ -199,9 +199,14 @@ def test_paper_scenarios_start_as_the_paper_says():
     _, info = modular.reset()
     assert info["tracking_error"][0] < 0.005  # arm 1 starts 4 mm from x_1d(0) = (0.45, 1.0)
     assert info["tracking_error"][1] == 0.0  # arm 2 holds its initial position
-    baxter = gym.make("dualarm/Baxter-v0", task="circles")
+    baxter = gym.make("dualarm/Baxter-v0", task="circles_right_first")  # the previous reading
     _, info = baxter.reset()
     np.testing.assert_allclose(info["tracking_error"], [0.1001, 0.0484], atol=1e-3)
+    assert info["min_distance"] >= 0.2
+    baxter.close()
+    baxter = gym.make("dualarm/Baxter-v0", task="circles")  # the paper's reading, a start on a long branch
+    _, info = baxter.reset()
+    np.testing.assert_allclose(info["tracking_error"], [0.24, 0.24], atol=0.01)
     assert info["min_distance"] >= 0.2
     modular.close()
     baxter.close()

@@ -9,7 +9,7 @@ from evaluate.scenarios import run_scenario
 
 
 def test_frames_are_taken_at_the_asked_instants_and_show_the_targets():
-    result = run_scenario("baxter", "circles", "qp", duration=0.5, solution_error=False,
+    result = run_scenario("baxter", "circles_right_first", "qp", duration=0.5, solution_error=False,
                           snapshot_times=(0.0, 0.25, 0.5), video_fps=10)
     frames = result.frames
     assert sorted(frames["snapshots"]) == [0.0, 0.25, 0.5]

@@ -410,9 +410,11 @@ def test_bad_settings_raise():
             robot.shield_robot.kinematics.state(np.array(robot.nominal_q)), DT)
 
 
-# The paper's scenarios. Baxter runs 7.5 s: after ~7.5 s its circles make the arms cross, where every
-# planner that keeps D and the joint limits stalls (see README); that part is reported, not tested.
-SCENARIOS = [("modular", "regulation", 10.0), ("modular", "tracking", 10.0), ("baxter", "circles", 7.5)]
+# The paper's scenarios. Baxter runs 7.5 s by default: in the previous reading its circles make the arms
+# cross after ~7.5 s, where every planner that keeps D and the joint limits stalls (see README); the
+# paper's reading runs the full 15 s of Fig. 11 in the slow set.
+SCENARIOS = [("modular", "regulation", 10.0), ("modular", "tracking", 10.0), ("baxter", "circles", 7.5),
+             ("baxter", "circles_right_first", 7.5), pytest.param("baxter", "circles", 15.0, marks=pytest.mark.slow)]
 
 
 @pytest.mark.parametrize("robot, scenario, duration", SCENARIOS)
@@ -423,6 +425,18 @@ def test_paper_scenarios_are_safe_and_tracked(robot, scenario, duration, planner
     assert m["joint_limit_violation_rad"] == 0.0
     assert m["velocity_limit_violation_rad_s"] <= 1e-9
     assert max(m["steady_state_error_m"]) < 1e-3
+
+
+@pytest.mark.parametrize("robot_name", ["modular", "baxter"])
+def test_every_scenario_starts_inside_the_limits_with_every_pair_at_D(robot_name):
+    """The start satisfies every row the planner builds: the joint limits (eq. 10's bounds point
+    inward) and every key-point pair at >= D (eq. 7)."""
+    robot = get_robot(robot_name)
+    lower, upper, _ = robot.limits
+    for name, scenario in robot.scenarios.items():
+        q0 = np.array(scenario.q0)
+        assert np.all(q0 >= lower) and np.all(q0 <= upper), name
+        assert robot.kinematics.state(q0).pair_distances().min() >= robot.safety_distance, name
 
 
 def test_jmpi_violates_a_limit_in_the_comparison_scenario():

@@ -1,12 +1,21 @@
 """Baxter (Section III-B, Fig. 8): both 7-DoF arms with the official kinematics, on its pedestal.
 
 The URDF (scripts/build_baxter_urdf.py) keeps the official joint origins, axes, limits and inertias and
-replaces the meshes by primitives. Arm 1 (tracking x_1d) is Baxter's left arm: with the paper's
-theta_1(0) its hand is 0.100 m from x_1d(0) (the right arm's would be 0.68 m). The paper's theta_2(0)
-has six values (a typo). With arm 1 at theta_1(0), no arm-2 configuration with its hand on x_2d(0) keeps
-the key points D = 0.2 m apart (at best 0.177 m: arm 1's wrist is near x_2d(0)), so arm 2 starts, like
-arm 1, near its target: hand 0.048 m from x_2d(0), key points at least 0.225 m apart, found by a search
-inside the paper's limits.
+replaces the meshes by primitives. Joint vectors are ordered [right arm; left arm] (robot arm 1 = right).
+
+Scenarios (both hands go round one circle, opposite each other; x_1d(0) = (0.25, 0, 1)):
+- ``circles``, the paper's reading: the left hand tracks x_1d (the paper's theta_1(0) puts the left hand
+  0.100 m from x_1d(0), the right hand 0.68 m), the right hand x_2d. The start is not the paper's:
+  scripts/baxter_continuation.py finds that every start on target at t = 0 dead-ends by 3.9 s (no
+  continuous motion with the hands on target, D and the limits held goes further); this one is the first
+  configuration (t = 3.72 s) of a branch that runs to 16.4 s (``--time 9.42 --reading paper --seed 2``,
+  sample 3). At t = 0 both hands are 0.24 m from their targets and the error feedback brings them on by
+  ~3.5 s (the paper's start has its hands off target too: 0.10 and 0.67 m). ``elbows_apart`` (left elbow
+  up, right elbow down) is the scenario's self-motion preference, at weight 0: on this branch the paper's
+  objective alone tracks 15 s, and weight 1 measured the same (README, Results).
+- ``circles_right_first``, the previous reading: the right hand tracks x_1d from the paper's theta_1(0)
+  mirrored onto the right arm, the left arm near x_2d(0) (the paper's theta_2(0) has six values, a
+  typo); it tracks until the crossing at ~8.7 s, where every continuation dead-ends at 8.8 s.
 """
 
 import numpy as np
@@ -35,6 +44,21 @@ _UPPER = np.deg2rad([90, 50, 160, 130, 150, 110, 160])
 MIRROR = np.array([-1, 1, -1, 1, -1, 1, -1])  # joint signs that mirror an arm through the x-z plane
 _Q1 = tuple(MIRROR * (-0.18, -0.17, -0.89, 2.0, 0.09, 0.89, 0.0))
 _Q2 = tuple(MIRROR * (0.435, -0.387, 0.684, 1.562, 0.157, 0.848, 0.0))
+# x1d = [0.4 - 0.15 cos 0.5t, -0.15 sin 0.5t, 1], x2d its mirror through the circle's centre (period 4 pi s)
+_X1D = ellipse((0.4, 0, 1), (-0.15, 0, 0), (0, -0.15, 0), 0.5)
+_X2D = ellipse((0.4, 0, 1), (0.15, 0, 0), (0, 0.15, 0), 0.5)
+
+
+def elbows_apart(state):
+    """grad of (left elbow height - right elbow height): with a positive weight the left elbow rises and
+    the right one sinks while the hands track (the crossing's vertical order)."""
+    right, left = state.arms
+    return np.concatenate([-right.key_jacobians[0][2], left.key_jacobians[0][2]])
+
+
+# the branch's first configuration moved <= 4 mrad to keep every pair >= D + 6 mm (it rides D there)
+_Q_PAPER = (0.0086, 0.8591, 0.7685, 2.0884, -1.1154, -0.7467, 2.6156,  # right arm (tracks x_2d)
+            -0.9455, -0.7255, -0.5927, 2.1023, -2.6929, -0.0057, 0.0173)  # left arm (tracks x_1d)
 
 BAXTER = RobotSpec(
     name="baxter",
@@ -48,10 +72,13 @@ BAXTER = RobotSpec(
     q_lower=tuple(np.tile(_LOWER, 2)),
     q_upper=tuple(np.tile(_UPPER, 2)),
     qdot_max=(2.0,) * 14,
-    # x1d = [0.4 - 0.15 cos 0.5t, -0.15 sin 0.5t, 1], x2d its mirror; the period is 4 pi s, Fig. 11 runs to 15 s
-    scenarios={"circles": Scenario(_Q1 + _Q2, lambda ee0: DualReference((
-        ellipse((0.4, 0, 1), (-0.15, 0, 0), (0, -0.15, 0), 0.5), ellipse((0.4, 0, 1), (0.15, 0, 0), (0, 0.15, 0), 0.5))),
-        15.0, "both hands go round one circle, opposite each other (Section III-B); 15 s, as far as Fig. 11 shows")},
+    scenarios={
+        "circles": Scenario(_Q_PAPER, lambda ee0: DualReference((_X2D, _X1D)), 15.0,
+                            "the left hand tracks x_1d, the right x_2d (the paper's reading); 15 s as Fig. 11",
+                            preference=elbows_apart, preference_weight=0.0),
+        "circles_right_first": Scenario(_Q1 + _Q2, lambda ee0: DualReference((_X1D, _X2D)), 15.0,
+                                        "the right hand tracks x_1d (the previous reading); 15 s"),
+    },
     nominal_q=_Q1 + _Q2,
     random_spread=0.3,
     workspace=((-0.5, -1.5, 0.0), (1.5, 1.5, 2.0)),

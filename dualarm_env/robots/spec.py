@@ -34,13 +34,17 @@ class Scenario:
     """A named start state, its reference and the paper's run length.
 
     ``reference(ee0)`` builds the DualReference from the initial hand positions ee0 (2, m) (a hand that
-    holds still holds where it starts).
+    holds still holds where it starts). ``preference(state) -> (n,)`` is an optional self-motion
+    preference, grad h(q) of the redundancy's secondary task; the planners of ``python -m evaluate`` add
+    it with ``preference_weight`` (planners.SecondaryObjective; weight 0: the paper's objective alone).
     """
 
     q0: tuple[float, ...]
     reference: Callable  # ee0 (2, m) -> dualarm_env.references.DualReference
     duration: float  # seconds the paper runs it
     description: str = ""
+    preference: Callable | None = None
+    preference_weight: float = 0.0
 
 
 @dataclass(frozen=True)
