@@ -28,7 +28,7 @@ def main(argv=None):
     parser = argparse.ArgumentParser(prog="python -m evaluate", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--robot", choices=sorted(PAPER_SCENARIOS), help="one run: the robot")
-    parser.add_argument("--scenario", help="one run: regulation | tracking (modular), circles (baxter)")
+    parser.add_argument("--scenario", help="one run: regulation | tracking (modular), circles | circles_right_first (baxter)")
     parser.add_argument("--planner", choices=planner_names(), help="one run: the planner")
     parser.add_argument("--duration", type=float, help="seconds (default: the scenario's, 10 modular, 15 Baxter)")
     parser.add_argument("--noise", type=float, default=0.0, help="std (rad/s) of joint-velocity feedback noise (RNN)")
