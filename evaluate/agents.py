@@ -1,12 +1,14 @@
 """python -m evaluate agents: trained agents against the planners, on the same fixed evaluation seeds.
 
-    python -m evaluate agents --runs runs/ [--out results/agents] [--episodes 10] [--seeds 1 2 3]
+    python -m evaluate agents --runs runs/ [--out results/agents] [--episodes 10] [--seeds 1 2 3] [--json FILE]
+    python -m evaluate agents --from-json docs/results/rl_benchmark.json --out DIR     (tables, figures only)
 
 Every run folder under ``--runs`` holding ``model.zip`` and ``config.yml`` (``python -m train``) is
 rolled out deterministically with the shield it was trained with; the planners (ExpertPolicy rnn, qp,
 jmpi, no shield) run on the same env and seeds (task "random"). Writes
 
-    agents.md, agents.csv   per group (algo x shield over training seeds; planners): mean and 95% CI
+    rl_benchmark.json       the data: per group the summary row, per run its curves (``--json`` copies it)
+    agents.md, agents.csv   per group (algo x shield over training seeds; planners): IQM and 95% CI
     episodes.csv            one row per evaluated episode
     learning_curves_{env}.png   eval return and cumulative training violations against timesteps
 
@@ -169,7 +171,10 @@ def training_stats(run_dir) -> dict:
     total = results.get("train_collisions", 0) + results.get("train_joint_limit_violations", 0)
     return {"train_violations": float(total),
             "train_violations_per_1k_episodes": 1000.0 * total / max(safety["episodes"], 1),
-            "wall_time": float(results.get("wall_time", 0.0))}
+            "wall_time": float(results.get("wall_time", 0.0)),
+            "train_collisions": float(results.get("train_collisions", 0)),
+            "train_joint_limit_violations": float(results.get("train_joint_limit_violations", 0)),
+            "timesteps": float(results.get("timesteps", 0))}
 
 
 def summarise(episodes: list[dict]) -> list[dict]:
@@ -192,6 +197,9 @@ def summarise(episodes: list[dict]) -> list[dict]:
                         f"{metric}_hi": float(np.clip(hi, low, high))})
         if kind == "agent":
             stats = [training_stats(run) for run in runs]
+            for key in ("train_collisions", "train_joint_limit_violations"):
+                row[f"{key}_total"] = float(sum(s[key] for s in stats))
+            row["steps_per_run"] = float(np.median([s["timesteps"] for s in stats]))
             for key in TRAINING:
                 values = np.array([[s[key]] for s in stats])
                 iqm, lo, hi = iqm_ci(values)
@@ -207,10 +215,11 @@ def write_tables(rows: list[dict], episodes: list[dict], out: Path):
         writer = csv.DictWriter(f, fieldnames=fields, restval="")
         writer.writeheader()
         writer.writerows(rows)
-    with open(out / "episodes.csv", "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(episodes[0]))
-        writer.writeheader()
-        writer.writerows(episodes)
+    if episodes:
+        with open(out / "episodes.csv", "w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=list(episodes[0]))
+            writer.writeheader()
+            writer.writerows(episodes)
     lines = ["# Trained agents vs planners", "",
              (f"Deterministic rollouts on the same seeded tasks (task `random`); interquartile mean [95% stratified "
               f"bootstrap interval] (rliable). Success: no termination and mean final-second tracking error per "
@@ -269,7 +278,23 @@ def violation_curve(run_dir: Path):
     return steps, total
 
 
-def learning_curves(runs: list[dict], out: Path):
+def run_records(runs: list[dict], episodes: list[dict]) -> list[dict]:
+    """What the figures need of each trained run (and rl_benchmark.json keeps): its curves, its training
+    violations and its mean evaluation return."""
+    records = []
+    for cfg in runs:
+        steps, ret = return_curve(cfg["run_dir"])
+        vsteps, total = violation_curve(cfg["run_dir"])
+        evals = [e["return"] for e in episodes if e["run"] == str(cfg["run_dir"])]
+        records.append({"env": cfg["env"], "group": group_of(cfg), "run": str(cfg["run_dir"]),
+                        "seed": cfg.get("seed"), **training_stats(cfg["run_dir"]),
+                        "eval_return": float(np.mean(evals)) if evals else float("nan"),
+                        "return_curve": {"timesteps": np.asarray(steps).tolist(), "return": np.asarray(ret).tolist()},
+                        "violation_curve": {"timesteps": np.asarray(vsteps).tolist(), "total": np.asarray(total).tolist()}})
+    return records
+
+
+def learning_curves(records: list[dict], out: Path):
     """Per env: eval return and cumulative training violations vs timesteps; mean over seeds with a 95%
     bootstrap band; solid unshielded, dashed shielded."""
     import matplotlib
@@ -277,21 +302,22 @@ def learning_curves(runs: list[dict], out: Path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    for env_id in sorted({r["env"] for r in runs}):
+    for env_id in sorted({r["env"] for r in records}):
         fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
         groups = defaultdict(list)
-        for r in runs:
+        for r in records:
             if r["env"] == env_id:
-                groups[group_of(r)].append(r["run_dir"])
-        for i, (group, dirs) in enumerate(sorted(groups.items())):
+                groups[r["group"]].append(r)
+        for i, (group, members) in enumerate(sorted(groups.items())):
             style = {"color": f"C{i}", "ls": "-" if "shield none" in group else "--"}
-            for ax, curve in zip(axes, (return_curve, violation_curve)):
-                curves = [c for c in map(curve, dirs) if len(c[0])]
+            for ax, (key, y) in zip(axes, (("return_curve", "return"), ("violation_curve", "total"))):
+                curves = [(np.array(m[key]["timesteps"]), np.array(m[key][y])) for m in members]
+                curves = [c for c in curves if len(c[0])]
                 if not curves:
                     continue
-                start = 0 if curve is violation_curve else max(c[0][0] for c in curves)
+                start = 0 if key == "violation_curve" else max(c[0][0] for c in curves)
                 grid = np.linspace(start, min(c[0][-1] for c in curves), 100)
-                ys = np.array([np.interp(grid, s, y, left=0.0) for s, y in curves])
+                ys = np.array([np.interp(grid, s, v, left=0.0) for s, v in curves])
                 mean, lo, hi = ci95(ys, bootstrap=True)
                 ax.plot(grid, mean, label=f"{group} (n={len(curves)})", **style)
                 if len(curves) > 1:
@@ -307,43 +333,56 @@ def learning_curves(runs: list[dict], out: Path):
         plt.close(fig)
 
 
-def return_vs_violations(episodes: list[dict], out: Path):
+def return_vs_violations(records: list[dict], rows: list[dict], out: Path):
     """Per env: each run's evaluation return against its training-time violations (one point per run, one
-    colour per method), with the planners' returns as horizontal lines."""
+    colour per method), with the planners' returns (IQM) as horizontal lines."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    for env_id in sorted({e["env"] for e in episodes}):
+    for env_id in sorted({r["env"] for r in records}):
         fig, ax = plt.subplots(figsize=(7, 4.5))
-        agents = defaultdict(lambda: defaultdict(list))
-        for e in episodes:
-            if e["env"] == env_id:
-                agents[(e["kind"], e["group"])][e["run"]].append(e["return"])
-        colour = 0
-        for (kind, group), runs in sorted(agents.items()):
-            if kind == "planner":
-                ax.axhline(np.mean(next(iter(runs.values()))), ls=":", color="k", lw=1)
-                ax.annotate(group, (0, np.mean(next(iter(runs.values())))), fontsize=7, va="bottom")
-                continue
-            x = [training_stats(run)["train_violations"] for run in runs]
-            ax.scatter(x, [np.mean(r) for r in runs.values()], color=f"C{colour}", label=group, s=25)
-            colour += 1
+        for row in rows:
+            if row["env"] == env_id and row["kind"] == "planner":
+                ax.axhline(row["return"], ls=":", color="k", lw=1)
+                ax.annotate(row["group"], (0, row["return"]), fontsize=7, va="bottom")
+        groups = sorted({r["group"] for r in records if r["env"] == env_id})
+        for colour, group in enumerate(groups):
+            members = [r for r in records if r["env"] == env_id and r["group"] == group]
+            ax.scatter([m["train_violations"] for m in members], [m["eval_return"] for m in members],
+                       color=f"C{colour}", label=group, s=25)
         ax.set(xlabel="training-time violations per run (collisions + joint limits)", ylabel="evaluation return",
                title=f"{env_id}: return against training violations")
         ax.set_xscale("symlog")
         ax.grid(alpha=0.3)
-        if colour:
+        if groups:
             ax.legend(fontsize=7)
         fig.tight_layout()
         fig.savefig(out / f"return_vs_violations_{env_id.split('/')[-1]}.png", dpi=120)
         plt.close(fig)
 
 
+def benchmark_data(rows: list[dict], records: list[dict], seeds) -> dict:
+    """rl_benchmark.json: per env and method group the summary row (IQM [95% CI] of every evaluation
+    metric; for agents the seeds, steps per run, training-time collisions and limit violations in total
+    and the wall-clock per run), the planners' rows on the same seeds, and each run's curves."""
+    return {"evaluation_seeds": [int(x) for x in seeds], "metrics": list(METRICS), "rows": rows, "runs": records}
+
+
+def render(data: dict, out: Path):
+    """The tables and figures from rl_benchmark.json's content (no rollouts)."""
+    out.mkdir(parents=True, exist_ok=True)
+    write_tables(data["rows"], [], out)
+    if data["runs"]:
+        learning_curves(data["runs"], out)
+        return_vs_violations(data["runs"], data["rows"], out)
+
+
 # ------------------------------------------------------------------------------------------------------
-def evaluate_all(runs_root: Path, out: Path, seeds, planners=PLANNER_SOLVERS) -> list[dict]:
-    """Roll out every run and planner on ``seeds``; write the tables and figures; return the summary rows."""
+def evaluate_all(runs_root: Path, out: Path, seeds, planners=PLANNER_SOLVERS, json_path=None) -> list[dict]:
+    """Roll out every run and planner on ``seeds``; write rl_benchmark.json (in ``out`` and at
+    ``json_path``), the tables and figures; return the summary rows."""
     from planners.policy import ExpertPolicy
 
     runs = [r for r in find_runs(runs_root) if r["env"] in dualarm_env.ENV_IDS]
@@ -366,11 +405,41 @@ def evaluate_all(runs_root: Path, out: Path, seeds, planners=PLANNER_SOLVERS) ->
         raise ValueError(f"nothing to evaluate: no runs under {runs_root} and no planners")
     out.mkdir(parents=True, exist_ok=True)
     rows = summarise(episodes)
+    data = benchmark_data(rows, run_records(runs, episodes), seeds)
     write_tables(rows, episodes, out)
-    if runs:
-        learning_curves(runs, out)
-        return_vs_violations(episodes, out)
+    for path in {out / "rl_benchmark.json", *([json_path] if json_path else [])}:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        Path(path).write_text(json.dumps(_strict(data), indent=1, default=_plain, allow_nan=False))
+    render(data, out)
     return rows
+
+
+def _strict(value):
+    """NaN (an interval over one run) as null, so the file is strict JSON."""
+    if isinstance(value, dict):
+        return {k: _strict(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_strict(v) for v in value]
+    if isinstance(value, float | np.floating) and not np.isfinite(value):
+        return None
+    return value
+
+
+def _loose(value):
+    """The inverse of _strict for the rows: null back to NaN."""
+    if isinstance(value, dict):
+        return {k: _loose(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_loose(v) for v in value]
+    return float("nan") if value is None else value
+
+
+def _plain(value):
+    if isinstance(value, (np.floating, np.integer)):
+        return value.item()
+    if isinstance(value, Path):
+        return str(value)
+    raise TypeError(f"{type(value).__name__} is not JSON serialisable")
 
 
 def main(argv=None):
@@ -382,13 +451,22 @@ def main(argv=None):
     p.add_argument("--seeds", type=int, nargs="+", help="evaluation reset seeds (default: 100000 + i)")
     p.add_argument("--planners", nargs="*", choices=PLANNER_SOLVERS, default=list(PLANNER_SOLVERS),
                    help="planner baselines to include (default: all)")
+    p.add_argument("--json", type=Path, help="also write rl_benchmark.json here (e.g. docs/results/rl_benchmark.json)")
+    p.add_argument("--from-json", type=Path, help="no rollouts: make the tables and figures from this rl_benchmark.json")
     args = p.parse_args(sys.argv[1:] if argv is None else argv)
+    if args.from_json is not None:
+        if not args.from_json.is_file():
+            p.error(f"--from-json {args.from_json} is not a file")
+        render(_loose(json.loads(args.from_json.read_text())), args.out)
+        print((args.out / "agents.md").read_text())
+        print(f"wrote {args.out}/")
+        return 0
     if args.episodes < 1:
         p.error("--episodes must be >= 1")
     if not args.runs.is_dir():
         p.error(f"--runs {args.runs} is not a folder")
     seeds = args.seeds or [SEED_BASE + i for i in range(args.episodes)]
-    evaluate_all(args.runs, args.out, seeds, args.planners)
+    evaluate_all(args.runs, args.out, seeds, args.planners, args.json)
     print((args.out / "agents.md").read_text())
     print(f"wrote {args.out}/")
     return 0

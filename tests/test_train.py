@@ -100,6 +100,21 @@ def test_evaluate_agents_table(runs):
     agent = rows["ppo / shield rnn"]
     assert float(agent["train_violations"]) == 0.0 and float(agent["wall_time"]) > 0  # shielded: none
     assert rows["planner rnn"]["train_violations"] == ""  # planners are not trained
+    # the data file: every group's row with the fields, strict JSON, and the tables remade from it
+    data = json.loads((out / "rl_benchmark.json").read_text())
+    groups = {r["group"]: r for r in data["rows"]}
+    assert groups.keys() == rows.keys() and data["evaluation_seeds"] == [100000, 100001]
+    ppo = groups["ppo / shield rnn"]
+    for key in ("runs", "steps_per_run", "train_collisions_total", "train_joint_limit_violations_total", "return",
+                "return_lo", "success", "tracking_error_arm1", "tracking_error_arm2", "collisions",
+                "joint_limit_violations", "wall_time"):
+        assert key in ppo, key
+    assert ppo["steps_per_run"] >= 300 and ppo["train_collisions_total"] == 0
+    assert {r["group"] for r in data["runs"]} == {g for g, r in groups.items() if r["kind"] == "agent"}
+    again = runs / "again"
+    assert main(["agents", "--from-json", str(out / "rl_benchmark.json"), "--out", str(again)]) == 0
+    assert (again / "agents.md").read_text() == (out / "agents.md").read_text()
+    assert (again / "learning_curves_Modular-v0.png").stat().st_size > 0
 
 
 def test_iqm_interval_is_rliables():
