@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import os
 import sys
+from typing import ClassVar
 
 import gymnasium as gym
 import numpy as np
@@ -59,7 +60,8 @@ class DualArmEnv(gym.Env):
     """
 
     # "human" only where a window can open, so that check_env's render check passes headless
-    metadata = {"render_modes": ["rgb_array", "human"] if has_display() else ["rgb_array"], "render_fps": 25}
+    metadata: ClassVar[dict] = {"render_modes": ["rgb_array", "human"] if has_display() else ["rgb_array"],
+                                "render_fps": 25}
 
     def __init__(self, robot: str = "modular", task: str = "random", shield=None, mode: str = "kinematic",
                  control_dt: float = 0.04, physics_dt: float = 0.002, render_mode: str | None = None,
