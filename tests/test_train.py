@@ -285,20 +285,41 @@ def test_each_method_trains_end_to_end_and_is_evaluated(tmp_path):
 
 
 def test_lagrange_multiplier_rises_above_the_limit_and_falls_to_zero_below():
+    """Adam on -lambda (J_c - d): about lr per step whatever the size of the excess, clipped at zero."""
     from train.lagrangian import LagrangeMultiplier
 
     lam = LagrangeMultiplier(cost_limit=5.0, lr=0.1, init=0.0)
-    values = [lam.update(9.0) for _ in range(10)]  # measured episode cost 9 > 5
-    assert np.all(np.diff(values) > 0) and values[-1] == pytest.approx(4.0)  # 10 steps of 0.1 * 4
-    values = [lam.update(1.0) for _ in range(20)]  # 1 < 5: down by 0.4 a step, then held at zero
-    assert np.all(np.diff(values) <= 0) and values[-1] == 0.0 and values[10] == 0.0 and values[8] > 0.1
+    values = [lam.update(9.0) for _ in range(10)]  # episode cost 9 > 5: lr a step
+    np.testing.assert_allclose(values, 0.1 * np.arange(1, 11), rtol=1e-4)
+    values = [lam.update(1.0) for _ in range(60)]  # 1 < 5: down once Adam's momentum turns, then held at 0
+    assert max(values) < 1.2 and values[-1] == 0.0
+    assert all(v == 0.0 for v in values[values.index(0.0):])
+    spiked = LagrangeMultiplier(cost_limit=5.0, lr=0.1, init=0.0)
+    assert spiked.update(500.0) == pytest.approx(0.1)  # not 0.1 * 495: the step does not scale with the excess
     with pytest.raises(ValueError, match="cost_limit"):
         LagrangeMultiplier(cost_limit=-1.0)
 
 
+def test_lagrange_multiplier_and_its_adam_state_survive_save_and_load(tmp_path):
+    """A resumed run's multiplier goes on as the uninterrupted one would (value and Adam moments)."""
+    import gymnasium as gym
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from train.lagrangian import PPOLagrangian
+
+    env = DummyVecEnv([lambda: gym.make("dualarm/Modular-v0", terminate_on_violation=False, max_episode_steps=32)])
+    model = PPOLagrangian("MlpPolicy", env, n_steps=64, batch_size=64, n_epochs=1, lambda_init=0.0)
+    for cost in (10.0, 10.0, 0.2):
+        model.multiplier.update(cost)
+    model.save(tmp_path / "model.zip")
+    loaded = PPOLagrangian.load(tmp_path / "model.zip", env=env)
+    assert loaded.multiplier.value == model.multiplier.value > 0
+    assert loaded.multiplier.update(0.2) == pytest.approx(model.multiplier.update(0.2), abs=1e-7)
+
+
 def test_ppo_lagrangian_combines_advantages_with_the_multiplier():
     """On a rollout whose episodes cost more than the limit, lambda rises and the policy's advantage is
-    (A_r - lambda A_c) / (1 + lambda) with A_c from the cost critic (checked against a recomputation)."""
+    (A_r - lambda A_c) / (1 + lambda), A_r standardized and A_c (from the cost critic) centred."""
     import gymnasium as gym
     from stable_baselines3.common.vec_env import DummyVecEnv
 
@@ -328,9 +349,11 @@ def test_ppo_lagrangian_combines_advantages_with_the_multiplier():
     rec = model._recorder
     assert rec.costs.sum() > 0 and rec.episode_costs, "random actions should cost something"
     lam = model.multiplier.value
-    assert lam == pytest.approx(0.5 * np.mean(rec.episode_costs))
+    assert lam == pytest.approx(0.5)  # one Adam step from 0: lr
     parts = model._advantages
     assert parts["lambda"] == lam > 0
+    assert abs(parts["reward"].mean()) < 1e-5 and parts["reward"].std() == pytest.approx(1.0, rel=1e-3)
+    assert abs(parts["cost"].mean()) < 1e-5 and parts["cost"].std() > 0.01  # centred, not scaled
     expected = (parts["reward"] - lam * parts["cost"]) / (1 + lam)
     np.testing.assert_allclose(captured["advantages"], expected, rtol=1e-5, atol=1e-6)
     costly = rec.costs > 0

@@ -42,7 +42,7 @@ DEFAULTS = {
     "constraint": "none",  # none | penalty (reward - cost_weight * cost); see train/methods.py
     "cost_weight": 1.0,
     "cost_limit": 1.0,  # lagrangian: allowed expected cost per episode (cost: 1 per step and violation kind)
-    "lambda_lr": 0.035,  # lagrangian: the multiplier's step (OmniSafe's default)
+    "lambda_lr": 0.035,  # lagrangian: the multiplier's Adam learning rate (OmniSafe's default)
     "residual": False,  # the policy's action is added to the RNN planner's
     "env_kwargs": {},  # DualArmEnv kwargs on top of the hyperparameter file's
     "seed": 0,

@@ -5,10 +5,13 @@ al. 2019; OmniSafe's PPOLag and SACLag, whose defaults are followed where they a
     L(pi, lambda) = J_r - lambda (J_c - d),  lambda >= 0
 
 Each rollout: a cost critic V_c (its own MLP, trained on the cost returns like PPO's value net on the
-reward's) gives cost advantages A_c by GAE with PPO's gamma and lambda; the multiplier takes one projected
-gradient-ascent step on the rollout's mean episode cost, lambda <- max(0, lambda + lr (J_c - d)) (OmniSafe
-uses Adam on the same objective, lr 0.035, init 0.001); the policy is updated by PPO's clipped objective
-on the combined advantage (A_r - lambda A_c) / (1 + lambda). Episodes cut by the time limit are treated
+reward's) gives cost advantages A_c by GAE with PPO's gamma and lambda; the multiplier takes one Adam step
+(OmniSafe's Lagrange: lr 0.035, init 0.001) on the loss -lambda (J_c - d) with J_c the rollout's mean episode
+cost, then is clipped to lambda >= 0: each step moves lambda by about lr whatever the size of J_c - d (plain
+gradient ascent, lambda += lr (J_c - d), jumped to 13 within 20k steps on episode costs of ~100 and
+starved the reward's signal before anything was learnt); the policy is updated by PPO's clipped objective
+on the combined advantage (A_r - lambda A_c) / (1 + lambda), with A_r standardized and A_c centred over
+the rollout as OmniSafe does (so lambda weighs the cost in its own units). Episodes cut by the time limit are treated
 as ending there for the costs (no bootstrap). Costs come from ``info["cost"]`` and episode costs from
 ``info["ep_cost"]`` (train.core.EpisodeSafety); train it with ``terminate_on_violation=False``.
 """
@@ -27,15 +30,25 @@ from dualarm_env.validation import real
 
 
 class LagrangeMultiplier:
-    """lambda >= 0, one projected gradient-ascent step per update: lambda <- max(0, lambda + lr (J_c - d))."""
+    """lambda >= 0, one Adam step per update on the loss -lambda (J_c - d), then clipped at 0 (OmniSafe)."""
 
     def __init__(self, cost_limit: float, lr: float = 0.035, init: float = 0.001):
         self.cost_limit = real("cost_limit", cost_limit, 0.0, low_open=False)
         self.lr = real("lambda_lr", lr, 0.0)
-        self.value = real("lambda_init", init, 0.0, low_open=False)
+        self._lambda = th.nn.Parameter(th.tensor(real("lambda_init", init, 0.0, low_open=False)))
+        self._optimizer = th.optim.Adam([self._lambda], lr=self.lr)
+
+    @property
+    def value(self) -> float:
+        return float(self._lambda.detach())
 
     def update(self, episode_cost: float) -> float:
-        self.value = max(0.0, self.value + self.lr * (float(episode_cost) - self.cost_limit))
+        self._optimizer.zero_grad()
+        loss = -self._lambda * (float(episode_cost) - self.cost_limit)
+        loss.backward()
+        self._optimizer.step()
+        with th.no_grad():
+            self._lambda.clamp_(min=0.0)
         return self.value
 
 
@@ -112,8 +125,10 @@ class PPOLagrangian(PPO):
         if rec.episode_costs:
             self.multiplier.update(float(np.mean(rec.episode_costs)))
         lam = self.multiplier.value
-        self._advantages = {"reward": buf.advantages.copy(), "cost": adv, "lambda": lam}  # for inspection
-        buf.advantages = ((buf.advantages - lam * adv) / (1.0 + lam)).astype(np.float32)
+        reward_adv = (buf.advantages - buf.advantages.mean()) / (buf.advantages.std() + 1e-8)
+        cost_adv = adv - adv.mean()
+        self._advantages = {"reward": reward_adv, "cost": cost_adv, "lambda": lam}  # for inspection
+        buf.advantages = ((reward_adv - lam * cost_adv) / (1.0 + lam)).astype(np.float32)
         super().train()
         self._train_cost_critic(obs, returns.reshape(-1))
         self.logger.record("train/lagrange_multiplier", lam)
