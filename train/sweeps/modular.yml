@@ -1,6 +1,6 @@
 # The benchmark on dualarm/Modular-v0 (random tasks): every method against the planners, 3 seeds.
 #   python -m train sweep train/sweeps/modular.yml            (resumable: run the same command again)
-# Budgets: the issue's minimums (PPO 500k, SAC 100k steps); raise them where the curves still rise.
+# Budgets: PPO 500k (flat from ~200k on the modular robot), SAC 200k (at 100k its curves still rose).
 log_dir: runs/benchmark
 envs: [dualarm/Modular-v0]
 seeds: [0, 1, 2]
@@ -15,5 +15,5 @@ methods:
   - {algo: sac, constraint: lagrangian, cost_limit: 1.0}
   - {algo: bc, bc_steps: 50000, bc_epochs: 30}
   - {algo: ppo, shield: rnn, pretrain: bc, bc_steps: 50000, bc_epochs: 30}
-budgets: {ppo: 500000, sac: 100000}
+budgets: {ppo: 500000, sac: 200000}
 overrides: {eval_freq: 20000, eval_episodes: 10, checkpoint_freq: 20000}
