@@ -109,6 +109,7 @@ def rollout(env, policy, seed: int) -> dict:
         "joint_limit_violations": float(reason == "joint_limit"),
         "shield_interventions": active / len(errors),
         "length": len(errors),
+        "final_error": float(final.max()),
     }
 
 
@@ -278,9 +279,25 @@ def violation_curve(run_dir: Path):
     return steps, total
 
 
+PER_TASK = {"eval_returns": "return", "eval_success": "success", "eval_final_errors": "final_error"}
+
+
+def per_task(episodes: list[dict], run: str) -> dict:
+    """One value per evaluation task (in seed order) of one run or planner, for each of PER_TASK."""
+    mine = [e for e in episodes if e["run"] == run]
+    return {key: [float(e[metric]) for e in mine] for key, metric in PER_TASK.items()}
+
+
+def planner_records(episodes: list[dict]) -> list[dict]:
+    """Per env and planner its per-task results (the aggregate and per-task figures compare against them)."""
+    keys = sorted({(e["env"], e["group"], e["run"]) for e in episodes if e["kind"] == "planner"})
+    return [{"env": env_id, "group": group, **per_task([e for e in episodes if e["env"] == env_id], run)}
+            for env_id, group, run in keys]
+
+
 def run_records(runs: list[dict], episodes: list[dict]) -> list[dict]:
     """What the figures need of each trained run (and rl_benchmark.json keeps): its curves, its training
-    violations and its mean evaluation return."""
+    violations, its mean evaluation return and its per-task results."""
     records = []
     for cfg in runs:
         steps, ret = return_curve(cfg["run_dir"])
@@ -289,6 +306,7 @@ def run_records(runs: list[dict], episodes: list[dict]) -> list[dict]:
         records.append({"env": cfg["env"], "group": group_of(cfg), "run": str(cfg["run_dir"]),
                         "seed": cfg.get("seed"), **training_stats(cfg["run_dir"]),
                         "eval_return": float(np.mean(evals)) if evals else float("nan"),
+                        **per_task(episodes, str(cfg["run_dir"])),
                         "return_curve": {"timesteps": np.asarray(steps).tolist(), "return": np.asarray(ret).tolist()},
                         "violation_curve": {"timesteps": np.asarray(vsteps).tolist(), "total": np.asarray(total).tolist()}})
     return records
@@ -363,11 +381,109 @@ def return_vs_violations(records: list[dict], rows: list[dict], out: Path):
         plt.close(fig)
 
 
-def benchmark_data(rows: list[dict], records: list[dict], seeds) -> dict:
+REFERENCE = "planner rnn"  # scores are normalised by this planner's IQM return on the same tasks
+AGGREGATES = ("Median", "IQM", "Mean", "Optimality Gap")
+
+
+def normalised_scores(data: dict, env_id: str) -> dict:
+    """Per group a (runs, tasks) matrix of return / the RNN planner's IQM return (a planner: (tasks, 1),
+    so its interval is over tasks, as in the table)."""
+    reference = next(r["return"] for r in data["rows"] if r["env"] == env_id and r["group"] == REFERENCE)
+    scores = defaultdict(list)
+    for record in data["runs"]:
+        if record["env"] == env_id and record.get("eval_returns"):
+            scores[record["group"]].append(record["eval_returns"])
+    n = min((len(v) for runs in scores.values() for v in runs), default=0)
+    matrices = {g: np.array([v[:n] for v in runs]) / reference for g, runs in scores.items()}
+    for record in data.get("planners", []):
+        if record["env"] == env_id:
+            matrices[record["group"]] = np.array(record["eval_returns"])[:, None] / reference
+    return matrices
+
+
+def aggregates(data: dict, out: Path):
+    """Per env: rliable's median, IQM, mean and optimality gap (to 1 = the RNN planner) of the normalised
+    return, each with its 95% stratified-bootstrap interval, per method group (rliable's interval plot)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from rliable import library as rly
+    from rliable import metrics as rly_metrics
+    from rliable import plot_utils
+
+    def aggregate(x):
+        return np.array([rly_metrics.aggregate_median(x), rly_metrics.aggregate_iqm(x),
+                         rly_metrics.aggregate_mean(x), rly_metrics.aggregate_optimality_gap(x, 1.0)])
+
+    for env_id in sorted({r["env"] for r in data["runs"]}):
+        if not any(r["env"] == env_id and r["group"] == REFERENCE for r in data["rows"]):
+            continue
+        matrices = normalised_scores(data, env_id)
+        point, interval = rly.get_interval_estimates(matrices, aggregate, reps=2000)
+        order = sorted(matrices, key=lambda g: point[g][1])
+        fig, axes = plot_utils.plot_interval_estimates(
+            point, interval, metric_names=AGGREGATES, algorithms=order, subfigure_width=3.2,
+            row_height=0.4, xlabel="return / RNN planner's IQM return",
+            colors=dict(zip(order, plt.cm.tab20(np.linspace(0, 1, max(len(order), 2))))))
+        for ax in np.atleast_1d(axes)[1:3]:
+            ax.axvline(1.0, color="k", lw=0.8, ls=":")
+        fig.suptitle(f"{env_id}: aggregates over training seeds x tasks (95% CI)", y=1.02, fontsize=10)
+        fig.savefig(out / f"aggregates_{env_id.split('/')[-1]}.png", dpi=120, bbox_inches="tight")
+        plt.close(fig)
+
+
+def per_task_figure(data: dict, out: Path):
+    """Per env: each agent group's return on every evaluation task (mean over its seeds) against the RNN
+    planner's on the same task; above the diagonal the agent beats the planner there."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    for env_id in sorted({r["env"] for r in data["runs"]}):
+        reference = next((p for p in data.get("planners", []) if p["env"] == env_id and p["group"] == REFERENCE),
+                         None)
+        groups = sorted({r["group"] for r in data["runs"] if r["env"] == env_id and r.get("eval_returns")})
+        if reference is None or not groups:
+            continue
+        planner = np.array(reference["eval_returns"])
+        cols = min(len(groups), 5)
+        rows = -(-len(groups) // cols)
+        fig, axes = plt.subplots(rows, cols, figsize=(3 * cols, 3 * rows), squeeze=False, sharex=True, sharey=True)
+        for ax, group in zip(axes.flat, groups):
+            runs = [r["eval_returns"] for r in data["runs"] if r["env"] == env_id and r["group"] == group]
+            n = min(len(planner), *(len(v) for v in runs))
+            agent = np.mean([v[:n] for v in runs], axis=0)
+            better = agent > planner[:n]
+            ax.scatter(planner[:n][~better], agent[~better], s=10, color="C0")
+            ax.scatter(planner[:n][better], agent[better], s=10, color="C3")
+            ax.set_title(f"{group}\nabove the planner on {better.sum()}/{n}", fontsize=8)
+        low, high = axes[0, 0].get_xlim()  # shared by every panel
+        low, high = min(low, axes[0, 0].get_ylim()[0]), max(high, axes[0, 0].get_ylim()[1])
+        for ax in axes.flat:
+            ax.plot([low, high], [low, high], color="k", lw=0.8, ls=":")
+            ax.set(xlim=(low, high), ylim=(low, high))
+            ax.grid(alpha=0.3)
+        for ax in axes[-1]:
+            ax.set_xlabel("RNN planner's return", fontsize=8)
+        for ax in axes[:, 0]:
+            ax.set_ylabel("agent's return (mean over seeds)", fontsize=8)
+        for ax in list(axes.flat)[len(groups):]:
+            ax.set_visible(False)
+        fig.suptitle(f"{env_id}: per evaluation task, agent against the RNN planner", fontsize=10)
+        fig.tight_layout()
+        fig.savefig(out / f"per_task_{env_id.split('/')[-1]}.png", dpi=120)
+        plt.close(fig)
+
+
+def benchmark_data(rows: list[dict], records: list[dict], seeds, planners=()) -> dict:
     """rl_benchmark.json: per env and method group the summary row (IQM [95% CI] of every evaluation
     metric; for agents the seeds, steps per run, training-time collisions and limit violations in total
-    and the wall-clock per run), the planners' rows on the same seeds, and each run's curves."""
-    return {"evaluation_seeds": [int(x) for x in seeds], "metrics": list(METRICS), "rows": rows, "runs": records}
+    and the wall-clock per run), the planners' rows on the same seeds, each run's curves and per-task
+    results, and the planners' per-task results."""
+    return {"evaluation_seeds": [int(x) for x in seeds], "metrics": list(METRICS), "rows": rows, "runs": records,
+            "planners": list(planners)}
 
 
 def render(data: dict, out: Path):
@@ -377,6 +493,8 @@ def render(data: dict, out: Path):
     if data["runs"]:
         learning_curves(data["runs"], out)
         return_vs_violations(data["runs"], data["rows"], out)
+        aggregates(data, out)
+        per_task_figure(data, out)
 
 
 # ------------------------------------------------------------------------------------------------------
@@ -405,7 +523,7 @@ def evaluate_all(runs_root: Path, out: Path, seeds, planners=PLANNER_SOLVERS, js
         raise ValueError(f"nothing to evaluate: no runs under {runs_root} and no planners")
     out.mkdir(parents=True, exist_ok=True)
     rows = summarise(episodes)
-    data = benchmark_data(rows, run_records(runs, episodes), seeds)
+    data = benchmark_data(rows, run_records(runs, episodes), seeds, planner_records(episodes))
     write_tables(rows, episodes, out)
     for path in {out / "rl_benchmark.json", *([json_path] if json_path else [])}:
         Path(path).parent.mkdir(parents=True, exist_ok=True)

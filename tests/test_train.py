@@ -111,10 +111,19 @@ def test_evaluate_agents_table(runs):
         assert key in ppo, key
     assert ppo["steps_per_run"] >= 300 and ppo["train_collisions_total"] == 0
     assert {r["group"] for r in data["runs"]} == {g for g, r in groups.items() if r["kind"] == "agent"}
+    for record in data["runs"] + data["planners"]:  # per task, in seed order, for the per-task figures
+        assert len(record["eval_returns"]) == len(record["eval_success"]) == len(record["eval_final_errors"]) == 2
+    with open(out / "episodes.csv") as f:
+        rnn = [e for e in csv.DictReader(f) if e["run"] == "rnn"]
+    assert next(p for p in data["planners"] if p["group"] == "planner rnn")["eval_returns"] == pytest.approx(
+        [float(e["return"]) for e in rnn])
+    for name in ("aggregates", "per_task"):
+        assert (out / f"{name}_Modular-v0.png").stat().st_size > 0, name
     again = runs / "again"
     assert main(["agents", "--from-json", str(out / "rl_benchmark.json"), "--out", str(again)]) == 0
     assert (again / "agents.md").read_text() == (out / "agents.md").read_text()
     assert (again / "learning_curves_Modular-v0.png").stat().st_size > 0
+    assert (again / "aggregates_Modular-v0.png").stat().st_size > 0
 
 
 def test_iqm_interval_is_rliables():
@@ -125,6 +134,21 @@ def test_iqm_interval_is_rliables():
     iqm, lo, hi = iqm_ci(scores)
     assert iqm == pytest.approx(np.mean(np.sort(scores.ravel())[2:6]))
     assert lo <= iqm <= hi
+
+
+def test_normalised_scores_divide_by_the_rnn_planners_iqm_return():
+    """Agents as (runs, tasks), planners as (tasks, 1), all divided by the RNN planner's IQM return."""
+    from evaluate.agents import normalised_scores
+
+    env = "dualarm/Modular-v0"
+    data = {"rows": [{"env": env, "group": "planner rnn", "return": 200.0}],
+            "runs": [{"env": env, "group": "ppo / shield rnn", "eval_returns": [100.0, 300.0, 200.0]},
+                     {"env": env, "group": "ppo / shield rnn", "eval_returns": [50.0, 150.0, 250.0, 400.0]},
+                     {"env": "dualarm/Baxter-v0", "group": "ppo / shield rnn", "eval_returns": [1.0]}],
+            "planners": [{"env": env, "group": "planner rnn", "eval_returns": [180.0, 220.0]}]}
+    scores = normalised_scores(data, env)
+    np.testing.assert_allclose(scores["ppo / shield rnn"], [[0.5, 1.5, 1.0], [0.25, 0.75, 1.25]])  # common tasks
+    np.testing.assert_allclose(scores["planner rnn"], [[0.9], [1.1]])
 
 
 @pytest.mark.parametrize("algo", ["ppo", "sac"])
