@@ -321,8 +321,10 @@ def run(config: dict) -> dict:
         if cfg["pretrain"] == "bc" or cfg["algo"] == "bc":
             from train.bc import collect_expert, pretrain
 
+            bc_start = time.perf_counter()
             obs, actions = collect_expert(cfg["env"], cfg["bc_steps"], seed=cfg["seed"] + 20_000)
             bc = pretrain(model, obs, actions, epochs=cfg["bc_epochs"], seed=cfg["seed"])
+            bc["wall_time"] = round(time.perf_counter() - bc_start, 2)  # expert rollouts + fitting
 
     callbacks = _callbacks(cfg, run_dir, eval_env, resumed=checkpoint is not None)
     safety, evaluation, saver = callbacks
@@ -336,6 +338,8 @@ def run(config: dict) -> dict:
         model.learn(remaining, callback=list(callbacks), tb_log_name=cfg["algo"], progress_bar=cfg["progress_bar"],
                     reset_num_timesteps=checkpoint is None)
     wall = time.perf_counter() - start
+    earlier = json.loads((run_dir / "results.json").read_text()) if (run_dir / "results.json").exists() else {}
+    total_wall = wall + (bc["wall_time"] if bc else 0.0) + (earlier.get("wall_time", 0.0) if checkpoint else 0.0)
     if remaining or checkpoint is None:  # a resumed run already at its target has nothing new to save
         model.save(run_dir / "model.zip")
         if normalize:
@@ -349,7 +353,7 @@ def run(config: dict) -> dict:
         "env": cfg["env"], "algo": cfg["algo"], "shield": cfg["shield"], "seed": cfg["seed"],
         "pretrain": cfg["pretrain"], "constraint": cfg["constraint"], "residual": cfg["residual"],
         "timesteps": int(model.num_timesteps),
-        "wall_time": round(wall, 2),
+        "wall_time": round(total_wall, 2),  # every chunk of the run (resumed ones added up) and its BC
         "fps": round((model.num_timesteps - steps0) / wall, 1) if model.num_timesteps > steps0 else None,
         **safety.totals(),
         "final_eval_return": float(np.mean(returns)),
@@ -361,8 +365,8 @@ def run(config: dict) -> dict:
         results["lagrange_multiplier"] = model.multiplier.value
     if bc is not None:
         results["bc"] = bc
-    elif (run_dir / "results.json").exists():  # keep the BC record of the first chunk
-        results["bc"] = json.loads((run_dir / "results.json").read_text()).get("bc")
+    elif earlier:  # keep the BC record of the first chunk
+        results["bc"] = earlier.get("bc")
     (run_dir / "results.json").write_text(json.dumps(results, indent=2))
     env.close()
     eval_env.close()
