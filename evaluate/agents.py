@@ -178,6 +178,15 @@ def training_stats(run_dir) -> dict:
             "timesteps": float(results.get("timesteps", 0))}
 
 
+def reproduction(run_dirs) -> dict:
+    """A group's training seeds and the command that trains one of its runs, with SEED for the seed."""
+    from train.core import command_of
+
+    configs = [yaml.safe_load((Path(d) / "config.yml").read_text()) for d in run_dirs]
+    return {"seeds": sorted(int(c["seed"]) for c in configs),
+            "command": command_of({**configs[0], "seed": "SEED", "resume": False})}
+
+
 def summarise(episodes: list[dict]) -> list[dict]:
     """One row per (env, group): rliable's IQM and 95% stratified-bootstrap interval of each metric, over
     a (training seeds x evaluation tasks) matrix, or (tasks x 1) for a single run (a planner); for
@@ -197,6 +206,7 @@ def summarise(episodes: list[dict]) -> list[dict]:
             row.update({metric: iqm, f"{metric}_lo": float(np.clip(lo, low, high)),
                         f"{metric}_hi": float(np.clip(hi, low, high))})
         if kind == "agent":
+            row.update(reproduction(runs))
             stats = [training_stats(run) for run in runs]
             for key in ("train_collisions", "train_joint_limit_violations"):
                 row[f"{key}_total"] = float(sum(s[key] for s in stats))
@@ -241,6 +251,12 @@ def write_tables(rows: list[dict], episodes: list[dict], out: Path):
         for key, (_, dec) in TRAINING.items():
             cells.append(cell(r[key], r[f"{key}_lo"], r[f"{key}_hi"], dec) if key in r else "")
         lines.append("| " + " | ".join(cells) + " |")
+    reproducible = [r for r in rows if r.get("command")]
+    if reproducible:
+        lines += ["", ("Each row's runs: the command with SEED set to each of its seeds (then `python -m evaluate agents "
+                  "--runs <log dir>` for this table; the planners' rows come with it)."), ""]
+        lines += [f"- {r['env']}, {r['group']} (seeds {', '.join(map(str, r['seeds']))}): `{r['command']}`"
+                  for r in reproducible]
     (out / "agents.md").write_text("\n".join(lines) + "\n")
 
 

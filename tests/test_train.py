@@ -113,6 +113,8 @@ def test_evaluate_agents_table(runs):
                 "joint_limit_violations", "wall_time"):
         assert key in ppo, key
     assert ppo["steps_per_run"] >= 300 and ppo["train_collisions_total"] == 0
+    assert ppo["seeds"] == [0] and "--seed SEED" in ppo["command"] and "--shield rnn" in ppo["command"]
+    assert f"`{ppo['command']}`" in (out / "agents.md").read_text()
     assert {r["group"] for r in data["runs"]} == {g for g, r in groups.items() if r["kind"] == "agent"}
     for record in data["runs"] + data["planners"]:  # per task, in seed order, for the per-task figures
         assert len(record["eval_returns"]) == len(record["eval_success"]) == len(record["eval_final_errors"]) == 2
@@ -137,6 +139,29 @@ def test_iqm_interval_is_rliables():
     iqm, lo, hi = iqm_ci(scores)
     assert iqm == pytest.approx(np.mean(np.sort(scores.ravel())[2:6]))
     assert lo <= iqm <= hi
+
+
+@pytest.mark.parametrize("config", [
+    {"algo": "ppo", "constraint": "lagrangian", "cost_limit": 2.5, "lambda_lr": 0.01, "eval_freq": 20000,
+     "checkpoint_freq": 20000, "eval_episodes": 10, "timesteps": 500000, "seed": 2},
+    {"algo": "ppo", "shield": "rnn", "pretrain": "bc", "bc_steps": 50000, "bc_epochs": 30,
+     "hyperparams": {"learning_rate": 1e-4, "policy_kwargs": {"net_arch": [64, 64]}}, "n_envs": 2},
+    {"algo": "sac", "shield": "qp", "residual": True, "env_kwargs": {"control_dt": 0.02}, "seed": 7},
+    {"algo": "bc", "env": "dualarm/Baxter-v0", "bc_steps": 3000},
+])
+def test_recorded_command_trains_the_same_config(config, tmp_path):
+    """The command a sweep trial records (command.txt) parses back to the very same resolved config."""
+    import shlex
+
+    from train.__main__ import parse_args
+    from train.core import command_of, resolve_config
+
+    cfg = resolve_config({**config, "log_dir": str(tmp_path)})
+    argv = shlex.split(command_of(cfg))[3:]
+    args = parse_args(argv)
+    again = resolve_config({**vars(args), "hyperparams": dict(args.hyperparams), "env_kwargs": dict(args.env_kwargs),
+                            "progress_bar": cfg["progress_bar"]})
+    assert again == cfg
 
 
 def test_normalised_scores_divide_by_the_rnn_planners_iqm_return():

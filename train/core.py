@@ -169,18 +169,35 @@ def run_dir_of(cfg: dict) -> Path:
     return Path(cfg["log_dir"]) / cfg["algo"] / f"{cfg['env'].split('/')[-1]}_{method_tag(cfg)}_s{cfg['seed']}"
 
 
+FLAGS = {  # config key -> its python -m train flag, written when it differs from DEFAULTS
+    "pretrain": "--pretrain", "constraint": "--constraint", "cost_weight": "--cost-weight",
+    "cost_limit": "--cost-limit", "lambda_lr": "--lambda-lr", "bc_steps": "--bc-steps", "bc_epochs": "--bc-epochs",
+    "eval_freq": "--eval-freq", "eval_episodes": "--eval-episodes", "checkpoint_freq": "--checkpoint-freq",
+}
+
+
 def command_of(cfg: dict) -> str:
-    """An equivalent command line for a config (used when ``run`` is called from Python)."""
-    parts = ["python -m train", f"--env {cfg['env']}", f"--algo {cfg['algo']}", f"--shield {cfg['shield']}",
-             f"--seed {cfg['seed']}", f"--timesteps {cfg['timesteps']}", f"--n-envs {cfg['n_envs']}",
-             f"--log-dir {cfg['log_dir']}"]
-    if cfg["pretrain"]:
-        parts.append(f"--pretrain {cfg['pretrain']}")
-    if cfg["constraint"] != "none":
-        parts.append(f"--constraint {cfg['constraint']} --cost-weight {cfg['cost_weight']}")
+    """The command line that trains a resolved config again (recorded when ``run`` is called from Python,
+    e.g. by a sweep): every setting that differs from DEFAULTS or from the hyperparameter file."""
+    import shlex
+
+    parts = ["python", "-m", "train", "--env", cfg["env"], "--algo", cfg["algo"], "--shield", cfg["shield"],
+             "--seed", str(cfg["seed"]), "--timesteps", str(cfg["timesteps"]), "--n-envs", str(cfg["n_envs"]),
+             "--log-dir", str(cfg["log_dir"])]
+    for key, flag in FLAGS.items():
+        if cfg[key] != DEFAULTS[key]:
+            parts += [flag, str(cfg[key])]
     if cfg["residual"]:
         parts.append("--residual")
-    return " ".join(parts + (["--resume"] if cfg["resume"] else []))
+    base = load_hyperparams("ppo" if cfg["algo"] == "bc" else cfg["algo"], cfg["env"])
+    file_env = base.get("env_kwargs", {})
+    for key, value in cfg["env_kwargs"].items():
+        if key not in file_env or file_env[key] != value:
+            parts += ["-e", f"{key}={json.dumps(value)}"]
+    for key, value in cfg["hyperparams"].items():
+        if key not in ("n_envs", "n_timesteps", "env_kwargs") and base.get(key) != value:
+            parts += ["-p", f"{key}={json.dumps(value)}"]
+    return shlex.join(parts) + (" --resume" if cfg["resume"] else "")
 
 
 # ------------------------------------------------------------------------------------------------------
