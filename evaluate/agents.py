@@ -451,7 +451,8 @@ def aggregates(data: dict, out: Path):
 
 def per_task_figure(data: dict, out: Path):
     """Per env: each agent group's return on every evaluation task (mean over its seeds) against the RNN
-    planner's on the same task; above the diagonal the agent beats the planner there."""
+    planner's on the same task; above the diagonal (red) the agent beats the planner there; x: a task the
+    planner misses (not on target over the final second: it stalls where tracking and safety conflict)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -464,6 +465,7 @@ def per_task_figure(data: dict, out: Path):
         if reference is None or not groups:
             continue
         planner = np.array(reference["eval_returns"])
+        stalled = np.array(reference["eval_success"]) < 1  # the planner ends off target (or stops) there
         cols = min(len(groups), 5)
         rows = -(-len(groups) // cols)
         fig, axes = plt.subplots(rows, cols, figsize=(3 * cols, 3 * rows), squeeze=False, sharex=True, sharey=True)
@@ -471,10 +473,12 @@ def per_task_figure(data: dict, out: Path):
             runs = [r["eval_returns"] for r in data["runs"] if r["env"] == env_id and r["group"] == group]
             n = min(len(planner), *(len(v) for v in runs))
             agent = np.mean([v[:n] for v in runs], axis=0)
-            better = agent > planner[:n]
-            ax.scatter(planner[:n][~better], agent[~better], s=10, color="C0")
-            ax.scatter(planner[:n][better], agent[better], s=10, color="C3")
-            ax.set_title(f"{group}\nabove the planner on {better.sum()}/{n}", fontsize=8)
+            better, off = agent > planner[:n], stalled[:n]
+            for mask, colour, marker in ((~better & ~off, "C0", "o"), (better & ~off, "C3", "o"),
+                                         (~better & off, "C0", "x"), (better & off, "C3", "x")):
+                ax.scatter(planner[:n][mask], agent[mask], s=12, color=colour, marker=marker)
+            ax.set_title(f"{group}\nabove the planner on {better.sum()}/{n} "
+                         f"({(better & off).sum()} of its {off.sum()} misses)", fontsize=8)
         low, high = axes[0, 0].get_xlim()  # shared by every panel
         low, high = min(low, axes[0, 0].get_ylim()[0]), max(high, axes[0, 0].get_ylim()[1])
         for ax in axes.flat:
@@ -487,7 +491,8 @@ def per_task_figure(data: dict, out: Path):
             ax.set_ylabel("agent's return (mean over seeds)", fontsize=8)
         for ax in list(axes.flat)[len(groups):]:
             ax.set_visible(False)
-        fig.suptitle(f"{env_id}: per evaluation task, agent against the RNN planner", fontsize=10)
+        fig.suptitle(f"{env_id}: per evaluation task, agent against the RNN planner (red: agent higher; "
+                     "x: a task the planner misses)", fontsize=10)
         fig.tight_layout()
         fig.savefig(out / f"per_task_{env_id.split('/')[-1]}.png", dpi=120)
         plt.close(fig)
