@@ -1,6 +1,7 @@
 """python -m evaluate agents: trained agents against the planners, on the same fixed evaluation seeds.
 
     python -m evaluate agents --runs runs/ [--out results/agents] [--episodes 10] [--seeds 1 2 3] [--json FILE]
+                              [--envs dualarm/Modular-v0 ...]      (one robot at a time: --json keeps the others)
     python -m evaluate agents --from-json docs/results/rl_benchmark.json --out DIR     (tables, figures only)
 
 Every run folder under ``--runs`` holding ``model.zip`` and ``config.yml`` (``python -m train``) is
@@ -519,13 +520,36 @@ def render(data: dict, out: Path):
 
 
 # ------------------------------------------------------------------------------------------------------
-def evaluate_all(runs_root: Path, out: Path, seeds, planners=PLANNER_SOLVERS, json_path=None) -> list[dict]:
-    """Roll out every run and planner on ``seeds``; write rl_benchmark.json (in ``out`` and at
-    ``json_path``), the tables and figures; return the summary rows."""
+def merge_kept(data: dict, json_path, env_ids) -> dict:
+    """``data`` with the other envs' rows, runs and planners of the rl_benchmark.json at ``json_path`` (a
+    benchmark evaluated one robot at a time); refused if that file used other evaluation seeds."""
+    if json_path is None or not Path(json_path).is_file():
+        return data
+    earlier = _loose(json.loads(Path(json_path).read_text()))
+    kept = {key: [r for r in earlier.get(key, []) if r["env"] not in env_ids] for key in ("rows", "runs", "planners")}
+    if not any(kept.values()):
+        return data
+    if earlier["evaluation_seeds"] != data["evaluation_seeds"]:
+        raise ValueError(f"--json {json_path} holds other envs evaluated on other seeds; evaluate them again "
+                         "with the same --episodes/--seeds, or write to a new file")
+    print(f"kept from {json_path}: {sorted({r['env'] for r in kept['rows']})}", flush=True)
+    merged = {key: kept[key] + data[key] for key in ("rows", "runs", "planners")}
+    merged["rows"].sort(key=lambda r: (r["env"], r["kind"] != "planner", r["group"]))
+    return {**data, **merged}
+
+
+def evaluate_all(runs_root: Path, out: Path, seeds, planners=PLANNER_SOLVERS, json_path=None,
+                 envs=None) -> list[dict]:
+    """Roll out every run (of ``envs``, default all) and planner on ``seeds``; write rl_benchmark.json (in
+    ``out`` and at ``json_path``, keeping that file's other envs), the tables and figures; return the rows."""
     from planners.policy import ExpertPolicy
 
-    runs = [r for r in find_runs(runs_root) if r["env"] in dualarm_env.ENV_IDS]
-    env_ids = sorted({r["env"] for r in runs}) or ["dualarm/Modular-v0"]
+    envs = list(envs or dualarm_env.ENV_IDS)
+    unknown = sorted(set(envs) - set(dualarm_env.ENV_IDS))
+    if unknown:
+        raise ValueError(f"envs: unknown {unknown}; allowed: {list(dualarm_env.ENV_IDS)}")
+    runs = [r for r in find_runs(runs_root) if r["env"] in envs]
+    env_ids = sorted({r["env"] for r in runs}) or sorted(envs)[:1]
     episodes = []
     for cfg in runs:
         print(f"evaluating {cfg['run_dir']} ({len(seeds)} episodes)", flush=True)
@@ -544,7 +568,9 @@ def evaluate_all(runs_root: Path, out: Path, seeds, planners=PLANNER_SOLVERS, js
         raise ValueError(f"nothing to evaluate: no runs under {runs_root} and no planners")
     out.mkdir(parents=True, exist_ok=True)
     rows = summarise(episodes)
-    data = benchmark_data(rows, run_records(runs, episodes), seeds, planner_records(episodes))
+    data = merge_kept(benchmark_data(rows, run_records(runs, episodes), seeds, planner_records(episodes)),
+                      json_path, env_ids)
+    rows = data["rows"]
     write_tables(rows, episodes, out)
     for path in {out / "rl_benchmark.json", *([json_path] if json_path else [])}:
         Path(path).parent.mkdir(parents=True, exist_ok=True)
@@ -592,6 +618,8 @@ def main(argv=None):
                    help="planner baselines to include (default: all)")
     p.add_argument("--json", type=Path, help="also write rl_benchmark.json here (e.g. docs/results/rl_benchmark.json)")
     p.add_argument("--from-json", type=Path, help="no rollouts: make the tables and figures from this rl_benchmark.json")
+    p.add_argument("--envs", nargs="+", choices=list(dualarm_env.ENV_IDS),
+                   help="only these envs' runs and planners (default: all); --json keeps the file's other envs")
     args = p.parse_args(sys.argv[1:] if argv is None else argv)
     if args.from_json is not None:
         if not args.from_json.is_file():
@@ -605,7 +633,7 @@ def main(argv=None):
     if not args.runs.is_dir():
         p.error(f"--runs {args.runs} is not a folder")
     seeds = args.seeds or [SEED_BASE + i for i in range(args.episodes)]
-    evaluate_all(args.runs, args.out, seeds, args.planners, args.json)
+    evaluate_all(args.runs, args.out, seeds, args.planners, args.json, args.envs)
     print((args.out / "agents.md").read_text())
     print(f"wrote {args.out}/")
     return 0
