@@ -2,7 +2,7 @@
 
     python -m evaluate agents --runs runs/ [--out results/agents] [--episodes 10] [--seeds 1 2 3] [--json FILE]
                               [--envs dualarm/Modular-v0 ...]      (one robot at a time: --json keeps the others)
-    python -m evaluate agents --from-json docs/results/rl_benchmark.json --out DIR     (tables, figures only)
+    python -m evaluate agents --from-json docs/results/rl_benchmark.json --out DIR [--figures DIR]   (no rollouts)
 
 Every run folder under ``--runs`` holding ``model.zip`` and ``config.yml`` (``python -m train``) is
 rolled out deterministically with the shield it was trained with; the planners (ExpertPolicy rnn, qp,
@@ -508,15 +508,18 @@ def benchmark_data(rows: list[dict], records: list[dict], seeds, planners=()) ->
             "planners": list(planners)}
 
 
-def render(data: dict, out: Path):
-    """The tables and figures from rl_benchmark.json's content (no rollouts)."""
-    out.mkdir(parents=True, exist_ok=True)
+def render(data: dict, out: Path, figures: Path | None = None):
+    """The tables (in ``out``) and figures (in ``figures``, default ``out``) from rl_benchmark.json's
+    content (no rollouts)."""
+    figures = Path(figures or out)
+    for folder in (out, figures):
+        folder.mkdir(parents=True, exist_ok=True)
     write_tables(data["rows"], [], out)
     if data["runs"]:
-        learning_curves(data["runs"], out)
-        return_vs_violations(data["runs"], data["rows"], out)
-        aggregates(data, out)
-        per_task_figure(data, out)
+        learning_curves(data["runs"], figures)
+        return_vs_violations(data["runs"], data["rows"], figures)
+        aggregates(data, figures)
+        per_task_figure(data, figures)
 
 
 # ------------------------------------------------------------------------------------------------------
@@ -539,7 +542,7 @@ def merge_kept(data: dict, json_path, env_ids) -> dict:
 
 
 def evaluate_all(runs_root: Path, out: Path, seeds, planners=PLANNER_SOLVERS, json_path=None,
-                 envs=None) -> list[dict]:
+                 envs=None, figures=None) -> list[dict]:
     """Roll out every run (of ``envs``, default all) and planner on ``seeds``; write rl_benchmark.json (in
     ``out`` and at ``json_path``, keeping that file's other envs), the tables and figures; return the rows."""
     from planners.policy import ExpertPolicy
@@ -575,7 +578,7 @@ def evaluate_all(runs_root: Path, out: Path, seeds, planners=PLANNER_SOLVERS, js
     for path in {out / "rl_benchmark.json", *([json_path] if json_path else [])}:
         Path(path).parent.mkdir(parents=True, exist_ok=True)
         Path(path).write_text(json.dumps(_strict(data), indent=1, default=_plain, allow_nan=False))
-    render(data, out)
+    render(data, out, figures)
     return rows
 
 
@@ -618,13 +621,14 @@ def main(argv=None):
                    help="planner baselines to include (default: all)")
     p.add_argument("--json", type=Path, help="also write rl_benchmark.json here (e.g. docs/results/rl_benchmark.json)")
     p.add_argument("--from-json", type=Path, help="no rollouts: make the tables and figures from this rl_benchmark.json")
+    p.add_argument("--figures", type=Path, help="folder for the figures (default: --out), e.g. docs/figures")
     p.add_argument("--envs", nargs="+", choices=list(dualarm_env.ENV_IDS),
                    help="only these envs' runs and planners (default: all); --json keeps the file's other envs")
     args = p.parse_args(sys.argv[1:] if argv is None else argv)
     if args.from_json is not None:
         if not args.from_json.is_file():
             p.error(f"--from-json {args.from_json} is not a file")
-        render(_loose(json.loads(args.from_json.read_text())), args.out)
+        render(_loose(json.loads(args.from_json.read_text())), args.out, args.figures)
         print((args.out / "agents.md").read_text())
         print(f"wrote {args.out}/")
         return 0
@@ -633,7 +637,7 @@ def main(argv=None):
     if not args.runs.is_dir():
         p.error(f"--runs {args.runs} is not a folder")
     seeds = args.seeds or [SEED_BASE + i for i in range(args.episodes)]
-    evaluate_all(args.runs, args.out, seeds, args.planners, args.json, args.envs)
+    evaluate_all(args.runs, args.out, seeds, args.planners, args.json, args.envs, args.figures)
     print((args.out / "agents.md").read_text())
     print(f"wrote {args.out}/")
     return 0

@@ -125,10 +125,12 @@ def test_evaluate_agents_table(runs):
     for name in ("aggregates", "per_task"):
         assert (out / f"{name}_Modular-v0.png").stat().st_size > 0, name
     again = runs / "again"
-    assert main(["agents", "--from-json", str(out / "rl_benchmark.json"), "--out", str(again)]) == 0
+    assert main(["agents", "--from-json", str(out / "rl_benchmark.json"), "--out", str(again),
+                 "--figures", str(again / "figures")]) == 0
     assert (again / "agents.md").read_text() == (out / "agents.md").read_text()
-    assert (again / "learning_curves_Modular-v0.png").stat().st_size > 0
-    assert (again / "aggregates_Modular-v0.png").stat().st_size > 0
+    for name in ("learning_curves", "return_vs_violations", "aggregates", "per_task"):
+        assert (again / "figures" / f"{name}_Modular-v0.png").stat().st_size > 0, name
+    assert not list(again.glob("*.png"))
 
 
 def test_iqm_interval_is_rliables():
