@@ -159,20 +159,40 @@ def iqm_ci(scores) -> tuple[float, float, float]:
 TRAINING = {  # column -> (markdown header, decimals): training-time numbers of a run (results.json)
     "train_violations": ("training violations / run", 1),
     "train_violations_per_1k_episodes": ("per 1k episodes", 1),
+    "train_violating_episode_fraction": ("training episodes with a violation (frac.)", 3),
     "wall_time": ("wall-clock / run (s)", 0),
 }
 
 
+def violating_episodes(run_dir) -> tuple[int, int]:
+    """(training episodes with at least one violating step, training episodes) from the Monitor CSVs.
+    Violations count steps, and a method trained without termination (penalty, lagrangian) can sit at a
+    limit for many steps of one episode: this count compares it fairly with the terminating methods."""
+    bad = total = 0
+    for path in sorted((Path(run_dir) / "monitor").glob("*.monitor.csv")):
+        with open(path) as f:
+            for row in csv.DictReader(line for line in f if not line.startswith("#")):
+                if row.get("r") == "r":  # a resumed run's appended header
+                    continue
+                total += 1
+                bad += float(row["ep_collisions"]) + float(row["ep_joint_limit_violations"]) > 0
+    return bad, total
+
+
 def training_stats(run_dir) -> dict:
-    """A run's training-time violations (collisions + joint-limit violations), per 1,000 training
-    episodes, and wall-clock, from results.json and safety.csv."""
+    """A run's training-time violations (collisions + joint-limit violations: violating steps), per
+    1,000 training episodes, the fraction of training episodes with a violation, and wall-clock, from
+    results.json, safety.csv and the Monitor CSVs."""
     from train.callbacks import read_safety_csv
 
     results = json.loads((Path(run_dir) / "results.json").read_text())
     safety = read_safety_csv(Path(run_dir) / "safety.csv")
     total = results.get("train_collisions", 0) + results.get("train_joint_limit_violations", 0)
+    bad, episodes = violating_episodes(run_dir)
     return {"train_violations": float(total),
             "train_violations_per_1k_episodes": 1000.0 * total / max(safety["episodes"], 1),
+            "train_violating_episodes": float(bad),
+            "train_violating_episode_fraction": bad / episodes if episodes else 0.0,
             "wall_time": float(results.get("wall_time", 0.0)),
             "train_collisions": float(results.get("train_collisions", 0)),
             "train_joint_limit_violations": float(results.get("train_joint_limit_violations", 0)),
@@ -209,7 +229,7 @@ def summarise(episodes: list[dict]) -> list[dict]:
         if kind == "agent":
             row.update(reproduction(runs))
             stats = [training_stats(run) for run in runs]
-            for key in ("train_collisions", "train_joint_limit_violations"):
+            for key in ("train_collisions", "train_joint_limit_violations", "train_violating_episodes"):
                 row[f"{key}_total"] = float(sum(s[key] for s in stats))
             row["steps_per_run"] = float(np.median([s["timesteps"] for s in stats]))
             for key in TRAINING:

@@ -102,13 +102,15 @@ def test_evaluate_agents_table(runs):
     assert (out / "return_vs_violations_Modular-v0.png").stat().st_size > 0
     agent = rows["ppo / shield rnn"]
     assert float(agent["train_violations"]) == 0.0 and float(agent["wall_time"]) > 0  # shielded: none
+    assert float(agent["train_violating_episode_fraction"]) == 0.0
     assert rows["planner rnn"]["train_violations"] == ""  # planners are not trained
     # the data file: every group's row with the issue's fields, strict JSON, and the tables remade from it
     data = json.loads((out / "rl_benchmark.json").read_text())
     groups = {r["group"]: r for r in data["rows"]}
     assert groups.keys() == rows.keys() and data["evaluation_seeds"] == [100000, 100001]
     ppo = groups["ppo / shield rnn"]
-    for key in ("runs", "steps_per_run", "train_collisions_total", "train_joint_limit_violations_total", "return",
+    for key in ("runs", "steps_per_run", "train_collisions_total", "train_joint_limit_violations_total",
+                "train_violating_episodes_total", "train_violating_episode_fraction", "return",
                 "return_lo", "success", "tracking_error_arm1", "tracking_error_arm2", "collisions",
                 "joint_limit_violations", "wall_time"):
         assert key in ppo, key
@@ -189,6 +191,19 @@ def test_evaluating_one_robot_keeps_the_others_in_the_json(tmp_path):
     with pytest.raises(ValueError, match="other seeds"):
         merge_kept({**new, "evaluation_seeds": [3]}, path, ["dualarm/Modular-v0"])
     assert merge_kept(new, tmp_path / "none.json", ["dualarm/Modular-v0"]) is new
+
+
+def test_violating_episodes_counts_episodes_not_steps(tmp_path):
+    """An episode that sits at a limit for 40 steps is one violating episode (a resumed run's appended
+    header and rows included)."""
+    from evaluate.agents import violating_episodes
+
+    header = "r,l,t,ep_collisions,ep_joint_limit_violations\n"
+    (tmp_path / "monitor").mkdir()
+    (tmp_path / "monitor" / "0.monitor.csv").write_text(
+        '#{"t_start": 0}\n' + header + "1,250,1,0,40\n2,250,2,0,0\n" + header + "3,250,1,1,0\n4,250,2,0,0\n")
+    (tmp_path / "monitor" / "1.monitor.csv").write_text('#{"t_start": 0}\n' + header + "1,250,1,2,3\n")
+    assert violating_episodes(tmp_path) == (3, 5)
 
 
 def test_normalised_scores_divide_by_the_rnn_planners_iqm_return():
