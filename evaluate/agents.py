@@ -37,6 +37,7 @@ PLANNER_SOLVERS = tuple(PLANNERS)  # the registered planners (rnn, qp, jmpi)
 SEED_BASE = 100_000  # evaluation seeds: far from the training and EvalCallback seeds
 SUCCESS_ERROR = 0.02  # m: success = no termination and a mean final-second error per arm below this
 FINAL_STEPS = 25  # the final second at the 25 Hz control rate
+REFERENCE = "planner rnn"  # scores are normalised by this planner's IQM return on the same tasks
 INF = np.inf
 METRICS = {  # column -> (markdown header, scale for markdown, decimals, (low, high) to clip the CI to)
     "return": ("return", 1.0, 1, (-INF, INF)),
@@ -241,6 +242,31 @@ def summarise(episodes: list[dict]) -> list[dict]:
     return sorted(rows, key=lambda r: (r["env"], r["kind"] != "planner", r["group"]))
 
 
+def summary_table(rows: list[dict], env_id: str) -> list[str]:
+    """The README's table of one env: per group its return (IQM [95% CI], and as a fraction of the RNN
+    planner's), success, evaluation violations, training-time violations and wall-clock."""
+    mine = [r for r in rows if r["env"] == env_id]
+    reference = next((r["return"] for r in mine if r["group"] == REFERENCE), np.nan)
+    lines = [f"## {env_id}", "",
+             ("| method | seeds | steps / run | return | / RNN planner | success | eval. collisions / limit stops per ep "
+             "| training collisions (total) | training violating steps (total) | training episodes with a violation "
+             "| wall-clock / run (min) |"),
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in mine:
+        agent = r["kind"] == "agent"
+        cells = [r["group"], str(r["runs"]) if agent else "-", f"{r['steps_per_run']:,.0f}" if agent else "-",
+                 f"{r['return']:.1f} [{r['return_lo']:.1f}, {r['return_hi']:.1f}]", f"{r['return'] / reference:.2f}",
+                 f"{r['success']:.2f}", f"{r['collisions']:.2f} / {r['joint_limit_violations']:.2f}"]
+        if agent:
+            steps = r["train_collisions_total"] + r["train_joint_limit_violations_total"]
+            cells += [f"{r['train_collisions_total']:,.0f}", f"{steps:,.0f}",
+                      f"{r['train_violating_episode_fraction']:.1%}", f"{r['wall_time'] / 60:.0f}"]
+        else:
+            cells += ["-"] * 4
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
 def write_tables(rows: list[dict], episodes: list[dict], out: Path):
     fields = list(dict.fromkeys(key for row in rows for key in row))
     with open(out / "agents.csv", "w", newline="") as f:
@@ -252,7 +278,10 @@ def write_tables(rows: list[dict], episodes: list[dict], out: Path):
             writer = csv.DictWriter(f, fieldnames=list(episodes[0]))
             writer.writeheader()
             writer.writerows(episodes)
-    lines = ["# Trained agents vs planners", "",
+    lines = ["# Trained agents vs planners", ""]
+    for env_id in sorted({r["env"] for r in rows}):
+        lines += summary_table(rows, env_id) + [""]
+    lines += ["## Every metric", "",
              (f"Deterministic rollouts on the same seeded tasks (task `random`); interquartile mean [95% stratified "
               f"bootstrap interval] (rliable). Success: no termination and mean final-second tracking error per "
               f"arm < {SUCCESS_ERROR * 1e3:g} mm. Agents run with the shield (and residual planner) they were "
@@ -418,7 +447,6 @@ def return_vs_violations(records: list[dict], rows: list[dict], out: Path):
         plt.close(fig)
 
 
-REFERENCE = "planner rnn"  # scores are normalised by this planner's IQM return on the same tasks
 AGGREGATES = ("Median", "IQM", "Mean", "Optimality Gap")
 
 

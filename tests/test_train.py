@@ -97,7 +97,12 @@ def test_evaluate_agents_table(runs):
     for r in rows.values():
         assert 0 <= float(r["success"]) <= 1 and float(r["tracking_error_arm1"]) >= 0
     assert float(rows["planner rnn"]["collisions"]) == 0
-    assert "planner rnn" in (out / "agents.md").read_text()
+    table = (out / "agents.md").read_text()
+    assert "## dualarm/Modular-v0" in table and "| planner rnn | - | - |" in table
+    summary = table.split("## Every metric")[0]
+    assert [line.split(" | ")[4] for line in summary.splitlines() if line.startswith("| planner rnn")] == ["1.00"]
+    agent_line = next(line for line in summary.splitlines() if line.startswith("| ppo / shield rnn |"))
+    assert agent_line.split(" | ")[1:3] == ["1", f"{float(rows['ppo / shield rnn']['steps_per_run']):,.0f}"]
     assert (out / "learning_curves_Modular-v0.png").stat().st_size > 0
     assert (out / "return_vs_violations_Modular-v0.png").stat().st_size > 0
     agent = rows["ppo / shield rnn"]
