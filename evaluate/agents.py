@@ -39,11 +39,12 @@ SUCCESS_ERROR = 0.02  # m: success = no termination and a mean final-second erro
 FINAL_STEPS = 25  # the final second at the 25 Hz control rate
 REFERENCE = "planner rnn"  # scores are normalised by this planner's IQM return on the same tasks
 INF = np.inf
+RATES = ("success", "collisions", "joint_limit_violations", "shield_interventions")  # aggregated by the mean
 METRICS = {  # column -> (markdown header, scale for markdown, decimals, (low, high) to clip the CI to)
     "return": ("return", 1.0, 1, (-INF, INF)),
     "tracking_error_arm1": ("track. err. arm 1 (mm)", 1e3, 1, (0, INF)),
     "tracking_error_arm2": ("track. err. arm 2 (mm)", 1e3, 1, (0, INF)),
-    "success": ("success", 1.0, 2, (0, 1)),
+    "success": ("success rate", 1.0, 2, (0, 1)),
     "collisions": ("collisions / ep", 1.0, 2, (0, 1)),
     "joint_limit_violations": ("limit viol. / ep", 1.0, 2, (0, 1)),
     "shield_interventions": ("shield active (frac. steps)", 1.0, 3, (0, 1)),
@@ -63,7 +64,8 @@ def find_runs(root: Path) -> list[dict]:
 def group_of(cfg: dict) -> str:
     """One group per method: algorithm (+ BC pretraining), shield, constraint, residual."""
     extra = "".join(f" / {name}" for name in (cfg.get("constraint", "none"),) if name != "none")
-    residual = " / residual" if cfg.get("residual") else ""
+    scale = cfg.get("residual_scale", 1.0)
+    residual = (" / residual" + ("" if scale == 1.0 else f" x{scale:g}")) if cfg.get("residual") else ""
     return f"{cfg['algo']}{'+bc' if cfg.get('pretrain') else ''} / shield {cfg['shield']}{extra}{residual}"
 
 
@@ -115,10 +117,11 @@ def rollout(env, policy, seed: int) -> dict:
     }
 
 
-def evaluate_one(env_id: str, shield: str, make_policy, seeds, residual: bool = False) -> list[dict]:
+def evaluate_one(env_id: str, shield: str, make_policy, seeds, residual: bool = False,
+                 residual_scale: float = 1.0) -> list[dict]:
     from train.methods import policy_env
 
-    env = policy_env(env_id, shield, residual)
+    env = policy_env(env_id, shield, residual, residual_scale)
     policy = make_policy(env)
     episodes = [rollout(env, policy, seed) for seed in seeds]
     env.close()
@@ -145,15 +148,16 @@ def ci95(samples, axis: int = 0, bootstrap: bool = False, n_boot: int = 2000):
     return mean, mean - half, mean + half
 
 
-def iqm_ci(scores) -> tuple[float, float, float]:
-    """rliable's interquartile mean of a (runs, tasks) score matrix with its 95% stratified-bootstrap
-    interval (Agarwal et al. 2021)."""
+def iqm_ci(scores, aggregate: str = "iqm") -> tuple[float, float, float]:
+    """rliable's interquartile mean (or ``aggregate="mean"``) of a (runs, tasks) score matrix with its 95%
+    stratified-bootstrap interval (Agarwal et al. 2021). Rates (0/1 per episode: success, stops) take the
+    mean: the IQM of 0/1 scores is 0 or 1 whenever fewer than a quarter of them differ."""
     from rliable import library as rly
     from rliable import metrics as rly_metrics
 
+    function = {"iqm": rly_metrics.aggregate_iqm, "mean": rly_metrics.aggregate_mean}[aggregate]
     scores = np.asarray(scores, dtype=float)
-    point, interval = rly.get_interval_estimates(
-        {"g": scores}, lambda x: np.array([rly_metrics.aggregate_iqm(x)]), reps=2000)
+    point, interval = rly.get_interval_estimates({"g": scores}, lambda x: np.array([function(x)]), reps=2000)
     return float(point["g"][0]), float(interval["g"][0, 0]), float(interval["g"][1, 0])
 
 
@@ -210,9 +214,10 @@ def reproduction(run_dirs) -> dict:
 
 
 def summarise(episodes: list[dict]) -> list[dict]:
-    """One row per (env, group): rliable's IQM and 95% stratified-bootstrap interval of each metric, over
-    a (training seeds x evaluation tasks) matrix, or (tasks x 1) for a single run (a planner); for
-    agents also the training-time violations and wall-clock per run."""
+    """One row per (env, group): rliable's IQM (the mean for RATES, and ``return_mean`` beside the return's
+    IQM) and 95% stratified-bootstrap interval of each metric, over a (training seeds x evaluation tasks)
+    matrix, or (tasks x 1) for a single run (a planner); for agents also the training-time violations and
+    wall-clock per run."""
     by_group = defaultdict(lambda: defaultdict(list))
     for ep in episodes:
         by_group[(ep["env"], ep["kind"], ep["group"])][ep["run"]].append(ep)
@@ -224,9 +229,12 @@ def summarise(episodes: list[dict]) -> list[dict]:
                "episodes": sum(len(eps) for eps in runs.values()), "ci_over": over}
         for metric, (*_, (low, high)) in METRICS.items():
             matrix = np.array([[e[metric] for e in eps[:n_tasks]] for eps in runs.values()])
-            iqm, lo, hi = iqm_ci(matrix if len(runs) > 1 else matrix.T)
+            iqm, lo, hi = iqm_ci(matrix if len(runs) > 1 else matrix.T, "mean" if metric in RATES else "iqm")
             row.update({metric: iqm, f"{metric}_lo": float(np.clip(lo, low, high)),
                         f"{metric}_hi": float(np.clip(hi, low, high))})
+            if metric == "return":  # the IQM drops the worst quarter of tasks: the mean keeps the failures
+                row.update(zip(("return_mean", "return_mean_lo", "return_mean_hi"),
+                               iqm_ci(matrix if len(runs) > 1 else matrix.T, "mean")))
         if kind == "agent":
             row.update(reproduction(runs))
             stats = [training_stats(run) for run in runs]
@@ -248,14 +256,15 @@ def summary_table(rows: list[dict], env_id: str) -> list[str]:
     mine = [r for r in rows if r["env"] == env_id]
     reference = next((r["return"] for r in mine if r["group"] == REFERENCE), np.nan)
     lines = [f"## {env_id}", "",
-             ("| method | seeds | steps / run | return | / RNN planner | success | eval. collisions / limit stops per ep "
+             ("| method | seeds | steps / run | return (IQM) | / RNN planner | return (mean) | success rate | eval. collisions / limit stops per ep "
              "| training collisions (total) | training violating steps (total) | training episodes with a violation "
              "| wall-clock / run (min) |"),
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in mine:
         agent = r["kind"] == "agent"
         cells = [r["group"], str(r["runs"]) if agent else "-", f"{r['steps_per_run']:,.0f}" if agent else "-",
                  f"{r['return']:.1f} [{r['return_lo']:.1f}, {r['return_hi']:.1f}]", f"{r['return'] / reference:.2f}",
+                 f"{r['return_mean']:.1f} [{r['return_mean_lo']:.1f}, {r['return_mean_hi']:.1f}]",
                  f"{r['success']:.2f}", f"{r['collisions']:.2f} / {r['joint_limit_violations']:.2f}"]
         if agent:
             steps = r["train_collisions_total"] + r["train_joint_limit_violations_total"]
@@ -282,8 +291,8 @@ def write_tables(rows: list[dict], episodes: list[dict], out: Path):
     for env_id in sorted({r["env"] for r in rows}):
         lines += summary_table(rows, env_id) + [""]
     lines += ["## Every metric", "",
-             (f"Deterministic rollouts on the same seeded tasks (task `random`); interquartile mean [95% stratified "
-              f"bootstrap interval] (rliable). Success: no termination and mean final-second tracking error per "
+             (f"Deterministic rollouts on the same seeded tasks (task `random`); interquartile mean (rates: mean) [95% "
+              f"stratified bootstrap interval] (rliable). Success: no termination and mean final-second tracking error per "
               f"arm < {SUCCESS_ERROR * 1e3:g} mm. Agents run with the shield (and residual planner) they were "
               "trained with; planners unshielded. Training violations: collisions + joint-limit violations "
               "during training, per run."), ""]
@@ -606,7 +615,7 @@ def evaluate_all(runs_root: Path, out: Path, seeds, planners=PLANNER_SOLVERS, js
         print(f"evaluating {cfg['run_dir']} ({len(seeds)} episodes)", flush=True)
         agent = AgentPolicy(cfg["run_dir"], cfg["algo"], cfg.get("constraint", "none"))
         eps = evaluate_one(cfg["env"], cfg["shield"], lambda env, policy=agent: policy, seeds,
-                           residual=bool(cfg.get("residual")))
+                           residual=bool(cfg.get("residual")), residual_scale=cfg.get("residual_scale", 1.0))
         episodes += [{"env": cfg["env"], "kind": "agent", "group": group_of(cfg), "run": str(cfg["run_dir"]), **e}
                      for e in eps]
     for env_id in env_ids:

@@ -97,10 +97,15 @@ def test_evaluate_agents_table(runs):
     for r in rows.values():
         assert 0 <= float(r["success"]) <= 1 and float(r["tracking_error_arm1"]) >= 0
     assert float(rows["planner rnn"]["collisions"]) == 0
+    with open(out / "episodes.csv") as f:
+        rnn_episodes = [e for e in csv.DictReader(f) if e["run"] == "rnn"]
     table = (out / "agents.md").read_text()
     assert "## dualarm/Modular-v0" in table and "| planner rnn | - | - |" in table
     summary = table.split("## Every metric")[0]
     assert [line.split(" | ")[4] for line in summary.splitlines() if line.startswith("| planner rnn")] == ["1.00"]
+    assert float(rows["planner rnn"]["return_mean"]) == pytest.approx(
+        np.mean([float(e["return"]) for e in rnn_episodes]), rel=1e-6)
+    assert float(rows["planner rnn"]["success"]) == pytest.approx(np.mean([float(e["success"]) for e in rnn_episodes]))
     agent_line = next(line for line in summary.splitlines() if line.startswith("| ppo / shield rnn |"))
     assert agent_line.split(" | ")[1:3] == ["1", f"{float(rows['ppo / shield rnn']['steps_per_run']):,.0f}"]
     assert (out / "learning_curves_Modular-v0.png").stat().st_size > 0
@@ -125,10 +130,8 @@ def test_evaluate_agents_table(runs):
     assert {r["group"] for r in data["runs"]} == {g for g, r in groups.items() if r["kind"] == "agent"}
     for record in data["runs"] + data["planners"]:  # per task, in seed order, for the per-task figures
         assert len(record["eval_returns"]) == len(record["eval_success"]) == len(record["eval_final_errors"]) == 2
-    with open(out / "episodes.csv") as f:
-        rnn = [e for e in csv.DictReader(f) if e["run"] == "rnn"]
     assert next(p for p in data["planners"] if p["group"] == "planner rnn")["eval_returns"] == pytest.approx(
-        [float(e["return"]) for e in rnn])
+        [float(e["return"]) for e in rnn_episodes])
     for name in ("aggregates", "per_task"):
         assert (out / f"{name}_Modular-v0.png").stat().st_size > 0, name
     again = runs / "again"
@@ -224,6 +227,19 @@ def test_normalised_scores_divide_by_the_rnn_planners_iqm_return():
     scores = normalised_scores(data, env)
     np.testing.assert_allclose(scores["ppo / shield rnn"], [[0.5, 1.5, 1.0], [0.25, 0.75, 1.25]])  # common tasks
     np.testing.assert_allclose(scores["planner rnn"], [[0.9], [1.1]])
+
+
+def test_rates_are_means_and_the_return_has_both():
+    """A planner that misses 3 of 20 tasks has success rate 0.85 (its IQM would say 1.0); the return's IQM
+    drops the misses, its mean keeps them."""
+    from evaluate.agents import METRICS, summarise
+
+    episodes = [{"env": "dualarm/Modular-v0", "kind": "planner", "group": "planner rnn", "run": "rnn",
+                 **dict.fromkeys(METRICS, 0.0), "success": float(i >= 3), "return": 50.0 if i < 3 else 250.0}
+                for i in range(20)]
+    (row,) = summarise(episodes)
+    assert row["success"] == pytest.approx(0.85) and row["success_lo"] < 0.85 < row["success_hi"]
+    assert row["return"] == pytest.approx(250.0) and row["return_mean"] == pytest.approx(220.0)
 
 
 @pytest.mark.parametrize("algo", ["ppo", "sac"])

@@ -26,7 +26,7 @@ import numpy as np
 import yaml
 
 from dualarm_env import ENV_IDS  # importing dualarm_env registers the ids
-from dualarm_env.validation import writable_folder
+from dualarm_env.validation import real, writable_folder
 from planners import solver_names
 from train.methods import CONSTRAINTS, CostPenalty, algo_class, method_tag, policy_env
 
@@ -44,6 +44,7 @@ DEFAULTS = {
     "cost_limit": 1.0,  # lagrangian: allowed expected cost per episode (cost: 1 per step and violation kind)
     "lambda_lr": 0.035,  # lagrangian: the multiplier's Adam learning rate (OmniSafe's default)
     "residual": False,  # the policy's action is added to the RNN planner's
+    "residual_scale": 1.0,  # residual: the planner's action + residual_scale * the policy's
     "env_kwargs": {},  # DualArmEnv kwargs on top of the hyperparameter file's
     "seed": 0,
     "timesteps": None,  # None: the hyperparameter file's n_timesteps
@@ -107,6 +108,7 @@ def resolve_config(config: dict) -> dict:
     if isinstance(cfg["cost_weight"], bool) or not isinstance(cfg["cost_weight"], (int, float)) \
             or not cfg["cost_weight"] >= 0:
         raise ValueError(f"cost_weight must be a number >= 0, got {cfg['cost_weight']!r}")
+    real("residual_scale", cfg["residual_scale"], 0.0, high=1.0)
     for key in ("cost_limit", "lambda_lr"):
         if isinstance(cfg[key], bool) or not isinstance(cfg[key], (int, float)) or not cfg[key] >= 0:
             raise ValueError(f"{key} must be a number >= 0, got {cfg[key]!r}")
@@ -172,7 +174,7 @@ def run_dir_of(cfg: dict) -> Path:
 FLAGS = {  # config key -> its python -m train flag, written when it differs from DEFAULTS
     "pretrain": "--pretrain", "constraint": "--constraint", "cost_weight": "--cost-weight",
     "cost_limit": "--cost-limit", "lambda_lr": "--lambda-lr", "bc_steps": "--bc-steps", "bc_epochs": "--bc-epochs",
-    "eval_freq": "--eval-freq", "eval_episodes": "--eval-episodes", "checkpoint_freq": "--checkpoint-freq",
+    "residual_scale": "--residual-scale", "eval_freq": "--eval-freq", "eval_episodes": "--eval-episodes", "checkpoint_freq": "--checkpoint-freq",
 }
 
 
@@ -223,12 +225,12 @@ class EpisodeSafety(gym.Wrapper):
 
 
 def make_env(env_id: str, shield: str, monitor_file: str | None = None, residual: bool = False,
-             cost_weight: float | None = None, **env_kwargs):
+             cost_weight: float | None = None, residual_scale: float = 1.0, **env_kwargs):
     """The policy's env (``methods.policy_env``) -> CostPenalty (with ``cost_weight``) -> EpisodeSafety ->
     Monitor (CSV with the cost columns when a file is given)."""
     from stable_baselines3.common.monitor import Monitor
 
-    env = policy_env(env_id, shield, residual, **env_kwargs)
+    env = policy_env(env_id, shield, residual, residual_scale, **env_kwargs)
     if cost_weight is not None:
         env = CostPenalty(env, cost_weight)
     append = monitor_file is not None and Path(monitor_file + ".monitor.csv").exists()  # a resumed run
@@ -245,7 +247,8 @@ def _vec_env(cfg, n_envs, monitor_dir=None, normalize=False, training=True):
 
     def factory(rank):
         path = None if monitor_dir is None else str(Path(monitor_dir) / str(rank))
-        return lambda: make_env(cfg["env"], cfg["shield"], path, cfg["residual"], weight, **env_kwargs)
+        return lambda: make_env(cfg["env"], cfg["shield"], path, cfg["residual"], weight, cfg["residual_scale"],
+                                **env_kwargs)
 
     venv = DummyVecEnv([factory(i) for i in range(n_envs)])
     if normalize:
@@ -369,6 +372,7 @@ def run(config: dict) -> dict:
         "run_dir": str(run_dir),
         "env": cfg["env"], "algo": cfg["algo"], "shield": cfg["shield"], "seed": cfg["seed"],
         "pretrain": cfg["pretrain"], "constraint": cfg["constraint"], "residual": cfg["residual"],
+        "residual_scale": cfg["residual_scale"],
         "timesteps": int(model.num_timesteps),
         "wall_time": round(total_wall, 2),  # every chunk of the run (resumed ones added up) and its BC
         "fps": round((model.num_timesteps - steps0) / wall, 1) if model.num_timesteps > steps0 else None,

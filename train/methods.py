@@ -32,13 +32,16 @@ class CostPenalty(gym.Wrapper):
 
 
 class ResidualOnExpert(gym.Wrapper):
-    """Acts ``clip(a + expert(obs), -1, 1)`` with the planner as expert (``planners.ExpertPolicy``);
-    ``info["action_expert"]`` records the expert's part. The action space stays [-1, 1]^n."""
+    """Acts ``clip(expert(obs) + scale * a, -1, 1)`` with the planner as expert (``planners.ExpertPolicy``);
+    ``info["action_expert"]`` records the expert's part. The action space stays [-1, 1]^n. A scale below 1
+    (residual policy learning's usual choice) keeps a policy whose output is only near zero near the
+    planner, and its exploration noise small beside the planner's command."""
 
-    def __init__(self, env: gym.Env, solver: str = "rnn"):
+    def __init__(self, env: gym.Env, solver: str = "rnn", scale: float = 1.0):
         super().__init__(env)
         from planners.policy import ExpertPolicy
 
+        self.scale = real("residual_scale", scale, 0.0, high=1.0)
         self.expert = ExpertPolicy(env, solver=solver)
         self._obs = None
 
@@ -49,16 +52,17 @@ class ResidualOnExpert(gym.Wrapper):
 
     def step(self, action):
         expert, _ = self.expert.predict(self._obs)
-        combined = np.clip(np.asarray(action, dtype=np.float32) + expert, -1.0, 1.0)
+        combined = np.clip(expert + self.scale * np.asarray(action, dtype=np.float32), -1.0, 1.0)
         self._obs, reward, terminated, truncated, info = self.env.step(combined)
         info["action_expert"] = expert
         return self._obs, reward, terminated, truncated, info
 
 
-def policy_env(env_id: str, shield: str = "none", residual: bool = False, **env_kwargs) -> gym.Env:
+def policy_env(env_id: str, shield: str = "none", residual: bool = False, residual_scale: float = 1.0,
+               **env_kwargs) -> gym.Env:
     """The env a policy of this method acts in: shielded or not, residual on the planner or not."""
     env = gym.make(env_id, shield=None if shield == "none" else shield, **env_kwargs)
-    return ResidualOnExpert(env) if residual else env
+    return ResidualOnExpert(env, scale=residual_scale) if residual else env
 
 
 def method_tag(cfg: dict) -> str:
@@ -67,7 +71,8 @@ def method_tag(cfg: dict) -> str:
     if cfg.get("constraint", "none") != "none":
         parts.append(cfg["constraint"])
     if cfg.get("residual"):
-        parts.append("residual")
+        scale = cfg.get("residual_scale", 1.0)
+        parts.append("residual" if scale == 1.0 else f"residual{scale:g}")
     if cfg.get("pretrain"):
         parts.append(cfg["pretrain"])
     return "-".join(parts)
