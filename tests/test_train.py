@@ -73,11 +73,17 @@ def test_resume_continues_to_target(runs):
     d = run_dir(runs, "sac", "none")
     before = len(np.load(d / "evaluations.npz")["timesteps"])
     first = json.loads((d / "results.json").read_text())
+    import yaml
+
+    stored = yaml.safe_load((d / "config.yml").read_text())
+    del stored["residual_scale"]  # a run that began before the key existed resumes with its default
+    (d / "config.yml").write_text(yaml.safe_dump(stored, sort_keys=False))
     results = run({"algo": "sac", "shield": "none", "pretrain": "bc", "log_dir": str(runs), "timesteps": 500,
                    "resume": True, "progress_bar": False})
     assert 500 <= results["timesteps"] < 500 + 8  # SAC collects train_freq=8 steps at a time
     assert results["wall_time"] > first["wall_time"] > first["bc"]["wall_time"] > 0  # chunks add up, BC counted
     assert results["bc"] == first["bc"]
+    assert yaml.safe_load((d / "config.yml").read_text())["residual_scale"] == 1.0
     assert len(np.load(d / "evaluations.npz")["timesteps"]) > before  # earlier evaluations kept
     assert len((d / "command.txt").read_text().splitlines()) == 2
     assert (d / "monitor" / "0.monitor.csv").read_text().count("#{") == 1  # appended, not rewritten

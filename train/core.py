@@ -283,12 +283,13 @@ def _callbacks(cfg, run_dir: Path, eval_env, resumed: bool):
 
 
 def _prepare_folder(cfg, run_dir: Path):
-    """Resume: the stored config wins except for the budget and runtime flags. Refuse to clobber a run."""
+    """Resume: the stored config wins except for the budget and runtime flags (a key added to DEFAULTS
+    after the run began takes its default: the run was trained without it). Refuse to clobber a run."""
     checkpoint = run_dir / "checkpoints" / "model_last.zip"
     if cfg["resume"] and checkpoint.exists():
         stored = yaml.safe_load((run_dir / "config.yml").read_text())
         keep = ("timesteps", "resume", "progress_bar", "verbose", "log_dir")
-        return {**stored, **{k: cfg[k] for k in keep}, "command": cfg["command"]}, checkpoint
+        return {**copy.deepcopy(DEFAULTS), **stored, **{k: cfg[k] for k in keep}, "command": cfg["command"]}, checkpoint
     if cfg["resume"] and not cfg["overwrite"]:
         raise ValueError(f"resume: no checkpoint at {checkpoint}; start the run without --resume (or pass "
                          "--overwrite to start it again)")
