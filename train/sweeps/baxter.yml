@@ -1,6 +1,7 @@
 # The benchmark on dualarm/Baxter-v0 (random tasks): every method against the planners, 3 seeds.
 #   python -m train sweep train/sweeps/baxter.yml            (resumable: run the same command again)
 # Budgets: PPO 500k (flat from ~200k on the modular robot), SAC 200k (at 100k its curves still rose).
+# Residual PPO: planner + 0.1 x policy (on the modular robot x1 lost ~20 return to the policy's imperfect zero).
 log_dir: runs/benchmark
 envs: [dualarm/Baxter-v0]
 seeds: [0, 1, 2]
@@ -9,7 +10,7 @@ methods:
   - {algo: ppo, shield: rnn}
   - {algo: ppo, constraint: lagrangian, cost_limit: 1.0}
   - {algo: ppo, constraint: penalty, cost_weight: 1.0}
-  - {algo: ppo, shield: rnn, residual: true}
+  - {algo: ppo, shield: rnn, residual: true, residual_scale: 0.1}   # planner + 0.1 x policy
   - {algo: sac, shield: none}
   - {algo: sac, shield: rnn}
   - {algo: sac, constraint: lagrangian, cost_limit: 1.0}

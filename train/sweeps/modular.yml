@@ -1,6 +1,8 @@
 # The benchmark on dualarm/Modular-v0 (random tasks): every method against the planners, 3 seeds.
 #   python -m train sweep train/sweeps/modular.yml            (resumable: run the same command again)
 # Budgets: PPO 500k (flat from ~200k on the modular robot), SAC 200k (at 100k its curves still rose).
+# Residual PPO: planner + 0.1 x policy (at x1 the policy's imperfect zero cost ~20 return against the planner;
+# the modular sweep keeps the x1 runs as a group of their own).
 log_dir: runs/benchmark
 envs: [dualarm/Modular-v0]
 seeds: [0, 1, 2]
@@ -10,6 +12,7 @@ methods:
   - {algo: ppo, constraint: lagrangian, cost_limit: 1.0}
   - {algo: ppo, constraint: penalty, cost_weight: 1.0}
   - {algo: ppo, shield: rnn, residual: true}
+  - {algo: ppo, shield: rnn, residual: true, residual_scale: 0.1}   # planner + 0.1 x policy
   - {algo: sac, shield: none}
   - {algo: sac, shield: rnn}
   - {algo: sac, constraint: lagrangian, cost_limit: 1.0}
