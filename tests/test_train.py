@@ -368,6 +368,31 @@ def test_residual_at_zero_correction_reproduces_the_expert():
         assert r_r == r_p
 
 
+def test_residual_scale_multiplies_the_policys_part_only():
+    """planner + scale * a: the env (without shield, unclipped here) receives exactly that command."""
+    import gymnasium as gym
+
+    from train.methods import ResidualOnExpert
+
+    received = []
+
+    class Recorder(gym.Wrapper):
+        def step(self, action):
+            received.append(np.array(action))
+            return self.env.step(action)
+
+    env = ResidualOnExpert(Recorder(gym.make("dualarm/Modular-v0")), scale=0.1)
+    env.reset(seed=3)
+    policy = np.linspace(-1, 1, env.action_space.shape[0]).astype(np.float32)
+    for _ in range(5):
+        *_, info = env.step(policy)
+        expected = np.clip(info["action_expert"] + 0.1 * policy, -1, 1)
+        np.testing.assert_allclose(received[-1], expected, atol=1e-7)
+        assert not np.allclose(received[-1], info["action_expert"] + policy)
+    with pytest.raises(ValueError, match="residual_scale"):
+        ResidualOnExpert(gym.make("dualarm/Modular-v0"), scale=1.5)
+
+
 def test_each_method_trains_end_to_end_and_is_evaluated(tmp_path):
     """Cost shaping, residual RL behind the shield and imitation only: a tiny run each, then evaluate agents."""
     from evaluate.__main__ import main as evaluate_main
