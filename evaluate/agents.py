@@ -92,13 +92,16 @@ def rollout(env, policy, seed: int) -> dict:
     """One deterministic episode: the table's metrics for it."""
     obs, _ = env.reset(seed=seed)
     policy.reset()
-    total, errors, active, done = 0.0, [], 0, False
+    base = env.unwrapped
+    total, errors, active, done, clearance, margin = 0.0, [], 0, False, [], []
     while not done:
         action, _ = policy.predict(obs, deterministic=True)
         obs, reward, terminated, truncated, info = env.step(action)
         total += reward
         errors.append(info["tracking_error"])
         active += bool(info.get("shield_active", False))
+        clearance.append(info["min_distance"] - info["safety_distance"])
+        margin.append(min(np.min(base.q - base.q_lower), np.min(base.q_upper - base.q)))
         done = terminated or truncated
     errors = np.array(errors)
     reason = info["termination_reason"]
@@ -114,6 +117,10 @@ def rollout(env, policy, seed: int) -> dict:
         "shield_interventions": active / len(errors),
         "length": len(errors),
         "final_error": float(final.max()),
+        # over the final second: the least key-point distance beyond D (m) and joint margin (rad); a planner
+        # that stalls with both near 0 is held by its constraints, not by its tracking
+        "final_clearance": float(np.mean(clearance[-FINAL_STEPS:])),
+        "final_joint_margin": float(np.mean(margin[-FINAL_STEPS:])),
     }
 
 
@@ -354,7 +361,8 @@ def violation_curve(run_dir: Path):
     return steps, total
 
 
-PER_TASK = {"eval_returns": "return", "eval_success": "success", "eval_final_errors": "final_error"}
+PER_TASK = {"eval_returns": "return", "eval_success": "success", "eval_final_errors": "final_error",
+            "eval_final_clearances": "final_clearance", "eval_final_joint_margins": "final_joint_margin"}
 
 
 def per_task(episodes: list[dict], run: str) -> dict:

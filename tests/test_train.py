@@ -136,6 +136,9 @@ def test_evaluate_agents_table(runs):
     assert {r["group"] for r in data["runs"]} == {g for g, r in groups.items() if r["kind"] == "agent"}
     for record in data["runs"] + data["planners"]:  # per task, in seed order, for the per-task figures
         assert len(record["eval_returns"]) == len(record["eval_success"]) == len(record["eval_final_errors"]) == 2
+        assert len(record["eval_final_clearances"]) == len(record["eval_final_joint_margins"]) == 2
+    rnn_planner = next(p for p in data["planners"] if p["group"] == "planner rnn")
+    assert min(rnn_planner["eval_final_clearances"]) >= -1e-3 and min(rnn_planner["eval_final_joint_margins"]) >= 0
     assert next(p for p in data["planners"] if p["group"] == "planner rnn")["eval_returns"] == pytest.approx(
         [float(e["return"]) for e in rnn_episodes])
     for name in ("aggregates", "per_task"):
