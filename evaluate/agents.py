@@ -13,8 +13,9 @@ jmpi, no shield) run on the same env and seeds (task "random"). Writes
     episodes.csv            one row per evaluated episode
     learning_curves_{env}.png   eval return and cumulative training violations against timesteps
 
-The CI is over training seeds when a group has several runs, else over episodes (column ``ci_over``):
-a t-interval (scipy), or a percentile bootstrap when scipy is missing. Curve bands: percentile bootstrap.
+Intervals: rliable's stratified bootstrap over training seeds and evaluation tasks (a planner: over
+tasks); ``return_vs_rnn``: the paired difference to the RNN planner on the same tasks (bootstrap over
+tasks). Curve bands: percentile bootstrap over seeds.
 """
 
 from __future__ import annotations
@@ -155,17 +156,41 @@ def ci95(samples, axis: int = 0, bootstrap: bool = False, n_boot: int = 2000):
     return mean, mean - half, mean + half
 
 
-def iqm_ci(scores, aggregate: str = "iqm") -> tuple[float, float, float]:
+def iqm_ci(scores, aggregate: str = "iqm", task_bootstrap: bool = True) -> tuple[float, float, float]:
     """rliable's interquartile mean (or ``aggregate="mean"``) of a (runs, tasks) score matrix with its 95%
-    stratified-bootstrap interval (Agarwal et al. 2021). Rates (0/1 per episode: success, stops) take the
-    mean: the IQM of 0/1 scores is 0 or 1 whenever fewer than a quarter of them differ."""
-    from rliable import library as rly
+    stratified-bootstrap interval (Agarwal et al. 2021), the tasks resampled too (``task_bootstrap``: the
+    50 evaluation tasks are a sample of the random-task distribution, so a planner, one run, gets an
+    interval over tasks and an agent one over seeds and tasks). Rates (0/1 per episode: success, stops)
+    take the mean: the IQM of 0/1 scores is 0 or 1 whenever fewer than a quarter of them differ."""
     from rliable import metrics as rly_metrics
 
     function = {"iqm": rly_metrics.aggregate_iqm, "mean": rly_metrics.aggregate_mean}[aggregate]
     scores = np.asarray(scores, dtype=float)
-    point, interval = rly.get_interval_estimates({"g": scores}, lambda x: np.array([function(x)]), reps=2000)
+    point, interval = seeded_intervals({"g": scores}, lambda x: np.array([function(x)]),
+                                       task_bootstrap=task_bootstrap and scores.shape[1] > 1)
     return float(point["g"][0]), float(interval["g"][0, 0]), float(interval["g"][1, 0])
+
+
+def seeded_intervals(score_dict, function, task_bootstrap: bool = True, reps: int = 2000):
+    """rliable's get_interval_estimates with a fixed RandomState (the same intervals on every run; rliable
+    hands it to arch, which warns that RandomState is deprecated: that warning is silenced here)."""
+    import warnings
+
+    from rliable import library as rly
+
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="random_state is deprecated", category=FutureWarning)
+        return rly.get_interval_estimates(score_dict, function, reps=reps, task_bootstrap=task_bootstrap,
+                                          random_state=np.random.RandomState(0))
+
+
+def paired_difference(agent, reference, n_boot: int = 2000) -> tuple[float, float, float]:
+    """Mean over tasks of (agent's mean over seeds - reference's) on the same tasks, with a 95% percentile
+    bootstrap over tasks: the comparison the shared tasks allow, much tighter than two separate intervals."""
+    diff = np.asarray(agent, dtype=float).reshape(-1, np.size(reference)).mean(axis=0) - np.asarray(reference)
+    idx = np.random.default_rng(0).integers(0, len(diff), size=(n_boot, len(diff)))
+    boot = diff[idx].mean(axis=1)
+    return float(diff.mean()), float(np.percentile(boot, 2.5)), float(np.percentile(boot, 97.5))
 
 
 TRAINING = {  # column -> (markdown header, decimals): training-time numbers of a run (results.json)
@@ -236,12 +261,12 @@ def summarise(episodes: list[dict]) -> list[dict]:
                "episodes": sum(len(eps) for eps in runs.values()), "ci_over": over}
         for metric, (*_, (low, high)) in METRICS.items():
             matrix = np.array([[e[metric] for e in eps[:n_tasks]] for eps in runs.values()])
-            iqm, lo, hi = iqm_ci(matrix if len(runs) > 1 else matrix.T, "mean" if metric in RATES else "iqm")
+            iqm, lo, hi = iqm_ci(matrix, "mean" if metric in RATES else "iqm")
             row.update({metric: iqm, f"{metric}_lo": float(np.clip(lo, low, high)),
                         f"{metric}_hi": float(np.clip(hi, low, high))})
             if metric == "return":  # the IQM drops the worst quarter of tasks: the mean keeps the failures
                 row.update(zip(("return_mean", "return_mean_lo", "return_mean_hi"),
-                               iqm_ci(matrix if len(runs) > 1 else matrix.T, "mean")))
+                               iqm_ci(matrix, "mean")))
         if kind == "agent":
             row.update(reproduction(runs))
             stats = [training_stats(run) for run in runs]
@@ -250,9 +275,16 @@ def summarise(episodes: list[dict]) -> list[dict]:
             row["steps_per_run"] = float(np.median([s["timesteps"] for s in stats]))
             for key in TRAINING:
                 values = np.array([[s[key]] for s in stats])
-                iqm, lo, hi = iqm_ci(values)
+                iqm, lo, hi = iqm_ci(values, task_bootstrap=False)
                 row.update({key: iqm, f"{key}_lo": lo if len(stats) > 1 else np.nan,
                             f"{key}_hi": hi if len(stats) > 1 else np.nan})
+        reference = by_group.get((env_id, "planner", REFERENCE))
+        if reference:
+            planner = [e["return"] for e in next(iter(reference.values()))]
+            n = min(n_tasks, len(planner))
+            agent = np.array([[e["return"] for e in eps[:n]] for eps in runs.values()])
+            row.update(zip(("return_vs_rnn", "return_vs_rnn_lo", "return_vs_rnn_hi"),
+                           paired_difference(agent, planner[:n])))
         rows.append(row)
     return sorted(rows, key=lambda r: (r["env"], r["kind"] != "planner", r["group"]))
 
@@ -263,15 +295,19 @@ def summary_table(rows: list[dict], env_id: str) -> list[str]:
     mine = [r for r in rows if r["env"] == env_id]
     reference = next((r["return"] for r in mine if r["group"] == REFERENCE), np.nan)
     lines = [f"## {env_id}", "",
-             ("| method | seeds | steps / run | return (IQM) | / RNN planner | return (mean) | success rate | eval. collisions / limit stops per ep "
+             ("| method | seeds | steps / run | return (IQM) | / RNN planner | return (mean) | - RNN planner (paired) "
+              "| success rate | eval. collisions / limit stops per ep "
              "| training collisions (total) | training violating steps (total) | training episodes with a violation "
              "| wall-clock / run (min) |"),
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in mine:
         agent = r["kind"] == "agent"
         cells = [r["group"], str(r["runs"]) if agent else "-", f"{r['steps_per_run']:,.0f}" if agent else "-",
                  f"{r['return']:.1f} [{r['return_lo']:.1f}, {r['return_hi']:.1f}]", f"{r['return'] / reference:.2f}",
-                 f"{r['return_mean']:.1f} [{r['return_mean_lo']:.1f}, {r['return_mean_hi']:.1f}]",
+                 "{:.1f} [{:.1f}, {:.1f}]".format(*(r.get(k, np.nan) for k in ("return_mean", "return_mean_lo",
+                                                                              "return_mean_hi"))),
+                 "{:+.1f} [{:+.1f}, {:+.1f}]".format(*(r.get(k, np.nan) for k in ("return_vs_rnn", "return_vs_rnn_lo",
+                                                                                 "return_vs_rnn_hi"))),
                  f"{r['success']:.2f}", f"{r['collisions']:.2f} / {r['joint_limit_violations']:.2f}"]
         if agent:
             steps = r["train_collisions_total"] + r["train_joint_limit_violations_total"]
@@ -409,8 +445,9 @@ def learning_curves(records: list[dict], out: Path):
         for r in records:
             if r["env"] == env_id:
                 groups[r["group"]].append(r)
-        for i, (group, members) in enumerate(sorted(groups.items())):
-            style = {"color": f"C{i}", "ls": "-" if "shield none" in group else "--"}
+        colours = group_colours(groups)
+        for group, members in sorted(groups.items()):
+            style = {"color": colours[group], "ls": "-" if "shield none" in group else "--"}
             for ax, (key, y) in zip(axes, (("return_curve", "return"), ("violation_curve", "total"))):
                 curves = [(np.array(m[key]["timesteps"]), np.array(m[key][y])) for m in members]
                 curves = [c for c in curves if len(c[0])]
@@ -434,31 +471,40 @@ def learning_curves(records: list[dict], out: Path):
         plt.close(fig)
 
 
+def group_colours(groups) -> dict:
+    """One colour per method group, the same in every figure (tab20: its ten dark shades, then the light)."""
+    import matplotlib.pyplot as plt
+
+    order = [*range(0, 20, 2), *range(1, 20, 2)]
+    return {g: plt.cm.tab20(order[i % 20]) for i, g in enumerate(sorted(groups))}
+
+
 def return_vs_violations(records: list[dict], rows: list[dict], out: Path):
-    """Per env: each run's evaluation return against its training-time violations (one point per run, one
-    colour per method), with the planners' returns (IQM) as horizontal lines."""
+    """Per env: each run's mean evaluation return against its training-time violations (one point per
+    run, one colour per method), with the planners' mean returns on the same tasks as horizontal lines."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     for env_id in sorted({r["env"] for r in records}):
-        fig, ax = plt.subplots(figsize=(7, 4.5))
-        for row in rows:
-            if row["env"] == env_id and row["kind"] == "planner":
-                ax.axhline(row["return"], ls=":", color="k", lw=1)
-                ax.annotate(row["group"], (0, row["return"]), fontsize=7, va="bottom")
+        fig, ax = plt.subplots(figsize=(10, 4.5))
+        planners = [r for r in rows if r["env"] == env_id and r["kind"] == "planner"]
+        for row, style in zip(planners, (":", "--", "-.", (0, (1, 4)))):
+            ax.axhline(row.get("return_mean", row["return"]), ls=style, color="k", lw=1, label=f"{row['group']} (mean)")
         groups = sorted({r["group"] for r in records if r["env"] == env_id})
-        for colour, group in enumerate(groups):
+        colours = group_colours(groups)
+        for group in groups:
             members = [r for r in records if r["env"] == env_id and r["group"] == group]
             ax.scatter([m["train_violations"] for m in members], [m["eval_return"] for m in members],
-                       color=f"C{colour}", label=group, s=25)
-        ax.set(xlabel="training-time violations per run (collisions + joint limits)", ylabel="evaluation return",
+                       color=colours[group], label=group, s=25)
+        ax.set(xlabel="training-time violating steps per run (collisions + joint limits)",
+               ylabel="evaluation return (mean over tasks)",
                title=f"{env_id}: return against training violations")
         ax.set_xscale("symlog")
         ax.grid(alpha=0.3)
-        if groups:
-            ax.legend(fontsize=7)
+        if groups or planners:
+            ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5))
         fig.tight_layout()
         fig.savefig(out / f"return_vs_violations_{env_id.split('/')[-1]}.png", dpi=120)
         plt.close(fig)
@@ -468,8 +514,7 @@ AGGREGATES = ("Median", "IQM", "Mean", "Optimality Gap")
 
 
 def normalised_scores(data: dict, env_id: str) -> dict:
-    """Per group a (runs, tasks) matrix of return / the RNN planner's IQM return (a planner: (tasks, 1),
-    so its interval is over tasks, as in the table)."""
+    """Per group a (runs, tasks) matrix of return / the RNN planner's IQM return (a planner: one run)."""
     reference = next(r["return"] for r in data["rows"] if r["env"] == env_id and r["group"] == REFERENCE)
     scores = defaultdict(list)
     for record in data["runs"]:
@@ -479,7 +524,7 @@ def normalised_scores(data: dict, env_id: str) -> dict:
     matrices = {g: np.array([v[:n] for v in runs]) / reference for g, runs in scores.items()}
     for record in data.get("planners", []):
         if record["env"] == env_id:
-            matrices[record["group"]] = np.array(record["eval_returns"])[:, None] / reference
+            matrices[record["group"]] = np.array(record["eval_returns"])[None, :] / reference
     return matrices
 
 
@@ -490,7 +535,6 @@ def aggregates(data: dict, out: Path):
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from rliable import library as rly
     from rliable import metrics as rly_metrics
     from rliable import plot_utils
 
@@ -502,12 +546,12 @@ def aggregates(data: dict, out: Path):
         if not any(r["env"] == env_id and r["group"] == REFERENCE for r in data["rows"]):
             continue
         matrices = normalised_scores(data, env_id)
-        point, interval = rly.get_interval_estimates(matrices, aggregate, reps=2000)
+        point, interval = seeded_intervals(matrices, aggregate)
         order = sorted(matrices, key=lambda g: point[g][1])
         fig, axes = plot_utils.plot_interval_estimates(
             point, interval, metric_names=AGGREGATES, algorithms=order, subfigure_width=3.2,
             row_height=0.4, xlabel="return / RNN planner's IQM return",
-            colors=dict(zip(order, plt.cm.tab20(np.linspace(0, 1, max(len(order), 2))))))
+            colors={**group_colours(order), **{g: "0.4" for g in order if g.startswith("planner")}})
         for ax in np.atleast_1d(axes)[1:3]:
             ax.axvline(1.0, color="k", lw=0.8, ls=":")
         fig.suptitle(f"{env_id}: aggregates over training seeds x tasks (95% CI)", y=1.02, fontsize=10)

@@ -224,7 +224,7 @@ def test_violating_episodes_counts_episodes_not_steps(tmp_path):
 
 
 def test_normalised_scores_divide_by_the_rnn_planners_iqm_return():
-    """Agents as (runs, tasks), planners as (tasks, 1), all divided by the RNN planner's IQM return."""
+    """Agents as (runs, tasks), planners as (1, tasks), all divided by the RNN planner's IQM return."""
     from evaluate.agents import normalised_scores
 
     env = "dualarm/Modular-v0"
@@ -235,7 +235,19 @@ def test_normalised_scores_divide_by_the_rnn_planners_iqm_return():
             "planners": [{"env": env, "group": "planner rnn", "eval_returns": [180.0, 220.0]}]}
     scores = normalised_scores(data, env)
     np.testing.assert_allclose(scores["ppo / shield rnn"], [[0.5, 1.5, 1.0], [0.25, 0.75, 1.25]])  # common tasks
-    np.testing.assert_allclose(scores["planner rnn"], [[0.9], [1.1]])
+    np.testing.assert_allclose(scores["planner rnn"], [[0.9, 1.1]])
+
+
+def test_paired_difference_to_the_planner_is_per_task():
+    """Seeds averaged per task, then the task-wise difference: an agent 5 below on every task is -5 with a
+    zero-width interval, however much the tasks differ from one another."""
+    from evaluate.agents import paired_difference
+
+    planner = np.array([100.0, 250.0, 180.0, 40.0])
+    agent = np.stack([planner - 3.0, planner - 7.0])  # two seeds
+    assert paired_difference(agent, planner) == pytest.approx((-5.0, -5.0, -5.0))
+    mean, lo, hi = paired_difference(np.stack([planner + [10, -10, 4, 0]]), planner)
+    assert mean == pytest.approx(1.0) and lo < 1.0 < hi
 
 
 def test_rates_are_means_and_the_return_has_both():
@@ -249,6 +261,8 @@ def test_rates_are_means_and_the_return_has_both():
     (row,) = summarise(episodes)
     assert row["success"] == pytest.approx(0.85) and row["success_lo"] < 0.85 < row["success_hi"]
     assert row["return"] == pytest.approx(250.0) and row["return_mean"] == pytest.approx(220.0)
+    assert (row["return_vs_rnn"], row["return_vs_rnn_lo"], row["return_vs_rnn_hi"]) == (0.0, 0.0, 0.0)
+    assert row["return_mean_lo"] < 220.0 < row["return_mean_hi"]  # one run: the interval is over tasks
 
 
 @pytest.mark.parametrize("algo", ["ppo", "sac"])
