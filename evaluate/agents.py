@@ -650,10 +650,34 @@ def merge_kept(data: dict, json_path, env_ids) -> dict:
     return {**data, **merged}
 
 
+CACHE = "evaluation.json"  # in a run folder: its rollouts, reused while the model and the seeds stay the same
+
+
+def evaluate_run(cfg: dict, seeds, fresh: bool = False) -> list[dict]:
+    """A run's episodes on ``seeds``, from its folder's evaluation.json when that was made from the same
+    model.zip (size and modification time) and seeds, else rolled out (and stored there)."""
+    run_dir = Path(cfg["run_dir"])
+    model = (run_dir / "model.zip").stat()
+    key = {"seeds": [int(x) for x in seeds], "model_size": model.st_size, "model_mtime": model.st_mtime}
+    cache = run_dir / CACHE
+    if not fresh and cache.is_file():
+        stored = json.loads(cache.read_text())
+        fields = {*METRICS, *PER_TASK.values()}  # an older cache without a metric added since is rolled out again
+        if stored.get("key") == key and all(fields <= set(e) for e in stored["episodes"]):
+            return stored["episodes"]
+    print(f"evaluating {run_dir} ({len(seeds)} episodes)", flush=True)
+    agent = AgentPolicy(run_dir, cfg["algo"], cfg.get("constraint", "none"))
+    episodes = evaluate_one(cfg["env"], cfg["shield"], lambda env: agent, seeds, residual=bool(cfg.get("residual")),
+                            residual_scale=cfg.get("residual_scale", 1.0))
+    cache.write_text(json.dumps({"key": key, "episodes": episodes}, default=_plain))
+    return episodes
+
+
 def evaluate_all(runs_root: Path, out: Path, seeds, planners=PLANNER_SOLVERS, json_path=None,
-                 envs=None, figures=None) -> list[dict]:
-    """Roll out every run (of ``envs``, default all) and planner on ``seeds``; write rl_benchmark.json (in
-    ``out`` and at ``json_path``, keeping that file's other envs), the tables and figures; return the rows."""
+                 envs=None, figures=None, fresh: bool = False) -> list[dict]:
+    """Roll out every run (of ``envs``, default all; a run's earlier rollouts on the same seeds are reused
+    unless ``fresh``) and planner on ``seeds``; write rl_benchmark.json (in ``out`` and at ``json_path``,
+    keeping that file's other envs), the tables and figures; return the rows."""
     from planners.policy import ExpertPolicy
 
     envs = list(envs or dualarm_env.ENV_IDS)
@@ -664,12 +688,8 @@ def evaluate_all(runs_root: Path, out: Path, seeds, planners=PLANNER_SOLVERS, js
     env_ids = sorted({r["env"] for r in runs}) or sorted(envs)[:1]
     episodes = []
     for cfg in runs:
-        print(f"evaluating {cfg['run_dir']} ({len(seeds)} episodes)", flush=True)
-        agent = AgentPolicy(cfg["run_dir"], cfg["algo"], cfg.get("constraint", "none"))
-        eps = evaluate_one(cfg["env"], cfg["shield"], lambda env, policy=agent: policy, seeds,
-                           residual=bool(cfg.get("residual")), residual_scale=cfg.get("residual_scale", 1.0))
         episodes += [{"env": cfg["env"], "kind": "agent", "group": group_of(cfg), "run": str(cfg["run_dir"]), **e}
-                     for e in eps]
+                     for e in evaluate_run(cfg, seeds, fresh)]
     for env_id in env_ids:
         for solver in planners:
             print(f"evaluating planner {solver} on {env_id} ({len(seeds)} episodes)", flush=True)
@@ -730,6 +750,9 @@ def main(argv=None):
                    help="planner baselines to include (default: all)")
     p.add_argument("--json", type=Path, help="also write rl_benchmark.json here (e.g. docs/results/rl_benchmark.json)")
     p.add_argument("--from-json", type=Path, help="no rollouts: make the tables and figures from this rl_benchmark.json")
+    p.add_argument("--fresh", action="store_true",
+                   help="roll every run out again (default: reuse a run's evaluation.json made from the same "
+                        "model and seeds; pass it after changing the env or the evaluation code)")
     p.add_argument("--figures", type=Path, help="folder for the figures (default: --out), e.g. docs/figures")
     p.add_argument("--envs", nargs="+", choices=list(dualarm_env.ENV_IDS),
                    help="only these envs' runs and planners (default: all); --json keeps the file's other envs")
@@ -746,7 +769,7 @@ def main(argv=None):
     if not args.runs.is_dir():
         p.error(f"--runs {args.runs} is not a folder")
     seeds = args.seeds or [SEED_BASE + i for i in range(args.episodes)]
-    evaluate_all(args.runs, args.out, seeds, args.planners, args.json, args.envs, args.figures)
+    evaluate_all(args.runs, args.out, seeds, args.planners, args.json, args.envs, args.figures, args.fresh)
     print((args.out / "agents.md").read_text())
     print(f"wrote {args.out}/")
     return 0

@@ -91,7 +91,7 @@ def test_resume_continues_to_target(runs):
         run({"algo": "sac", "shield": "none", "pretrain": "bc", "log_dir": str(runs), "timesteps": 500})
 
 
-def test_evaluate_agents_table(runs):
+def test_evaluate_agents_table(runs, capsys):
     from evaluate.__main__ import main
 
     out = runs / "eval"
@@ -143,6 +143,18 @@ def test_evaluate_agents_table(runs):
         [float(e["return"]) for e in rnn_episodes])
     for name in ("aggregates", "per_task"):
         assert (out / f"{name}_Modular-v0.png").stat().st_size > 0, name
+    # a second evaluation reuses every run's rollouts (evaluation.json) but one whose model changed
+    import os
+
+    touched = run_dir(runs, "ppo", "rnn") / "model.zip"
+    os.utime(touched, (touched.stat().st_atime, touched.stat().st_mtime + 10))
+    capsys.readouterr()
+    assert main(["agents", "--runs", str(runs), "--out", str(runs / "eval2"), "--episodes", "2"]) == 0
+    evaluated = [line for line in capsys.readouterr().out.splitlines() if line.startswith("evaluating runs")
+                 or (line.startswith("evaluating ") and "planner" not in line)]
+    assert evaluated == [f"evaluating {touched.parent} (2 episodes)"]
+    assert (runs / "eval2" / "agents.csv").read_text() == (out / "agents.csv").read_text().replace(
+        str(out), str(runs / "eval2"))
     again = runs / "again"
     assert main(["agents", "--from-json", str(out / "rl_benchmark.json"), "--out", str(again),
                  "--figures", str(again / "figures")]) == 0
