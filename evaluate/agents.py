@@ -238,9 +238,10 @@ def training_stats(run_dir) -> dict:
 
 def reproduction(run_dirs) -> dict:
     """A group's training seeds and the command that trains one of its runs, with SEED for the seed."""
-    from train.core import command_of
+    from train.core import DEFAULTS, command_of
 
-    configs = [yaml.safe_load((Path(d) / "config.yml").read_text()) for d in run_dirs]
+    configs = [{**DEFAULTS, **yaml.safe_load((Path(d) / "config.yml").read_text())} for d in run_dirs]  # older
+    # runs' configs lack keys added since; they trained with the defaults
     return {"seeds": sorted(int(c["seed"]) for c in configs),
             "command": command_of({**configs[0], "seed": "SEED", "resume": False})}
 

@@ -8,6 +8,7 @@ import sys
 
 import numpy as np
 import pytest
+import yaml
 
 pytest.importorskip("stable_baselines3")
 
@@ -73,8 +74,6 @@ def test_resume_continues_to_target(runs):
     d = run_dir(runs, "sac", "none")
     before = len(np.load(d / "evaluations.npz")["timesteps"])
     first = json.loads((d / "results.json").read_text())
-    import yaml
-
     stored = yaml.safe_load((d / "config.yml").read_text())
     del stored["residual_scale"]  # a run that began before the key existed resumes with its default
     (d / "config.yml").write_text(yaml.safe_dump(stored, sort_keys=False))
@@ -132,6 +131,14 @@ def test_evaluate_agents_table(runs, capsys):
         assert key in ppo, key
     assert ppo["steps_per_run"] >= 300 and ppo["train_collisions_total"] == 0
     assert ppo["seeds"] == [0] and "--seed SEED" in ppo["command"] and "--shield rnn" in ppo["command"]
+    from evaluate.agents import reproduction
+
+    older = run_dir(runs, "ppo", "rnn")  # a run made before a config key existed still gets its command
+    stored = yaml.safe_load((older / "config.yml").read_text())
+    (older / "config.yml").write_text(yaml.safe_dump({k: v for k, v in stored.items() if k != "residual_scale"},
+                                                     sort_keys=False))
+    assert reproduction([older])["command"] == ppo["command"]
+    (older / "config.yml").write_text(yaml.safe_dump(stored, sort_keys=False))
     assert f"`{ppo['command']}`" in (out / "agents.md").read_text()
     assert {r["group"] for r in data["runs"]} == {g for g, r in groups.items() if r["kind"] == "agent"}
     for record in data["runs"] + data["planners"]:  # per task, in seed order, for the per-task figures
@@ -442,8 +449,6 @@ def test_each_method_trains_end_to_end_and_is_evaluated(tmp_path):
     for proc in procs:
         out, _ = proc.communicate(timeout=300)
         assert proc.returncode == 0, out
-    import yaml
-
     for folder in runs:
         cfg = yaml.safe_load((tmp_path / folder / "config.yml").read_text())
         assert (tmp_path / folder / "model.zip").exists()
