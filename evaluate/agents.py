@@ -383,11 +383,23 @@ def return_curve(run_dir: Path):
     returns = np.array([r for _, r, _ in rows])
     smooth = np.convolve(returns, np.ones(20) / 20, mode="full")[: len(returns)] * 20 / np.minimum(
         np.arange(1, len(returns) + 1), 20)
-    return steps, smooth
+    return thinned(steps, smooth)
+
+
+CURVE_POINTS = 200  # a curve keeps at most this many points in rl_benchmark.json (first and last kept)
+
+
+def thinned(steps, values, points: int = CURVE_POINTS):
+    """Every k-th point of a curve so that at most ``points`` remain, the last one always kept."""
+    steps, values = np.asarray(steps), np.asarray(values)
+    if len(steps) <= points:
+        return steps, values
+    keep = np.unique(np.linspace(0, len(steps) - 1, points).round().astype(int))
+    return steps[keep], values[keep]
 
 
 def violation_curve(run_dir: Path):
-    """(timesteps, cumulative collisions + joint-limit violations) from safety.csv."""
+    """(timesteps, cumulative collisions + joint-limit violations) from safety.csv (thinned)."""
     path = run_dir / "safety.csv"
     if not path.exists():
         return np.zeros(0), np.zeros(0)
@@ -395,7 +407,7 @@ def violation_curve(run_dir: Path):
         rows = list(csv.DictReader(f))
     steps = np.array([float(r["timesteps"]) for r in rows])
     total = np.array([float(r["total_collisions"]) + float(r["total_joint_limit_violations"]) for r in rows])
-    return steps, total
+    return thinned(steps, total)
 
 
 PER_TASK = {"eval_returns": "return", "eval_success": "success", "eval_final_errors": "final_error",
@@ -707,7 +719,7 @@ def evaluate_all(runs_root: Path, out: Path, seeds, planners=PLANNER_SOLVERS, js
     write_tables(rows, episodes, out)
     for path in {out / "rl_benchmark.json", *([json_path] if json_path else [])}:
         Path(path).parent.mkdir(parents=True, exist_ok=True)
-        Path(path).write_text(json.dumps(_strict(data), indent=1, default=_plain, allow_nan=False))
+        Path(path).write_text(json.dumps(_strict(data), default=_plain, allow_nan=False))
     render(data, out, figures)
     return rows
 

@@ -269,6 +269,15 @@ def test_paired_difference_to_the_planner_is_per_task():
     assert mean == pytest.approx(1.0) and lo < 1.0 < hi
 
 
+def test_thinned_curves_keep_both_ends_and_at_most_the_limit():
+    from evaluate.agents import thinned
+
+    steps, values = np.arange(1000), np.arange(1000) ** 2
+    s, v = thinned(steps, values, points=50)
+    assert len(s) <= 50 and s[0] == 0 and s[-1] == 999 and np.all(v == s ** 2)
+    assert thinned(steps[:10], values[:10], points=50)[0].tolist() == list(range(10))
+
+
 def test_rates_are_means_and_the_return_has_both():
     """A planner that misses 3 of 20 tasks has success rate 0.85 (its IQM would say 1.0); the return's IQM
     drops the misses, its mean keeps them."""
