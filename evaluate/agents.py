@@ -172,16 +172,23 @@ def iqm_ci(scores, aggregate: str = "iqm", task_bootstrap: bool = True) -> tuple
 
 
 def seeded_intervals(score_dict, function, task_bootstrap: bool = True, reps: int = 2000):
-    """rliable's get_interval_estimates with a fixed RandomState (the same intervals on every run; rliable
-    hands it to arch, which warns that RandomState is deprecated: that warning is silenced here)."""
+    """rliable's get_interval_estimates, the same intervals on every run. rliable's StratifiedBootstrap draws
+    its indices from numpy's global generator (np.random.choice), not from the random_state it is handed:
+    that global generator is seeded here and restored afterwards. (arch warns that RandomState is
+    deprecated: that warning is silenced.)"""
     import warnings
 
     from rliable import library as rly
 
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message="random_state is deprecated", category=FutureWarning)
-        return rly.get_interval_estimates(score_dict, function, reps=reps, task_bootstrap=task_bootstrap,
-                                          random_state=np.random.RandomState(0))
+    global_state = np.random.get_state()
+    np.random.seed(0)
+    try:
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message="random_state is deprecated", category=FutureWarning)
+            return rly.get_interval_estimates(score_dict, function, reps=reps, task_bootstrap=task_bootstrap,
+                                              random_state=np.random.RandomState(0))
+    finally:
+        np.random.set_state(global_state)
 
 
 def paired_difference(agent, reference, n_boot: int = 2000) -> tuple[float, float, float]:

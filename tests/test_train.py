@@ -269,6 +269,25 @@ def test_paired_difference_to_the_planner_is_per_task():
     assert mean == pytest.approx(1.0) and lo < 1.0 < hi
 
 
+def test_bootstrap_intervals_are_reproducible_and_leave_numpy_global_state_alone():
+    """rliable resamples with numpy's global generator: two evaluations of the same scores must still give
+    the same intervals (the committed tables would otherwise change in the last digit), and a caller's
+    global random stream is not consumed."""
+    from evaluate.agents import seeded_intervals
+
+    scores = {"g": np.random.default_rng(1).normal(size=(3, 50))}
+    mean = lambda x: np.array([x.mean()])  # noqa: E731
+    np.random.seed(7)
+    expected_next = np.random.rand()
+    np.random.seed(7)
+    first = seeded_intervals(scores, mean)[1]["g"]
+    assert np.random.rand() == expected_next
+    np.random.seed(123)  # another global state must not change the intervals
+    second = seeded_intervals(scores, mean)[1]["g"]
+    np.testing.assert_array_equal(first, second)
+    assert first[0, 0] < scores["g"].mean() < first[1, 0]
+
+
 def test_thinned_curves_keep_both_ends_and_at_most_the_limit():
     from evaluate.agents import thinned
 
