@@ -67,6 +67,8 @@ def group_of(cfg: dict) -> str:
     extra = "".join(f" / {name}" for name in (cfg.get("constraint", "none"),) if name != "none")
     scale = cfg.get("residual_scale", 1.0)
     residual = (" / residual" + ("" if scale == 1.0 else f" x{scale:g}")) if cfg.get("residual") else ""
+    if cfg.get("action_penalty", 0.0):
+        residual += f" / action penalty {cfg['action_penalty']:g}"
     return f"{cfg['algo']}{'+bc' if cfg.get('pretrain') else ''} / shield {cfg['shield']}{extra}{residual}"
 
 

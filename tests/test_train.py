@@ -187,6 +187,7 @@ def test_iqm_interval_is_rliables():
     {"algo": "ppo", "shield": "rnn", "pretrain": "bc", "bc_steps": 50000, "bc_epochs": 30,
      "hyperparams": {"learning_rate": 1e-4, "policy_kwargs": {"net_arch": [64, 64]}}, "n_envs": 2},
     {"algo": "sac", "shield": "qp", "residual": True, "env_kwargs": {"control_dt": 0.02}, "seed": 7},
+    {"algo": "ppo", "shield": "rnn", "residual": True, "residual_scale": 0.1, "action_penalty": 0.1},
     {"algo": "bc", "env": "dualarm/Baxter-v0", "bc_steps": 3000},
 ])
 def test_recorded_command_trains_the_same_config(config, tmp_path):
@@ -276,7 +277,7 @@ def test_bootstrap_intervals_are_reproducible_and_leave_numpy_global_state_alone
     from evaluate.agents import seeded_intervals
 
     scores = {"g": np.random.default_rng(1).normal(size=(3, 50))}
-    mean = lambda x: np.array([x.mean()])  # noqa: E731
+    mean = lambda x: np.array([x.mean()])
     np.random.seed(7)
     expected_next = np.random.rand()
     np.random.seed(7)
@@ -410,6 +411,43 @@ def test_penalty_changes_the_reward_by_exactly_cost_weight_times_cost():
     assert costly > 5
     with pytest.raises(ValueError, match="cost_weight"):
         CostPenalty(plain, -1.0)
+
+
+def test_action_penalty_charges_the_policys_own_action_in_training_only():
+    """reward - weight * mean(a^2) of the correction (not of the planner's command); the training envs carry
+    it, the evaluation env and the evaluation's group do not confuse it with the unpenalised residual."""
+    import gymnasium as gym
+
+    from evaluate.agents import group_of
+    from train.core import _vec_env, resolve_config
+    from train.methods import ActionPenalty, ResidualOnExpert, method_tag
+
+    plain = ResidualOnExpert(gym.make("dualarm/Modular-v0"), scale=0.1)
+    charged = ActionPenalty(ResidualOnExpert(gym.make("dualarm/Modular-v0"), scale=0.1), 0.5)
+    plain.reset(seed=5)
+    charged.reset(seed=5)
+    action = np.linspace(-0.8, 0.6, plain.action_space.shape[0]).astype(np.float32)
+    for _ in range(5):
+        _, r0, *_ = plain.step(action)
+        _, r1, *_, info = charged.step(action)
+        assert r1 == pytest.approx(r0 - 0.5 * np.mean(action.astype(float) ** 2), abs=1e-7)
+        assert info["task_reward"] == r0
+    with pytest.raises(ValueError, match="action_penalty"):
+        ActionPenalty(plain, -0.1)
+
+    def wrappers(venv):
+        env, found = venv.envs[0], []
+        while hasattr(env, "env"):
+            found.append(type(env).__name__)
+            env = env.env
+        return found
+
+    cfg = resolve_config({"algo": "ppo", "shield": "rnn", "residual": True, "residual_scale": 0.1,
+                          "action_penalty": 0.1})
+    assert "ActionPenalty" in wrappers(_vec_env(cfg, 1, training=True))
+    assert "ActionPenalty" not in wrappers(_vec_env(cfg, 1, training=False))
+    unpenalised = {**cfg, "action_penalty": 0.0}
+    assert method_tag(cfg) != method_tag(unpenalised) and group_of(cfg) != group_of(unpenalised)
 
 
 def test_residual_at_zero_correction_reproduces_the_expert():

@@ -52,6 +52,9 @@ def parse_args(argv):
     p.add_argument("--residual", action="store_true", help="the policy's action adds to the RNN planner's")
     p.add_argument("--residual-scale", type=float, default=DEFAULTS["residual_scale"],
                    help="residual: the planner's action + this times the policy's, in (0, 1]")
+    p.add_argument("--action-penalty", type=float, default=DEFAULTS["action_penalty"],
+                   help="training reward - this * mean(a^2) of the policy's action (with --residual: the "
+                        "correction), e.g. 0.1")
     p.add_argument("-e", "--env-kwargs", type=_override, action="append", default=[], metavar="KEY=VALUE",
                    help="a DualArmEnv argument for training (repeatable), e.g. -e terminate_on_violation=false")
     p.add_argument("--bc-steps", type=int, default=DEFAULTS["bc_steps"], help="expert transitions for BC")

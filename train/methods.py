@@ -5,6 +5,9 @@ the env a policy acts in (the same for training and evaluation).
   libraries (OmniSafe, FSRL); it trains with ``terminate_on_violation=False`` so costs, not endings, teach.
 - ``ResidualOnExpert(env)``: the policy's action is added to the RNN planner's (then clipped and, if the
   env is shielded, filtered): residual RL; a policy that outputs 0 is the planner.
+- ``ActionPenalty(env, weight)``: reward - weight * mean(a^2) of the policy's own action, in training only:
+  with the residual it pulls the correction to exactly zero where the planner needs none (residual policy
+  learning's action regularisation); evaluation scores the task's reward alone.
 - ``lagrangian``: PPO-Lagrangian (train/lagrangian.py), a cost critic and a multiplier toward a cost limit.
 """
 
@@ -29,6 +32,20 @@ class CostPenalty(gym.Wrapper):
         obs, reward, terminated, truncated, info = self.env.step(action)
         info["task_reward"] = reward
         return obs, reward - self.cost_weight * float(info["cost"]), terminated, truncated, info
+
+
+class ActionPenalty(gym.Wrapper):
+    """``reward - weight * mean(action^2)`` on the action the policy gave (outside ``ResidualOnExpert``: the
+    correction, not the planner's part); the task's own reward stays in ``info["task_reward"]``."""
+
+    def __init__(self, env: gym.Env, weight: float):
+        super().__init__(env)
+        self.weight = real("action_penalty", weight, 0.0, low_open=False)
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        info.setdefault("task_reward", reward)
+        return obs, reward - self.weight * float(np.mean(np.square(action))), terminated, truncated, info
 
 
 class ResidualOnExpert(gym.Wrapper):
@@ -73,6 +90,8 @@ def method_tag(cfg: dict) -> str:
     if cfg.get("residual"):
         scale = cfg.get("residual_scale", 1.0)
         parts.append("residual" if scale == 1.0 else f"residual{scale:g}")
+    if cfg.get("action_penalty", 0.0):
+        parts.append(f"actpen{cfg['action_penalty']:g}")
     if cfg.get("pretrain"):
         parts.append(cfg["pretrain"])
     return "-".join(parts)
