@@ -3,6 +3,7 @@
     python -m evaluate agents --runs runs/ [--out results/agents] [--episodes 10] [--seeds 1 2 3] [--json FILE]
                               [--envs dualarm/Modular-v0 ...]      (one robot at a time: --json keeps the others)
     python -m evaluate agents --from-json docs/results/rl_benchmark.json --out DIR [--figures DIR]   (no rollouts)
+    ... --readme README.md      (also: each env's summary table into the README's marked block)
 
 Every run folder under ``--runs`` holding ``model.zip`` and ``config.yml`` (``python -m train``) is
 rolled out deterministically with the shield it was trained with; the planners (ExpertPolicy rnn, qp,
@@ -327,6 +328,27 @@ def summary_table(rows: list[dict], env_id: str) -> list[str]:
             cells += ["-"] * 4
         lines.append("| " + " | ".join(cells) + " |")
     return lines
+
+
+README_TABLE = "<!-- agents table {env} -->", "<!-- /agents table -->"  # the lines between are rewritten
+
+
+def update_readme(path: Path, rows: list[dict]) -> list[str]:
+    """In the markdown file at ``path``, replace the lines between ``<!-- agents table ENV -->`` and the next
+    ``<!-- /agents table -->`` by ENV's summary table (``summary_table``); return the envs rewritten."""
+    lines, done = Path(path).read_text().split("\n"), []
+    for env_id in sorted({r["env"] for r in rows}):
+        begin = README_TABLE[0].format(env=env_id)
+        if begin not in lines:
+            continue
+        start = lines.index(begin) + 1
+        if README_TABLE[1] not in lines[start:]:
+            raise ValueError(f"--readme {path}: {begin!r} has no {README_TABLE[1]!r} after it")
+        stop = lines.index(README_TABLE[1], start)
+        lines[start:stop] = summary_table(rows, env_id)[2:]  # without its heading
+        done.append(env_id)
+    Path(path).write_text("\n".join(lines))
+    return done
 
 
 def write_tables(rows: list[dict], episodes: list[dict], out: Path):
@@ -778,23 +800,34 @@ def main(argv=None):
     p.add_argument("--figures", type=Path, help="folder for the figures (default: --out), e.g. docs/figures")
     p.add_argument("--envs", nargs="+", choices=list(dualarm_env.ENV_IDS),
                    help="only these envs' runs and planners (default: all); --json keeps the file's other envs")
+    p.add_argument("--readme", type=Path,
+                   help="a markdown file whose '<!-- agents table ENV -->' ... '<!-- /agents table -->' blocks get "
+                        "ENV's summary table (e.g. README.md)")
     args = p.parse_args(sys.argv[1:] if argv is None else argv)
+    if args.readme is not None and not args.readme.is_file():
+        p.error(f"--readme {args.readme} is not a file")
     if args.from_json is not None:
         if not args.from_json.is_file():
             p.error(f"--from-json {args.from_json} is not a file")
-        render(_loose(json.loads(args.from_json.read_text())), args.out, args.figures)
-        print((args.out / "agents.md").read_text())
-        print(f"wrote {args.out}/")
+        data = _loose(json.loads(args.from_json.read_text()))
+        render(data, args.out, args.figures)
+        _report(args, data["rows"])
         return 0
     if args.episodes < 1:
         p.error("--episodes must be >= 1")
     if not args.runs.is_dir():
         p.error(f"--runs {args.runs} is not a folder")
     seeds = args.seeds or [SEED_BASE + i for i in range(args.episodes)]
-    evaluate_all(args.runs, args.out, seeds, args.planners, args.json, args.envs, args.figures, args.fresh)
+    rows = evaluate_all(args.runs, args.out, seeds, args.planners, args.json, args.envs, args.figures, args.fresh)
+    _report(args, rows)
+    return 0
+
+
+def _report(args, rows):
     print((args.out / "agents.md").read_text())
     print(f"wrote {args.out}/")
-    return 0
+    if args.readme is not None:
+        print(f"tables in {args.readme}: {update_readme(args.readme, rows) or 'none (no markers)'}")
 
 
 if __name__ == "__main__":

@@ -9,4 +9,4 @@ for robot in modular baxter; do
     python -m train sweep "train/sweeps/$robot.yml" --workers 2 "$@"
 done
 python -m evaluate agents --runs runs/benchmark --episodes 50 --json docs/results/rl_benchmark.json \
-    --out docs/results --figures docs/figures
+    --out docs/results --figures docs/figures --readme README.md
