@@ -208,6 +208,8 @@ TRAINING = {  # column -> (markdown header, decimals): training-time numbers of 
     "train_violations_per_1k_episodes": ("per 1k episodes", 1),
     "train_violating_episode_fraction": ("training episodes with a violation (frac.)", 3),
     "wall_time": ("wall-clock / run (s)", 0),
+    "late_eval_return": ("training-time eval return, last 20% of steps", 1),
+    "late_eval_rise": ("its rise over the 20% before (flat: ~0)", 1),
 }
 
 
@@ -236,6 +238,7 @@ def training_stats(run_dir) -> dict:
     safety = read_safety_csv(Path(run_dir) / "safety.csv")
     total = results.get("train_collisions", 0) + results.get("train_joint_limit_violations", 0)
     bad, episodes = violating_episodes(run_dir)
+    late, rise = late_curve(*return_curve(Path(run_dir)))
     return {"train_violations": float(total),
             "train_violations_per_1k_episodes": 1000.0 * total / max(safety["episodes"], 1),
             "train_violating_episodes": float(bad),
@@ -243,7 +246,21 @@ def training_stats(run_dir) -> dict:
             "wall_time": float(results.get("wall_time", 0.0)),
             "train_collisions": float(results.get("train_collisions", 0)),
             "train_joint_limit_violations": float(results.get("train_joint_limit_violations", 0)),
-            "timesteps": float(results.get("timesteps", 0))}
+            "timesteps": float(results.get("timesteps", 0)),
+            "late_eval_return": late, "late_eval_rise": rise}
+
+
+def late_curve(steps, values, fraction: float = 0.2) -> tuple[float, float]:
+    """Whether a learning curve has flattened: its mean over the last ``fraction`` of the steps, and that
+    mean minus the mean over the ``fraction`` before (NaN where a window holds no point)."""
+    steps, values = np.asarray(steps, dtype=float), np.asarray(values, dtype=float)
+    if not len(steps):
+        return np.nan, np.nan
+    end = steps.max()
+    last = values[steps > (1 - fraction) * end]
+    before = values[(steps > (1 - 2 * fraction) * end) & (steps <= (1 - fraction) * end)]
+    late = float(last.mean()) if len(last) else np.nan
+    return late, (late - float(before.mean())) if len(before) and len(last) else np.nan
 
 
 def reproduction(run_dirs) -> dict:

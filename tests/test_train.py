@@ -318,6 +318,17 @@ def test_readme_tables_are_rewritten_between_their_markers_only(tmp_path):
         update_readme(plain, rows)
 
 
+def test_late_curve_is_the_last_fifths_mean_and_its_rise():
+    from evaluate.agents import late_curve
+
+    steps = np.arange(10, 101, 10)  # 10 ... 100: the last fifth is (80, 100], the one before (60, 80]
+    late, rise = late_curve(steps, 2.0 * steps)
+    assert late == pytest.approx(190.0) and rise == pytest.approx(190.0 - 150.0)
+    flat = np.r_[np.linspace(0, 100, 4), np.full(6, 120.0)]
+    assert late_curve(steps, flat) == pytest.approx((120.0, 0.0))
+    assert all(np.isnan(late_curve([], [])))
+
+
 def test_thinned_curves_keep_both_ends_and_at_most_the_limit():
     from evaluate.agents import thinned
 
