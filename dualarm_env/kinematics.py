@@ -285,6 +285,14 @@ class ArmChain:
         _chain_points(q, *self._args(), pts, _NO_ORIGINS, _NO_ORIGINS)
         return pts
 
+    def reach(self) -> tuple[np.ndarray, float]:
+        """(shoulder, radius): the first joint's origin (fixed in the world) and an upper bound on the hand's
+        distance from it, whatever q: the constant distances between successive joint origins and from the
+        last one to the hand, summed. A target farther than ``radius`` is out of the arm's reach."""
+        state = self.state(np.zeros(self.n))
+        chain = np.vstack([state.joint_origins, state.ee])
+        return state.joint_origins[0].copy(), float(np.linalg.norm(np.diff(chain, axis=0), axis=1).sum())
+
     def state(self, q: np.ndarray) -> ArmState:
         pts, origins, axes = np.empty((len(self._point_frames), 3)), np.empty((self.n, 3)), np.empty((self.n, 3))
         _chain_points(np.ascontiguousarray(q, dtype=float), *self._args(), pts, origins, axes)

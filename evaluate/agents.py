@@ -623,7 +623,8 @@ def aggregates(data: dict, out: Path):
 def per_task_figure(data: dict, out: Path):
     """Per env: each agent group's return on every evaluation task (mean over its seeds) against the RNN
     planner's on the same task; above the diagonal (red) the agent beats the planner there; x: a task the
-    planner misses (not on target over the final second: it stalls where tracking and safety conflict)."""
+    planner misses (not on target over the final second); triangle: a task whose target leaves its arm's
+    reach for part of the episode (``reach_excess`` > 0: no controller tracks it to the end)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -637,19 +638,22 @@ def per_task_figure(data: dict, out: Path):
             continue
         planner = np.array(reference["eval_returns"])
         stalled = np.array(reference["eval_success"]) < 1  # the planner ends off target (or stops) there
+        excess = next((t["reach_excess"] for t in data.get("tasks", []) if t["env"] == env_id), [])
+        far = np.array(excess, dtype=float) > 0 if len(excess) == len(planner) else np.zeros(len(planner), bool)
         cols = min(len(groups), 5)
         rows = -(-len(groups) // cols)
-        fig, axes = plt.subplots(rows, cols, figsize=(3 * cols, 3 * rows), squeeze=False, sharex=True, sharey=True)
+        fig, axes = plt.subplots(rows, cols, figsize=(3 * cols, 3.3 * rows), squeeze=False, sharex=True, sharey=True)
         for ax, group in zip(axes.flat, groups):
             runs = [r["eval_returns"] for r in data["runs"] if r["env"] == env_id and r["group"] == group]
             n = min(len(planner), *(len(v) for v in runs))
             agent = np.mean([v[:n] for v in runs], axis=0)
-            better, off = agent > planner[:n], stalled[:n]
-            for mask, colour, marker in ((~better & ~off, "C0", "o"), (better & ~off, "C3", "o"),
-                                         (~better & off, "C0", "x"), (better & off, "C3", "x")):
-                ax.scatter(planner[:n][mask], agent[mask], s=12, color=colour, marker=marker)
-            ax.set_title(f"{group}\nabove the planner on {better.sum()}/{n} "
-                         f"({(better & off).sum()} of its {off.sum()} misses)", fontsize=8)
+            better, off, beyond = agent > planner[:n], stalled[:n], far[:n]
+            for shape, marker in ((~off & ~beyond, "o"), (~off & beyond, "^"), (off, "x")):
+                for mask, colour in ((shape & ~better, "C0"), (shape & better, "C3")):
+                    ax.scatter(planner[:n][mask], agent[mask], s=12, color=colour, marker=marker)
+            ax.set_title(f"{group}\nabove the planner on {better.sum()}/{n}: {(better & off).sum()} of its "
+                         f"{off.sum()} misses,\n{(better & beyond).sum()} of the {beyond.sum()} tasks out of reach",
+                         fontsize=8)
         low, high = axes[0, 0].get_xlim()  # shared by every panel
         low, high = min(low, axes[0, 0].get_ylim()[0]), max(high, axes[0, 0].get_ylim()[1])
         for ax in axes.flat:
@@ -663,19 +667,44 @@ def per_task_figure(data: dict, out: Path):
         for ax in list(axes.flat)[len(groups):]:
             ax.set_visible(False)
         fig.suptitle(f"{env_id}: per evaluation task, agent against the RNN planner (red: agent higher; "
-                     "x: a task the planner misses)", fontsize=10)
+                     "x: a task the planner misses; triangle: its target leaves the arm's reach)", fontsize=10)
         fig.tight_layout()
         fig.savefig(out / f"per_task_{env_id.split('/')[-1]}.png", dpi=120)
         plt.close(fig)
 
 
-def benchmark_data(rows: list[dict], records: list[dict], seeds, planners=()) -> dict:
+PER_ENV = ("rows", "runs", "planners", "tasks")  # rl_benchmark.json's lists, each entry of one env
+
+
+def benchmark_data(rows: list[dict], records: list[dict], seeds, planners=(), tasks=()) -> dict:
     """rl_benchmark.json: per env and method group the summary row (IQM [95% CI] of every evaluation
     metric; for agents the seeds, steps per run, training-time collisions and limit violations in total
     and the wall-clock per run), the planners' rows on the same seeds, each run's curves and per-task
-    results, and the planners' per-task results."""
+    results, the planners' per-task results, and per env the tasks' reach excess (``reach_excess``)."""
     return {"evaluation_seeds": [int(x) for x in seeds], "metrics": list(METRICS), "rows": rows, "runs": records,
-            "planners": list(planners)}
+            "planners": list(planners), "tasks": list(tasks)}
+
+
+def reach_excess(env_id: str, seeds) -> list[float]:
+    """Per evaluation task: how far (m) its targets go beyond their arm's reach over the episode, at most
+    (``ArmChain.reach``: a bound no configuration beats; 0: always within it). A task above 0 cannot be
+    tracked to the end by any controller: the planner's misses and an agent's gains are read against it."""
+    import gymnasium as gym
+
+    env = gym.make(env_id)
+    base = env.unwrapped
+    axes = list(base.robot.task_axes)
+    bounds = [arm.reach() for arm in base.robot.kinematics.arms]
+    times = base.control_dt * np.arange(1, env.spec.max_episode_steps + 1)
+    excess = []
+    for seed in seeds:
+        env.reset(seed=int(seed))
+        targets = np.array([np.reshape(base.reference(t)[0], (2, -1)) for t in times])  # (T, 2, m)
+        beyond = [np.linalg.norm(targets[:, i] - shoulder[axes], axis=1) - radius
+                  for i, (shoulder, radius) in enumerate(bounds)]
+        excess.append(float(max(0.0, np.max(beyond))))
+    env.close()
+    return excess
 
 
 def render(data: dict, out: Path, figures: Path | None = None):
@@ -699,14 +728,14 @@ def merge_kept(data: dict, json_path, env_ids) -> dict:
     if json_path is None or not Path(json_path).is_file():
         return data
     earlier = _loose(json.loads(Path(json_path).read_text()))
-    kept = {key: [r for r in earlier.get(key, []) if r["env"] not in env_ids] for key in ("rows", "runs", "planners")}
+    kept = {key: [r for r in earlier.get(key, []) if r["env"] not in env_ids] for key in PER_ENV}
     if not any(kept.values()):
         return data
     if earlier["evaluation_seeds"] != data["evaluation_seeds"]:
         raise ValueError(f"--json {json_path} holds other envs evaluated on other seeds; evaluate them again "
                          "with the same --episodes/--seeds, or write to a new file")
     print(f"kept from {json_path}: {sorted({r['env'] for r in kept['rows']})}", flush=True)
-    merged = {key: kept[key] + data[key] for key in ("rows", "runs", "planners")}
+    merged = {key: kept[key] + data.get(key, []) for key in PER_ENV}
     merged["rows"].sort(key=lambda r: (r["env"], r["kind"] != "planner", r["group"]))
     return {**data, **merged}
 
@@ -761,7 +790,8 @@ def evaluate_all(runs_root: Path, out: Path, seeds, planners=PLANNER_SOLVERS, js
         raise ValueError(f"nothing to evaluate: no runs under {runs_root} and no planners")
     out.mkdir(parents=True, exist_ok=True)
     rows = summarise(episodes)
-    data = merge_kept(benchmark_data(rows, run_records(runs, episodes), seeds, planner_records(episodes)),
+    tasks = [{"env": env_id, "reach_excess": reach_excess(env_id, seeds)} for env_id in env_ids]
+    data = merge_kept(benchmark_data(rows, run_records(runs, episodes), seeds, planner_records(episodes), tasks),
                       json_path, env_ids)
     rows = data["rows"]
     write_tables(rows, episodes, out)

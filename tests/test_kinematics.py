@@ -102,3 +102,22 @@ def test_bad_configuration_shape_raises():
     robot = ROBOTS["modular"]
     with pytest.raises(ValueError, match="q must have shape"):
         robot.kinematics.state(np.zeros(3))
+
+
+@pytest.mark.parametrize("name", sorted(ROBOTS))
+def test_reach_bounds_the_hand_and_is_tight_when_the_arm_is_straight(name):
+    """The shoulder stays put and no configuration takes the hand beyond the radius; the modular arm,
+    straight at q = 0, reaches exactly its link lengths' sum (0.6 m)."""
+    robot = ROBOTS[name]
+    rng = np.random.default_rng(3)
+    for i, arm in enumerate(robot.kinematics.arms):
+        shoulder, radius = arm.reach()
+        for _ in range(200):
+            q = _random_q(robot, rng)
+            state = robot.kinematics.state(q).arms[i]
+            np.testing.assert_allclose(state.joint_origins[0], shoulder, atol=1e-12)
+            assert np.linalg.norm(state.ee - shoulder) <= radius + 1e-12
+        if name == "modular":
+            assert radius == pytest.approx(0.6, abs=1e-12)
+            straight = robot.kinematics.state(np.zeros(robot.kinematics.n)).arms[i]
+            assert np.linalg.norm(straight.ee - shoulder) == pytest.approx(radius, abs=1e-12)

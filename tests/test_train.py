@@ -329,6 +329,28 @@ def test_late_curve_is_the_last_fifths_mean_and_its_rise():
     assert all(np.isnan(late_curve([], [])))
 
 
+def test_reach_excess_is_a_floor_under_any_controllers_tracking_error():
+    """Task 100035 takes arm 1's target ~0.12 m beyond its reach: the RNN planner's largest error there is
+    at least that; tasks whose targets stay inside the reach score 0."""
+    import gymnasium as gym
+
+    from evaluate.agents import reach_excess
+    from planners import ExpertPolicy
+
+    seeds = [100035, 100001]
+    excess = reach_excess("dualarm/Modular-v0", seeds)
+    assert excess[0] > 0.05 and excess[1] == 0.0
+    env = gym.make("dualarm/Modular-v0")
+    policy = ExpertPolicy(env)
+    obs, _ = env.reset(seed=seeds[0])
+    worst, done = 0.0, False
+    while not done:
+        obs, _, terminated, truncated, info = env.step(policy.predict(obs)[0])
+        worst, done = max(worst, float(np.max(info["tracking_error"]))), terminated or truncated
+    assert excess[0] - 0.002 <= worst  # the planner tracks to ~0.1 mm where it can: the floor is near-tight
+    assert worst < excess[0] + 0.1
+
+
 def test_thinned_curves_keep_both_ends_and_at_most_the_limit():
     from evaluate.agents import thinned
 
