@@ -70,6 +70,8 @@ def group_of(cfg: dict) -> str:
     residual = (" / residual" + ("" if scale == 1.0 else f" x{scale:g}")) if cfg.get("residual") else ""
     if cfg.get("action_penalty", 0.0):
         residual += f" / action penalty {cfg['action_penalty']:g}"
+    if cfg.get("max_tracking_error"):
+        residual += f" / ends at error > {cfg['max_tracking_error']:g} m"
     return f"{cfg['algo']}{'+bc' if cfg.get('pretrain') else ''} / shield {cfg['shield']}{extra}{residual}"
 
 

@@ -188,6 +188,7 @@ def test_iqm_interval_is_rliables():
      "hyperparams": {"learning_rate": 1e-4, "policy_kwargs": {"net_arch": [64, 64]}}, "n_envs": 2},
     {"algo": "sac", "shield": "qp", "residual": True, "env_kwargs": {"control_dt": 0.02}, "seed": 7},
     {"algo": "ppo", "shield": "rnn", "residual": True, "residual_scale": 0.1, "action_penalty": 0.1},
+    {"algo": "ppo", "shield": "rnn", "env": "dualarm/Baxter-v0", "max_tracking_error": 0.3},
     {"algo": "bc", "env": "dualarm/Baxter-v0", "bc_steps": 3000},
 ])
 def test_recorded_command_trains_the_same_config(config, tmp_path):
@@ -510,6 +511,47 @@ def test_action_penalty_charges_the_policys_own_action_in_training_only():
     assert "ActionPenalty" not in wrappers(_vec_env(cfg, 1, training=False))
     unpenalised = {**cfg, "action_penalty": 0.0}
     assert method_tag(cfg) != method_tag(unpenalised) and group_of(cfg) != group_of(unpenalised)
+
+
+def test_end_on_divergence_ends_training_episodes_far_off_target_only():
+    """A policy that drives the hands away: the wrapped env ends the episode at the first step whose summed
+    error exceeds the bound (reason "tracking", no cost), the plain env runs on; only training envs wrap."""
+    import gymnasium as gym
+
+    from evaluate.agents import group_of
+    from train.core import _vec_env, resolve_config
+    from train.methods import EndOnDivergence, method_tag
+
+    plain = gym.make("dualarm/Modular-v0", shield="rnn")
+    ended = EndOnDivergence(gym.make("dualarm/Modular-v0", shield="rnn"), 0.15)
+    plain.reset(seed=1)
+    ended.reset(seed=1)
+    action = np.full(plain.action_space.shape, 0.6)
+    for step in range(250):
+        _, r0, term0, _, info0 = plain.step(action)
+        _, r1, term1, _, info1 = ended.step(action)
+        assert r1 == r0 and not term0
+        if np.sum(info0["tracking_error"]) > 0.15:
+            assert term1 and info1["termination_reason"] == "tracking" and info1["cost"] == 0.0
+            break
+        assert not term1
+    else:
+        raise AssertionError("the hands never left their targets by 0.15 m")
+    assert step > 0
+    with pytest.raises(ValueError, match="max_tracking_error"):
+        EndOnDivergence(plain, 0.0)
+
+    def wrappers(venv):
+        env, found = venv.envs[0], []
+        while hasattr(env, "env"):
+            found.append(type(env).__name__)
+            env = env.env
+        return found
+
+    cfg = resolve_config({"algo": "ppo", "shield": "rnn", "max_tracking_error": 0.3})
+    assert "EndOnDivergence" in wrappers(_vec_env(cfg, 1, training=True))
+    assert "EndOnDivergence" not in wrappers(_vec_env(cfg, 1, training=False))
+    assert method_tag(cfg) == "rnn-end0.3" and group_of(cfg) != group_of({**cfg, "max_tracking_error": None})
 
 
 def test_residual_at_zero_correction_reproduces_the_expert():

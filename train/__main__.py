@@ -55,6 +55,8 @@ def parse_args(argv):
     p.add_argument("--action-penalty", type=float, default=DEFAULTS["action_penalty"],
                    help="training reward - this * mean(a^2) of the policy's action (with --residual: the "
                         "correction), e.g. 0.1")
+    p.add_argument("--max-tracking-error", type=float, default=DEFAULTS["max_tracking_error"],
+                   help="training episodes end once the summed tracking error exceeds this (m), e.g. 0.3")
     p.add_argument("-e", "--env-kwargs", type=_override, action="append", default=[], metavar="KEY=VALUE",
                    help="a DualArmEnv argument for training (repeatable), e.g. -e terminate_on_violation=false")
     p.add_argument("--bc-steps", type=int, default=DEFAULTS["bc_steps"], help="expert transitions for BC")

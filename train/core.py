@@ -28,7 +28,7 @@ import yaml
 from dualarm_env import ENV_IDS  # importing dualarm_env registers the ids
 from dualarm_env.validation import real, writable_folder
 from planners import solver_names
-from train.methods import CONSTRAINTS, ActionPenalty, CostPenalty, algo_class, method_tag, policy_env
+from train.methods import CONSTRAINTS, ActionPenalty, CostPenalty, EndOnDivergence, algo_class, method_tag, policy_env
 
 ALGOS = ("ppo", "sac", "bc")  # bc: imitation of the RNN planner only (a PPO policy, no RL)
 SHIELDS = ("none", *solver_names())  # every registered solver serves as a shield backend
@@ -46,6 +46,7 @@ DEFAULTS = {
     "residual": False,  # the policy's action is added to the RNN planner's
     "residual_scale": 1.0,  # residual: the planner's action + residual_scale * the policy's
     "action_penalty": 0.0,  # training reward - action_penalty * mean(a^2) of the policy's action (0: none)
+    "max_tracking_error": None,  # training episodes end once the summed tracking error exceeds it (m; None: never)
     "env_kwargs": {},  # DualArmEnv kwargs on top of the hyperparameter file's
     "seed": 0,
     "timesteps": None,  # None: the hyperparameter file's n_timesteps
@@ -113,6 +114,8 @@ def resolve_config(config: dict) -> dict:
     real("action_penalty", cfg["action_penalty"], 0.0, low_open=False)
     if cfg["algo"] == "bc" and cfg["action_penalty"]:
         raise ValueError("algo 'bc' is imitation only: it takes no action_penalty (a reward term)")
+    if cfg["max_tracking_error"] is not None:
+        real("max_tracking_error", cfg["max_tracking_error"], 0.0)
     for key in ("cost_limit", "lambda_lr"):
         if isinstance(cfg[key], bool) or not isinstance(cfg[key], (int, float)) or not cfg[key] >= 0:
             raise ValueError(f"{key} must be a number >= 0, got {cfg[key]!r}")
@@ -178,7 +181,7 @@ def run_dir_of(cfg: dict) -> Path:
 FLAGS = {  # config key -> its python -m train flag, written when it differs from DEFAULTS
     "pretrain": "--pretrain", "constraint": "--constraint", "cost_weight": "--cost-weight",
     "cost_limit": "--cost-limit", "lambda_lr": "--lambda-lr", "bc_steps": "--bc-steps", "bc_epochs": "--bc-epochs",
-    "residual_scale": "--residual-scale", "action_penalty": "--action-penalty", "eval_freq": "--eval-freq", "eval_episodes": "--eval-episodes", "checkpoint_freq": "--checkpoint-freq",
+    "residual_scale": "--residual-scale", "action_penalty": "--action-penalty", "max_tracking_error": "--max-tracking-error", "eval_freq": "--eval-freq", "eval_episodes": "--eval-episodes", "checkpoint_freq": "--checkpoint-freq",
 }
 
 
@@ -230,14 +233,17 @@ class EpisodeSafety(gym.Wrapper):
 
 def make_env(env_id: str, shield: str, monitor_file: str | None = None, residual: bool = False,
              cost_weight: float | None = None, residual_scale: float = 1.0, action_penalty: float = 0.0,
-             **env_kwargs):
-    """The policy's env (``methods.policy_env``) -> ActionPenalty (when ``action_penalty``) -> CostPenalty
-    (with ``cost_weight``) -> EpisodeSafety -> Monitor (CSV with the cost columns when a file is given)."""
+             max_tracking_error: float | None = None, **env_kwargs):
+    """The policy's env (``methods.policy_env``) -> ActionPenalty (when ``action_penalty``) -> EndOnDivergence
+    (when ``max_tracking_error``) -> CostPenalty (with ``cost_weight``) -> EpisodeSafety -> Monitor (CSV with
+    the cost columns when a file is given)."""
     from stable_baselines3.common.monitor import Monitor
 
     env = policy_env(env_id, shield, residual, residual_scale, **env_kwargs)
     if action_penalty:
         env = ActionPenalty(env, action_penalty)
+    if max_tracking_error is not None:
+        env = EndOnDivergence(env, max_tracking_error)
     if cost_weight is not None:
         env = CostPenalty(env, cost_weight)
     append = monitor_file is not None and Path(monitor_file + ".monitor.csv").exists()  # a resumed run
@@ -252,11 +258,12 @@ def _vec_env(cfg, n_envs, monitor_dir=None, normalize=False, training=True):
     env_kwargs = cfg["env_kwargs"] if training else {}  # evaluation: the standard env, as every method's
     weight = cfg["cost_weight"] if training and cfg["constraint"] == "penalty" else None
     action_penalty = cfg["action_penalty"] if training else 0.0  # evaluation scores the task's reward
+    max_error = cfg["max_tracking_error"] if training else None  # and its episodes run to the end
 
     def factory(rank):
         path = None if monitor_dir is None else str(Path(monitor_dir) / str(rank))
         return lambda: make_env(cfg["env"], cfg["shield"], path, cfg["residual"], weight, cfg["residual_scale"],
-                                action_penalty, **env_kwargs)
+                                action_penalty, max_error, **env_kwargs)
 
     venv = DummyVecEnv([factory(i) for i in range(n_envs)])
     if normalize:
@@ -382,6 +389,7 @@ def run(config: dict) -> dict:
         "env": cfg["env"], "algo": cfg["algo"], "shield": cfg["shield"], "seed": cfg["seed"],
         "pretrain": cfg["pretrain"], "constraint": cfg["constraint"], "residual": cfg["residual"],
         "residual_scale": cfg["residual_scale"], "action_penalty": cfg["action_penalty"],
+        "max_tracking_error": cfg["max_tracking_error"],
         "timesteps": int(model.num_timesteps),
         "wall_time": round(total_wall, 2),  # every chunk of the run (resumed ones added up) and its BC
         "fps": round((model.num_timesteps - steps0) / wall, 1) if model.num_timesteps > steps0 else None,

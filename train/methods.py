@@ -8,6 +8,10 @@ the env a policy acts in (the same for training and evaluation).
 - ``ActionPenalty(env, weight)``: reward - weight * mean(a^2) of the policy's own action, in training only:
   with the residual it pulls the correction to exactly zero where the planner needs none (residual policy
   learning's action regularisation); evaluation scores the task's reward alone.
+- ``EndOnDivergence(env, max_error)``: in training only, the episode ends (terminated) once the summed
+  tracking error exceeds ``max_error`` m: the early termination of motion-tracking RL, so that a policy
+  far off its targets, where the saturating reward is flat, loses its survival bonus instead of drifting
+  (a shield removes the violations that would otherwise end such episodes).
 - ``lagrangian``: PPO-Lagrangian (train/lagrangian.py), a cost critic and a multiplier toward a cost limit.
 """
 
@@ -46,6 +50,21 @@ class ActionPenalty(gym.Wrapper):
         obs, reward, terminated, truncated, info = self.env.step(action)
         info.setdefault("task_reward", reward)
         return obs, reward - self.weight * float(np.mean(np.square(action))), terminated, truncated, info
+
+
+class EndOnDivergence(gym.Wrapper):
+    """``terminated`` once sum(info["tracking_error"]) > ``max_error`` (m), with
+    ``info["termination_reason"] = "tracking"``; not a violation (costs and violation counts untouched)."""
+
+    def __init__(self, env: gym.Env, max_error: float):
+        super().__init__(env)
+        self.max_error = real("max_tracking_error", max_error, 0.0)
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        if not terminated and float(np.sum(info["tracking_error"])) > self.max_error:
+            terminated, info = True, {**info, "termination_reason": "tracking"}
+        return obs, reward, terminated, truncated, info
 
 
 class ResidualOnExpert(gym.Wrapper):
@@ -92,6 +111,8 @@ def method_tag(cfg: dict) -> str:
         parts.append("residual" if scale == 1.0 else f"residual{scale:g}")
     if cfg.get("action_penalty", 0.0):
         parts.append(f"actpen{cfg['action_penalty']:g}")
+    if cfg.get("max_tracking_error"):
+        parts.append(f"end{cfg['max_tracking_error']:g}")
     if cfg.get("pretrain"):
         parts.append(cfg["pretrain"])
     return "-".join(parts)
