@@ -28,7 +28,15 @@ import yaml
 from dualarm_env import ENV_IDS  # importing dualarm_env registers the ids
 from dualarm_env.validation import real, writable_folder
 from planners import solver_names
-from train.methods import CONSTRAINTS, ActionPenalty, CostPenalty, EndOnDivergence, algo_class, method_tag, policy_env
+from train.methods import (
+    CONSTRAINTS,
+    ActionPenalty,
+    CostPenalty,
+    EndOnDivergence,
+    algo_class,
+    method_tag,
+    policy_env,
+)
 
 ALGOS = ("ppo", "sac", "bc")  # bc: imitation of the RNN planner only (a PPO policy, no RL)
 SHIELDS = ("none", *solver_names())  # every registered solver serves as a shield backend
