@@ -476,6 +476,15 @@ def test_penalty_changes_the_reward_by_exactly_cost_weight_times_cost():
         CostPenalty(plain, -1.0)
 
 
+def _wrapper_names(venv) -> list[str]:
+    """The gym wrappers around a vec env's first env, outermost first."""
+    env, found = venv.envs[0], []
+    while hasattr(env, "env"):
+        found.append(type(env).__name__)
+        env = env.env
+    return found
+
+
 def test_action_penalty_charges_the_policys_own_action_in_training_only():
     """reward - weight * mean(a^2) of the correction (not of the planner's command); the training envs carry
     it, the evaluation env and the evaluation's group do not confuse it with the unpenalised residual."""
@@ -498,17 +507,10 @@ def test_action_penalty_charges_the_policys_own_action_in_training_only():
     with pytest.raises(ValueError, match="action_penalty"):
         ActionPenalty(plain, -0.1)
 
-    def wrappers(venv):
-        env, found = venv.envs[0], []
-        while hasattr(env, "env"):
-            found.append(type(env).__name__)
-            env = env.env
-        return found
-
     cfg = resolve_config({"algo": "ppo", "shield": "rnn", "residual": True, "residual_scale": 0.1,
                           "action_penalty": 0.1})
-    assert "ActionPenalty" in wrappers(_vec_env(cfg, 1, training=True))
-    assert "ActionPenalty" not in wrappers(_vec_env(cfg, 1, training=False))
+    assert "ActionPenalty" in _wrapper_names(_vec_env(cfg, 1, training=True))
+    assert "ActionPenalty" not in _wrapper_names(_vec_env(cfg, 1, training=False))
     unpenalised = {**cfg, "action_penalty": 0.0}
     assert method_tag(cfg) != method_tag(unpenalised) and group_of(cfg) != group_of(unpenalised)
 
@@ -541,16 +543,9 @@ def test_end_on_divergence_ends_training_episodes_far_off_target_only():
     with pytest.raises(ValueError, match="max_tracking_error"):
         EndOnDivergence(plain, 0.0)
 
-    def wrappers(venv):
-        env, found = venv.envs[0], []
-        while hasattr(env, "env"):
-            found.append(type(env).__name__)
-            env = env.env
-        return found
-
     cfg = resolve_config({"algo": "ppo", "shield": "rnn", "max_tracking_error": 0.3})
-    assert "EndOnDivergence" in wrappers(_vec_env(cfg, 1, training=True))
-    assert "EndOnDivergence" not in wrappers(_vec_env(cfg, 1, training=False))
+    assert "EndOnDivergence" in _wrapper_names(_vec_env(cfg, 1, training=True))
+    assert "EndOnDivergence" not in _wrapper_names(_vec_env(cfg, 1, training=False))
     assert method_tag(cfg) == "rnn-end0.3" and group_of(cfg) != group_of({**cfg, "max_tracking_error": None})
 
 
