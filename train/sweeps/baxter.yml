@@ -2,7 +2,9 @@
 #   python -m train sweep train/sweeps/baxter.yml            (resumable: run the same command again)
 # Shielded PPO with early termination (max_tracking_error): on Baxter, PPO behind the shield sat at
 # returns 5-20 for 200k+ steps on 2 of 3 seeds (no violation ends an episode there, and far off target the
-# reward is flat); a trial with episodes ending 0.3 m off target reached 211 by 140k steps (seed 2).
+# reward is flat); a trial with episodes ending 0.3 m off target reached 211 by 140k steps (seed 2). PPO-
+# Lagrangian and cost shaping (no termination by design) stalled the same way (returns 0-67): both also run
+# with the same early termination.
 # Budgets: PPO 500k (flat from ~200k on the modular robot), SAC 200k (at 100k its curves still rose).
 # Residual PPO: planner + 0.1 x policy (on the modular robot x1 lost ~20 return to the policy's imperfect zero).
 log_dir: runs/benchmark
@@ -20,5 +22,7 @@ methods:
   - {algo: bc, bc_steps: 50000, bc_epochs: 30}
   - {algo: ppo, shield: rnn, pretrain: bc, bc_steps: 50000, bc_epochs: 30}
   - {algo: ppo, shield: rnn, max_tracking_error: 0.3}   # training episodes end 0.3 m off target
+  - {algo: ppo, constraint: lagrangian, cost_limit: 1.0, max_tracking_error: 0.3}  # the cost methods stalled too
+  - {algo: ppo, constraint: penalty, cost_weight: 1.0, max_tracking_error: 0.3}
 budgets: {ppo: 500000, sac: 200000}
 overrides: {eval_freq: 20000, eval_episodes: 10, checkpoint_freq: 20000}
