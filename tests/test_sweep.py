@@ -65,7 +65,7 @@ def test_a_killed_sweep_resumes_without_redoing_finished_trials(tmp_path):
     assert list(finished) == ["Modular-v0_none_s0"], finished
     first = (root / "ppo/Modular-v0_none_s0/results.json").stat().st_mtime
     again = _sweep(spec, "--workers", "1")
-    assert again.returncode == 0, again.stderr
+    assert again.returncode == 0, again.stdout[-3000:] + again.stderr
     assert "skipped" in again.stdout and ("resumed" in again.stdout or "trained" in again.stdout)
     assert (root / "ppo/Modular-v0_none_s0/results.json").stat().st_mtime == first  # not redone
     assert set(_returns(root)) == {"Modular-v0_none_s0", "Modular-v0_none_s1"}

@@ -98,10 +98,26 @@ class FixedSeedEval(EvalCallback):
 
 class LastCheckpoint(CheckpointCallback):
     """CheckpointCallback that overwrites one ``{prefix}_last`` checkpoint (a SAC replay buffer is ~80 MB:
-    one per save would fill the disk). ``save_now()`` forces a save."""
+    one per save would fill the disk). ``save_now()`` forces a save.
+
+    Each save writes ``*_last.partial.*`` files and only then renames them over the checkpoint, the model
+    last: a run killed mid-save (a sweep's session ends at any moment) keeps its previous, whole checkpoint
+    instead of a truncated zip that no resume can load."""
+
+    PARTIAL = ".partial"
 
     def _checkpoint_path(self, checkpoint_type: str = "", extension: str = "") -> str:
-        return os.path.join(self.save_path, f"{self.name_prefix}_{checkpoint_type}last.{extension}")
+        return os.path.join(self.save_path, f"{self.name_prefix}_{checkpoint_type}last{self.PARTIAL}.{extension}")
+
+    def _on_step(self) -> bool:
+        saving = self.n_calls % self.save_freq == 0
+        result = super()._on_step()
+        if saving:
+            written = sorted(Path(self.save_path).glob(f"{self.name_prefix}_*last{self.PARTIAL}.*"),
+                             key=lambda path: path.suffix == ".zip")  # the model, which marks a checkpoint, last
+            for path in written:
+                os.replace(path, path.with_name(path.name.replace(self.PARTIAL, "")))
+        return result
 
     def save_now(self, model):
         self.init_callback(model)
