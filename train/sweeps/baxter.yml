@@ -6,6 +6,8 @@
 # Lagrangian and cost shaping (no termination by design) stalled the same way (returns 0-67): both also run
 # with the same early termination.
 # Budgets: PPO 500k (flat from ~200k on the modular robot), SAC 200k (at 100k its curves still rose).
+# Order: the PPO groups first (the early-termination ones were added after the first Baxter results),
+# then SAC and imitation; the evaluation sorts groups by name, so the order only decides what finishes first.
 # Residual PPO: planner + 0.1 x policy (on the modular robot x1 lost ~20 return to the policy's imperfect zero).
 log_dir: runs/benchmark
 envs: [dualarm/Baxter-v0]
@@ -16,13 +18,13 @@ methods:
   - {algo: ppo, constraint: lagrangian, cost_limit: 1.0}
   - {algo: ppo, constraint: penalty, cost_weight: 1.0}
   - {algo: ppo, shield: rnn, residual: true, residual_scale: 0.1}   # planner + 0.1 x policy
+  - {algo: ppo, shield: rnn, max_tracking_error: 0.3}   # training episodes end 0.3 m off target
+  - {algo: ppo, constraint: lagrangian, cost_limit: 1.0, max_tracking_error: 0.3}  # the cost methods stalled too
+  - {algo: ppo, constraint: penalty, cost_weight: 1.0, max_tracking_error: 0.3}
   - {algo: sac, shield: none}
   - {algo: sac, shield: rnn}
   - {algo: sac, constraint: lagrangian, cost_limit: 1.0}
   - {algo: bc, bc_steps: 50000, bc_epochs: 30}
   - {algo: ppo, shield: rnn, pretrain: bc, bc_steps: 50000, bc_epochs: 30}
-  - {algo: ppo, shield: rnn, max_tracking_error: 0.3}   # training episodes end 0.3 m off target
-  - {algo: ppo, constraint: lagrangian, cost_limit: 1.0, max_tracking_error: 0.3}  # the cost methods stalled too
-  - {algo: ppo, constraint: penalty, cost_weight: 1.0, max_tracking_error: 0.3}
 budgets: {ppo: 500000, sac: 200000}
 overrides: {eval_freq: 20000, eval_episodes: 10, checkpoint_freq: 20000}
