@@ -95,6 +95,61 @@ def test_a_checkpoint_save_killed_midway_keeps_the_previous_checkpoint(tmp_path)
     PPO.load(checkpoint, device="cpu")
 
 
+@pytest.mark.parametrize("legacy", [False, True], ids=["with record", "checkpoint without record"])
+def test_a_run_killed_after_its_checkpoint_resumes_without_counting_the_lost_steps_twice(tmp_path, monkeypatch,
+                                                                                         legacy):
+    """Two envs, killed at 1024 steps, checkpointed at 768: the resumed run drops the episodes (1000) and
+    the evaluation (1024) the killed chunk logged after 768, so its logs read as one uninterrupted run; its
+    wall-clock adds the chunk's time up to the checkpoint (from the Monitor's clock for an older one)."""
+    from train import run
+    from train.callbacks import SafetyCallback
+
+    config = {"algo": "ppo", "shield": "none", "n_envs": 2, "log_dir": str(tmp_path), "eval_freq": 512,
+              "eval_episodes": 1, "checkpoint_freq": 768, "progress_bar": False, "timesteps": 1536,
+              "env_kwargs": {"terminate_on_violation": False},  # every episode 250 steps long
+              "hyperparams": {"n_steps": 64, "batch_size": 64, "n_epochs": 1}}
+    write_rows = SafetyCallback._on_rollout_end
+
+    def killed_at_1024(self):
+        write_rows(self)
+        if self.num_timesteps >= 1024:
+            raise KeyboardInterrupt("the session ends")
+
+    monkeypatch.setattr(SafetyCallback, "_on_rollout_end", killed_at_1024)
+    with pytest.raises(KeyboardInterrupt):
+        run(config)
+    monkeypatch.undo()
+    d = tmp_path / "ppo" / "Modular-v0_none_s0"
+    record = d / "checkpoints" / "model_progress_last.json"
+    progress = json.loads(record.read_text())
+    assert progress["timesteps"] == 768 and progress["wall_time"] > 0
+    if legacy:
+        record.unlink()
+        clock = max(float(path.read_text().splitlines()[2].split(",")[2])  # each env's first episode
+                    for path in (d / "monitor").glob("*.csv"))
+    with open(d / "safety.csv") as f:
+        assert [int(r["timesteps"]) for r in csv.DictReader(f)] == [500, 500, 1000, 1000]  # the killed chunk's
+    assert list(np.load(d / "evaluations.npz")["timesteps"]) == [512, 1024]
+
+    results = run({**config, "resume": True})
+    with open(d / "safety.csv") as f:
+        rows = list(csv.DictReader(f))
+    steps = [int(r["timesteps"]) for r in rows]
+    assert steps[:2] == [500, 500] and steps == sorted(steps) and steps[2] > 768 and steps[-1] == 1536
+    lengths = [int(line.split(",")[1]) for path in sorted((d / "monitor").glob("*.csv"))
+               for line in path.read_text().splitlines() if line[0].isdigit() or line[0] == "-"]
+    assert len(lengths) == results["episodes"] == int(rows[-1]["episodes"]) == len(steps) - 1 == 4
+    assert sum(lengths) <= results["timesteps"]  # no episode counted twice
+    evaluations = list(np.load(d / "evaluations.npz")["timesteps"])
+    assert evaluations == [512, 768 + 512, 1536]
+    resumed_wall = (results["timesteps"] - 768) / results["fps"]
+    earlier = results["wall_time"] - resumed_wall
+    if legacy:  # the Monitor's clock at the last kept episodes (500 steps), under the checkpoint's time
+        assert earlier == pytest.approx(clock, abs=0.05) and clock < progress["wall_time"]
+    else:
+        assert earlier == pytest.approx(progress["wall_time"], abs=0.05)
+
+
 def test_resume_continues_to_target(runs):
     from train import run
 

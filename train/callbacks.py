@@ -4,7 +4,10 @@ single overwritten checkpoint for resuming."""
 from __future__ import annotations
 
 import csv
+import json
 import os
+import time
+import zipfile
 from pathlib import Path
 
 from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, EvalCallback
@@ -102,15 +105,33 @@ class LastCheckpoint(CheckpointCallback):
 
     Each save writes ``*_last.partial.*`` files and only then renames them over the checkpoint, the model
     last: a run killed mid-save (a sweep's session ends at any moment) keeps its previous, whole checkpoint
-    instead of a truncated zip that no resume can load."""
+    instead of a truncated zip that no resume can load. With the model goes ``{prefix}_progress_last.json``:
+    its timesteps, the run's wall-clock so far (``wall_offset``, the time of earlier chunks and BC, plus
+    this chunk's), the line count of every file in ``monitor_dir`` and ``record`` (the run's BC record),
+    so that a resume can drop what a killed chunk logged after its checkpoint (``roll_back_logs``)."""
 
     PARTIAL = ".partial"
+
+    def __init__(self, *args, monitor_dir=None, wall_offset: float = 0.0, record: dict | None = None, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.monitor_dir, self.wall_offset, self._start = monitor_dir, wall_offset, time.perf_counter()
+        self.record = record or {}
 
     def _checkpoint_path(self, checkpoint_type: str = "", extension: str = "") -> str:
         return os.path.join(self.save_path, f"{self.name_prefix}_{checkpoint_type}last{self.PARTIAL}.{extension}")
 
+    def _write_progress(self):
+        logs = sorted(Path(self.monitor_dir).glob("*.csv")) if self.monitor_dir else []
+        progress = {**self.record, "timesteps": int(self.num_timesteps),
+                    "wall_time": round(self.wall_offset + time.perf_counter() - self._start, 2),
+                    "log_lines": {path.name: _line_count(path) for path in logs}}
+        Path(self._checkpoint_path("progress_", "json")).write_text(json.dumps(progress))
+
     def _on_step(self) -> bool:
         saving = self.n_calls % self.save_freq == 0
+        if saving:
+            os.makedirs(self.save_path, exist_ok=True)
+            self._write_progress()
         result = super()._on_step()
         if saving:
             written = sorted(Path(self.save_path).glob(f"{self.name_prefix}_*last{self.PARTIAL}.*"),
@@ -123,3 +144,53 @@ class LastCheckpoint(CheckpointCallback):
         self.init_callback(model)
         self.n_calls = 0
         self._on_step()
+
+
+def _line_count(path: Path) -> int:
+    with open(path, "rb") as f:
+        return sum(1 for _ in f)
+
+
+def checkpoint_progress(checkpoint: Path) -> dict:
+    """The progress record saved with ``checkpoint`` (``LastCheckpoint``); for a checkpoint written before
+    the record existed, its timesteps from the model zip alone."""
+    record = checkpoint.with_name(checkpoint.name.replace("_last.zip", "_progress_last.json"))
+    if record.exists():
+        return json.loads(record.read_text())
+    with zipfile.ZipFile(checkpoint) as archive:
+        return {"timesteps": int(json.loads(archive.read("data"))["num_timesteps"])}
+
+
+def roll_back_logs(run_dir: Path, progress: dict, n_envs: int) -> float | None:
+    """Drop what a killed chunk logged after its last checkpoint: the resumed chunk trains those steps
+    again, so keeping them would count their episodes, collisions and violations twice.
+
+    safety.csv keeps its rows up to the checkpoint's timesteps; each Monitor CSV its first lines as the
+    progress record counted them. A checkpoint without a record (written before it existed) keeps the
+    episodes whose summed lengths fit in ``timesteps / n_envs`` (exact for a run's first chunk) and
+    returns the Monitor's clock at the last kept episode: the chunk's wall-clock up to its checkpoint
+    (None when the record has it, or nothing was logged)."""
+    steps = progress["timesteps"]
+    safety = Path(run_dir) / "safety.csv"
+    if safety.exists():
+        lines = safety.read_text().splitlines(keepends=True)
+        kept = lines[:1] + [line for line in lines[1:] if int(float(line.split(",", 1)[0])) <= steps]
+        safety.write_text("".join(kept))
+    clock = None
+    for path in sorted((Path(run_dir) / "monitor").glob("*.csv")):
+        lines = path.read_text().splitlines(keepends=True)
+        if "log_lines" in progress:
+            keep = progress["log_lines"].get(path.name, 0)
+        else:
+            keep, length = 0, 0
+            for i, line in enumerate(lines):
+                fields = line.rstrip("\n").split(",")
+                if line.startswith("#") or fields[0] == "r":
+                    keep = i + 1
+                    continue
+                length += int(fields[1])
+                if length * n_envs > steps:
+                    break
+                keep, clock = i + 1, max(clock or 0.0, float(fields[2]))
+        path.write_text("".join(lines[:keep]))
+    return clock

@@ -281,8 +281,9 @@ def _vec_env(cfg, n_envs, monitor_dir=None, normalize=False, training=True):
 
 
 # ------------------------------------------------------------------------------------------------------
-def _callbacks(cfg, run_dir: Path, eval_env, resumed: bool):
-    """Safety counters, periodic evaluation and checkpoints, each resuming from what the folder holds."""
+def _callbacks(cfg, run_dir: Path, eval_env, progress: dict | None, wall_offset: float, record: dict):
+    """Safety counters, periodic evaluation and checkpoints, each resuming from what the folder holds
+    (``progress``: the checkpoint's record, None for a fresh run; ``record``: kept in every new one)."""
     from train.callbacks import FixedSeedEval, LastCheckpoint, SafetyCallback
 
     n = cfg["n_envs"]
@@ -292,16 +293,18 @@ def _callbacks(cfg, run_dir: Path, eval_env, resumed: bool):
                               log_path=str(run_dir), best_model_save_path=str(run_dir), deterministic=True,
                               verbose=cfg["verbose"])
     npz = run_dir / "evaluations.npz"
-    if resumed and npz.exists():  # keep the earlier evaluations: EvalCallback rewrites the file
+    if progress is not None and npz.exists():  # keep the evaluations up to the checkpoint: EvalCallback rewrites the file
         data = np.load(npz)
-        evaluation.evaluations_timesteps = list(data["timesteps"])
-        evaluation.evaluations_results = [list(r) for r in data["results"]]
-        evaluation.evaluations_length = [list(r) for r in data["ep_lengths"]]
-        evaluation.best_mean_reward = float(np.max(np.mean(data["results"], axis=1)))
+        kept = data["timesteps"] <= progress["timesteps"]
+        evaluation.evaluations_timesteps = list(data["timesteps"][kept])
+        evaluation.evaluations_results = [list(r) for r in data["results"][kept]]
+        evaluation.evaluations_length = [list(r) for r in data["ep_lengths"][kept]]
+        if kept.any():
+            evaluation.best_mean_reward = float(np.max(np.mean(data["results"][kept], axis=1)))
     checkpoint = LastCheckpoint(
         save_freq=max(cfg["checkpoint_freq"] // n, 1) if cfg["checkpoint_freq"] else 10**12,
         save_path=str(run_dir / "checkpoints"), name_prefix="model", save_replay_buffer=True,
-        save_vecnormalize=True)
+        save_vecnormalize=True, monitor_dir=run_dir / "monitor", wall_offset=wall_offset, record=record)
     return safety, evaluation, checkpoint
 
 
@@ -334,6 +337,15 @@ def run(config: dict) -> dict:
     run_dir = run_dir_of(cfg)
     cfg, checkpoint = _prepare_folder(cfg, run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
+    progress, wall_offset, earlier = None, 0.0, {}  # wall_offset: the run's earlier chunks (and its BC)
+    if checkpoint is not None:
+        from train.callbacks import checkpoint_progress, roll_back_logs
+
+        progress = checkpoint_progress(checkpoint)
+        clock = roll_back_logs(run_dir, progress, cfg["n_envs"])
+        if (run_dir / "results.json").exists():  # a finished run resumed to a larger budget
+            earlier = json.loads((run_dir / "results.json").read_text())
+        wall_offset = progress.get("wall_time") or earlier.get("wall_time") or clock or 0.0
     stored = {k: v for k, v in cfg.items() if k != "command"}
     (run_dir / "config.yml").write_text(yaml.safe_dump(stored, sort_keys=False))
     with open(run_dir / "command.txt", "a") as f:
@@ -369,8 +381,10 @@ def run(config: dict) -> dict:
             obs, actions = collect_expert(cfg["env"], cfg["bc_steps"], seed=cfg["seed"] + 20_000)
             bc = pretrain(model, obs, actions, epochs=cfg["bc_epochs"], seed=cfg["seed"])
             bc["wall_time"] = round(time.perf_counter() - bc_start, 2)  # expert rollouts + fitting
+            wall_offset = bc["wall_time"]
 
-    callbacks = _callbacks(cfg, run_dir, eval_env, resumed=checkpoint is not None)
+    bc = bc or (progress or {}).get("bc") or earlier.get("bc")  # a resumed run keeps its first chunk's BC record
+    callbacks = _callbacks(cfg, run_dir, eval_env, progress, wall_offset, {"bc": bc} if bc else {})
     safety, evaluation, saver = callbacks
     remaining = 0 if cfg["algo"] == "bc" else max(cfg["timesteps"] - model.num_timesteps, 0)
     if cfg["algo"] == "bc":  # no learn(): give the model the logger learn() would have set up
@@ -382,8 +396,7 @@ def run(config: dict) -> dict:
         model.learn(remaining, callback=list(callbacks), tb_log_name=cfg["algo"], progress_bar=cfg["progress_bar"],
                     reset_num_timesteps=checkpoint is None)
     wall = time.perf_counter() - start
-    earlier = json.loads((run_dir / "results.json").read_text()) if (run_dir / "results.json").exists() else {}
-    total_wall = wall + (bc["wall_time"] if bc else 0.0) + (earlier.get("wall_time", 0.0) if checkpoint else 0.0)
+    total_wall = wall_offset + wall
     if remaining or checkpoint is None:  # a resumed run already at its target has nothing new to save
         model.save(run_dir / "model.zip")
         if normalize:
@@ -411,8 +424,6 @@ def run(config: dict) -> dict:
         results["lagrange_multiplier"] = model.multiplier.value
     if bc is not None:
         results["bc"] = bc
-    elif earlier:  # keep the BC record of the first chunk
-        results["bc"] = earlier.get("bc")
     (run_dir / "results.json").write_text(json.dumps(results, indent=2))
     env.close()
     eval_env.close()
