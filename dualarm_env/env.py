@@ -54,7 +54,7 @@ class DualArmEnv(gym.Env):
 
     The reward is the task's (``Task.reward``); ``info`` holds ``cost``, ``cost_collision``,
     ``cost_joint_limit`` (each kind 1 if any substep of the step violated it), ``violations`` (per kind:
-    substeps in violation and the first one), ``min_distance``, ``tracking_error``, ``is_success``,
+    substeps in violation and the first one, -1 if none), ``min_distance``, ``tracking_error``, ``is_success``,
     ``termination_reason`` (the first violation kind, when it ended the episode) and, when shielded,
     the shield's decisions (README). With ``terminate_on_violation=False`` violations are costed, not ended.
     """

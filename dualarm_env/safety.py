@@ -66,7 +66,10 @@ class SafetyMonitor:
         return {
             "cost": sum(costs.values()),
             **costs,
-            "violations": {kind: {"substeps": self.counts[kind], "first_substep": self.first[kind]} for kind in KINDS},
+            # -1, not None, when a kind did not occur: a vector env stacks each entry into one int array
+            "violations": {kind: {"substeps": self.counts[kind],
+                                  "first_substep": -1 if self.first[kind] is None else self.first[kind]}
+                           for kind in KINDS},
             "min_distance": float(self.min_distance),
         }
 

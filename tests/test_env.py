@@ -168,10 +168,18 @@ def test_rgb_array_frame_shape(env_id):
 
 
 def test_make_vec_and_sb3_vec_envs(env_id):
-    vec = gym.make_vec(env_id, num_envs=2, vectorization_mode="sync")
+    vec = gym.make_vec(env_id, num_envs=2, vectorization_mode="sync", terminate_on_violation=False)
     obs, _ = vec.reset(seed=0)
     assert obs.shape == (2,) + gym.spec(env_id).make().observation_space.shape
-    vec.step(vec.action_space.sample())
+    # env 0 runs into a limit while env 1 stands still: their infos must stack (no None beside an int)
+    actions = np.zeros((2,) + vec.single_action_space.shape, dtype=np.float32)
+    actions[0] = 1.0
+    for _ in range(40):
+        _, _, _, _, info = vec.step(actions)
+        if info["violations"]["joint_limit"]["substeps"][0] > 0:
+            break
+    first = info["violations"]["joint_limit"]["first_substep"]
+    assert first[0] >= 0 and first[1] == -1 and info["violations"]["joint_limit"]["substeps"][1] == 0
     vec.close()
 
     from stable_baselines3.common.env_util import make_vec_env
