@@ -6,7 +6,7 @@
         best_model.zip  evaluations.npz         EvalCallback: deterministic, same shield, separate env
         monitor/{rank}.monitor.csv              per-episode return, length, cost columns, ep_* safety sums
         safety.csv                              cumulative training-time collisions / limit violations
-        checkpoints/                            last checkpoint (+ replay buffer for SAC) for ``resume``
+        checkpoints/                            last checkpoint (+ replay buffer for SAC, progress record) for ``resume``
         tb/                                     TensorBoard logs (incl. safety/*)
 
 No global state beyond ``torch.set_num_threads``: the same function runs under a CLI, a process pool or
