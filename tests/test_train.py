@@ -108,14 +108,11 @@ def test_a_run_killed_after_its_checkpoint_resumes_without_counting_the_lost_ste
               "eval_episodes": 1, "checkpoint_freq": 768, "progress_bar": False, "timesteps": 1536,
               "env_kwargs": {"terminate_on_violation": False},  # every episode 250 steps long
               "hyperparams": {"n_steps": 64, "batch_size": 64, "n_epochs": 1}}
-    write_rows = SafetyCallback._on_rollout_end
-
     def killed_at_1024(self):
-        write_rows(self)
         if self.num_timesteps >= 1024:
             raise KeyboardInterrupt("the session ends")
 
-    monkeypatch.setattr(SafetyCallback, "_on_rollout_end", killed_at_1024)
+    monkeypatch.setattr(SafetyCallback, "_on_rollout_end", killed_at_1024, raising=False)
     with pytest.raises(KeyboardInterrupt):
         run(config)
     monkeypatch.undo()
@@ -148,6 +145,36 @@ def test_a_run_killed_after_its_checkpoint_resumes_without_counting_the_lost_ste
         assert earlier == pytest.approx(clock, abs=0.05) and clock < progress["wall_time"]
     else:
         assert earlier == pytest.approx(progress["wall_time"], abs=0.05)
+
+
+def test_episodes_finished_before_a_mid_rollout_checkpoint_are_kept(tmp_path, monkeypatch):
+    """Checkpointed at 544, inside a rollout (192 steps each) whose episodes ended at 500, killed at 560
+    before that rollout ends: the resumed run's safety.csv still has those episodes, as its Monitor does."""
+    from train import run
+    from train.callbacks import SafetyCallback
+
+    config = {"algo": "ppo", "shield": "none", "n_envs": 2, "log_dir": str(tmp_path), "eval_freq": 0,
+              "eval_episodes": 1, "checkpoint_freq": 544, "progress_bar": False, "timesteps": 1152,
+              "env_kwargs": {"terminate_on_violation": False},
+              "hyperparams": {"n_steps": 96, "batch_size": 64, "n_epochs": 1}}
+    count_episodes = SafetyCallback._on_step
+
+    def killed_at_560(self):
+        if self.num_timesteps >= 560:
+            raise KeyboardInterrupt("the session ends")
+        return count_episodes(self)
+
+    monkeypatch.setattr(SafetyCallback, "_on_step", killed_at_560)
+    with pytest.raises(KeyboardInterrupt):
+        run(config)
+    monkeypatch.undo()
+    results = run({**config, "resume": True})
+    d = tmp_path / "ppo" / "Modular-v0_none_s0"
+    with open(d / "safety.csv") as f:
+        steps = [int(r["timesteps"]) for r in csv.DictReader(f)]
+    assert steps[:2] == [500, 500] and steps[2] > 544
+    assert results["episodes"] == sum(line[0].isdigit() for path in (d / "monitor").glob("*.csv")
+                                      for line in path.read_text().splitlines())
 
 
 def test_resume_continues_to_target(runs):

@@ -31,7 +31,8 @@ class SafetyCallback(BaseCallback):
     """Counts collisions, joint-limit violations and shield interventions of finished training episodes.
 
     Reads the ``ep_*`` sums that ``EpisodeSafety`` puts in the final info; logs ``safety/*`` to TensorBoard
-    and appends a row to ``safety.csv`` per finished episode. Continues the totals of an existing file.
+    and appends a row to ``safety.csv`` per finished episode, as it finishes. Continues the totals of an
+    existing file.
     """
 
     def __init__(self, path, verbose: int = 0):
@@ -58,13 +59,14 @@ class SafetyCallback(BaseCallback):
             self.logger.record_mean("safety/ep_shield_correction", info["ep_shield_correction"])
             self._rows.append((self.num_timesteps, self.episodes, self.collisions, self.limits,
                                self.interventions))
+        self._write_rows()  # at once: a checkpoint's progress record covers every finished episode
         self.logger.record("safety/total_collisions", self.collisions)
         self.logger.record("safety/total_joint_limit_violations", self.limits)
         self.logger.record("safety/total_shield_interventions", self.interventions)
         self.logger.record("safety/episodes", self.episodes)
         return True
 
-    def _on_rollout_end(self):
+    def _write_rows(self):
         if not self._rows:
             return
         with open(self.path, "a", newline="") as f:
@@ -73,7 +75,7 @@ class SafetyCallback(BaseCallback):
 
     def _on_training_end(self):  # a last row at the final timestep, so the file covers the whole budget
         self._rows.append((self.num_timesteps, self.episodes, self.collisions, self.limits, self.interventions))
-        self._on_rollout_end()
+        self._write_rows()
 
     def totals(self) -> dict:
         return {"episodes": self.episodes, "train_collisions": self.collisions,
