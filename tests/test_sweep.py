@@ -86,14 +86,14 @@ def test_bad_sweep_files_fail_before_any_trial(text, match, tmp_path):
 def test_the_shipped_sweep_files_resolve():
     """Every file in train/sweeps/ names valid trials (the benchmark's grids: 10 methods x 3 seeds, shielded
     PPO with early termination as an 11th; on the modular robot the residual at scale 1, on Baxter the cost
-    methods with early termination too)."""
+    methods and shielded SAC with early termination too)."""
     from pathlib import Path
 
     from train.sweep import load_spec, trials
 
     files = sorted((Path(__file__).resolve().parents[1] / "train" / "sweeps").glob("*.yml"))
     counts = {f.stem: len(trials(load_spec(f))) for f in files}
-    assert counts == {"modular": 36, "baxter": 39, "readme_small": 12}
+    assert counts == {"modular": 36, "baxter": 42, "readme_small": 12}
 
 
 def test_a_failing_trial_is_reported_and_the_others_go_on(tmp_path):
