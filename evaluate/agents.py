@@ -528,9 +528,11 @@ def learning_curves(records: list[dict], out: Path):
                     title="training-time violations")
         for ax in axes:
             ax.grid(alpha=0.3)
-            ax.legend(fontsize=8)
+        handles, labels = axes[0].get_legend_handles_labels()
+        if handles:  # one legend below both panels: inside either it hid the curves once there were ~10 groups
+            fig.legend(handles, labels, fontsize=8, ncol=3, loc="upper center", bbox_to_anchor=(0.5, 0.0))
         fig.tight_layout()
-        fig.savefig(out / f"learning_curves_{env_id.split('/')[-1]}.png", dpi=120)
+        fig.savefig(out / f"learning_curves_{env_id.split('/')[-1]}.png", dpi=120, bbox_inches="tight")
         plt.close(fig)
 
 
