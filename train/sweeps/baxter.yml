@@ -8,8 +8,9 @@
 # Budgets: PPO 500k (flat from ~200k on the modular robot), SAC 200k (at 100k its curves still rose).
 # Order: the PPO groups first (the early-termination ones were added after the first Baxter results),
 # then SAC and imitation; the evaluation sorts groups by name, so the order only decides what finishes first.
-# Shielded SAC with early termination: added after shielded SAC (no termination) ended at 35 / 50 (s0 / s1,
-# training-time evaluations) with the modular robot's SAC hyperparameters; it runs last.
+# Shielded SAC with early termination: added after shielded SAC (no termination) ended at 35 / 61 / 68
+# (training-time evaluations at 200k; 39.5 on the 50 tasks) with the modular robot's SAC hyperparameters;
+# it runs last.
 # Residual PPO: planner + 0.1 x policy (on the modular robot x1 lost ~20 return to the policy's imperfect zero).
 log_dir: runs/benchmark
 envs: [dualarm/Baxter-v0]
@@ -28,6 +29,6 @@ methods:
   - {algo: sac, constraint: lagrangian, cost_limit: 1.0}
   - {algo: bc, bc_steps: 50000, bc_epochs: 30}
   - {algo: ppo, shield: rnn, pretrain: bc, bc_steps: 50000, bc_epochs: 30}
-  - {algo: sac, shield: rnn, max_tracking_error: 0.3}   # shielded SAC sat at 35-57 by 200k, like shielded PPO
+  - {algo: sac, shield: rnn, max_tracking_error: 0.3}   # shielded SAC stalled at 35-68, like shielded PPO
 budgets: {ppo: 500000, sac: 200000}
 overrides: {eval_freq: 20000, eval_episodes: 10, checkpoint_freq: 20000}
