@@ -10,7 +10,7 @@
 # then SAC and imitation; the evaluation sorts groups by name, so the order only decides what finishes first.
 # Shielded SAC with early termination: added after shielded SAC (no termination) ended at 35 / 61 / 68
 # (training-time evaluations at 200k; 39.5 on the 50 tasks) with the modular robot's SAC hyperparameters;
-# it runs last.
+# it ran last: 161.3 on the 50 tasks (153-167 per run), 0 training violations.
 # Residual PPO: planner + 0.1 x policy (on the modular robot x1 lost ~20 return to the policy's imperfect zero).
 log_dir: runs/benchmark
 envs: [dualarm/Baxter-v0]
@@ -29,6 +29,6 @@ methods:
   - {algo: sac, constraint: lagrangian, cost_limit: 1.0}
   - {algo: bc, bc_steps: 50000, bc_epochs: 30}
   - {algo: ppo, shield: rnn, pretrain: bc, bc_steps: 50000, bc_epochs: 30}
-  - {algo: sac, shield: rnn, max_tracking_error: 0.3}   # shielded SAC stalled at 35-68, like shielded PPO
+  - {algo: sac, shield: rnn, max_tracking_error: 0.3}   # shielded SAC stalled at 35-68
 budgets: {ppo: 500000, sac: 200000}
 overrides: {eval_freq: 20000, eval_episodes: 10, checkpoint_freq: 20000}
