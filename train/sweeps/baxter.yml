@@ -10,7 +10,8 @@
 # then SAC and imitation; the evaluation sorts groups by name, so the order only decides what finishes first.
 # Shielded SAC with early termination: added after shielded SAC (no termination) ended at 35 / 61 / 68
 # (training-time evaluations at 200k; 39.5 on the 50 tasks) with the modular robot's SAC hyperparameters;
-# it ran last: 161.3 on the 50 tasks (153-167 per run), 0 training violations.
+# it ran last: 161.3 on the 50 tasks (153-167 per run), 0 training violations; resumed to 400k
+# (copies of the runs, --timesteps 400000 --resume): 213.4, still rising slowly.
 # Residual PPO: planner + 0.1 x policy (on the modular robot x1 lost ~20 return to the policy's imperfect zero).
 log_dir: runs/benchmark
 envs: [dualarm/Baxter-v0]
