@@ -37,7 +37,7 @@ from dualarm_env.observations import tracking_observation
 from dualarm_env.robots import get_robot
 from dualarm_env.safety import KINDS, SafetyMonitor
 from dualarm_env.sim import BulletSim
-from dualarm_env.tasks import TASK_SPLITS, make_task, task_generator
+from dualarm_env.tasks import TASK_SPLITS, TaskStream, make_task
 from dualarm_env.validation import boolean, choice, integer, real
 
 TERMINATION_REASONS = (None, *KINDS)  # values of info["termination_reason"]
@@ -76,7 +76,7 @@ class DualArmEnv(gym.Env):
         self.task_name = self.task.name
         #: "train" (default) or "eval": the stream random tasks are drawn from (``tasks.task_generator``)
         self.task_split = choice("task_split", task_split, TASK_SPLITS)
-        self._task_rng, self._task_parent = None, None
+        self._task_stream = TaskStream(self.task_split)
         self.mode = choice("mode", mode, MODES)
         self.control_dt = real("control_dt", control_dt, 0.0, 1.0)
         self.physics_dt = real("physics_dt", physics_dt, 0.0, 0.05, what="in (0, 0.05] s for stable contacts")
@@ -148,7 +148,7 @@ class DualArmEnv(gym.Env):
     def reset(self, *, seed=None, options=None):
         self._check_open()
         super().reset(seed=seed)
-        q0, self.reference = self.task.start(self._task_stream(seed))
+        q0, self.reference = self.task.start(self._task_stream.generator(self.np_random, seed is not None))
         self.q, self.qdot, self.sim_time = q0.copy(), np.zeros_like(q0), 0.0
         self._last_action = np.zeros_like(q0)
         self.sim.set_state(self.q, self.qdot)
@@ -161,15 +161,6 @@ class DualArmEnv(gym.Env):
                 **{f"cost_{kind}": 0.0 for kind in KINDS}, "termination_reason": None,
                 "is_success": self.task.is_success(errors), "sim_time": 0.0}
         return self._observation(), info
-
-    def _task_stream(self, seed):
-        """The split's generator: ``np_random`` for "train"; for "eval" its child stream, made anew at a
-        seeded reset (or when ``np_random`` was replaced) and continued by the resets after it."""
-        if self.task_split == "train":
-            return self.np_random
-        if seed is not None or self._task_parent is not self.np_random:
-            self._task_rng, self._task_parent = task_generator(self.np_random, self.task_split), self.np_random
-        return self._task_rng
 
     def step(self, action):
         self._check_open()

@@ -1,5 +1,7 @@
 """The observation, declared once: each term's name, size, bounds and getter generate the space, the
-layout (name -> slice) and the vector, so the three cannot drift apart."""
+layout (name -> slice) and the vector, so the three cannot drift apart. A frame holds what the terms read
+(``tracking_observation``: ``q``, ``qdot``, ``ee``, ``x_d``, ``xdot_d`` and the pair distances ``d``), for one
+env or, with a leading sub-env axis, for a batch."""
 
 from __future__ import annotations
 
@@ -35,8 +37,12 @@ class ObservationSpec:
         self.space = spaces.Box(low, high, dtype=np.float32)
 
     def vector(self, env) -> np.ndarray:
-        frame = self.prepare(env)
-        obs = np.concatenate([term.get(frame) for term in self.terms])
+        return self.from_frame(self.prepare(env))
+
+    def from_frame(self, frame) -> np.ndarray:
+        """The observation of a frame, or a batch of them: each term's getter keeps leading (batch) axes,
+        so a frame of arrays with a leading sub-env axis gives (N, size) (the batched vector env's)."""
+        obs = np.concatenate([term.get(frame) for term in self.terms], axis=-1)
         return np.clip(obs, self.space.low, self.space.high).astype(np.float32)
 
 
@@ -49,6 +55,9 @@ def tracking_observation(robot) -> ObservationSpec:
     axes = list(robot.task_axes)
     reach = np.full(2 * m, 5.0)
 
+    def flat(x):  # (..., 2, m) -> (..., 2 m): one arm after the other, batch axes kept
+        return x.reshape(*x.shape[:-2], -1)
+
     def prepare(env):
         x_d, xdot_d = env.target()
         return {"q": env.q, "qdot": env.qdot, "ee": env.state.ee[:, axes], "x_d": x_d, "xdot_d": xdot_d,
@@ -57,15 +66,15 @@ def tracking_observation(robot) -> ObservationSpec:
     return ObservationSpec([
         ObservationTerm("q", n, q_lower - 1.0, q_upper + 1.0, lambda f: f["q"], "joint angles (rad)"),
         ObservationTerm("qdot", n, -1.5 * qdot_max, 1.5 * qdot_max, lambda f: f["qdot"], "joint velocities (rad/s)"),
-        ObservationTerm("ee", 2 * m, np.tile(lo_ws, 2), np.tile(hi_ws, 2), lambda f: f["ee"].ravel(),
+        ObservationTerm("ee", 2 * m, np.tile(lo_ws, 2), np.tile(hi_ws, 2), lambda f: flat(f["ee"]),
                         "hand positions x_1, x_2 in task space (m)"),
-        ObservationTerm("x_d", 2 * m, np.tile(lo_ws, 2), np.tile(hi_ws, 2), lambda f: f["x_d"].ravel(),
+        ObservationTerm("x_d", 2 * m, np.tile(lo_ws, 2), np.tile(hi_ws, 2), lambda f: flat(f["x_d"]),
                         "references x_1d, x_2d (m)"),
-        ObservationTerm("xdot_d", 2 * m, -reach, reach, lambda f: f["xdot_d"].ravel(), "reference velocities (m/s)"),
-        ObservationTerm("error", 2 * m, -reach, reach, lambda f: (f["x_d"] - f["ee"]).ravel(),
+        ObservationTerm("xdot_d", 2 * m, -reach, reach, lambda f: flat(f["xdot_d"]), "reference velocities (m/s)"),
+        ObservationTerm("error", 2 * m, -reach, reach, lambda f: flat(f["x_d"] - f["ee"]),
                         "tracking errors x_d - x (m)"),
-        ObservationTerm("min_distance_arm1", a, np.zeros(a), np.full(a, 5.0), lambda f: f["d"].min(axis=1),
+        ObservationTerm("min_distance_arm1", a, np.zeros(a), np.full(a, 5.0), lambda f: f["d"].min(axis=-1),
                         "per key point of arm 1: distance to the nearest key point of arm 2 (m)"),
-        ObservationTerm("min_distance_arm2", b, np.zeros(b), np.full(b, 5.0), lambda f: f["d"].min(axis=0),
+        ObservationTerm("min_distance_arm2", b, np.zeros(b), np.full(b, 5.0), lambda f: f["d"].min(axis=-2),
                         "per key point of arm 2: distance to the nearest key point of arm 1 (m)"),
     ], prepare)

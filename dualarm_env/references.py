@@ -43,3 +43,23 @@ def fixed_point(x) -> Ellipse:
 
 def ellipse(centre, a, b, omega) -> Ellipse:
     return Ellipse(np.array(centre, float), np.array(a, float), np.array(b, float), float(omega))
+
+
+class ReferenceBatch:
+    """The references of N sub-envs as arrays, evaluated together: row i holds sub-env i's ``DualReference``
+    (``set(i, reference)``); ``__call__(t)`` with t (N,) gives x_d, xdot_d of shape (N, 2, m), each entry
+    computed as ``Ellipse.__call__`` computes it."""
+
+    def __init__(self, num_envs: int, m: int):
+        self.centre, self.a, self.b = (np.zeros((num_envs, 2, m)) for _ in range(3))
+        self.omega = np.zeros((num_envs, 2, 1))
+
+    def set(self, i: int, reference: DualReference):
+        for arm, ellipse in enumerate(reference.arms):
+            self.centre[i, arm], self.a[i, arm], self.b[i, arm] = ellipse.centre, ellipse.a, ellipse.b
+            self.omega[i, arm, 0] = ellipse.omega
+
+    def __call__(self, t):
+        angle = self.omega * np.asarray(t, dtype=float)[:, None, None]
+        c, s = np.cos(angle), np.sin(angle)
+        return self.centre + self.a * c + self.b * s, self.omega * (self.b * c - self.a * s)

@@ -8,13 +8,15 @@ from gymnasium.envs.registration import register, registry
 from dualarm_env.robots import registry as robots
 
 ENTRY_POINT = "dualarm_env.env:DualArmEnv"
+VECTOR_ENTRY_POINT = "dualarm_env.vector:make_vector_env"  # gymnasium.make_vec(id, num_envs=N, ...)
 
 
 def register_id(env_id: str, entry: robots.EnvEntry):
-    """(Re-)register ``env_id`` with Gymnasium: a DualArmEnv of the entry's robot and defaults."""
+    """(Re-)register ``env_id`` with Gymnasium: a DualArmEnv of the entry's robot and defaults, and its vector
+    env (dualarm_env/vector.py)."""
     if env_id in registry:
         del registry[env_id]
-    register(id=env_id, entry_point=ENTRY_POINT, kwargs={"robot": entry.robot, **entry.env_kwargs},
+    register(id=env_id, entry_point=ENTRY_POINT, vector_entry_point=VECTOR_ENTRY_POINT, kwargs={"robot": entry.robot, **entry.env_kwargs},
              max_episode_steps=entry.max_episode_steps)
 
 

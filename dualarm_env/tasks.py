@@ -50,6 +50,23 @@ def task_generator(np_random: np.random.Generator, split: str) -> np.random.Gene
     return np.random.Generator(np.random.PCG64(child))
 
 
+class TaskStream:
+    """Where one env draws its random tasks from (``task_generator``): ``np_random`` itself for "train"; for
+    "eval" its child stream, made anew at a seeded reset (or when ``np_random`` was replaced) and continued
+    by the resets after it."""
+
+    def __init__(self, split: str):
+        self.split = choice("task_split", split, TASK_SPLITS)
+        self._rng, self._parent = None, None
+
+    def generator(self, np_random: np.random.Generator, seeded: bool) -> np.random.Generator:
+        if self.split == "train":
+            return np_random
+        if seeded or self._parent is not np_random:
+            self._rng, self._parent = task_generator(np_random, self.split), np_random
+        return self._rng
+
+
 class Task:
     """Reward per control step: ``1 - tanh((||e_1|| + ||e_2||) / reward_scale) - action_rate_weight *
     mean((a_t - a_{t-1})^2)``: a survival bonus of 1 minus a saturating tracking error (reward_scale =
@@ -68,11 +85,19 @@ class Task:
         raise NotImplementedError
 
     def reward(self, errors, action, last_action) -> float:
-        rate = float(np.mean((np.asarray(action) - np.asarray(last_action)) ** 2))
-        return float(1.0 - np.tanh(np.sum(errors) / self.reward_scale) - self.action_rate_weight * rate)
+        return float(self.rewards(np.asarray(errors)[None], np.asarray(action)[None], np.asarray(last_action)[None])[0])
+
+    def rewards(self, errors, actions, last_actions) -> np.ndarray:
+        """``reward`` of a batch: errors (N, 2), actions and last actions (N, n) -> (N,)."""
+        rate = np.mean((actions - last_actions) ** 2, axis=-1)
+        return 1.0 - np.tanh(np.sum(errors, axis=-1) / self.reward_scale) - self.action_rate_weight * rate
 
     def is_success(self, errors) -> bool:
         return bool(np.all(np.asarray(errors) < self.success_tolerance))
+
+    def successes(self, errors) -> np.ndarray:
+        """``is_success`` of a batch: errors (N, 2) -> (N,) bool."""
+        return np.all(errors < self.success_tolerance, axis=-1)
 
 
 class RandomCircles(Task):

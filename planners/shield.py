@@ -44,6 +44,7 @@ from numba import njit
 
 from dualarm_env.filters import MODES, register_filter
 from dualarm_env.robots import RobotSpec
+from planners.batch_shield import BatchShield, compilable
 from planners.contributors import CollisionLimit, EscapeVelocityLimit, MotorLimit, NearestVelocity
 from planners.parameters import DynamicSettings, parameters_of
 from planners.problem import ProblemSettings, QPProblem
@@ -189,6 +190,14 @@ class Shield:
         if self.dt is None or self.mode is None:
             self.reset(state)
         return self.project(state.q, qdot_nominal, state.qdot_max, state.qdot)
+
+    def batched(self, num_envs: int, state=None):
+        """This shield compiled for ``num_envs`` sub-envs of the batched vector env (planners/batch_shield.py),
+        each with its own warm start, or None when it cannot be compiled (``batch_shield.compilable``).
+        ``state`` (a FilterState) fixes the step and the mode as ``reset`` does."""
+        if state is not None:
+            self.reset(state)
+        return BatchShield(self, num_envs) if compilable(self) else None
 
     def _set_velocity(self, qdot):
         """Dynamic mode: the motors' reach is centred on the last command (the velocity they track); the

@@ -1,0 +1,164 @@
+"""Compiled substeps of N kinematic sub-envs (the batched vector env, vector.py), numba only.
+
+One call of ``advance`` runs every running sub-env through the substeps of its control step, in
+parallel over sub-envs (``numba.prange``): the exact integration q += qdot dt, the key-point distance,
+the covering-sphere gate and the joint limits, exactly as ``DualArmEnv.step`` and ``SafetyMonitor.check``
+do them, with the same compiled kernels. Two things numba cannot do stop a sub-env and hand it back to
+Python, which answers and calls ``advance`` again (each sub-env resumes where it stopped):
+
+- ``EVENT_CONTACT``: the covering spheres overlap, so PyBullet must say whether the links touch (the
+  sub-env's own client, as DualArmEnv asks its own);
+- ``EVENT_SOLVE``: an action filter's exact QP solve (planners' compiled shield: ``filters.py``).
+
+A sub-env's substep goes through phases: ``PHASE_FILTER`` (a filter's turn, skipped unshielded),
+``PHASE_STEP`` (integrate the command), ``PHASE_MONITOR`` (check the new state).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+from dualarm_env.envelope import _apart
+from dualarm_env.kinematics import _chain_points, _min_pair_distance
+
+PHASE_FILTER, PHASE_STEP, PHASE_MONITOR = 0, 1, 2
+EVENT_NONE, EVENT_CONTACT, EVENT_SOLVE = 0, 1, 2
+COLLISION, JOINT_LIMIT = 0, 1  # column of each violation kind (safety.KINDS order)
+
+
+class BatchState:
+    """The sub-envs' state and the current control step's records, one row per sub-env."""
+
+    def __init__(self, num_envs: int, n: int):
+        self.q, self.qdot = np.zeros((num_envs, n)), np.zeros((num_envs, n))
+        self.command = np.zeros((num_envs, n))  # the nominal velocity (action * qdot_max) of this step
+        self.cmd = np.zeros((num_envs, n))  # what the current substep applies (the filter's output)
+        self.sim_time = np.zeros(num_envs)
+        self.running = np.zeros(num_envs, dtype=np.bool_)  # has substeps left in this control step
+        self.substep = np.zeros(num_envs, dtype=np.int64)
+        self.phase = np.zeros(num_envs, dtype=np.int64)
+        self.event = np.zeros(num_envs, dtype=np.int64)
+        self.contact = np.full(num_envs, -1, dtype=np.int64)  # PyBullet's answer at this substep (-1: not asked)
+        self.counts = np.zeros((num_envs, 2), dtype=np.int64)  # substeps in violation, per kind
+        self.first = np.full((num_envs, 2), -1, dtype=np.int64)  # first substep of each kind (-1: none)
+        self.first_kind = np.full(num_envs, -1, dtype=np.int64)  # the kind seen first (-1: none)
+        self.min_distance = np.full(num_envs, np.inf)
+
+    def begin(self, mask, first_phase: int):
+        """Start a control step for the sub-envs in ``mask``."""
+        self.running[:] = mask
+        self.substep[mask] = 0
+        self.phase[mask] = first_phase
+        self.event[mask] = EVENT_NONE
+        self.contact[mask] = -1
+        self.counts[mask] = 0
+        self.first[mask] = -1
+        self.first_kind[mask] = -1
+        self.min_distance[mask] = np.inf
+
+    def arrays(self):
+        """The tuple the kernels take."""
+        return (self.q, self.qdot, self.command, self.cmd, self.sim_time, self.running, self.substep, self.phase,
+                self.event, self.contact, self.counts, self.first, self.first_kind, self.min_distance)
+
+
+def robot_constants(robot, physics_dt: float, n_substeps: int, terminate: bool, gate) -> tuple:
+    """What the kernels need of the robot and the env, as three flat tuples (numba's parallel loops take no
+    nested ones): the step, the limits and the gate's radii; the key points' chains (kinematics.py); the
+    contact gate's covering-sphere chains (envelope.ContactGate)."""
+    lower, upper, _ = robot.limits
+    constants = (float(physics_dt), int(n_substeps), bool(terminate), float(2 * robot.envelope_radius), lower, upper,
+                 gate.r1, gate.r2, float(gate.margin))
+    return constants, robot.kinematics._chain_args, gate.kinematics._chain_args
+
+
+@njit(cache=True)
+def _positions(q, chain):
+    """Both arms' point positions (row 0: the end effector) at q for a chain tuple (``_chain_args``)."""
+    n1, fR1, fp1, ax1, pf1, pl1, fR2, fp2, ax2, pf2, pl2 = chain
+    p1, p2, none = np.empty((pf1.shape[0], 3)), np.empty((pf2.shape[0], 3)), np.empty((0, 3))
+    _chain_points(q[:n1], fR1, fp1, ax1, pf1, pl1, p1, none, none)
+    _chain_points(q[n1:], fR2, fp2, ax2, pf2, pl2, p2, none, none)
+    return p1, p2
+
+
+@njit(cache=True)
+def _record(i, kind, counts, first, first_kind, index):
+    if counts[i, kind] == 0:
+        first[i, kind] = index
+        if first_kind[i] < 0:
+            first_kind[i] = kind
+    counts[i, kind] += 1
+
+
+@njit(cache=True)
+def env_phases(i, state, robot, key_chain, gate_chain, next_phase):
+    """Sub-env i's ``PHASE_STEP`` and ``PHASE_MONITOR`` of its current substep; then its next substep starts
+    at ``next_phase`` (or its control step ends). Returns ``EVENT_CONTACT`` when PyBullet must answer."""
+    q, qdot, _, cmd, sim_time, running, substep, phase, event, contact, counts, first, first_kind, min_distance = state
+    dt, n_substeps, terminate, touch, lower, upper, r1, r2, margin = robot
+    if phase[i] == PHASE_STEP:  # DualArmEnv._physics_step, kinematic mode
+        for j in range(q.shape[1]):
+            q[i, j] = q[i, j] + cmd[i, j] * dt
+            qdot[i, j] = cmd[i, j]
+        sim_time[i] += dt
+        phase[i] = PHASE_MONITOR
+        contact[i] = -1
+    p1, p2 = _positions(q[i], key_chain)  # SafetyMonitor.check
+    d = _min_pair_distance(p1, p2, 1, p1.shape[0], 1, p2.shape[0])
+    min_distance[i] = min(min_distance[i], d)
+    collided = d < touch
+    if not collided:
+        if contact[i] < 0:
+            g1, g2 = _positions(q[i], gate_chain)
+            if not _apart(g1, r1, g2, r2, margin):
+                return EVENT_CONTACT
+            contact[i] = 0
+        collided = contact[i] == 1
+    violated = False
+    if collided:
+        _record(i, COLLISION, counts, first, first_kind, substep[i])
+        violated = True
+    for j in range(q.shape[1]):
+        if q[i, j] < lower[j] or q[i, j] > upper[j]:
+            _record(i, JOINT_LIMIT, counts, first, first_kind, substep[i])
+            violated = True
+            break
+    substep[i] += 1
+    phase[i] = next_phase
+    if substep[i] >= n_substeps or (violated and terminate):
+        running[i] = False
+    return EVENT_NONE
+
+
+@njit(cache=True)
+def _run(i, state, robot, key_chain, gate_chain):
+    running, event = state[5], state[8]
+    while running[i]:
+        e = env_phases(i, state, robot, key_chain, gate_chain, PHASE_STEP)
+        if e != EVENT_NONE:
+            event[i] = e
+            return
+
+
+@njit(parallel=True, cache=True)
+def advance(state, robot, key_chain, gate_chain):
+    """Unshielded: every running sub-env's remaining substeps (the command is the nominal velocity), in
+    parallel over sub-envs."""
+    for i in prange(state[0].shape[0]):
+        _run(i, state, robot, key_chain, gate_chain)
+
+
+@njit(parallel=True, cache=True)
+def observe(q, chain, ee, distances):
+    """End effectors (N, 2, 3) and key-point pair distances (N, a, b) after a control step."""
+    for i in prange(q.shape[0]):
+        p1, p2 = _positions(q[i], chain)
+        for a in range(3):
+            ee[i, 0, a] = p1[0, a]
+            ee[i, 1, a] = p2[0, a]
+        for k in range(1, p1.shape[0]):
+            for m in range(1, p2.shape[0]):
+                d0, d1, d2 = p1[k, 0] - p2[m, 0], p1[k, 1] - p2[m, 1], p1[k, 2] - p2[m, 2]
+                distances[i, k - 1, m - 1] = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)

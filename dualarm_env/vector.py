@@ -1,0 +1,354 @@
+"""Vector environments of N DualArmEnvs: compiled in kinematic mode, a synchronous vector in dynamic mode.
+
+``gymnasium.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point", **env_kwargs)`` calls
+``make_vector_env``, which returns
+
+- ``DualArmVectorEnv`` in kinematic mode (the default): one compiled call (batch.py) advances every
+  sub-env through all the substeps of its control step, in parallel over sub-envs, with the shield in
+  the loop when the filter offers a compiled batch (``filters.py``: ``batched``; planners' shields do for
+  their built-in recipe with the RNN or an exact backend). PyBullet is asked only where DualArmEnv asks
+  it (a sub-env's covering spheres overlap: its own client, made on first need), and exact QP solves run
+  in Python; everything else stays compiled. For the same seeds and actions each sub-env gives what a
+  DualArmEnv gives (observations, rewards, costs, terminations, infos: tests/test_vector.py).
+- ``SyncDualArmVectorEnv`` in dynamic mode (PyBullet steps the physics of each sub-env), or with a filter
+  that has no compiled batch: Gymnasium's SyncVectorEnv of DualArmEnvs with the same interface.
+
+Autoreset follows Gymnasium 1.x (``autoreset_mode``, default ``AutoresetMode.NEXT_STEP``): the step after a
+sub-env ends resets it and ignores its action (reward 0, not terminated, its reset info);
+``SAME_STEP`` returns the reset observation at once, the final observation and info in
+``info["final_obs"]`` / ``info["final_info"]``; ``DISABLED`` leaves resets to
+``reset(options={"reset_mask": mask})``. Infos are one dict of arrays, each key with its mask ``"_key"``.
+Episodes are truncated after ``max_episode_steps`` (the id's, passed by ``make_vec``).
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, SyncVectorEnv, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from dualarm_env import batch
+from dualarm_env.env import DualArmEnv
+from dualarm_env.filters import FilterState, is_filter
+from dualarm_env.references import ReferenceBatch
+from dualarm_env.safety import KINDS
+from dualarm_env.sim import BulletSim
+from dualarm_env.tasks import TaskStream
+from dualarm_env.validation import integer
+
+AUTORESET_MODES = tuple(AutoresetMode)
+MAX_NUM_ENVS = 65536
+
+
+def make_vector_env(num_envs: int = 1, max_episode_steps: int | None = None,
+                    autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP, **env_kwargs) -> VectorEnv:
+    """The vector env of ``num_envs`` DualArmEnvs made with ``env_kwargs`` (module docstring): compiled when
+    it can be (kinematic mode, a filter with a compiled batch or none), else synchronous."""
+    num_envs = integer("num_envs", num_envs, 1, MAX_NUM_ENVS)
+    autoreset_mode = _autoreset_mode(autoreset_mode)
+    if max_episode_steps is not None:
+        max_episode_steps = integer("max_episode_steps", max_episode_steps, 1, 10**9)
+    template = DualArmEnv(**env_kwargs)
+    filter_batch = None
+    if template.mode == "kinematic" and template.render_mode != "human":
+        filter_batch = _filter_batch(template, num_envs)
+        if template.shield is None or filter_batch is not None:
+            return DualArmVectorEnv(template, num_envs, filter_batch, max_episode_steps, autoreset_mode, env_kwargs)
+    shield = env_kwargs.get("shield")
+    template.close()
+    if is_filter(shield) and num_envs > 1:
+        raise ValueError("shield must be None or a registered name for a vector env of several sub-envs (each "
+                         f"sub-env needs its own filter), got the object {shield!r}")
+    return SyncDualArmVectorEnv(num_envs, max_episode_steps, autoreset_mode, env_kwargs)
+
+
+def _autoreset_mode(mode) -> AutoresetMode:
+    try:
+        return AutoresetMode(mode)
+    except ValueError:
+        raise ValueError(f"autoreset_mode must be one of {[m.value for m in AUTORESET_MODES]}, got {mode!r}") from None
+
+
+def _filter_batch(env: DualArmEnv, num_envs: int):
+    """The compiled batch of the env's filter (None: unshielded, or the filter offers none)."""
+    if env.shield is None:
+        return None
+    batched = getattr(env.shield, "batched", None)
+    if not callable(batched):
+        return None
+    return batched(num_envs, FilterState(env.q, env.qdot, env.qdot_max.copy(), env.physics_dt, env.mode))
+
+
+class SyncDualArmVectorEnv(SyncVectorEnv):
+    """Gymnasium's SyncVectorEnv of DualArmEnvs (each in a TimeLimit when ``max_episode_steps`` is given)."""
+
+    compiled = False
+
+    def __init__(self, num_envs, max_episode_steps, autoreset_mode, env_kwargs):
+        def make():
+            env = DualArmEnv(**env_kwargs)
+            return env if max_episode_steps is None else gym.wrappers.TimeLimit(env, max_episode_steps)
+
+        super().__init__([make] * num_envs, autoreset_mode=autoreset_mode)
+        self.max_episode_steps = max_episode_steps
+
+
+class DualArmVectorEnv(VectorEnv):
+    """N kinematic DualArmEnvs stepped by compiled kernels (module docstring). Make it with
+    ``gymnasium.make_vec`` or ``make_vector_env``."""
+
+    metadata: ClassVar[dict] = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": ["rgb_array"]}
+    compiled = True
+
+    def __init__(self, template: DualArmEnv, num_envs: int, filter_batch, max_episode_steps, autoreset_mode,
+                 env_kwargs):
+        self._closed = False
+        self.template, self.num_envs, self.filter = template, num_envs, filter_batch
+        self.env_kwargs = dict(env_kwargs)
+        self.robot, self.task, self.kinematics = template.robot, template.task, template.kinematics
+        self.max_episode_steps, self.autoreset_mode = max_episode_steps, autoreset_mode
+        self.metadata = {**self.metadata, "autoreset_mode": autoreset_mode, "render_fps": template.metadata["render_fps"]}
+        self.render_mode = template.render_mode
+        self.single_observation_space, self.single_action_space = template.observation_space, template.action_space
+        self.observation_space = batch_space(self.single_observation_space, num_envs)
+        self.action_space = batch_space(self.single_action_space, num_envs)
+        self.observation_layout = template.observation_layout
+        n = self.robot.n
+        self.qdot_max = template.qdot_max
+        self.state = batch.BatchState(num_envs, n)
+        self._robot = batch.robot_constants(self.robot, template.physics_dt, template.n_substeps,
+                                            template.terminate_on_violation, template.monitor.gate)
+        self._first_phase = batch.PHASE_STEP if filter_batch is None else batch.PHASE_FILTER
+        self.references = ReferenceBatch(num_envs, self.robot.m)
+        self._np_random = [None] * num_envs
+        self._streams = [TaskStream(template.task_split) for _ in range(num_envs)]
+        self._sims: list[BulletSim | None] = [template.sim] + [None] * (num_envs - 1)
+        self.last_action = np.zeros((num_envs, n))
+        self.elapsed = np.zeros(num_envs, dtype=np.int64)
+        self._autoreset = np.zeros(num_envs, dtype=np.bool_)
+        self._reset_done = False
+        a, b = (len(points) for points in self.robot.key_points)
+        self._ee, self._distances = np.zeros((num_envs, 2, 3)), np.zeros((num_envs, a, b))
+        self._axes = list(self.robot.task_axes)
+
+    # ----------------------------------------------------------------------------------------------
+    def reset(self, *, seed=None, options=None):
+        self._check_open()
+        seeds = self._seeds(seed)
+        mask = np.ones(self.num_envs, dtype=np.bool_)
+        if options and "reset_mask" in options:
+            mask = np.asarray(options["reset_mask"])
+            if mask.shape != (self.num_envs,) or mask.dtype != np.bool_:
+                raise ValueError(f"options['reset_mask'] must be a bool array of shape ({self.num_envs},), got "
+                                 f"{mask!r}")
+        self._reset_envs(mask, seeds)
+        self._reset_done = True
+        obs, _, info = self._observe(mask)
+        if not mask.all():  # the others keep their current observation
+            obs_all, _, _ = self._observe(np.ones(self.num_envs, dtype=np.bool_))
+            obs_all[mask] = obs[mask]
+            obs = obs_all
+        return obs, _masked(info, mask)
+
+    def _seeds(self, seed):
+        if seed is None:
+            return [None] * self.num_envs
+        if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            return [int(seed) + i for i in range(self.num_envs)]
+        seeds = list(seed)
+        if len(seeds) != self.num_envs:
+            raise ValueError(f"seed must be None, an int or {self.num_envs} seeds (one per sub-env), got {seed!r}")
+        return seeds
+
+    def _reset_envs(self, mask, seeds):
+        for i in np.flatnonzero(mask):
+            if seeds[i] is not None or self._np_random[i] is None:
+                self._np_random[i], _ = seeding.np_random(seeds[i])
+            generator = self._streams[i].generator(self._np_random[i], seeds[i] is not None)
+            q0, reference = self.task.start(generator)
+            self.state.q[i], self.state.qdot[i], self.state.sim_time[i] = q0, 0.0, 0.0
+            self.references.set(i, reference)
+            if self._sims[i] is not None:
+                self._sims[i].set_state(q0.copy(), np.zeros_like(q0))
+        self.last_action[mask] = 0.0
+        self.elapsed[mask] = 0
+        self._autoreset[mask] = False
+        if self.filter is not None:
+            self.filter.reset(mask, self.state)
+
+    @property
+    def np_random(self):
+        """The sub-envs' generators (each reset seeds its own, as DualArmEnv's reset does)."""
+        return tuple(self._np_random)
+
+    # ----------------------------------------------------------------------------------------------
+    def step(self, actions):
+        self._check_open()
+        if not self._reset_done:
+            raise RuntimeError("call reset() before step()")
+        actions = np.asarray(actions, dtype=float)
+        shape = (self.num_envs, self.robot.n)
+        if actions.shape != shape:
+            raise ValueError(f"actions must have shape {shape}, got {actions.shape}")
+        bad = np.flatnonzero(~np.all(np.isfinite(actions), axis=1))
+        if len(bad):
+            raise ValueError(f"actions must be finite: sub-env {int(bad[0])} got {actions[bad[0]]}")
+        actions = np.clip(actions, -1.0, 1.0)
+        stepping = np.ones(self.num_envs, dtype=np.bool_)
+        resetting = np.zeros(self.num_envs, dtype=np.bool_)
+        if self.autoreset_mode == AutoresetMode.NEXT_STEP:
+            resetting = self._autoreset.copy()
+            stepping = ~resetting
+        self._advance(actions, stepping)
+        obs, errors, info = self._observe(stepping, step=True)
+        rewards = np.zeros(self.num_envs)
+        rewards[stepping] = self.task.rewards(errors[stepping], actions[stepping], self.last_action[stepping])
+        self.last_action[stepping] = actions[stepping]
+        state = self.state
+        terminated = stepping & (state.first_kind >= 0) & self.template.terminate_on_violation
+        self.elapsed[stepping] += 1
+        truncated = np.zeros(self.num_envs, dtype=np.bool_)
+        if self.max_episode_steps is not None:
+            truncated = stepping & (self.elapsed >= self.max_episode_steps)
+        info["termination_reason"] = np.array([KINDS[k] if t else None for k, t in zip(state.first_kind, terminated)],
+                                              dtype=object)
+        ended = terminated | truncated
+        if self.autoreset_mode == AutoresetMode.SAME_STEP and ended.any():
+            final_obs = np.full(self.num_envs, None, dtype=object)
+            for i in np.flatnonzero(ended):
+                final_obs[i] = obs[i].copy()
+            final_info = _masked(info, ended)
+            resetting = ended
+            stepping = ~ended
+        out = _masked(info, stepping)
+        if resetting.any():  # these sub-envs start again (NEXT_STEP: their actions were ignored)
+            self._reset_envs(resetting, [None] * self.num_envs)
+            reset_obs, _, reset_info = self._observe(resetting)
+            obs[resetting] = reset_obs[resetting]
+            out = _merge(out, _masked(reset_info, resetting), resetting)
+        if self.autoreset_mode == AutoresetMode.SAME_STEP and ended.any():
+            out.update({"final_obs": final_obs, "_final_obs": ended.copy(), "final_info": final_info,
+                        "_final_info": ended.copy()})
+        self._autoreset = ended if self.autoreset_mode == AutoresetMode.NEXT_STEP else np.zeros_like(ended)
+        return obs, rewards, terminated, truncated, out
+
+    def _advance(self, actions, stepping):
+        """Every stepping sub-env through the substeps of one control step (batch.py), answering the
+        kernels' events until none is left."""
+        state = self.state
+        state.command[:] = actions * self.qdot_max
+        state.cmd[:] = state.command
+        state.begin(stepping, self._first_phase)
+        arrays = state.arrays()
+        if self.filter is not None:
+            self.filter.begin(stepping, actions)
+        while True:
+            if self.filter is None:
+                batch.advance(arrays, *self._robot)
+            else:
+                self.filter.advance(arrays, *self._robot)
+            pending = np.flatnonzero(state.event)
+            if not len(pending):
+                return
+            for i in pending:
+                if state.event[i] == batch.EVENT_CONTACT:
+                    sim = self._sim(i)
+                    sim.set_state(state.q[i].copy(), state.qdot[i].copy(), lazy=True)
+                    state.contact[i] = int(sim.arms_in_contact())
+                else:
+                    self.filter.resolve(i, state)
+                state.event[i] = batch.EVENT_NONE
+
+    def _sim(self, i) -> BulletSim:
+        """Sub-env i's PyBullet client (made on first need: only a possible contact or a frame needs one)."""
+        if self._sims[i] is None:
+            self._sims[i] = BulletSim(self.robot, self.template.physics_dt)
+        return self._sims[i]
+
+    def _observe(self, mask, step: bool = False):
+        """Observations (N, size), tracking errors (N, 2) and the info arrays of the sub-envs in ``mask``
+        (rows outside it hold values of no meaning)."""
+        state = self.state
+        batch.observe(state.q, self.kinematics._chain_args, self._ee, self._distances)
+        x_d, xdot_d = self.references(state.sim_time)
+        ee = self._ee[:, :, self._axes]
+        frame = {"q": state.q, "qdot": state.qdot, "ee": ee, "x_d": x_d, "xdot_d": xdot_d, "d": self._distances}
+        obs = self.template.observation_spec.from_frame(frame)
+        errors = np.linalg.norm(x_d - ee, axis=-1)
+        info = {"tracking_error": errors}
+        if step:
+            costs = {f"cost_{kind}": (state.counts[:, k] > 0).astype(float) for k, kind in enumerate(KINDS)}
+            info.update({"cost": sum(costs.values()), **costs,
+                         "violations": {kind: {"substeps": state.counts[:, k].copy(),
+                                               "first_substep": state.first[:, k].copy()}
+                                        for k, kind in enumerate(KINDS)},
+                         "min_distance": state.min_distance.copy()})
+        else:
+            info.update({"min_distance": self._distances.min(axis=(1, 2)), "cost": np.zeros(self.num_envs),
+                         **{f"cost_{kind}": np.zeros(self.num_envs) for kind in KINDS},
+                         "termination_reason": np.full(self.num_envs, None, dtype=object)})
+        info["safety_distance"] = np.full(self.num_envs, self.robot.safety_distance)
+        info["is_success"] = self.task.successes(errors)
+        info["sim_time"] = state.sim_time.copy()
+        if step and self.filter is not None:
+            info.update(self.filter.summary(self.qdot_max))
+        return obs, errors, info
+
+    # ----------------------------------------------------------------------------------------------
+    def render(self):
+        """One RGB frame per sub-env (``render_mode="rgb_array"``), each from its own client."""
+        self._check_open()
+        if self.render_mode != "rgb_array":
+            return None
+        t = self.template
+        x_d, _ = self.references(self.state.sim_time)
+        frames = []
+        for i in range(self.num_envs):
+            sim = self._sim(i)
+            sim.set_state(self.state.q[i].copy(), self.state.qdot[i].copy())
+            frames.append(sim.render(t.width, t.height, t.camera, x_d[i] if self._reset_done else None))
+        return tuple(frames)
+
+    def close_extras(self, **kwargs):
+        if not self._closed:
+            self._closed = True
+            for sim in self._sims:
+                if sim is not None:
+                    sim.close()
+            self.template.close()
+
+    def _check_open(self):
+        if self._closed:
+            raise RuntimeError("this vector env is closed: make a new one")
+
+
+def _masked(info: dict, mask) -> dict:
+    """Gymnasium's vector info: every key with its mask ``"_key"`` (nested dicts alike)."""
+    out = {}
+    for key, value in info.items():
+        out[key] = _masked(value, mask) if isinstance(value, dict) else value
+        out[f"_{key}"] = np.asarray(mask, dtype=np.bool_).copy()
+    return out
+
+
+def _merge(info: dict, other: dict, rows) -> dict:
+    """``info`` with ``other``'s values and masks taken in ``rows`` (keys of either kept)."""
+    out = dict(info)
+    for key, value in other.items():
+        if key.startswith("_"):
+            continue
+        mask = other[f"_{key}"]
+        if isinstance(value, dict):
+            out[key] = _merge(info.get(key, {}), value, rows)
+        elif key in info:
+            merged = np.array(info[key], copy=True)
+            merged[rows] = value[rows]
+            out[key] = merged
+        else:
+            out[key] = value
+        out[f"_{key}"] = info.get(f"_{key}", np.zeros_like(mask)) & ~rows | mask
+    return out
