@@ -28,9 +28,15 @@ COLLISION, JOINT_LIMIT = 0, 1  # column of each violation kind (safety.KINDS ord
 
 
 class BatchState:
-    """The sub-envs' state and the current control step's records, one row per sub-env."""
+    """The sub-envs' state and the current control step's records, one row per sub-env; ``points*``,
+    ``origins*``, ``axes*`` hold each sub-env's forward pass of the robot's whole envelope
+    (``RobotSpec.enveloped``: the end effector, the key points, the covering spheres) at its current q,
+    shared by the monitor, the contact gate and a filter (``fk_valid``: computed at this q)."""
 
-    def __init__(self, num_envs: int, n: int):
+    def __init__(self, robot, num_envs: int):
+        chain = robot.enveloped.kinematics
+        n, (n1, n2) = robot.n, chain.dofs
+        P1, P2 = (len(arm._point_frames) for arm in chain.arms)
         self.q, self.qdot = np.zeros((num_envs, n)), np.zeros((num_envs, n))
         self.command = np.zeros((num_envs, n))  # the nominal velocity (action * qdot_max) of this step
         self.cmd = np.zeros((num_envs, n))  # what the current substep applies (the filter's output)
@@ -44,6 +50,10 @@ class BatchState:
         self.first = np.full((num_envs, 2), -1, dtype=np.int64)  # first substep of each kind (-1: none)
         self.first_kind = np.full(num_envs, -1, dtype=np.int64)  # the kind seen first (-1: none)
         self.min_distance = np.full(num_envs, np.inf)
+        self.points1, self.points2 = np.zeros((num_envs, P1, 3)), np.zeros((num_envs, P2, 3))
+        self.origins1, self.axes1 = np.zeros((num_envs, n1, 3)), np.zeros((num_envs, n1, 3))
+        self.origins2, self.axes2 = np.zeros((num_envs, n2, 3)), np.zeros((num_envs, n2, 3))
+        self.fk_valid = np.zeros(num_envs, dtype=np.bool_)
 
     def begin(self, mask, first_phase: int):
         """Start a control step for the sub-envs in ``mask``."""
@@ -58,29 +68,33 @@ class BatchState:
         self.min_distance[mask] = np.inf
 
     def arrays(self):
-        """The tuple the kernels take."""
+        """The flat tuple the kernels take (numba's parallel loops take no nested tuples)."""
         return (self.q, self.qdot, self.command, self.cmd, self.sim_time, self.running, self.substep, self.phase,
-                self.event, self.contact, self.counts, self.first, self.first_kind, self.min_distance)
+                self.event, self.contact, self.counts, self.first, self.first_kind, self.min_distance, self.points1,
+                self.points2, self.origins1, self.axes1, self.origins2, self.axes2, self.fk_valid)
 
 
 def robot_constants(robot, physics_dt: float, n_substeps: int, terminate: bool, gate) -> tuple:
-    """What the kernels need of the robot and the env, as three flat tuples (numba's parallel loops take no
-    nested ones): the step, the limits and the gate's radii; the key points' chains (kinematics.py); the
-    contact gate's covering-sphere chains (envelope.ContactGate)."""
+    """What the kernels need of the robot and the env, as two flat tuples: the step, the limits, the key
+    points' count per arm and the contact gate's radii and margin (envelope.ContactGate, whose spheres
+    follow the key points in the envelope's chain); the envelope's chains (kinematics.py)."""
     lower, upper, _ = robot.limits
+    a, b = (len(points) for points in robot.key_points)
+    if len(gate.r1) + a + 1 != len(robot.enveloped.kinematics.arms[0]._point_frames):
+        raise ValueError("the contact gate's spheres must be the envelope's points after the key points")
     constants = (float(physics_dt), int(n_substeps), bool(terminate), float(2 * robot.envelope_radius), lower, upper,
-                 gate.r1, gate.r2, float(gate.margin))
-    return constants, robot.kinematics._chain_args, gate.kinematics._chain_args
+                 gate.r1, gate.r2, float(gate.margin), a, b)
+    return constants, robot.enveloped.kinematics._chain_args
 
 
 @njit(cache=True)
-def _positions(q, chain):
-    """Both arms' point positions (row 0: the end effector) at q for a chain tuple (``_chain_args``)."""
+def forward(i, state, chain):
+    """Sub-env i's forward pass of the envelope at its q, into the state's buffers."""
+    q, p1, p2, o1, z1, o2, z2, valid = state[0], state[14], state[15], state[16], state[17], state[18], state[19], state[20]
     n1, fR1, fp1, ax1, pf1, pl1, fR2, fp2, ax2, pf2, pl2 = chain
-    p1, p2, none = np.empty((pf1.shape[0], 3)), np.empty((pf2.shape[0], 3)), np.empty((0, 3))
-    _chain_points(q[:n1], fR1, fp1, ax1, pf1, pl1, p1, none, none)
-    _chain_points(q[n1:], fR2, fp2, ax2, pf2, pl2, p2, none, none)
-    return p1, p2
+    _chain_points(q[i, :n1], fR1, fp1, ax1, pf1, pl1, p1[i], o1[i], z1[i])
+    _chain_points(q[i, n1:], fR2, fp2, ax2, pf2, pl2, p2[i], o2[i], z2[i])
+    valid[i] = True
 
 
 @njit(cache=True)
@@ -93,11 +107,13 @@ def _record(i, kind, counts, first, first_kind, index):
 
 
 @njit(cache=True)
-def env_phases(i, state, robot, key_chain, gate_chain, next_phase):
+def env_phases(i, state, robot, chain, next_phase):
     """Sub-env i's ``PHASE_STEP`` and ``PHASE_MONITOR`` of its current substep; then its next substep starts
     at ``next_phase`` (or its control step ends). Returns ``EVENT_CONTACT`` when PyBullet must answer."""
-    q, qdot, _, cmd, sim_time, running, substep, phase, event, contact, counts, first, first_kind, min_distance = state
-    dt, n_substeps, terminate, touch, lower, upper, r1, r2, margin = robot
+    q, qdot, _, cmd, sim_time, running, substep, phase, event, contact, counts, first, first_kind, min_distance = \
+        state[:14]
+    p1, p2, valid = state[14][i], state[15][i], state[20]
+    dt, n_substeps, terminate, touch, lower, upper, r1, r2, margin, a, b = robot
     if phase[i] == PHASE_STEP:  # DualArmEnv._physics_step, kinematic mode
         for j in range(q.shape[1]):
             q[i, j] = q[i, j] + cmd[i, j] * dt
@@ -105,14 +121,15 @@ def env_phases(i, state, robot, key_chain, gate_chain, next_phase):
         sim_time[i] += dt
         phase[i] = PHASE_MONITOR
         contact[i] = -1
-    p1, p2 = _positions(q[i], key_chain)  # SafetyMonitor.check
-    d = _min_pair_distance(p1, p2, 1, p1.shape[0], 1, p2.shape[0])
+        valid[i] = False
+    if not valid[i]:
+        forward(i, state, chain)
+    d = _min_pair_distance(p1, p2, 1, 1 + a, 1, 1 + b)  # SafetyMonitor.check: the key points
     min_distance[i] = min(min_distance[i], d)
     collided = d < touch
     if not collided:
         if contact[i] < 0:
-            g1, g2 = _positions(q[i], gate_chain)
-            if not _apart(g1, r1, g2, r2, margin):
+            if not _apart(p1[a:], r1, p2[b:], r2, margin):  # the covering spheres (row 0 of each view: unused)
                 return EVENT_CONTACT
             contact[i] = 0
         collided = contact[i] == 1
@@ -133,31 +150,35 @@ def env_phases(i, state, robot, key_chain, gate_chain, next_phase):
 
 
 @njit(cache=True)
-def _run(i, state, robot, key_chain, gate_chain):
+def _run(i, state, robot, chain):
     running, event = state[5], state[8]
     while running[i]:
-        e = env_phases(i, state, robot, key_chain, gate_chain, PHASE_STEP)
+        e = env_phases(i, state, robot, chain, PHASE_STEP)
         if e != EVENT_NONE:
             event[i] = e
             return
 
 
 @njit(parallel=True, cache=True)
-def advance(state, robot, key_chain, gate_chain):
+def advance(state, robot, chain):
     """Unshielded: every running sub-env's remaining substeps (the command is the nominal velocity), in
     parallel over sub-envs."""
     for i in prange(state[0].shape[0]):
-        _run(i, state, robot, key_chain, gate_chain)
+        _run(i, state, robot, chain)
 
 
 @njit(parallel=True, cache=True)
 def observe(q, chain, ee, distances):
-    """End effectors (N, 2, 3) and key-point pair distances (N, a, b) after a control step."""
+    """End effectors (N, 2, 3) and key-point pair distances (N, a, b) after a control step (``chain``: the
+    robot's own key points)."""
+    n1, fR1, fp1, ax1, pf1, pl1, fR2, fp2, ax2, pf2, pl2 = chain
     for i in prange(q.shape[0]):
-        p1, p2 = _positions(q[i], chain)
-        for a in range(3):
-            ee[i, 0, a] = p1[0, a]
-            ee[i, 1, a] = p2[0, a]
+        p1, p2, none = np.empty((pf1.shape[0], 3)), np.empty((pf2.shape[0], 3)), np.empty((0, 3))
+        _chain_points(q[i, :n1], fR1, fp1, ax1, pf1, pl1, p1, none, none)
+        _chain_points(q[i, n1:], fR2, fp2, ax2, pf2, pl2, p2, none, none)
+        for c in range(3):
+            ee[i, 0, c] = p1[0, c]
+            ee[i, 1, c] = p2[0, c]
         for k in range(1, p1.shape[0]):
             for m in range(1, p2.shape[0]):
                 d0, d1, d2 = p1[k, 0] - p2[m, 0], p1[k, 1] - p2[m, 1], p1[k, 2] - p2[m, 2]

@@ -80,7 +80,8 @@ def _filter_batch(env: DualArmEnv, num_envs: int):
     batched = getattr(env.shield, "batched", None)
     if not callable(batched):
         return None
-    return batched(num_envs, FilterState(env.q, env.qdot, env.qdot_max.copy(), env.physics_dt, env.mode))
+    state = FilterState(env.q, env.qdot, env.qdot_max.copy(), env.physics_dt, env.mode)
+    return batched(num_envs, state, env.robot.enveloped.kinematics)
 
 
 class SyncDualArmVectorEnv(SyncVectorEnv):
@@ -119,7 +120,7 @@ class DualArmVectorEnv(VectorEnv):
         self.observation_layout = template.observation_layout
         n = self.robot.n
         self.qdot_max = template.qdot_max
-        self.state = batch.BatchState(num_envs, n)
+        self.state = batch.BatchState(self.robot, num_envs)
         self._robot = batch.robot_constants(self.robot, template.physics_dt, template.n_substeps,
                                             template.terminate_on_violation, template.monitor.gate)
         self._first_phase = batch.PHASE_STEP if filter_batch is None else batch.PHASE_FILTER
@@ -171,6 +172,7 @@ class DualArmVectorEnv(VectorEnv):
             generator = self._streams[i].generator(self._np_random[i], seeds[i] is not None)
             q0, reference = self.task.start(generator)
             self.state.q[i], self.state.qdot[i], self.state.sim_time[i] = q0, 0.0, 0.0
+            self.state.fk_valid[i] = False
             self.references.set(i, reference)
             if self._sims[i] is not None:
                 self._sims[i].set_state(q0.copy(), np.zeros_like(q0))

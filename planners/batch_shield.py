@@ -18,8 +18,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from dualarm_env.batch import EVENT_NONE, EVENT_SOLVE, PHASE_FILTER, PHASE_STEP, env_phases
-from dualarm_env.kinematics import _point_jacobians, _two_chains
+from dualarm_env.batch import EVENT_NONE, EVENT_SOLVE, PHASE_FILTER, PHASE_STEP, env_phases, forward
+from dualarm_env.kinematics import _point_jacobians
 from planners.contributors import (
     CollisionLimit,
     EscapeVelocityLimit,
@@ -66,7 +66,9 @@ def _filter(i, state, chain, consts, buffers, logs):
     for j in range(n):
         lb[j], ub[j] = -np.inf, np.inf
     _escape_bounds(q, lower, upper, qdot_max, alpha, lb, ub)  # MotorLimit adds nothing in kinematic mode
-    p1, o1, z1, p2, o2, z2 = _two_chains(q, *chain)
+    if not state[20][i]:  # the envelope's forward pass at q (shared with the env's monitor)
+        forward(i, state, chain)
+    p1, p2, o1, z1, o2, z2 = state[14][i], state[15][i], state[16][i], state[17][i], state[18][i], state[19][i]
     k1, k2 = p1[1:], p2[1:]  # row 0: the end effectors
     count = _collision_candidates(k1, o1, f1[1:], k2, o2, f2[1:], lb, ub, clearance, rho1, rho2, K, squared, screen,
                                   dists[i], vmaxs[i], s1s[i], s2s[i], cands[i])
@@ -110,7 +112,7 @@ def _filter(i, state, chain, consts, buffers, logs):
 
 
 @njit(cache=True)
-def _run(i, state, robot, key_chain, gate_chain, chain, consts, buffers, logs):
+def _run(i, state, robot, chain, consts, buffers, logs):
     """Sub-env i's remaining substeps, each filtered before it is integrated (or until an event)."""
     running, phase, event = state[5], state[7], state[8]
     while running[i]:
@@ -120,28 +122,36 @@ def _run(i, state, robot, key_chain, gate_chain, chain, consts, buffers, logs):
                 event[i] = e
                 return
             phase[i] = PHASE_STEP
-        e = env_phases(i, state, robot, key_chain, gate_chain, PHASE_FILTER)
+        e = env_phases(i, state, robot, chain, PHASE_FILTER)
         if e != EVENT_NONE:
             event[i] = e
             return
 
 
 @njit(parallel=True, cache=True)
-def _advance(state, robot, key_chain, gate_chain, chain, consts, buffers, logs):
+def _advance(state, robot, chain, consts, buffers, logs):
     """Every running sub-env's remaining substeps, in parallel over sub-envs."""
     for i in prange(state[0].shape[0]):
-        _run(i, state, robot, key_chain, gate_chain, chain, consts, buffers, logs)
+        _run(i, state, robot, chain, consts, buffers, logs)
 
 
-def compilable(shield) -> bool:
+def compilable(shield, kinematics=None) -> bool:
     """Whether ``shield`` is one ``BatchShield`` can run: the built-in recipe, kinematic mode, the RNN in
-    converged mode without noise or an exact backend, no deadline."""
+    converged mode without noise or an exact backend, no deadline, and (when given) ``kinematics``, the
+    chain the env evaluates, the one the shield evaluates."""
+    if kinematics is not None and not _same_chain(kinematics, shield.kinematics):
+        return False
     kinds = [type(c) for c in shield.builder.contributors]
     recipe = len(kinds) == 4 and set(kinds) == {NearestVelocity, EscapeVelocityLimit, MotorLimit, CollisionLimit}
     solver = shield.solver
     rnn = type(solver) is RNNSolver and solver.mode == "converged" and solver.velocity_noise == 0
     return (recipe and shield.mode == "kinematic" and shield.deadline is None and shield.dt is not None
             and (rnn or bool(solver.exact)))
+
+
+def _same_chain(a, b) -> bool:
+    return a is b or (len(a._chain_args) == len(b._chain_args)
+                      and all(np.array_equal(x, y) for x, y in zip(a._chain_args, b._chain_args)))
 
 
 class BatchShield:
@@ -158,7 +168,6 @@ class BatchShield:
             solver.check_every)
         self.tracking_penalty = shield.settings.tracking_penalty
         self.weight = float(shield.objective.weight)
-        self.chain = kinematics._chain_args
         self.consts = (kinematics.arms[0]._point_frames, kinematics.arms[1]._point_frames,
                        limit.q_lower, limit.q_upper, limit.qdot_max, limit.alpha, float(collision.clearance),
                        collision.rho1, collision.rho2, float(collision.gain(shield.dt)), collision.squared,
@@ -187,8 +196,8 @@ class BatchShield:
         active[mask], feasible[mask], fallbacks[mask] = False, True, 0
         self._actions[mask] = actions[mask]
 
-    def advance(self, arrays, robot, key_chain, gate_chain):
-        _advance(arrays, robot, key_chain, gate_chain, self.chain, self.consts, self.buffers, self.logs)
+    def advance(self, arrays, robot, chain):
+        _advance(arrays, robot, chain, self.consts, self.buffers, self.logs)
 
     def problem(self, i: int, command) -> QPProblem:
         """Sub-env i's waiting projection QP (as ``Shield.problem`` builds it)."""

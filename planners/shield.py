@@ -191,13 +191,14 @@ class Shield:
             self.reset(state)
         return self.project(state.q, qdot_nominal, state.qdot_max, state.qdot)
 
-    def batched(self, num_envs: int, state=None):
+    def batched(self, num_envs: int, state=None, kinematics=None):
         """This shield compiled for ``num_envs`` sub-envs of the batched vector env (planners/batch_shield.py),
         each with its own warm start, or None when it cannot be compiled (``batch_shield.compilable``).
-        ``state`` (a FilterState) fixes the step and the mode as ``reset`` does."""
+        ``state`` (a FilterState) fixes the step and the mode as ``reset`` does; ``kinematics`` is the chain
+        whose forward pass the env shares with the filter (the robot's envelope)."""
         if state is not None:
             self.reset(state)
-        return BatchShield(self, num_envs) if compilable(self) else None
+        return BatchShield(self, num_envs) if compilable(self, kinematics) else None
 
     def _set_velocity(self, qdot):
         """Dynamic mode: the motors' reach is centred on the last command (the velocity they track); the
