@@ -71,7 +71,7 @@ def _filter(i, state, chain, consts, buffers, logs):
     p1, p2, o1, z1, o2, z2 = state[14][i], state[15][i], state[16][i], state[17][i], state[18][i], state[19][i]
     k1, k2 = p1[1:], p2[1:]  # row 0: the end effectors
     count = _collision_candidates(k1, o1, f1[1:], k2, o2, f2[1:], lb, ub, clearance, rho1, rho2, K, squared, screen,
-                                  dists[i], vmaxs[i], s1s[i], s2s[i], cands[i])
+                                  dists[i], vmaxs[i], s1s[i], s2s[i], cands[i], False)
     p = 0
     if not screen or count > 0:  # some row may bind: compose the rows (their Jacobians only now)
         J1, J2 = _point_jacobians(p1, o1, z1, f1), _point_jacobians(p2, o2, z2, f2)

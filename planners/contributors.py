@@ -282,23 +282,34 @@ def _pair_geometry(u0, u1, u2, keep, K, squared):
 
 @njit(cache=True)
 def _collision_candidates(p1, o1, f1, p2, o2, f2, lb, ub, clearance, rho1, rho2, K, squared, screen, dist, vmax, s1, s2,
-                          candidates):
+                          candidates, distances=True):
     """Eq. (6) distances of every key-point pair (k, l), which must keep clearance + rho1[k] + rho2[l]
     (rho = 0 and clearance D for the paper's key points), and the certified pre-screen (1): with
     ``screen``, a pair is a candidate only if the speed bound of its two points can close its margin,
-    gain * (s_1k + s_2l) > K D_dis. No Jacobian is needed. Returns the number of candidates."""
+    gain * (s_1k + s_2l) > K D_dis. No Jacobian is needed. Returns the number of candidates.
+
+    ``distances=False`` (the batched shield's) leaves ``dist`` unwritten and skips the square root of
+    every pair that is farther than its threshold keep + (s_1k + s_2l) / K by 1e-9 m (distance metric):
+    the same candidates, since rounding moves K D_dis by ~1e-16 K m, not K 1e-9."""
     a, nb, n1 = p1.shape[0], p2.shape[0], o1.shape[0]
     for j in range(vmax.shape[0]):
         vmax[j] = max(abs(lb[j]), abs(ub[j]))
     if screen:
         _point_speed_bounds(p1, o1, f1, vmax[:n1], s1)
         _point_speed_bounds(p2, o2, f2, vmax[n1:], s2)
+    quick = screen and not squared and not distances
     count = 0
     for k in range(a):
         for l in range(nb):
-            d, _, _, _, rhs, gain = _pair_geometry(p1[k, 0] - p2[l, 0], p1[k, 1] - p2[l, 1], p1[k, 2] - p2[l, 2],
-                                                   clearance + rho1[k] + rho2[l], K, squared)
-            dist[k, l] = d
+            u0, u1, u2 = p1[k, 0] - p2[l, 0], p1[k, 1] - p2[l, 1], p1[k, 2] - p2[l, 2]
+            keep = clearance + rho1[k] + rho2[l]
+            if quick:
+                far = keep + (s1[k] + s2[l]) / K + 1e-9
+                if u0 * u0 + u1 * u1 + u2 * u2 > far * far:
+                    continue
+            d, _, _, _, rhs, gain = _pair_geometry(u0, u1, u2, keep, K, squared)
+            if distances:
+                dist[k, l] = d
             if not screen or gain * (s1[k] + s2[l]) > rhs:
                 candidates[count] = k * nb + l
                 count += 1
