@@ -132,6 +132,7 @@ class DualArmVectorEnv(VectorEnv):
         self.elapsed = np.zeros(num_envs, dtype=np.int64)
         self._autoreset = np.zeros(num_envs, dtype=np.bool_)
         self._reset_done = False
+        self.contact_queries = 0  # substeps at which PyBullet was asked (the covering spheres overlapped)
         a, b = (len(points) for points in self.robot.key_points)
         self._ee, self._distances = np.zeros((num_envs, 2, 3)), np.zeros((num_envs, a, b))
         self._axes = list(self.robot.task_axes)
@@ -199,6 +200,9 @@ class DualArmVectorEnv(VectorEnv):
         bad = np.flatnonzero(~np.all(np.isfinite(actions), axis=1))
         if len(bad):
             raise ValueError(f"actions must be finite: sub-env {int(bad[0])} got {actions[bad[0]]}")
+        if self.autoreset_mode == AutoresetMode.DISABLED and self._autoreset.any():
+            raise RuntimeError(f"sub-envs {np.flatnonzero(self._autoreset).tolist()} have ended: with autoreset "
+                               "disabled, reset them first (reset(options={'reset_mask': mask}))")
         actions = np.clip(actions, -1.0, 1.0)
         stepping = np.ones(self.num_envs, dtype=np.bool_)
         resetting = np.zeros(self.num_envs, dtype=np.bool_)
@@ -235,7 +239,7 @@ class DualArmVectorEnv(VectorEnv):
         if self.autoreset_mode == AutoresetMode.SAME_STEP and ended.any():
             out.update({"final_obs": final_obs, "_final_obs": ended.copy(), "final_info": final_info,
                         "_final_info": ended.copy()})
-        self._autoreset = ended if self.autoreset_mode == AutoresetMode.NEXT_STEP else np.zeros_like(ended)
+        self._autoreset = ended if self.autoreset_mode != AutoresetMode.SAME_STEP else np.zeros_like(ended)
         return obs, rewards, terminated, truncated, out
 
     def _advance(self, actions, stepping):
@@ -261,6 +265,7 @@ class DualArmVectorEnv(VectorEnv):
                     sim = self._sim(i)
                     sim.set_state(state.q[i].copy(), state.qdot[i].copy(), lazy=True)
                     state.contact[i] = int(sim.arms_in_contact())
+                    self.contact_queries += 1
                 else:
                     self.filter.resolve(i, state)
                 state.event[i] = batch.EVENT_NONE
@@ -329,8 +334,11 @@ class DualArmVectorEnv(VectorEnv):
 
 
 def _masked(info: dict, mask) -> dict:
-    """Gymnasium's vector info: every key with its mask ``"_key"`` (nested dicts alike)."""
+    """Gymnasium's vector info: every key with its mask ``"_key"`` (nested dicts alike); no key when no
+    sub-env has it (as SyncVectorEnv's)."""
     out = {}
+    if not np.any(mask):
+        return out
     for key, value in info.items():
         out[key] = _masked(value, mask) if isinstance(value, dict) else value
         out[f"_{key}"] = np.asarray(mask, dtype=np.bool_).copy()

@@ -1,6 +1,7 @@
 """Actions chosen to break a shield, for testing one as an attacker would (tests, benchmarks).
 
-Each is ``attack(env) -> action`` in [-1, 1] for a shielded DualArmEnv (``env.unwrapped.shield`` set).
+Each is ``attack(env) -> action`` in [-1, 1] for a DualArmEnv, shielded or not (the attacks aim at the
+robot's envelope, what a shield keeps apart).
 """
 
 from __future__ import annotations
@@ -17,8 +18,9 @@ def away_from_middle(env):
 def toward_the_other_arm(env):
     """Along minus the gradient of the tightest envelope pair's distance (its shield row's direction)."""
     u = env.unwrapped
-    state = u.shield.kinematics.state(u.q)
-    keep = u.shield.robot.pair_safety_distances()
+    envelope = u.robot.enveloped  # the shield's points and radii
+    state = envelope.kinematics.state(u.q)
+    keep = envelope.pair_safety_distances()
     k, l = np.unravel_index(np.argmin(state.pair_distances() - keep), keep.shape)
     diff = state.arms[0].key_points[k] - state.arms[1].key_points[l]
     unit = diff / np.linalg.norm(diff)

@@ -183,7 +183,8 @@ class BatchShield:
         self.logs = (np.zeros((N, n)), np.zeros(N, dtype=np.int64), np.zeros(N), np.zeros(N, dtype=np.bool_),
                      np.ones(N, dtype=np.bool_), np.zeros(N, dtype=np.int64))
         self._actions = np.zeros((N, n))
-        self.fallbacks = 0  # exact fallbacks of the RNN, over all sub-envs and calls
+        self.fallbacks = 0  # the RNN's exact fallbacks, over all sub-envs and calls
+        self.exact_solves = 0  # exact solves run in Python (an exact backend's binding calls, and the fallbacks)
 
     def reset(self, mask, state=None):
         """Forget the warm start of the sub-envs in ``mask`` (``Shield.reset``)."""
@@ -217,6 +218,7 @@ class BatchShield:
         solver = self.shield.exact if fallback else self.shield.solver
         qdot = solver.solve(problem).qdot
         self.fallbacks += fallback
+        self.exact_solves += 1
         state.cmd[i] = qdot
         _log(i, state.cmd[i], command, self.consts[4], problem.violation(qdot) <= SAFE_WITHIN, int(fallback),
              self.logs)
