@@ -27,6 +27,7 @@ from train.methods import CONSTRAINTS
 
 ALGOS = ("ppo", "sac", "bc")  # bc: imitation of the RNN planner only (a PPO policy, no RL)
 PRETRAIN = (None, "bc")
+VEC_ENVS = ("batched", "dummy")  # the batched vector env behind SB3's VecEnv (train/vec_env.py), or a DummyVecEnv
 HYPERPARAMS_DIR = Path(__file__).parent / "hyperparams"
 # how a field enters command_of's command, in this order: always written; written when it differs from its
 # default; a switch written when True; KEY=VALUE pairs against the hyperparameter file; last (--resume).
@@ -97,6 +98,9 @@ class TrainConfig:
     timesteps: int | None = option(None, "target total timesteps (default: n_timesteps of the hyperparameter file)",
                                    record="always")
     n_envs: int | None = option(None, "parallel envs (default: from the hyperparameters)", record="always")
+    vec_env: str = option("batched", "how the envs are stepped: batched (one compiled call for all, "
+                          "dualarm_env.vector; dynamic mode: a sync vector) or dummy (SB3's DummyVecEnv of single "
+                          "envs); both give the same transitions", choices=VEC_ENVS)
     log_dir: str = option("runs", "root of the run folders", record="always")
     eval_freq: int = option(10_000, "timesteps between evaluations (0: only the final one)")
     eval_episodes: int = option(5, "episodes per evaluation")

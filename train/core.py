@@ -186,12 +186,18 @@ class EpisodeSafety(gym.Wrapper):
 def make_env(env_id: str, shield: str, monitor_file: str | None = None, residual: bool = False,
              cost_weight: float | None = None, residual_scale: float = 1.0, action_penalty: float = 0.0,
              max_tracking_error: float | None = None, **env_kwargs):
-    """The policy's env (``methods.policy_env``) -> ActionPenalty (when ``action_penalty``) -> EndOnDivergence
-    (when ``max_tracking_error``) -> CostPenalty (with ``cost_weight``) -> EpisodeSafety -> Monitor (CSV with
-    the cost columns when a file is given)."""
+    """The policy's env (``methods.policy_env``) in its training wrappers (``training_wrappers``)."""
+    env = policy_env(env_id, shield, residual, residual_scale, **env_kwargs)
+    return training_wrappers(env, monitor_file, cost_weight, action_penalty, max_tracking_error)
+
+
+def training_wrappers(env, monitor_file: str | None = None, cost_weight: float | None = None,
+                      action_penalty: float = 0.0, max_tracking_error: float | None = None):
+    """env -> ActionPenalty (when ``action_penalty``) -> EndOnDivergence (when ``max_tracking_error``) ->
+    CostPenalty (with ``cost_weight``) -> EpisodeSafety -> Monitor (CSV with the cost columns when a file is
+    given): the same for a single env and for a sub-env of the batched one (train/vec_env.py)."""
     from stable_baselines3.common.monitor import Monitor
 
-    env = policy_env(env_id, shield, residual, residual_scale, **env_kwargs)
     if action_penalty:
         env = ActionPenalty(env, action_penalty)
     if max_tracking_error is not None:
@@ -225,16 +231,37 @@ def _vec_env(cfg, n_envs, folder: RunFolder | None = None, normalize=False, trai
     action_penalty = cfg["action_penalty"] if training else 0.0  # evaluation scores the task's reward
     max_error = cfg["max_tracking_error"] if training else None  # and its episodes run to the end
 
-    def factory(rank):
-        path = None if folder is None else folder.monitor_file(rank)
-        return EnvFactory(cfg["imports"], (cfg["env"], cfg["shield"], path, cfg["residual"], weight,
-                                           cfg["residual_scale"], action_penalty, max_error), env_kwargs)
+    def monitor_file(rank):
+        return None if folder is None else folder.monitor_file(rank)
 
-    venv = DummyVecEnv([factory(i) for i in range(n_envs)])
+    if cfg["vec_env"] == "batched":
+        venv = _batched_vec_env(cfg, n_envs, env_kwargs, monitor_file, weight, action_penalty, max_error)
+    else:
+        venv = DummyVecEnv([EnvFactory(cfg["imports"], (cfg["env"], cfg["shield"], monitor_file(i), cfg["residual"],
+                                                        weight, cfg["residual_scale"], action_penalty, max_error),
+                                       env_kwargs) for i in range(n_envs)])
     if normalize:
         options = {"norm_obs": True, "norm_reward": False, **(normalize if isinstance(normalize, dict) else {})}
         venv = VecNormalize(venv, training=training, **options)
     return venv
+
+
+def _batched_vec_env(cfg, n_envs, env_kwargs, monitor_file, weight, action_penalty, max_error):
+    """The batched vector env (dualarm_env/vector.py) behind SB3's VecEnv interface (train/vec_env.py), each
+    sub-env in the same training wrappers as a DummyVecEnv's env."""
+    from gymnasium.vector import AutoresetMode
+
+    from train.vec_env import BatchedVecEnv
+
+    shield = None if cfg["shield"] == "none" else cfg["shield"]
+    vector = gym.make_vec(cfg["env"], num_envs=n_envs, vectorization_mode="vector_entry_point",
+                          autoreset_mode=AutoresetMode.DISABLED, shield=shield, **env_kwargs)
+
+    def wrap(env, rank):
+        return training_wrappers(env, monitor_file(rank), weight, action_penalty, max_error)
+
+    residual = {"scale": cfg["residual_scale"]} if cfg["residual"] else None
+    return BatchedVecEnv(vector, wrap, residual)
 
 
 # ------------------------------------------------------------------------------------------------------
