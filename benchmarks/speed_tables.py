@@ -3,7 +3,7 @@
     python benchmarks/speed_tables.py [--json PATH] [--readme [README.md]]    (no measurement; prints without --readme)
 
 Each table lies between a ``<!-- speed table NAME -->`` line and the next ``<!-- /speed table -->`` line:
-NAME ``env`` (benchmarks/env_speed.py), ``planner`` (planner_speed.py), ``shield`` and ``attacks``
+NAME ``env`` (benchmarks/env_speed.py), ``vector`` (vector_speed.py), ``train`` (train_speed.py), ``planner`` (planner_speed.py), ``shield`` and ``attacks``
 (shield_speed.py). A table's first line names the command, the machine, the date, the commit and the load.
 """
 
@@ -115,7 +115,45 @@ def attacks_table(entry: dict) -> list[str]:
     return lines
 
 
-TABLES = {"env": ("env", env_table), "planner": ("planner", planner_table), "shield": ("shield", shield_table),
+def vector_table(entry: dict) -> list[str]:
+    """benchmarks/vector_speed.py's results: the batched vector env's steps per second against one DualArmEnv,
+    shielded and not, and its memory."""
+    s = entry["settings"]
+    lines = _caption("python benchmarks/vector_speed.py --json",
+                     f"random actions at the default rates, kinematic mode, {s['seconds']:g} s per row after "
+                     f"{s['warmup_steps']} vector steps, each row in its own process", entry)
+    lines += ["| env | shield | sub-envs | steps/s | x one DualArmEnv | x unshielded | RSS (MB) | MB per added sub-env "
+              "| PyBullet clients |", "|---|---|---|---|---|---|---|---|---|"]
+    for name, r in entry["rows"].items():
+        env_id, shield, n = name.split()
+        single = n == "single"
+        cells = ["one DualArmEnv" if single else n, f"{r['steps_per_s']:,.0f}",
+                 "1.0" if single else f"{r['x_single']:.1f}", "-" if single else f"{r['x_unshielded']:.2f}",
+                 f"{r['rss_mb']:.0f}", "-" if r.get("rss_mb_per_sub_env") is None else f"{r['rss_mb_per_sub_env']:.1f}",
+                 str(r["pybullet_clients"])]
+        lines.append(f"| {env_id} | {shield} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def train_table(entry: dict) -> list[str]:
+    """benchmarks/train_speed.py's results: end-to-end training steps per second of shielded PPO and SAC on
+    SB3's DummyVecEnv and on the batched vector env, and the share of time spent stepping the envs."""
+    s = entry["settings"]
+    lines = _caption("python benchmarks/train_speed.py --json",
+                     f"shielded (rnn) training on {s['env']}, timed from a third of the budget (SAC: from "
+                     f"learning_starts); many envs: the hyperparameters of {s['many_from']}", entry)
+    lines += ["| algorithm | envs stepped by | sub-envs | steps/s | x DummyVecEnv | time stepping envs |",
+              "|---|---|---|---|---|---|"]
+    for name, r in entry["rows"].items():
+        algo, path = name.split(" ", 1)
+        how = {"dummy": "DummyVecEnv", "batched": "batched vector env",
+               "batched, many envs": "batched vector env, many-env hyperparameters"}[path]
+        lines.append(f"| {algo.upper()} | {how} | {r['n_envs']} | {r['steps_per_s']:,.0f} | {r['x_dummy']:.2f} | "
+                     f"{r['env_share']:.0%} |")
+    return lines
+
+
+TABLES = {"env": ("env", env_table), "vector": ("vector", vector_table), "train": ("train", train_table), "planner": ("planner", planner_table), "shield": ("shield", shield_table),
           "attacks": ("shield", attacks_table)}  # marker name -> (speed.json key, table function)
 
 

@@ -33,14 +33,15 @@ def speed(tmp_path_factory):
     bench("env_speed.py", "--steps", 20, "--resets", 2, "--loads", 1, "--envs", MODULAR, json_path=path)
     bench("planner_speed.py", "--duration", 0.05, "--robots", "modular", json_path=path)
     bench("shield_speed.py", "--steps", 5, "--modes", "kinematic", "--envs", MODULAR, json_path=path)
+    bench("vector_speed.py", "--num-envs", 3, "--seconds", 0.2, "--envs", MODULAR, json_path=path)
     return path, json.loads(path.read_text())
 
 
 def test_each_benchmark_adds_its_key_and_keeps_the_others(speed):
     _, data = speed
-    assert set(data) == {"other", "env", "planner", "shield"}
+    assert set(data) == {"other", "env", "planner", "shield", "vector"}
     assert data["other"] == OTHER["other"]
-    for key in ("env", "planner", "shield"):
+    for key in ("env", "planner", "shield", "vector"):
         machine = data[key]["machine"]
         assert machine["cores"] >= 1 and machine["cpu"] and machine["python"]
         assert len(machine["commit"]) == 40 and machine["date"].startswith("20")
@@ -54,6 +55,34 @@ def test_env_speed_records_what_it_was_asked(speed):
     for row in env["ours"].values():
         assert row["steps_per_s"] > 0 and row["reset_ms"] > 0 and row["load_ms"] > 0
         assert row["episodes"] == 0  # 20 steps end no 250-step episode of random actions (no collision)
+
+
+def test_vector_speed_rows_and_ratios(speed):
+    vector = speed[1]["vector"]
+    assert vector["settings"]["num_envs"] == [1, 3] and vector["settings"]["seconds"] == 0.2
+    names = {f"{MODULAR} {shield} {n}" for shield in ("none", "rnn") for n in ("single", "1", "3")}
+    assert set(vector["rows"]) == names
+    rows = vector["rows"]
+    for shield in ("none", "rnn"):
+        single, batched = rows[f"{MODULAR} {shield} single"], rows[f"{MODULAR} {shield} 3"]
+        assert not single["compiled"] and batched["compiled"] and batched["num_envs"] == 3
+        assert batched["x_single"] == pytest.approx(batched["steps_per_s"] / single["steps_per_s"])
+        assert batched["x_unshielded"] == pytest.approx(batched["steps_per_s"] / rows[f"{MODULAR} none 3"]["steps_per_s"])
+        grown = batched["rss_mb"] - rows[f"{MODULAR} {shield} 1"]["rss_mb"]
+        assert batched["rss_mb_per_sub_env"] == pytest.approx(grown / 2)
+        assert batched["pybullet_clients"] >= 1
+
+
+def test_train_speed_times_every_path(tmp_path):
+    path = tmp_path / "speed.json"
+    bench("train_speed.py", "--env", MODULAR, "--many-from", "dualarm/Modular-v1", "--algos", "ppo", "--ppo-steps", 600,
+          json_path=path)
+    rows = json.loads(path.read_text())["train"]["rows"]
+    assert set(rows) == {"ppo dummy", "ppo batched", "ppo batched, many envs"}
+    assert rows["ppo dummy"]["n_envs"] == 4 and rows["ppo batched, many envs"]["n_envs"] == 32
+    for row in rows.values():
+        assert row["steps_per_s"] > 0 and 0 < row["env_share"] < 1 and row["timed_steps"] > 0
+    assert rows["ppo dummy"]["x_dummy"] == 1.0
 
 
 def test_planner_speed_parts_add_up_to_the_tick(speed):

@@ -24,3 +24,13 @@ default: &default
 dualarm/Modular-v0: *default
 
 dualarm/Baxter-v0: *default
+
+# The v1 ids: many sub-envs, for the batched vector env (python -m train's default --vec-env batched): the same
+# 2048 samples per update as 32 envs x 64 steps, in minibatches of 512 (4 per epoch instead of 16).
+dualarm/Modular-v1: &many
+  <<: *default
+  n_envs: 32
+  n_steps: 64
+  batch_size: 512
+
+dualarm/Baxter-v1: *many

@@ -24,3 +24,13 @@ default: &default
 dualarm/Modular-v0: *default
 
 dualarm/Baxter-v0: *default
+
+# The v1 ids: 8 sub-envs of the batched vector env (python -m train's default --vec-env batched), one
+# update round per vector step (8 samples) of 4 gradient steps: today's update-to-data ratio (0.5).
+dualarm/Modular-v1: &many
+  <<: *default
+  n_envs: 8
+  train_freq: 1
+  gradient_steps: 4
+
+dualarm/Baxter-v1: *many

@@ -1,0 +1,160 @@
+"""How fast the batched vector env runs (dualarm_env/vector.py), against one DualArmEnv, shielded and not.
+
+For each robot in kinematic mode at the default rates (20 physics substeps of 2 ms per step), random
+actions (seeded), episodes reset as they end: steps per second of one DualArmEnv (``gym.make``) and of
+``gym.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point")`` for each N, unshielded and with
+the RNN shield; the process's resident memory (RSS) after the run and the PyBullet clients the sub-envs
+made (one per sub-env whose covering spheres overlapped). Each configuration runs in its own process
+(numba's threads on every core; RSS unshared). ``x single``: the vector env's steps/s over one DualArmEnv's
+with the same shield; ``x unshielded``: shielded over unshielded at the same N; RSS per sub-env: the RSS
+growth from N = 1, per added sub-env.
+
+    python benchmarks/vector_speed.py [--num-envs N ...] [--seconds S]      (~3 min)
+                                      [--json [PATH] [--note TEXT] [--readme [README.md]]]  (docs/results/speed.json)
+                                      [--import MODULE] [--envs ID ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from _util import (
+    add_record_arguments,
+    add_robot_arguments,
+    checked_record_arguments,
+    chosen,
+    one_id_per_robot,
+    quiet,
+    record,
+    write_readme,
+)
+
+NUM_ENVS = (1, 8, 64, 256)
+SHIELDS = ("none", "rnn")
+WARMUP_STEPS = 100  # vector steps before timing: numba's cached kernels loaded, most PyBullet clients made
+
+
+def _rss_mb() -> float:
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * 4096 / 2**20
+
+
+def measure_one(env_id: str, shield: str, num_envs: int, seconds: float, imports) -> dict:
+    """Steps per second of one configuration (``num_envs`` 0: one DualArmEnv), in this process."""
+    import gymnasium as gym
+    import numpy as np
+
+    from dualarm_env.plugins import import_robot_modules
+
+    with quiet():
+        import dualarm_env  # noqa: F401
+    import_robot_modules(imports)
+    kwargs = {"shield": None if shield == "none" else shield}
+    rng = np.random.default_rng(0)
+    if num_envs == 0:
+        env = gym.make(env_id, **kwargs)
+        env.reset(seed=0)
+        n = env.action_space.shape[0]
+
+        def step():
+            _, _, terminated, truncated, _ = env.step(rng.uniform(-1, 1, n))
+            if terminated or truncated:
+                env.reset()
+            return 1
+    else:
+        env = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point", **kwargs)
+        env.reset(seed=0)
+        n = env.single_action_space.shape[0]
+
+        def step():
+            env.step(rng.uniform(-1, 1, (num_envs, n)))
+            return num_envs
+    start = time.perf_counter()
+    step()
+    first = time.perf_counter() - start
+    for _ in range(WARMUP_STEPS if num_envs else 20 * WARMUP_STEPS):
+        step()
+    steps, start = 0, time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        steps += step()
+    rate = steps / (time.perf_counter() - start)
+    clients = sum(sim is not None for sim in getattr(env, "_sims", [])) if num_envs else 1
+    out = {"steps_per_s": rate, "first_step_s": first, "rss_mb": _rss_mb(), "pybullet_clients": clients,
+           "compiled": bool(getattr(env, "compiled", False))}
+    env.close()
+    return out
+
+
+def _in_subprocess(env_id, shield, num_envs, seconds, imports) -> dict:
+    command = [sys.executable, str(Path(__file__).resolve()), "--one", env_id, shield, str(num_envs), str(seconds),
+               *(f"--import={module}" for module in imports)]
+    result = subprocess.run(command, capture_output=True, text=True, check=True)
+    return json.loads(result.stdout.strip().splitlines()[-1])
+
+
+def main(argv=None):
+    if argv is None:
+        argv = sys.argv[1:]
+    if argv and argv[0] == "--one":  # one configuration, in a process of its own
+        env_id, shield, num_envs, seconds = argv[1], argv[2], int(argv[3]), float(argv[4])
+        imports = [a.split("=", 1)[1] for a in argv[5:] if a.startswith("--import=")]
+        print(json.dumps(measure_one(env_id, shield, num_envs, seconds, imports)))
+        return
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--num-envs", type=int, nargs="+", default=list(NUM_ENVS), metavar="N",
+                        help=f"sub-env counts (default {' '.join(map(str, NUM_ENVS))})")
+    parser.add_argument("--seconds", type=float, default=4.0, help="timed seconds per configuration (default 4)")
+    add_record_arguments(parser)
+    add_robot_arguments(parser, "--envs", "env ids", "the first id of every registered robot")
+    args = parser.parse_args(argv)
+    if any(n < 1 for n in args.num_envs):
+        parser.error(f"--num-envs must be positive, got {args.num_envs}")
+    if not args.seconds > 0:
+        parser.error(f"--seconds must be positive, got {args.seconds}")
+    machine = checked_record_arguments(parser, args)
+    with quiet():
+        import dualarm_env
+    env_ids = chosen(parser, args, "--envs", dualarm_env.env_ids, one_id_per_robot)
+    counts = sorted(set(args.num_envs) | {1})
+    rows = {}
+    for env_id in env_ids:
+        for shield in SHIELDS:
+            single = _in_subprocess(env_id, shield, 0, args.seconds, args.imports)
+            rows[f"{env_id} {shield} single"] = {"num_envs": 1, **single}
+            for n in counts:
+                rows[f"{env_id} {shield} {n}"] = {"num_envs": n, **_in_subprocess(env_id, shield, n, args.seconds,
+                                                                                    args.imports)}
+    for name, row in rows.items():
+        env_id, shield, n = name.split()
+        if n == "single":
+            continue
+        row["x_single"] = row["steps_per_s"] / rows[f"{env_id} {shield} single"]["steps_per_s"]
+        row["x_unshielded"] = row["steps_per_s"] / rows[f"{env_id} none {n}"]["steps_per_s"]
+        base = rows[f"{env_id} {shield} 1"]["rss_mb"]
+        row["rss_mb_per_sub_env"] = (row["rss_mb"] - base) / (row["num_envs"] - 1) if row["num_envs"] > 1 else None
+
+    print(f"Vector env speed: random actions, {args.seconds:g} s per configuration after {WARMUP_STEPS} vector steps\n")
+    header = (f"{'env':<22}{'shield':>7}{'N':>7}{'steps/s':>10}{'x single':>10}{'x unshielded':>14}{'RSS MB':>9}"
+              f"{'MB/sub-env':>12}{'clients':>9}")
+    print(header + "\n" + "-" * len(header))
+    for name, r in rows.items():
+        env_id, shield, n = name.split()
+        ratio = f"{r['x_single']:.1f}" if "x_single" in r else "-"
+        unshielded = f"{r['x_unshielded']:.2f}" if "x_unshielded" in r else "-"
+        per = f"{r['rss_mb_per_sub_env']:.1f}" if r.get("rss_mb_per_sub_env") is not None else "-"
+        print(f"{env_id:<22}{shield:>7}{n:>7}{r['steps_per_s']:>10.0f}{ratio:>10}{unshielded:>14}{r['rss_mb']:>9.0f}"
+              f"{per:>12}{r['pybullet_clients']:>9}")
+    if args.json is not None:
+        settings = {"num_envs": counts, "seconds": args.seconds, "warmup_steps": WARMUP_STEPS, "imports": args.imports}
+        data = record(args.json, "vector", {"settings": settings, "rows": rows}, machine)
+        if args.readme is not None:
+            write_readme(args.readme, data)
+
+
+if __name__ == "__main__":
+    main()
