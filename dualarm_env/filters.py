@@ -10,6 +10,14 @@ physics step and the simulation mode, all a filter may read of the env. A filter
 superset of the robot's key points may expose ``kinematics`` and ``robot`` (the spec whose key points
 it evaluates); the env then shares that evaluation instead of computing the key points twice.
 
+The batched vector env (vector.py) runs a filter inside its compiled substep loop when the filter offers
+``batched(num_envs, state, kinematics) -> batch | None``: ``state`` a FilterState (the step and the mode),
+``kinematics`` the chain whose forward pass the env shares (the robot's envelope). The batch holds every
+sub-env's filter state and provides ``reset(mask, batch_state)``, ``begin(mask, actions)``,
+``advance(arrays, robot, chain)`` (the compiled loop, batch.py), ``resolve(i, batch_state)`` (what the loop
+handed back to Python) and ``summary(qdot_max)`` (the info entries). planners' shields offer it; a filter
+without it (or answering None) makes the vector env step DualArmEnvs instead.
+
 A name (``gym.make(id, shield="rnn")``) is resolved in ``FILTERS``, which the package that provides
 filters fills (``planners`` registers one per solver). A name not yet registered loads the installed
 plugins of the entry-point group ``dualarm.filters`` first (``planners`` is one: see pyproject.toml),
