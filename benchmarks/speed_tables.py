@@ -122,8 +122,8 @@ def vector_table(entry: dict) -> list[str]:
     lines = _caption("python benchmarks/vector_speed.py --json",
                      f"random actions at the default rates, kinematic mode, {s['seconds']:g} s per row after "
                      f"{s['warmup_steps']} vector steps, each row in its own process", entry)
-    lines += ["| env | shield | sub-envs | steps/s | x one DualArmEnv | x unshielded | RSS (MB) | MB per added sub-env "
-              "| PyBullet clients |", "|---|---|---|---|---|---|---|---|---|"]
+    lines += [("| env | shield | sub-envs | steps/s | x one DualArmEnv | x unshielded | RSS (MB) | MB per added "
+               "sub-env | PyBullet clients |"), "|---|---|---|---|---|---|---|---|---|"]
     for name, r in entry["rows"].items():
         env_id, shield, n = name.split()
         single = n == "single"

@@ -31,7 +31,7 @@ def measure_one(algo: str, path: str, env_id: str, many_from: str, steps: int) -
     """Train once in this process; return the timed steps per second and the share spent stepping envs."""
     from stable_baselines3.common.callbacks import BaseCallback
 
-    import train.core as core
+    from train import core
     from train.config import ZOO_KEYS, load_hyperparams
 
     with quiet():

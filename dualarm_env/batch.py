@@ -110,8 +110,7 @@ def _record(i, kind, counts, first, first_kind, index):
 def env_phases(i, state, robot, chain, next_phase):
     """Sub-env i's ``PHASE_STEP`` and ``PHASE_MONITOR`` of its current substep; then its next substep starts
     at ``next_phase`` (or its control step ends). Returns ``EVENT_CONTACT`` when PyBullet must answer."""
-    q, qdot, _, cmd, sim_time, running, substep, phase, event, contact, counts, first, first_kind, min_distance = \
-        state[:14]
+    q, qdot, _, cmd, sim_time, running, substep, phase, _, contact, counts, first, first_kind, min_distance = state[:14]
     p1, p2, valid = state[14][i], state[15][i], state[20]
     dt, n_substeps, terminate, touch, lower, upper, r1, r2, margin, a, b = robot
     if phase[i] == PHASE_STEP:  # DualArmEnv._physics_step, kinematic mode

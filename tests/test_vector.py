@@ -174,7 +174,7 @@ def test_dynamic_mode_is_a_sync_vector_of_dual_arm_envs():
     assert all(e.unwrapped.mode == "dynamic" and e.unwrapped.shield is not None for e in env.envs)
     assert env.envs[0].unwrapped.shield is not env.envs[1].unwrapped.shield
     env.reset(seed=0)
-    obs, reward, terminated, truncated, info = env.step(np.zeros((2, 8)))
+    obs, *_, info = env.step(np.zeros((2, 8)))
     assert obs.shape == (2, env.single_observation_space.shape[0]) and "shield_active" in info
     env.close()
 
