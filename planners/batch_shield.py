@@ -2,7 +2,7 @@
 
 Each sub-env's substep runs ``Shield.project``'s kinematic-mode path with the same compiled kernels:
 eq. (10)'s bounds (``_escape_bounds``), the certified pre-screen of eq. (7)'s pairs
-(``_collision_candidates``) and, when no pair can bind, the clip (the fast path); else the Jacobians, the
+(``_collision_candidates``'s, as ``_screen_by_reach`` decides it) and, when no pair can bind, the clip (the fast path); else the Jacobians, the
 rows (``_collision_rows``), the RNN's warm-started solve (``_tick``, eq. 14) and the check of every row to
 ``FEASIBILITY_TOL``. What numba cannot do, an exact solve (an exact backend's every binding call, or the
 RNN's rare miss, the fallback), is handed back to Python (``EVENT_SOLVE``) and solved by the shield's own
@@ -28,6 +28,8 @@ from planners.contributors import (
     _collision_candidates,
     _collision_rows,
     _escape_bounds,
+    _screen_by_reach,
+    joint_point_lengths,
 )
 from planners.problem import QPProblem, _violation
 from planners.rnn import RNNSolver, _tick
@@ -59,7 +61,7 @@ def _filter(i, state, chain, consts, buffers, logs):
     Returns ``EVENT_SOLVE`` when an exact solve must run in Python (the problem waits in the buffers)."""
     q, command, cmd = state[0][i], state[2][i], state[3]
     (f1, f2, lower, upper, qdot_max, alpha, clearance, rho1, rho2, K, squared, screen, weight, exact,
-     prio, margin, L, epsilon, r_scale, max_steps, tol, check_every) = consts
+     prio, margin, L, epsilon, r_scale, max_steps, tol, check_every, lengths1, lengths2) = consts
     lbs, ubs, Gs, hs, scales, idss, rows, dists, vmaxs, s1s, s2s, cands, warm_qdot, warm_by_id, has_warm, kind = buffers
     n = q.shape[0]
     lb, ub = lbs[i], ubs[i]
@@ -70,8 +72,12 @@ def _filter(i, state, chain, consts, buffers, logs):
         forward(i, state, chain)
     p1, p2, o1, z1, o2, z2 = state[14][i], state[15][i], state[16][i], state[17][i], state[18][i], state[19][i]
     k1, k2 = p1[1:], p2[1:]  # row 0: the end effectors
-    count = _collision_candidates(k1, o1, f1[1:], k2, o2, f2[1:], lb, ub, clearance, rho1, rho2, K, squared, screen,
-                                  dists[i], vmaxs[i], s1s[i], s2s[i], cands[i], False)
+    if screen and not squared:  # the same candidates, most pairs without a square root
+        count = _screen_by_reach(k1, o1, f1[1:], k2, o2, f2[1:], lb, ub, clearance, rho1, rho2, K, vmaxs[i], s1s[i],
+                                 s2s[i], cands[i], lengths1, lengths2)
+    else:
+        count = _collision_candidates(k1, o1, f1[1:], k2, o2, f2[1:], lb, ub, clearance, rho1, rho2, K, squared,
+                                      screen, dists[i], vmaxs[i], s1s[i], s2s[i], cands[i])
     p = 0
     if not screen or count > 0:  # some row may bind: compose the rows (their Jacobians only now)
         J1, J2 = _point_jacobians(p1, o1, z1, f1), _point_jacobians(p2, o2, z2, f2)
@@ -172,7 +178,8 @@ class BatchShield:
                        limit.q_lower, limit.q_upper, limit.qdot_max, limit.alpha, float(collision.clearance),
                        collision.rho1, collision.rho2, float(collision.gain(shield.dt)), collision.squared,
                        collision.screen, self.weight, exact, float(rnn[0]), float(rnn[1]), float(self.tracking_penalty),
-                       float(rnn[2]), float(rnn[3]), int(rnn[4]), float(rnn[5]), int(rnn[6]))
+                       float(rnn[2]), float(rnn[3]), int(rnn[4]), float(rnn[5]), int(rnn[6]),
+                       joint_point_lengths(kinematics.arms[0]), joint_point_lengths(kinematics.arms[1]))
         a, b, cap = collision.a, collision.b, collision.ineq_capacity
         N = num_envs
         self.buffers = (np.zeros((N, n)), np.zeros((N, n)), np.zeros((N, cap, n)), np.zeros((N, cap)),

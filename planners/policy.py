@@ -33,7 +33,9 @@ class ExpertPolicy:
         if not is_planner(planner):
             raise ValueError(f"planner must be one of {planner_names()}, got {planner!r}")
         base = env.unwrapped if hasattr(env, "unwrapped") else env
-        if not hasattr(base, "observation_layout"):  # a VecEnv: ask its first env
+        if hasattr(base, "single_observation_space"):  # a Gymnasium vector env: its sub-envs' template
+            base = getattr(base, "template", None) or base.envs[0].unwrapped
+        elif not hasattr(base, "observation_layout"):  # an SB3 VecEnv: ask its first env
             base = env.get_attr("unwrapped", indices=[0])[0]
         self.robot, self.planner, self.dt = base.robot, planner, base.control_dt
         self.layout = base.observation_layout

@@ -14,6 +14,7 @@ from planners import (
     ProblemBuilder,
     QPPlanner,
     SecondaryObjective,
+    Shield,
     TrackingTask,
     make_planner,
     planner_builder,
@@ -297,3 +298,49 @@ def test_collision_limit_names_the_clearance_and_the_safety_distance_apart(name)
         shield.D = 0.5
     assert shield.clearance == 0.5
     assert state.pair_distances().shape == keep.shape
+
+
+@pytest.mark.parametrize("robot_name", ["modular", "baxter"])
+def test_the_batched_screen_keeps_the_full_screens_candidates(robot_name):
+    """``_screen_by_reach`` (the batched shield's) against ``_collision_candidates`` on 2,000 random states
+    around the nominal pose, many near contact, at full and at reduced velocity bounds; and the chain
+    lengths it rests on bound every joint-to-point distance."""
+    from planners.contributors import (
+        _collision_candidates,
+        _escape_bounds,
+        _screen_by_reach,
+        joint_point_lengths,
+    )
+
+    robot = get_robot(robot_name)
+    shield = Shield(robot, dt=0.002)
+    shield.set_mode("kinematic")
+    collision, limit = shield.collision, shield.limit
+    kinematics = robot.enveloped.kinematics
+    lengths = [joint_point_lengths(arm) for arm in kinematics.arms]
+    rng = np.random.default_rng(0)
+    lower, upper, _ = robot.limits
+    nominal = np.array(robot.nominal_q)
+    a, b = collision.a, collision.b
+    dist, vmax, s1, s2 = np.zeros((a, b)), np.zeros(robot.n), np.zeros(a), np.zeros(b)
+    full, quick = np.zeros(a * b, dtype=np.int64), np.zeros(a * b, dtype=np.int64)
+    with_candidates = 0
+    for trial in range(2000):
+        q = rng.uniform(np.maximum(lower, nominal - 0.9), np.minimum(upper, nominal + 0.9))
+        state = kinematics.state(q)
+        arm1, arm2 = state.arms
+        for arm, bound in zip(state.arms, lengths):
+            gaps = np.linalg.norm(arm.key_points[:, None, :] - arm.joint_origins[None, :, :], axis=-1)
+            moved = np.arange(arm.joint_origins.shape[0])[None, :] < arm.key_joint_counts[:, None]
+            assert np.all(gaps[moved] <= bound[moved] + 1e-12)
+        lb, ub = np.full(robot.n, -np.inf), np.full(robot.n, np.inf)
+        _escape_bounds(q, limit.q_lower, limit.q_upper, limit.qdot_max, limit.alpha, lb, ub)
+        if trial % 2:  # a narrower box (as near a limit, or the motors' reach)
+            lb, ub = lb * 0.3, ub * 0.3
+        args = (arm1.key_points, arm1.joint_origins, arm1.key_joint_counts, arm2.key_points, arm2.joint_origins,
+                arm2.key_joint_counts, lb, ub, collision.clearance, collision.rho1, collision.rho2, collision.gain(0.002))
+        n_full = _collision_candidates(*args, False, True, dist, vmax, s1, s2, full)
+        n_quick = _screen_by_reach(*args, vmax, s1, s2, quick, *lengths)
+        assert n_quick == n_full and np.array_equal(quick[:n_quick], full[:n_full]), trial
+        with_candidates += n_full > 0
+    assert with_candidates > 100  # the states do reach the boundary the screen decides

@@ -23,3 +23,42 @@ def test_bc_moves_the_policy_towards_the_expert(algo):
     assert record["loss_after"] < record["loss_before"] and after < before
 
 
+
+
+def _expert_pairs_of_one_env(env_id, n_steps, seed):
+    """The expert's pairs on one env, episode after episode (what collect_expert gives with one sub-env)."""
+    import gymnasium as gym
+
+    from planners.policy import ExpertPolicy
+
+    env = gym.make(env_id)
+    expert = ExpertPolicy(env)
+    obs, _ = env.reset(seed=seed)
+    expert.reset()
+    observations, actions = [], []
+    for _ in range(n_steps):
+        action, _ = expert.predict(obs)
+        observations.append(obs)
+        actions.append(action)
+        obs, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            obs, _ = env.reset()
+            expert.reset()
+    return np.array(observations), np.array(actions)
+
+
+def test_expert_data_of_sub_envs_is_each_envs_own():
+    """One sub-env gives one env's pairs across an episode's end (time limit 250); three sub-envs, planned
+    for in one call per step, give in turn the pairs of three envs seeded 4, 5 and 6."""
+    from train.bc import collect_expert
+
+    obs, actions = collect_expert("dualarm/Modular-v0", 260, seed=4)
+    ref_obs, ref_actions = _expert_pairs_of_one_env("dualarm/Modular-v0", 260, 4)
+    np.testing.assert_array_equal(obs, ref_obs)
+    np.testing.assert_array_equal(actions, ref_actions)
+    obs, actions = collect_expert("dualarm/Modular-v0", 90, seed=4, n_envs=3)
+    assert obs.shape == (90, 46)
+    for i in range(3):
+        ref_obs, ref_actions = _expert_pairs_of_one_env("dualarm/Modular-v0", 30, 4 + i)
+        np.testing.assert_array_equal(obs[i::3], ref_obs)
+        np.testing.assert_array_equal(actions[i::3], ref_actions)

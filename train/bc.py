@@ -12,26 +12,31 @@ import gymnasium as gym
 import numpy as np
 
 
-def collect_expert(env_id: str, n_steps: int, seed: int = 0, solver: str = "rnn", task_split: str = "train"):
-    """``n_steps`` (obs, action) pairs of ``ExpertPolicy(solver)`` on an unshielded env (the expert is safe),
-    on training tasks (``task_split``: the evaluation tasks stay held out)."""
+def collect_expert(env_id: str, n_steps: int, seed: int = 0, solver: str = "rnn", task_split: str = "train",
+                   n_envs: int = 1):
+    """``n_steps`` (obs, action) pairs of ``ExpertPolicy(solver)`` on unshielded envs (the expert is safe), on
+    training tasks (``task_split``: the evaluation tasks stay held out): ``n_envs`` sub-envs of the vector env
+    (``gym.make_vec``; sub-env i seeded ``seed + i``), the expert planning for all of them in one call per
+    step; the pairs in step order, sub-envs in turn. With one sub-env, the pairs of one env from ``seed``."""
+    from gymnasium.vector import AutoresetMode
+
     from planners.policy import ExpertPolicy
 
-    env = gym.make(env_id, task_split=task_split)
-    expert = ExpertPolicy(env, planner=solver)
-    obs, _ = env.reset(seed=seed)
-    expert.reset()
+    envs = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point",
+                        autoreset_mode=AutoresetMode.SAME_STEP, task_split=task_split)
+    expert = ExpertPolicy(envs, planner=solver)
+    obs, _ = envs.reset(seed=seed)
+    starts = np.ones(n_envs, dtype=bool)
     observations, actions = [], []
-    for _ in range(n_steps):
-        action, _ = expert.predict(obs)
+    while len(observations) * n_envs < n_steps:
+        action, _ = expert.predict(obs, episode_start=starts)
         observations.append(obs)
         actions.append(action)
-        obs, _, terminated, truncated, _ = env.step(action)
-        if terminated or truncated:
-            obs, _ = env.reset()
-            expert.reset()
-    env.close()
-    return np.array(observations, dtype=np.float32), np.array(actions, dtype=np.float32)
+        obs, _, terminated, truncated, _ = envs.step(action)
+        starts = terminated | truncated  # these sub-envs start a new episode (reset in the same step)
+    envs.close()
+    return (np.concatenate(observations)[:n_steps].astype(np.float32),
+            np.concatenate(actions)[:n_steps].astype(np.float32))
 
 
 def _deterministic_action(model, obs):
