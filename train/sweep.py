@@ -99,9 +99,14 @@ def state_of(cfg: dict) -> str:
     return "new"
 
 
-def run_trial(cfg: dict) -> dict:
-    """One trial as ``train.run`` (resumed from its checkpoint if it has one, restarted if it has none)."""
+def run_trial(cfg: dict, threads: int | None = None) -> dict:
+    """One trial as ``train.run`` (resumed from its checkpoint if it has one, restarted if it has none);
+    ``threads``: the batched env's compiled loop uses at most this many (trials side by side share the cores)."""
     os.environ.setdefault("OMP_NUM_THREADS", "1")  # two trials' torch threads would fight over 2 cores
+    if threads is not None:
+        import numba
+
+        numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
     from train.core import resolve_config, run
     from train.run_folder import RunFolder
 
@@ -129,8 +134,9 @@ def run_local(configs: list[dict], workers: int) -> list[dict]:
     """A fresh process per trial (nothing one trial imported or left behind reaches the next); a trial
     that fails is reported with its error and the others go on (re-running the sweep retries it)."""
     results = [None] * len(configs)
+    threads = max(1, (os.cpu_count() or 1) // workers)  # each trial's share of the cores
     with ProcessPoolExecutor(max_workers=workers, max_tasks_per_child=1) as pool:
-        futures = {pool.submit(run_trial, cfg): i for i, cfg in enumerate(configs)}
+        futures = {pool.submit(run_trial, cfg, threads): i for i, cfg in enumerate(configs)}
         for done, future in enumerate(as_completed(futures), 1):
             i = futures[future]
             try:
@@ -158,7 +164,7 @@ def run_ray(configs: list[dict], workers: int, address: str | None, log_dir: str
     try:
         def trainable(config):
             os.chdir(config["cwd"])
-            tune.report({"result": json.dumps(run_trial(config["trial"]))})
+            tune.report({"result": json.dumps(run_trial(config["trial"], threads=1))})
 
         space = {"trial": tune.grid_search(configs), "cwd": str(Path.cwd())}
         tuner = tune.Tuner(tune.with_resources(trainable, {"cpu": 1}), param_space=space,
