@@ -171,16 +171,28 @@ def test_bc_collects_its_expert_data_on_training_tasks(monkeypatch):
 
 
 def record_resets(monkeypatch) -> list:
-    """Every DualArmEnv reset from now on, as (task_split, seed, task)."""
+    """Every DualArmEnv reset from now on, and every reset of a sub-env of the batched vector env, as
+    (task_split, seed, task)."""
+    from dualarm_env.vector import DualArmVectorEnv
+
     drawn = []
-    reset = DualArmEnv.reset
+    reset, reset_envs = DualArmEnv.reset, DualArmVectorEnv._reset_envs
 
     def recording(self, *, seed=None, options=None):
         out = reset(self, seed=seed, options=options)
         drawn.append((self.task_split, seed, task_of(self)))
         return out
 
+    def recording_sub_envs(self, mask, seeds):
+        reset_envs(self, mask, seeds)
+        r = self.references
+        for i in np.flatnonzero(mask):
+            task = np.concatenate([self.state.q[i], *[np.concatenate([r.centre[i, arm], r.a[i, arm], r.b[i, arm],
+                                                                      r.omega[i, arm]]) for arm in range(2)]])
+            drawn.append((self.template.task_split, seeds[i], task))
+
     monkeypatch.setattr(DualArmEnv, "reset", recording)
+    monkeypatch.setattr(DualArmVectorEnv, "_reset_envs", recording_sub_envs)
     return drawn
 
 
