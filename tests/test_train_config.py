@@ -16,7 +16,8 @@ OLD_DEFAULTS = {  # train/core.py's DEFAULTS before TrainConfig
     "residual_scale": 1.0, "action_penalty": 0.0, "max_tracking_error": None, "env_kwargs": {}, "seed": 0,
     "timesteps": None, "n_envs": None, "log_dir": "runs", "eval_freq": 10000, "eval_episodes": 5,
     "checkpoint_freq": 25000, "resume": False, "overwrite": False, "progress_bar": True, "verbose": 0, "device": "cpu",
-    "n_threads": 1, "hyperparams": {}, "command": None}
+    "n_threads": 1, "hyperparams": {}, "command": None,
+    "vec_env": "batched"}  # added with the batched vector env (its default: the same transitions as before)
 HEAD = "python -m train --env dualarm/Modular-v0 --algo ppo --shield none --seed 0 --timesteps 500000 --n-envs 4 --log-dir LOG"
 CLI = [  # argv (+ --log-dir LOG) -> the config keys it sets away from the defaults -> command_of(resolved)
     ([], {}, HEAD),
@@ -83,7 +84,7 @@ VALUES = {
     "env_kwargs": {"control_dt": 0.02}, "seed": 3, "timesteps": 5000, "n_envs": 2, "log_dir": "LOG",
     "eval_freq": 0, "eval_episodes": 2, "checkpoint_freq": 1000, "resume": True, "overwrite": True,
     "progress_bar": False, "verbose": 1, "device": "cuda", "n_threads": 2, "hyperparams": {"learning_rate": 0.0001},
-    "command": "python -m train",
+    "command": "python -m train", "vec_env": "dummy",
 }
 NOT_RECORDED = {"overwrite", "progress_bar", "verbose", "device", "n_threads", "command"}  # runtime settings
 NO_FLAG = {"device", "n_threads", "command"}  # train.run config keys only

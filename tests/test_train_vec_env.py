@@ -31,8 +31,8 @@ def _train_both(tmp_path, **config):
 
 
 @pytest.mark.parametrize("config", [
-    {"env": "dualarm/Modular-v1", "algo": "ppo", "shield": "rnn", "timesteps": 384, "residual": True,
-     "residual_scale": 0.5, "action_penalty": 0.1},
+    {"env": "dualarm/Modular-v1", "algo": "ppo", "shield": "rnn", "timesteps": 800, "residual": True,
+     "residual_scale": 0.5, "action_penalty": 0.1, "hyperparams": {"n_steps": 128, "batch_size": 128}},
     {"env": "dualarm/Baxter-v1", "algo": "sac", "shield": "none", "timesteps": 300, "constraint": "penalty",
      "max_tracking_error": 0.05, "env_kwargs": {"terminate_on_violation": False},
      "hyperparams": {"learning_starts": 100}},
