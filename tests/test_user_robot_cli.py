@@ -214,7 +214,8 @@ def test_subprocess_env_workers_import_the_modules_first(monkeypatch, forget):
 
     from train.core import _vec_env, resolve_config
 
-    cfg = resolve_config({"imports": ["examples.dual_iiwa"], "env": "dualarm/DualIiwa-v0", "shield": "rnn"})
+    cfg = resolve_config({"imports": ["examples.dual_iiwa"], "env": "dualarm/DualIiwa-v0", "shield": "rnn",
+                          "vec_env": "dummy"})
     monkeypatch.setattr(vec_env, "DummyVecEnv", partial(vec_env.SubprocVecEnv, start_method="spawn"))
     venv = _vec_env(cfg, 1)
     try:
