@@ -43,6 +43,8 @@ def assert_same_info(got, want, where):
     for key, value in want.items():
         if key.rpartition("/")[2].startswith("_") or key == "final_obs":
             continue
+        if key.endswith("TimeLimit.truncated"):  # rl-zoo3's patched TimeLimit, once a test imported rl_zoo3
+            continue
         assert key in got, f"{where}: info key {key!r} missing"
         mask = _mask_of(want, key)
         np.testing.assert_array_equal(_mask_of(got, key), mask, err_msg=f"{where}: mask of {key!r}")
@@ -51,7 +53,8 @@ def assert_same_info(got, want, where):
             assert list(a) == list(b), f"{where}: {key!r} {a} != {b}"
         else:
             np.testing.assert_allclose(a.astype(float), b.astype(float), rtol=0, atol=TOL, err_msg=f"{where}: {key!r}")
-    extra = {k for k in got if not k.rpartition("/")[2].startswith("_")} - set(want)
+    extra = {k for k in got if not k.rpartition("/")[2].startswith("_")} - {k for k in want
+                                                                          if not k.endswith("TimeLimit.truncated")}
     assert not extra, f"{where}: info keys a DualArmEnv does not give: {sorted(extra)}"
 
 
