@@ -36,7 +36,9 @@ def _train_both(tmp_path, **config):
     {"env": "dualarm/Baxter-v1", "algo": "sac", "shield": "none", "timesteps": 300, "constraint": "penalty",
      "max_tracking_error": 0.05, "env_kwargs": {"terminate_on_violation": False},
      "hyperparams": {"learning_starts": 100}},
-], ids=["ppo-shielded-residual", "sac-penalty-divergence"])
+    {"env": "dualarm/Modular-v0", "algo": "ppo", "shield": "rnn", "timesteps": 700, "env_kwargs": {"mode": "dynamic"},
+     "hyperparams": {"n_steps": 128, "batch_size": 64}},
+], ids=["ppo-shielded-residual", "sac-penalty-divergence", "ppo-dynamic-sync-vector"])
 def test_batched_training_equals_the_dummy_vec_env_path(tmp_path, config):
     """Same Monitor CSVs (episode returns, lengths and safety columns), same trained weights, same counters:
     episodes ended by the env, by the time limit and by a wrapper (EndOnDivergence) all reset alike."""
