@@ -9,7 +9,7 @@ made (one per sub-env whose covering spheres overlapped). Each configuration run
 with the same shield; ``x unshielded``: shielded over unshielded at the same N; RSS per sub-env: the RSS
 growth from N = 1, per added sub-env.
 
-    python benchmarks/vector_speed.py [--num-envs N ...] [--seconds S]      (~3 min)
+    python benchmarks/vector_speed.py [--num-envs N ...] [--seconds S] [--warmup STEPS]      (~5 min)
                                       [--json [PATH] [--note TEXT] [--readme [README.md]]]  (docs/results/speed.json)
                                       [--import MODULE] [--envs ID ...]
 """
@@ -44,7 +44,7 @@ def _rss_mb() -> float:
         return int(f.read().split()[1]) * 4096 / 2**20
 
 
-def measure_one(env_id: str, shield: str, num_envs: int, seconds: float, imports) -> dict:
+def measure_one(env_id: str, shield: str, num_envs: int, seconds: float, imports, warmup: int = WARMUP_STEPS) -> dict:
     """Steps per second of one configuration (``num_envs`` 0: one DualArmEnv), in this process."""
     import gymnasium as gym
     import numpy as np
@@ -77,7 +77,7 @@ def measure_one(env_id: str, shield: str, num_envs: int, seconds: float, imports
     start = time.perf_counter()
     step()
     first = time.perf_counter() - start
-    for _ in range(WARMUP_STEPS if num_envs else 20 * WARMUP_STEPS):
+    for _ in range(warmup if num_envs else 20 * warmup):
         step()
     steps, start = 0, time.perf_counter()
     while time.perf_counter() - start < seconds:
@@ -90,9 +90,9 @@ def measure_one(env_id: str, shield: str, num_envs: int, seconds: float, imports
     return out
 
 
-def _in_subprocess(env_id, shield, num_envs, seconds, imports) -> dict:
+def _in_subprocess(env_id, shield, num_envs, seconds, imports, warmup) -> dict:
     command = [sys.executable, str(Path(__file__).resolve()), "--one", env_id, shield, str(num_envs), str(seconds),
-               *(f"--import={module}" for module in imports)]
+               str(warmup), *(f"--import={module}" for module in imports)]
     result = subprocess.run(command, capture_output=True, text=True, check=True)
     return json.loads(result.stdout.strip().splitlines()[-1])
 
@@ -101,19 +101,23 @@ def main(argv=None):
     if argv is None:
         argv = sys.argv[1:]
     if argv and argv[0] == "--one":  # one configuration, in a process of its own
-        env_id, shield, num_envs, seconds = argv[1], argv[2], int(argv[3]), float(argv[4])
-        imports = [a.split("=", 1)[1] for a in argv[5:] if a.startswith("--import=")]
-        print(json.dumps(measure_one(env_id, shield, num_envs, seconds, imports)))
+        env_id, shield, num_envs, seconds, warmup = argv[1], argv[2], int(argv[3]), float(argv[4]), int(argv[5])
+        imports = [a.split("=", 1)[1] for a in argv[6:] if a.startswith("--import=")]
+        print(json.dumps(measure_one(env_id, shield, num_envs, seconds, imports, warmup)))
         return
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--num-envs", type=int, nargs="+", default=list(NUM_ENVS), metavar="N",
                         help=f"sub-env counts (default {' '.join(map(str, NUM_ENVS))})")
     parser.add_argument("--seconds", type=float, default=4.0, help="timed seconds per configuration (default 4)")
+    parser.add_argument("--warmup", type=int, default=WARMUP_STEPS,
+                        help=f"vector steps before timing (one DualArmEnv: 20x as many; default {WARMUP_STEPS})")
     add_record_arguments(parser)
     add_robot_arguments(parser, "--envs", "env ids", "the first id of every registered robot")
     args = parser.parse_args(argv)
     if any(n < 1 for n in args.num_envs):
         parser.error(f"--num-envs must be positive, got {args.num_envs}")
+    if args.warmup < 0:
+        parser.error(f"--warmup must be >= 0, got {args.warmup}")
     if not args.seconds > 0:
         parser.error(f"--seconds must be positive, got {args.seconds}")
     machine = checked_record_arguments(parser, args)
@@ -124,11 +128,11 @@ def main(argv=None):
     rows = {}
     for env_id in env_ids:
         for shield in SHIELDS:
-            single = _in_subprocess(env_id, shield, 0, args.seconds, args.imports)
+            single = _in_subprocess(env_id, shield, 0, args.seconds, args.imports, args.warmup)
             rows[f"{env_id} {shield} single"] = {"num_envs": 1, **single}
             for n in counts:
                 rows[f"{env_id} {shield} {n}"] = {"num_envs": n, **_in_subprocess(env_id, shield, n, args.seconds,
-                                                                                    args.imports)}
+                                                                                    args.imports, args.warmup)}
     for name, row in rows.items():
         env_id, shield, n = name.split()
         if n == "single":
@@ -138,7 +142,7 @@ def main(argv=None):
         base = rows[f"{env_id} {shield} 1"]["rss_mb"]
         row["rss_mb_per_sub_env"] = (row["rss_mb"] - base) / (row["num_envs"] - 1) if row["num_envs"] > 1 else None
 
-    print(f"Vector env speed: random actions, {args.seconds:g} s per configuration after {WARMUP_STEPS} vector steps\n")
+    print(f"Vector env speed: random actions, {args.seconds:g} s per configuration after {args.warmup} vector steps\n")
     header = (f"{'env':<22}{'shield':>7}{'N':>7}{'steps/s':>10}{'x single':>10}{'x unshielded':>14}{'RSS MB':>9}"
               f"{'MB/sub-env':>12}{'clients':>9}")
     print(header + "\n" + "-" * len(header))
@@ -150,7 +154,7 @@ def main(argv=None):
         print(f"{env_id:<22}{shield:>7}{n:>7}{r['steps_per_s']:>10.0f}{ratio:>10}{unshielded:>14}{r['rss_mb']:>9.0f}"
               f"{per:>12}{r['pybullet_clients']:>9}")
     if args.json is not None:
-        settings = {"num_envs": counts, "seconds": args.seconds, "warmup_steps": WARMUP_STEPS, "imports": args.imports}
+        settings = {"num_envs": counts, "seconds": args.seconds, "warmup_steps": args.warmup, "imports": args.imports}
         data = record(args.json, "vector", {"settings": settings, "rows": rows}, machine)
         if args.readme is not None:
             write_readme(args.readme, data)

@@ -33,7 +33,7 @@ def speed(tmp_path_factory):
     bench("env_speed.py", "--steps", 20, "--resets", 2, "--loads", 1, "--envs", MODULAR, json_path=path)
     bench("planner_speed.py", "--duration", 0.05, "--robots", "modular", json_path=path)
     bench("shield_speed.py", "--steps", 5, "--modes", "kinematic", "--envs", MODULAR, json_path=path)
-    bench("vector_speed.py", "--num-envs", 3, "--seconds", 0.2, "--envs", MODULAR, json_path=path)
+    bench("vector_speed.py", "--num-envs", 3, "--seconds", 0.2, "--warmup", 5, "--envs", MODULAR, json_path=path)
     return path, json.loads(path.read_text())
 
 
@@ -60,6 +60,7 @@ def test_env_speed_records_what_it_was_asked(speed):
 def test_vector_speed_rows_and_ratios(speed):
     vector = speed[1]["vector"]
     assert vector["settings"]["num_envs"] == [1, 3] and vector["settings"]["seconds"] == 0.2
+    assert vector["settings"]["warmup_steps"] == 5
     names = {f"{MODULAR} {shield} {n}" for shield in ("none", "rnn") for n in ("single", "1", "3")}
     assert set(vector["rows"]) == names
     rows = vector["rows"]

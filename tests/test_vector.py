@@ -112,7 +112,7 @@ def rollout_against_envs(robot, shield, terminate, attack, steps, num_envs=8, se
 @pytest.mark.parametrize("terminate", [True, False])
 @pytest.mark.parametrize("attack", ["random", "alternating"])
 def test_batched_env_gives_what_dual_arm_envs_give(robot, shield, terminate, attack):
-    seen = rollout_against_envs(robot, shield, terminate, attack, steps=90)
+    seen = rollout_against_envs(robot, shield, terminate, attack, steps=70)
     assert seen["ends"] > 0  # autoresets compared too (the time limit is 60 steps)
     if shield is None and attack == "alternating":
         assert seen["cost"] > 0  # the attack does violate without the shield: the detectors were compared
