@@ -238,19 +238,21 @@ def test_a_shared_filter_object_is_refused_for_several_sub_envs():
 
 
 def test_a_violation_stays_in_its_sub_env():
-    """Sub-env 0 is driven into its joint limits (costed, not ended); the others stand still untouched."""
+    """Sub-env 2 is driven into its joint limits (costed, not ended); the others stand still untouched."""
     env = make_vector_env(4, robot="baxter", terminate_on_violation=False)
     env.reset(seed=1)
     q0 = env.state.q.copy()
     lower, upper, _ = env.robot.limits
     actions = np.zeros((4, env.robot.n))
+    others = [0, 1, 3]
     for _ in range(60):
-        actions[0] = np.where(env.state.q[0] >= (lower + upper) / 2, 1.0, -1.0)
+        actions[2] = np.where(env.state.q[2] >= (lower + upper) / 2, 1.0, -1.0)
         _, _, terminated, _, info = env.step(actions)
         assert not terminated.any()
-        assert np.all(info["cost"][1:] == 0) and np.all(info["violations"]["joint_limit"]["substeps"][1:] == 0)
-    assert info["cost_joint_limit"][0] == 1.0
-    np.testing.assert_array_equal(env.state.q[1:], q0[1:])
+        assert np.all(info["cost"][others] == 0)
+        assert np.all(info["violations"]["joint_limit"]["substeps"][others] == 0)
+    assert info["cost_joint_limit"][2] == 1.0
+    np.testing.assert_array_equal(env.state.q[others], q0[others])
     env.close()
 
 
