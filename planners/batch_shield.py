@@ -21,10 +21,6 @@ from numba import njit, prange
 from dualarm_env.batch import EVENT_NONE, EVENT_SOLVE, PHASE_FILTER, PHASE_STEP, env_phases, forward
 from dualarm_env.kinematics import _point_jacobians
 from planners.contributors import (
-    CollisionLimit,
-    EscapeVelocityLimit,
-    MotorLimit,
-    NearestVelocity,
     _collision_candidates,
     _collision_rows,
     _escape_bounds,
@@ -32,6 +28,7 @@ from planners.contributors import (
     joint_point_lengths,
 )
 from planners.problem import QPProblem, _violation
+from planners.recipes import is_shield_recipe
 from planners.rnn import RNNSolver, _tick
 from planners.solvers import FEASIBILITY_TOL, SAFE_WITHIN
 
@@ -147,8 +144,7 @@ def compilable(shield, kinematics=None) -> bool:
     chain the env evaluates, the one the shield evaluates."""
     if kinematics is not None and not _same_chain(kinematics, shield.kinematics):
         return False
-    kinds = [type(c) for c in shield.builder.contributors]
-    recipe = len(kinds) == 4 and set(kinds) == {NearestVelocity, EscapeVelocityLimit, MotorLimit, CollisionLimit}
+    recipe = is_shield_recipe(shield.builder)
     solver = shield.solver
     rnn = type(solver) is RNNSolver and solver.mode == "converged" and solver.velocity_noise == 0
     return (recipe and shield.mode == "kinematic" and shield.deadline is None and shield.dt is not None

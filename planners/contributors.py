@@ -15,6 +15,7 @@ import warnings
 import numpy as np
 from numba import njit
 
+from dualarm_env.kinematics import _point_jacobians
 from dualarm_env.robots import RobotSpec
 from planners.parameters import parameters_of
 from planners.problem import BOUNDS, COLLISION_METRICS, OBJECTIVE, ROWS
@@ -383,6 +384,41 @@ def _screen_by_reach(p1, o1, f1, p2, o2, f2, lb, ub, clearance, rho1, rho2, K, v
 
 
 @njit(cache=True)
+def _shield_box_optimum(target, q, q_lower, q_upper, qdot_max, alpha, motor_active, center, acceleration, dt, p1, o1,
+                        z1, f1, p2, o2, z2, f2, clearance, rho1, rho2, K, squared, screen, lengths1, lengths2, scratch,
+                        lb, ub, out):
+    """The shield recipe's fast path (``ProblemBuilder.box_if_free`` over ``NearestVelocity(target)``,
+    ``EscapeVelocityLimit``, ``MotorLimit`` and ``CollisionLimit``) in one call, with the same kernels in the
+    same order: eq. (10)'s box, narrowed to the motors' one-step reach around ``center`` when
+    ``motor_active``; the pre-screen (1) (``_screen_by_reach``, or ``_collision_candidates`` for the
+    squared metric); the exact screen (2) of the pairs it keeps (``_collision_rows``). True: no row can bind
+    and clip(target, lb, ub) is in ``out``. ``p*``, ``o*``, ``z*``, ``f*``: each arm's points (row 0 the end
+    effector), joint origins, axes and joint counts."""
+    for j in range(q.shape[0]):
+        lb[j], ub[j] = -np.inf, np.inf
+    _escape_bounds(q, q_lower, q_upper, qdot_max, alpha, lb, ub)
+    if motor_active:
+        _reachable_bounds(center, acceleration * dt, lb, ub)
+    if not screen:
+        return False
+    vmax, s1, s2, candidates, dist, G, h, scale, ids = scratch
+    k1, k2 = p1[1:], p2[1:]
+    if squared:
+        count = _collision_candidates(k1, o1, f1[1:], k2, o2, f2[1:], lb, ub, clearance, rho1, rho2, K, True, True,
+                                      dist, vmax, s1, s2, candidates)
+    else:
+        count = _screen_by_reach(k1, o1, f1[1:], k2, o2, f2[1:], lb, ub, clearance, rho1, rho2, K, vmax, s1, s2,
+                                 candidates, lengths1, lengths2)
+    if count:
+        J1, J2 = _point_jacobians(p1, o1, z1, f1), _point_jacobians(p2, o2, z2, f2)
+        if _collision_rows(k1, J1[1:], k2, J2[1:], candidates, count, lb, ub, clearance, rho1, rho2, K, squared,
+                           True, G, h, scale, ids, 0, 0):
+            return False
+    _clip_into(target, lb, ub, out)
+    return True
+
+
+@njit(cache=True)
 def _collision_rows(p1, J1, p2, J2, candidates, n_candidates, lb, ub, clearance, rho1, rho2, K, squared, screen, G, h, scale,
                     ids, start, id_offset):
     """Eq. (5-7) for the candidate pairs: row [-u^T J_1k, u^T J_2l] <= K D_dis, kept (2) unless no
@@ -454,6 +490,9 @@ class CollisionLimit(Contributor):
         self.distances = np.zeros((self.a, self.b))
         self._vmax, self._s1, self._s2 = np.zeros(robot.n), np.zeros(self.a), np.zeros(self.b)
         self._candidates = np.zeros(self.a * self.b, dtype=np.int64)
+        cap = self.a * self.b  # the fast path's rows (narrow_box, the shield's _shield_box_optimum)
+        self._scratch = (np.zeros((cap, robot.n)), np.zeros(cap), np.ones(cap), np.zeros(cap, dtype=np.int64))
+        self.fast_path_buffers = (self._vmax, self._s1, self._s2, self._candidates, self.distances, *self._scratch)
 
     @property
     def D(self) -> float:
@@ -491,8 +530,21 @@ class CollisionLimit(Contributor):
                                      self._s2, self._candidates)
 
     def narrow_box(self, state, dt, lb, ub):
-        """No row can bind in [lb, ub]: no pair passes the certified pre-screen (1) (unscreened: rows always)."""
-        return self.screen and not self._candidates_in(state, lb, ub, self.gain(dt), True)
+        """No row can bind in [lb, ub]: no pair passes the certified pre-screen (1), or every pair that does
+        is dropped by the exact screen (2), as ``apply`` would drop it (unscreened: rows always). (1) bounds
+        each point's speed by max(|lb|, |ub|), no tighter than the velocity limit when the box is the
+        motors' narrow reach around a fast command (dynamic mode); (2) reads the box itself."""
+        if not self.screen:
+            return False
+        K = self.gain(dt)
+        candidates = self._candidates_in(state, lb, ub, K, True)
+        if not candidates:
+            return True
+        arm1, arm2 = state.arms
+        G, h, scale, ids = self._scratch
+        return not _collision_rows(arm1.key_points, arm1.key_jacobians, arm2.key_points, arm2.key_jacobians,
+                                   self._candidates, candidates, lb, ub, self.clearance, self.rho1, self.rho2, K,
+                                   self.squared, True, G, h, scale, ids, 0, 0)
 
     def apply(self, builder, state, dt):
         arm1, arm2 = state.arms

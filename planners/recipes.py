@@ -46,3 +46,9 @@ def shield_builder(robot: RobotSpec, settings: ProblemSettings, motor_accelerati
     parts = [NearestVelocity(robot.n), EscapeVelocityLimit(robot, p.alpha), MotorLimit(robot, motor_acceleration),
              CollisionLimit(robot.enveloped, p.K, settings.collision_metric, settings.screen), *extra]
     return ProblemBuilder(robot.n, parts, settings.tracking_penalty)
+
+
+def is_shield_recipe(builder: ProblemBuilder) -> bool:
+    """Whether ``builder`` is ``shield_builder``'s without extra contributors (the one compiled whole)."""
+    kinds = [type(c) for c in builder.contributors]
+    return len(kinds) == 4 and set(kinds) == {NearestVelocity, EscapeVelocityLimit, MotorLimit, CollisionLimit}

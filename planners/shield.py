@@ -45,10 +45,17 @@ from numba import njit
 from dualarm_env.filters import MODES, register_filter
 from dualarm_env.robots import RobotSpec
 from planners.batch_shield import BatchShield, compilable
-from planners.contributors import CollisionLimit, EscapeVelocityLimit, MotorLimit, NearestVelocity
+from planners.contributors import (
+    CollisionLimit,
+    EscapeVelocityLimit,
+    MotorLimit,
+    NearestVelocity,
+    _shield_box_optimum,
+    joint_point_lengths,
+)
 from planners.parameters import DynamicSettings, parameters_of
 from planners.problem import ProblemSettings, QPProblem
-from planners.recipes import shield_builder
+from planners.recipes import is_shield_recipe, shield_builder
 from planners.solver_registry import is_registered_solver, make_solver, on_solver_registered, solver_names
 from planners.solvers import FEASIBILITY_TOL, SAFE_WITHIN, DaqpSolver, Solution
 
@@ -87,6 +94,8 @@ class Shield:
         self.objective, self.limit = self.builder.get(NearestVelocity), self.builder.get(EscapeVelocityLimit)
         self.motor, self.collision = self.builder.get(MotorLimit), self.builder.get(CollisionLimit)
         # dynamic mode: no bound or row may ask a motor to change its velocity faster than it can
+        # the built-in recipe (no extra contributors): its fast path is one compiled call
+        self._lengths = tuple(map(joint_point_lengths, self.kinematics.arms)) if is_shield_recipe(self.builder) else None
         self._motor_gains = np.minimum(self.settings.params.alpha, self.motor.acceleration / robot.limits[2])
         self._limits, self._clearance = robot.limits, self.collision.clearance
         self.mode, self._mode_from_env = None, False
@@ -180,9 +189,20 @@ class Shield:
 
     def _box_if_free(self, q, a, out) -> bool:
         """The fast path (``ProblemBuilder.box_if_free``) for the problem ``problem(q, a)`` would build: True
-        with its optimum, clip(a), in ``out`` when no row can bind at q (call ``_set_velocity`` first)."""
+        with its optimum, clip(a), in ``out`` when no row can bind at q (call ``_set_velocity`` first). The
+        built-in recipe's in one compiled call (``_shield_box_optimum``: the same answer, without a numba
+        dispatch per contributor)."""
         self.objective.target[:] = a
-        return self.builder.box_if_free(self.kinematics.state(q), self.dt, out)
+        state = self.kinematics.state(q)
+        if self._lengths is None:
+            return self.builder.box_if_free(state, self.dt, out)
+        (arm1, arm2), limit, motor, collision = state.arms, self.limit, self.motor, self.collision
+        return _shield_box_optimum(
+            self.objective.target, state.q, limit.q_lower, limit.q_upper, limit.qdot_max, limit.alpha, motor.active,
+            motor.qdot, motor.acceleration, self.dt, arm1.points, arm1.joint_origins, arm1.joint_axes,
+            arm1.joint_counts, arm2.points, arm2.joint_origins, arm2.joint_axes, arm2.joint_counts, collision.clearance,
+            collision.rho1, collision.rho2, collision.gain(self.dt), collision.squared, collision.screen,
+            *self._lengths, collision.fast_path_buffers, self.builder._box_lb, self.builder._box_ub, out)
 
     def filter(self, state, qdot_nominal):
         """Safe velocity at the env's ``state`` (a FilterState: q, qdot, qdot_max, dt, mode); returns
