@@ -1,14 +1,16 @@
-"""Compiled substeps of N kinematic sub-envs (the batched vector env, vector.py), numba only.
+"""Compiled substeps of N sub-envs (the batched vector env, vector.py), numba only.
 
 One call of ``advance`` runs every running sub-env through the substeps of its control step, in
-parallel over sub-envs (``numba.prange``): the exact integration q += qdot dt, the key-point distance,
-the covering-sphere gate and the joint limits, exactly as ``DualArmEnv.step`` and ``SafetyMonitor.check``
-do them, with the same compiled kernels. Two things numba cannot do stop a sub-env and hand it back to
-Python, which answers and calls ``advance`` again (each sub-env resumes where it stopped):
+parallel over sub-envs (``numba.prange``): in kinematic mode the exact integration q += qdot dt, then the
+key-point distance, the covering-sphere gate and the joint limits, exactly as ``DualArmEnv.step`` and
+``SafetyMonitor.check`` do them, with the same compiled kernels. What numba cannot do stops a sub-env and
+hands it back to Python, which answers and calls ``advance`` again (each sub-env resumes where it stopped):
 
 - ``EVENT_CONTACT``: the covering spheres overlap, so PyBullet must say whether the links touch (the
   sub-env's own client, as DualArmEnv asks its own);
-- ``EVENT_SOLVE``: an action filter's exact QP solve (planners' compiled shield: ``filters.py``).
+- ``EVENT_SOLVE``: an action filter's exact QP solve (planners' compiled shield: ``filters.py``);
+- ``EVENT_PHYSICS`` (dynamic mode): PyBullet's physics step of the sub-env's velocity motors, which sets
+  the new q and qdot.
 
 A sub-env's substep goes through phases: ``PHASE_FILTER`` (a filter's turn, skipped unshielded),
 ``PHASE_STEP`` (integrate the command), ``PHASE_MONITOR`` (check the new state).
@@ -23,7 +25,7 @@ from dualarm_env.envelope import _apart
 from dualarm_env.kinematics import _chain_points, _min_pair_distance
 
 PHASE_FILTER, PHASE_STEP, PHASE_MONITOR = 0, 1, 2
-EVENT_NONE, EVENT_CONTACT, EVENT_SOLVE = 0, 1, 2
+EVENT_NONE, EVENT_CONTACT, EVENT_SOLVE, EVENT_PHYSICS = 0, 1, 2, 3
 COLLISION, JOINT_LIMIT = 0, 1  # column of each violation kind (safety.KINDS order)
 
 
@@ -74,16 +76,16 @@ class BatchState:
                 self.points2, self.origins1, self.axes1, self.origins2, self.axes2, self.fk_valid)
 
 
-def robot_constants(robot, physics_dt: float, n_substeps: int, terminate: bool, gate) -> tuple:
+def robot_constants(robot, physics_dt: float, n_substeps: int, terminate: bool, gate, dynamic: bool = False) -> tuple:
     """What the kernels need of the robot and the env, as two flat tuples: the step, the limits, the key
-    points' count per arm and the contact gate's radii and margin (envelope.ContactGate, whose spheres
-    follow the key points in the envelope's chain); the envelope's chains (kinematics.py)."""
+    points' count per arm, the contact gate's radii and margin (envelope.ContactGate, whose spheres
+    follow the key points in the envelope's chain) and the mode; the envelope's chains (kinematics.py)."""
     lower, upper, _ = robot.limits
     a, b = (len(points) for points in robot.key_points)
     if len(gate.r1) + a + 1 != len(robot.enveloped.kinematics.arms[0]._point_frames):
         raise ValueError("the contact gate's spheres must be the envelope's points after the key points")
     constants = (float(physics_dt), int(n_substeps), bool(terminate), float(2 * robot.envelope_radius), lower, upper,
-                 gate.r1, gate.r2, float(gate.margin), a, b)
+                 gate.r1, gate.r2, float(gate.margin), a, b, bool(dynamic))
     return constants, robot.enveloped.kinematics._chain_args
 
 
@@ -109,10 +111,13 @@ def _record(i, kind, counts, first, first_kind, index):
 @njit(cache=True)
 def env_phases(i, state, robot, chain, next_phase):
     """Sub-env i's ``PHASE_STEP`` and ``PHASE_MONITOR`` of its current substep; then its next substep starts
-    at ``next_phase`` (or its control step ends). Returns ``EVENT_CONTACT`` when PyBullet must answer."""
+    at ``next_phase`` (or its control step ends). Returns ``EVENT_CONTACT`` or ``EVENT_PHYSICS`` when
+    PyBullet must answer (``physics_done`` then moves the sub-env on to its monitor)."""
     q, qdot, _, cmd, sim_time, running, substep, phase, _, contact, counts, first, first_kind, min_distance = state[:14]
     p1, p2, valid = state[14][i], state[15][i], state[20]
-    dt, n_substeps, terminate, touch, lower, upper, r1, r2, margin, a, b = robot
+    dt, n_substeps, terminate, touch, lower, upper, r1, r2, margin, a, b, dynamic = robot
+    if phase[i] == PHASE_STEP and dynamic:
+        return EVENT_PHYSICS
     if phase[i] == PHASE_STEP:  # DualArmEnv._physics_step, kinematic mode
         for j in range(q.shape[1]):
             q[i, j] = q[i, j] + cmd[i, j] * dt
@@ -146,6 +151,16 @@ def env_phases(i, state, robot, chain, next_phase):
     if substep[i] >= n_substeps or (violated and terminate):
         running[i] = False
     return EVENT_NONE
+
+
+def physics_done(state, i, q, qdot, dt):
+    """Sub-env i's physics step is done (``EVENT_PHYSICS``: PyBullet gave q and qdot); its monitor is next
+    (DualArmEnv._physics_step, dynamic mode)."""
+    state.q[i], state.qdot[i] = q, qdot
+    state.sim_time[i] += dt
+    state.phase[i] = PHASE_MONITOR
+    state.contact[i] = -1
+    state.fk_valid[i] = False
 
 
 @njit(cache=True)

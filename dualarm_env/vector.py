@@ -1,17 +1,19 @@
-"""Vector environments of N DualArmEnvs: compiled in kinematic mode, a synchronous vector in dynamic mode.
+"""Vector environments of N DualArmEnvs: compiled where they can be, else a synchronous vector.
 
 ``gymnasium.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point", **env_kwargs)`` calls
 ``make_vector_env``, which returns
 
-- ``DualArmVectorEnv`` in kinematic mode (the default): one compiled call (batch.py) advances every
-  sub-env through all the substeps of its control step, in parallel over sub-envs, with the shield in
-  the loop when the filter offers a compiled batch (``filters.py``: ``batched``; planners' shields do for
-  their built-in recipe with the RNN or an exact backend). PyBullet is asked only where DualArmEnv asks
-  it (a sub-env's covering spheres overlap: its own client, made on first need), and exact QP solves run
-  in Python; everything else stays compiled. For the same seeds and actions each sub-env gives what a
-  DualArmEnv gives (observations, rewards, costs, terminations, infos: tests/test_vector.py).
-- ``SyncDualArmVectorEnv`` in dynamic mode (PyBullet steps the physics of each sub-env), or with a filter
-  that has no compiled batch: Gymnasium's SyncVectorEnv of DualArmEnvs with the same interface.
+- ``DualArmVectorEnv`` unshielded or with a filter that offers a compiled batch (``filters.py``:
+  ``batched``; planners' shields do for their built-in recipe with the RNN or an exact backend), in
+  either mode: compiled calls (batch.py) advance every sub-env through the substeps of its control step,
+  in parallel over sub-envs, with the shield in the loop. PyBullet is asked only where DualArmEnv asks it:
+  in kinematic mode when a sub-env's covering spheres overlap (its own client, made on first need), in
+  dynamic mode for each substep's physics (each sub-env's own client, which also answers its contacts);
+  exact QP solves run in Python; everything else stays compiled. For the same seeds and actions each
+  sub-env gives what a DualArmEnv gives (observations, rewards, costs, terminations, infos:
+  tests/test_vector.py).
+- ``SyncDualArmVectorEnv`` with a filter that has no compiled batch (or ``render_mode="human"``):
+  Gymnasium's SyncVectorEnv of DualArmEnvs with the same interface.
 
 Autoreset follows Gymnasium 1.x (``autoreset_mode``, default ``AutoresetMode.NEXT_STEP``): the step after a
 sub-env ends resets it and ignores its action (reward 0, not terminated, its reset info);
@@ -47,14 +49,14 @@ MAX_NUM_ENVS = 65536
 def make_vector_env(num_envs: int = 1, max_episode_steps: int | None = None,
                     autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP, **env_kwargs) -> VectorEnv:
     """The vector env of ``num_envs`` DualArmEnvs made with ``env_kwargs`` (module docstring): compiled when
-    it can be (kinematic mode, a filter with a compiled batch or none), else synchronous."""
+    it can be (a filter with a compiled batch, or none), else synchronous."""
     num_envs = integer("num_envs", num_envs, 1, MAX_NUM_ENVS)
     autoreset_mode = _autoreset_mode(autoreset_mode)
     if max_episode_steps is not None:
         max_episode_steps = integer("max_episode_steps", max_episode_steps, 1, 10**9)
     template = DualArmEnv(**env_kwargs)
     filter_batch = None
-    if template.mode == "kinematic" and template.render_mode != "human":
+    if template.render_mode != "human":
         filter_batch = _filter_batch(template, num_envs)
         if template.shield is None or filter_batch is not None:
             return DualArmVectorEnv(template, num_envs, filter_batch, max_episode_steps, autoreset_mode, env_kwargs)
@@ -99,8 +101,8 @@ class SyncDualArmVectorEnv(SyncVectorEnv):
 
 
 class DualArmVectorEnv(VectorEnv):
-    """N kinematic DualArmEnvs stepped by compiled kernels (module docstring). Make it with
-    ``gymnasium.make_vec`` or ``make_vector_env``."""
+    """N DualArmEnvs stepped by compiled kernels (module docstring). Make it with ``gymnasium.make_vec`` or
+    ``make_vector_env``."""
 
     metadata: ClassVar[dict] = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": ["rgb_array"]}
     compiled = True
@@ -122,12 +124,16 @@ class DualArmVectorEnv(VectorEnv):
         self.qdot_max = template.qdot_max
         self.state = batch.BatchState(self.robot, num_envs)
         self._robot = batch.robot_constants(self.robot, template.physics_dt, template.n_substeps,
-                                            template.terminate_on_violation, template.monitor.gate)
+                                            template.terminate_on_violation, template.monitor.gate,
+                                            template.mode == "dynamic")
         self._first_phase = batch.PHASE_STEP if filter_batch is None else batch.PHASE_FILTER
         self.references = ReferenceBatch(num_envs, self.robot.m)
         self._np_random = [None] * num_envs
         self._streams = [TaskStream(template.task_split) for _ in range(num_envs)]
+        self.dynamic = template.mode == "dynamic"
         self._sims: list[BulletSim | None] = [template.sim] + [None] * (num_envs - 1)
+        if self.dynamic:  # every sub-env's physics, from the start
+            self._sims = [template.sim] + [self._new_sim() for _ in range(num_envs - 1)]
         self.last_action = np.zeros((num_envs, n))
         self.elapsed = np.zeros(num_envs, dtype=np.int64)
         self._autoreset = np.zeros(num_envs, dtype=np.bool_)
@@ -249,7 +255,7 @@ class DualArmVectorEnv(VectorEnv):
         state.command[:] = actions * self.qdot_max
         state.cmd[:] = state.command
         state.begin(stepping, self._first_phase)
-        arrays = state.arrays()
+        arrays, dt = state.arrays(), self.template.physics_dt
         if self.filter is not None:
             self.filter.begin(stepping, actions)
         while True:
@@ -261,9 +267,15 @@ class DualArmVectorEnv(VectorEnv):
             if not len(pending):
                 return
             for i in pending:
-                if state.event[i] == batch.EVENT_CONTACT:
+                event = state.event[i]
+                if event == batch.EVENT_PHYSICS:
+                    sim = self._sims[i]
+                    sim.command_velocity(state.cmd[i])
+                    batch.physics_done(state, i, *sim.step(), dt)
+                elif event == batch.EVENT_CONTACT:
                     sim = self._sim(i)
-                    sim.set_state(state.q[i].copy(), state.qdot[i].copy(), lazy=True)
+                    if not self.dynamic:  # kinematic: PyBullet holds the state only when asked
+                        sim.set_state(state.q[i].copy(), state.qdot[i].copy(), lazy=True)
                     state.contact[i] = int(sim.arms_in_contact())
                     self.contact_queries += 1
                 else:
@@ -271,10 +283,15 @@ class DualArmVectorEnv(VectorEnv):
                 state.event[i] = batch.EVENT_NONE
 
     def _sim(self, i) -> BulletSim:
-        """Sub-env i's PyBullet client (made on first need: only a possible contact or a frame needs one)."""
+        """Sub-env i's PyBullet client (kinematic mode: made on first need, only a possible contact or a
+        frame needs one)."""
         if self._sims[i] is None:
-            self._sims[i] = BulletSim(self.robot, self.template.physics_dt)
+            self._sims[i] = self._new_sim()
         return self._sims[i]
+
+    def _new_sim(self) -> BulletSim:
+        t = self.template
+        return BulletSim(self.robot, t.physics_dt, dynamic=self.dynamic, gravity=not t.gravity_compensation)
 
     def _observe(self, mask, step: bool = False):
         """Observations (N, size), tracking errors (N, 2) and the info arrays of the sub-envs in ``mask``
@@ -316,7 +333,8 @@ class DualArmVectorEnv(VectorEnv):
         frames = []
         for i in range(self.num_envs):
             sim = self._sim(i)
-            sim.set_state(self.state.q[i].copy(), self.state.qdot[i].copy())
+            if not self.dynamic:  # dynamic mode: the client holds the state (teleporting would reset its motors)
+                sim.set_state(self.state.q[i].copy(), self.state.qdot[i].copy())
             frames.append(sim.render(t.width, t.height, t.camera, x_d[i] if self._reset_done else None))
         return tuple(frames)
 

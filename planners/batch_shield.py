@@ -1,16 +1,17 @@
 """The shield compiled for N sub-envs: ``Shield.batched(num_envs, state)`` (the batched vector env's filter).
 
-Each sub-env's substep runs ``Shield.project``'s kinematic-mode path with the same compiled kernels:
-eq. (10)'s bounds (``_escape_bounds``), the certified pre-screen of eq. (7)'s pairs
+Each sub-env's substep runs ``Shield.project`` with the same compiled kernels: eq. (10)'s bounds
+(``_escape_bounds``; in dynamic mode narrowed to the motors' one-step reach around the sub-env's last
+command, ``_reachable_bounds``, with the mode's gains and margins), the certified pre-screen of eq. (7)'s pairs
 (``_collision_candidates``'s, as ``_screen_by_reach`` decides it) and, when no pair can bind, the clip (the fast path); else the Jacobians, the
 rows (``_collision_rows``), the RNN's warm-started solve (``_tick``, eq. 14) and the check of every row to
 ``FEASIBILITY_TOL``. What numba cannot do, an exact solve (an exact backend's every binding call, or the
 RNN's rare miss, the fallback), is handed back to Python (``EVENT_SOLVE``) and solved by the shield's own
 solvers. Each sub-env keeps its own warm start and its own per-step decision log.
 
-Only the shield of the built-in recipe (``recipes.shield_builder`` without ``extra`` contributors), in
-kinematic mode, with the RNN in converged mode or an exact backend and no deadline, is compiled; for any
-other ``batched`` returns None and the vector env steps DualArmEnvs instead.
+Only the shield of the built-in recipe (``recipes.shield_builder`` without ``extra`` contributors), with
+the RNN in converged mode or an exact backend and no deadline, is compiled (either mode); for any other
+``batched`` returns None and the vector env steps DualArmEnvs instead.
 """
 
 from __future__ import annotations
@@ -19,11 +20,13 @@ import numpy as np
 from numba import njit, prange
 
 from dualarm_env.batch import EVENT_NONE, EVENT_SOLVE, PHASE_FILTER, PHASE_STEP, env_phases, forward
+from dualarm_env.filters import MODES
 from dualarm_env.kinematics import _point_jacobians
 from planners.contributors import (
     _collision_candidates,
     _collision_rows,
     _escape_bounds,
+    _reachable_bounds,
     _screen_by_reach,
     joint_point_lengths,
 )
@@ -58,13 +61,20 @@ def _filter(i, state, chain, consts, buffers, logs):
     Returns ``EVENT_SOLVE`` when an exact solve must run in Python (the problem waits in the buffers)."""
     q, command, cmd = state[0][i], state[2][i], state[3]
     (f1, f2, lower, upper, qdot_max, alpha, clearance, rho1, rho2, K, squared, screen, weight, exact,
-     prio, margin, L, epsilon, r_scale, max_steps, tol, check_every, lengths1, lengths2) = consts
-    lbs, ubs, Gs, hs, scales, idss, rows, dists, vmaxs, s1s, s2s, cands, warm_qdot, warm_by_id, has_warm, kind = buffers
+     prio, margin, L, epsilon, r_scale, max_steps, tol, check_every, lengths1, lengths2, dynamic, reach,
+     safe_within) = consts
+    (lbs, ubs, Gs, hs, scales, idss, rows, dists, vmaxs, s1s, s2s, cands, warm_qdot, warm_by_id, has_warm, kind,
+     last, has_last) = buffers
     n = q.shape[0]
     lb, ub = lbs[i], ubs[i]
     for j in range(n):
         lb[j], ub[j] = -np.inf, np.inf
-    _escape_bounds(q, lower, upper, qdot_max, alpha, lb, ub)  # MotorLimit adds nothing in kinematic mode
+    _escape_bounds(q, lower, upper, qdot_max, alpha, lb, ub)
+    if dynamic:  # MotorLimit: the reach is centred on the last command (the measured velocity after a reset)
+        if not has_last[i]:
+            last[i] = state[1][i]
+            has_last[i] = True
+        _reachable_bounds(last[i], reach, lb, ub)
     if not state[20][i]:  # the envelope's forward pass at q (shared with the env's monitor)
         forward(i, state, chain)
     p1, p2, o1, z1, o2, z2 = state[14][i], state[15][i], state[16][i], state[17][i], state[18][i], state[19][i]
@@ -85,6 +95,7 @@ def _filter(i, state, chain, consts, buffers, logs):
     if p == 0:  # no row: the projection onto the box is a clip
         for j in range(n):
             out[j] = min(max(command[j], lb[j]), ub[j])
+        last[i] = out
         _log(i, out, command, qdot_max, True, 0, logs)
         return EVENT_NONE
     if exact:
@@ -110,7 +121,8 @@ def _filter(i, state, chain, consts, buffers, logs):
         kind[i] = SOLVE_FALLBACK
         return EVENT_SOLVE
     out[:] = qdot
-    _log(i, out, command, qdot_max, violation <= SAFE_WITHIN, 0, logs)
+    last[i] = out
+    _log(i, out, command, qdot_max, violation <= safe_within, 0, logs)
     return EVENT_NONE
 
 
@@ -139,7 +151,7 @@ def _advance(state, robot, chain, consts, buffers, logs):
 
 
 def compilable(shield, kinematics=None) -> bool:
-    """Whether ``shield`` is one ``BatchShield`` can run: the built-in recipe, kinematic mode, the RNN in
+    """Whether ``shield`` is one ``BatchShield`` can run: the built-in recipe, a known mode, the RNN in
     converged mode without noise or an exact backend, no deadline, and (when given) ``kinematics``, the
     chain the env evaluates, the one the shield evaluates."""
     if kinematics is not None and not _same_chain(kinematics, shield.kinematics):
@@ -147,7 +159,7 @@ def compilable(shield, kinematics=None) -> bool:
     recipe = is_shield_recipe(shield.builder)
     solver = shield.solver
     rnn = type(solver) is RNNSolver and solver.mode == "converged" and solver.velocity_noise == 0
-    return (recipe and shield.mode == "kinematic" and shield.deadline is None and shield.dt is not None
+    return (recipe and shield.mode in MODES and shield.deadline is None and shield.dt is not None
             and (rnn or bool(solver.exact)))
 
 
@@ -170,19 +182,23 @@ class BatchShield:
             solver.check_every)
         self.tracking_penalty = shield.settings.tracking_penalty
         self.weight = float(shield.objective.weight)
+        self.dynamic = shield.mode == "dynamic"
+        self.safe_within = float(shield.dynamic.safe_within) if self.dynamic else SAFE_WITHIN
         self.consts = (kinematics.arms[0]._point_frames, kinematics.arms[1]._point_frames,
                        limit.q_lower, limit.q_upper, limit.qdot_max, limit.alpha, float(collision.clearance),
                        collision.rho1, collision.rho2, float(collision.gain(shield.dt)), collision.squared,
                        collision.screen, self.weight, exact, float(rnn[0]), float(rnn[1]), float(self.tracking_penalty),
                        float(rnn[2]), float(rnn[3]), int(rnn[4]), float(rnn[5]), int(rnn[6]),
-                       joint_point_lengths(kinematics.arms[0]), joint_point_lengths(kinematics.arms[1]))
+                       joint_point_lengths(kinematics.arms[0]), joint_point_lengths(kinematics.arms[1]),
+                       self.dynamic, shield.motor.acceleration * shield.dt, self.safe_within)
         a, b, cap = collision.a, collision.b, collision.ineq_capacity
         N = num_envs
         self.buffers = (np.zeros((N, n)), np.zeros((N, n)), np.zeros((N, cap, n)), np.zeros((N, cap)),
                         np.ones((N, cap)), np.zeros((N, cap), dtype=np.int64), np.zeros(N, dtype=np.int64),
                         np.zeros((N, a, b)), np.zeros((N, n)), np.zeros((N, a)), np.zeros((N, b)),
                         np.zeros((N, cap), dtype=np.int64), np.zeros((N, n)), np.zeros((N, cap)),
-                        np.zeros(N, dtype=np.bool_), np.zeros(N, dtype=np.int64))
+                        np.zeros(N, dtype=np.bool_), np.zeros(N, dtype=np.int64), np.zeros((N, n)),
+                        np.zeros(N, dtype=np.bool_))
         self.logs = (np.zeros((N, n)), np.zeros(N, dtype=np.int64), np.zeros(N), np.zeros(N, dtype=np.bool_),
                      np.ones(N, dtype=np.bool_), np.zeros(N, dtype=np.int64))
         self._actions = np.zeros((N, n))
@@ -192,6 +208,7 @@ class BatchShield:
     def reset(self, mask, state=None):
         """Forget the warm start of the sub-envs in ``mask`` (``Shield.reset``)."""
         self.buffers[14][mask] = False
+        self.buffers[17][mask] = False  # dynamic mode: the next reach is centred on the measured velocity
 
     def begin(self, mask, actions):
         """A new control step for the sub-envs in ``mask``: their decision logs start empty."""
@@ -223,7 +240,8 @@ class BatchShield:
         self.fallbacks += fallback
         self.exact_solves += 1
         state.cmd[i] = qdot
-        _log(i, state.cmd[i], command, self.consts[4], problem.violation(qdot) <= SAFE_WITHIN, int(fallback),
+        self.buffers[16][i] = qdot
+        _log(i, state.cmd[i], command, self.consts[4], problem.violation(qdot) <= self.safe_within, int(fallback),
              self.logs)
         state.phase[i] = PHASE_STEP
 

@@ -141,6 +141,27 @@ def test_other_autoreset_modes_match_sync_vector_env(mode):
     assert seen["ends"] > 0
 
 
+# dynamic mode: PyBullet's motors between the compiled phases (each sub-env's own client, as each DualArmEnv's)
+@pytest.mark.parametrize("robot", ROBOTS)
+@pytest.mark.parametrize("shield", [None, "rnn"])
+def test_dynamic_mode_gives_what_dual_arm_envs_give(robot, shield):
+    seen = rollout_against_envs(robot, shield, False, "alternating", steps=45, num_envs=4, max_episode_steps=30,
+                                mode="dynamic")
+    assert seen["ends"] > 0
+    if shield is None:
+        assert seen["cost"] > 0 and (robot == "modular" or seen["contact_queries"] > 0)
+    else:
+        assert seen["active"] > 0 and seen["cost"] == 0
+        if robot == "baxter":  # the RNN's fallbacks to the exact projection ran (and the reach after them)
+            assert seen["fallbacks"] > 0
+
+
+def test_dynamic_mode_ends_episodes_on_violation_as_dual_arm_envs_do():
+    seen = rollout_against_envs("modular", None, True, "away_from_middle", steps=30, num_envs=3, mode="dynamic",
+                                physics_dt=0.004)
+    assert seen["ends"] > 0 and seen["cost"] > 0
+
+
 def test_odd_rates_and_a_scenario_task():
     rollout_against_envs("modular", "rnn", False, "alternating", steps=40, control_dt=0.015, physics_dt=0.005,
                          task=next(iter(dualarm_env.get_robot("modular").scenarios)))
@@ -153,6 +174,14 @@ def test_odd_rates_and_a_scenario_task():
 @pytest.mark.parametrize("attack", sorted(ATTACKS))
 def test_batched_env_gives_what_dual_arm_envs_give_everywhere(robot, shield, terminate, attack):
     rollout_against_envs(robot, shield, terminate, attack, steps=500, max_episode_steps=250)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("robot", ROBOTS)
+@pytest.mark.parametrize("shield", [None, "rnn", "qp"])
+@pytest.mark.parametrize("attack", sorted(ATTACKS))
+def test_dynamic_mode_gives_what_dual_arm_envs_give_everywhere(robot, shield, attack):
+    rollout_against_envs(robot, shield, False, attack, steps=200, num_envs=4, max_episode_steps=120, mode="dynamic")
 
 
 # --- made the standard way -----------------------------------------------------------------------
@@ -170,15 +199,14 @@ def test_make_vec_returns_the_batched_env_for_every_id(env_id):
         env.close()  # twice is fine
 
 
-def test_dynamic_mode_is_a_sync_vector_of_dual_arm_envs():
-    env = gym.make_vec("dualarm/Modular-v1", num_envs=2, vectorization_mode="vector_entry_point", mode="dynamic",
+def test_dynamic_mode_is_compiled_with_a_client_per_sub_env():
+    env = gym.make_vec("dualarm/Modular-v1", num_envs=3, vectorization_mode="vector_entry_point", mode="dynamic",
                        shield="rnn")
-    assert isinstance(env, SyncDualArmVectorEnv) and not env.compiled
-    assert all(e.unwrapped.mode == "dynamic" and e.unwrapped.shield is not None for e in env.envs)
-    assert env.envs[0].unwrapped.shield is not env.envs[1].unwrapped.shield
+    assert isinstance(env, DualArmVectorEnv) and env.compiled and env.dynamic and env.filter is not None
+    assert len({sim.client._client for sim in env._sims}) == 3 and all(sim.dynamic for sim in env._sims)
     env.reset(seed=0)
-    obs, *_, info = env.step(np.zeros((2, 8)))
-    assert obs.shape == (2, env.single_observation_space.shape[0]) and "shield_active" in info
+    obs, *_, info = env.step(np.zeros((3, 8)))
+    assert obs.shape == (3, env.single_observation_space.shape[0]) and "shield_active" in info
     env.close()
 
 
@@ -256,9 +284,16 @@ def test_a_violation_stays_in_its_sub_env():
     env.close()
 
 
-def test_render_gives_one_frame_per_sub_env():
-    env = make_vector_env(2, robot="modular", render_mode="rgb_array", width=64, height=48)
+@pytest.mark.parametrize("mode", ["kinematic", "dynamic"])
+def test_render_gives_one_frame_per_sub_env_and_changes_nothing(mode):
+    kwargs = {"robot": "modular", "mode": mode, "render_mode": "rgb_array", "width": 64, "height": 48}
+    env, ref = make_vector_env(2, **kwargs), SyncDualArmVectorEnv(2, None, AutoresetMode.NEXT_STEP, kwargs)
     env.reset(seed=0)
-    frames = env.render()
-    assert len(frames) == 2 and all(f.shape == (48, 64, 3) and f.dtype == np.uint8 for f in frames)
+    ref.reset(seed=0)
+    actions = np.full((2, 8), 0.7)
+    for _ in range(3):
+        frames = env.render()
+        assert len(frames) == 2 and all(f.shape == (48, 64, 3) and f.dtype == np.uint8 for f in frames)
+        np.testing.assert_allclose(env.step(actions)[0], ref.step(actions)[0], rtol=0, atol=TOL)
     env.close()
+    ref.close()
