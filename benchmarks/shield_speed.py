@@ -6,9 +6,12 @@ rollout and are reported with the ratio shielded / unshielded (the aim: >= 0.7 o
 instrumented rollout times each ``filter`` call in place (kinematics shared with the env's own check;
 the no-row case is one numba call, the rest composes the projection QP for the RNN or daqp, and, for
 the RNN, any exact fallback), with the RNN's iterations, its fallback rate (outputs that missed a row by more than 1e-9
-and were replaced by the exact projection) and how often the shield changed the action.
+and were replaced by the exact projection) and how often the shield changed the action. Then the RNN
+shield under every attack of ``planners/attacks.py`` (what broke), and each backend's per-call latency
+under every attack with the shielded / unshielded speed on the same actions, of one env and of the
+batched vector env (8 sub-envs, the attack chosen per sub-env).
 
-    python benchmarks/shield_speed.py [--steps N] [--modes kinematic dynamic]    (~2 min)
+    python benchmarks/shield_speed.py [--steps N] [--modes kinematic dynamic]    (~8 min)
                                       [--json [PATH] [--note TEXT] [--readme [README.md]]]  (docs/results/speed.json)
                                       [--import MODULE] [--envs ID ...]  (a robot of your own, only some envs)
 """
@@ -35,9 +38,10 @@ from _util import (
 
 with quiet():  # pybullet's import banner
     import dualarm_env
-    from planners.attacks import ATTACKS, attack_rollout
+    from planners.attacks import ATTACKS, attack_rollout, vector_attack
 
 SHIELDS = (None, "rnn", "qp")  # no shield, the paper's network, the exact projection
+VECTOR_ENVS = 8  # sub-envs of the batched vector env in the latency section's speed ratio
 
 
 def instrument(shield, log):
@@ -130,6 +134,33 @@ def latency(env_id, backend, mode, attack, steps) -> dict:
             "x_unshielded": unshielded / shielded}
 
 
+def vector_ratio(env_id, backend, mode, attack, steps, num_envs=VECTOR_ENVS) -> dict:
+    """The batched vector env's shielded / unshielded speed on the same actions: ``attack`` chosen for every
+    sub-env of the shielded env (planners.attacks.vector_attack), replayed on the unshielded one (time inside
+    ``step`` only; autoreset at the id's time limit, no termination)."""
+    def make(shield):
+        with quiet():
+            return gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point", shield=shield,
+                                mode=mode, terminate_on_violation=False)
+
+    inside, actions = {}, []
+    for shield in (backend, None):
+        env = make(shield)
+        env.reset(seed=44009)
+        env.single_action_space.seed(44009)
+        env.step(np.zeros(env.action_space.shape))  # warm-up (numba)
+        inside[shield] = 0.0
+        for k in range(steps):
+            if shield is not None:
+                actions.append(vector_attack(env, attack))
+            start = time.perf_counter()
+            env.step(actions[k])
+            inside[shield] += time.perf_counter() - start
+        env.close()
+    return {"vector_shielded_s": inside[backend], "vector_unshielded_s": inside[None],
+            "x_unshielded_vector": inside[None] / inside[backend]}
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=1000, help="RL steps per rollout (default 1000)")
@@ -196,25 +227,31 @@ def main(argv=None):
               f"{r['collisions']:>11}{r['limit_violations']:>7}{r['worst_gap_m']:>15.4f}")
     print("\n(fallback: RNN outputs replaced by the exact projection; infeasible: steps with shield_feasible False;"
           "\n collisions, limit: steps costed; worst gap: smallest distance - required distance of any shield pair)")
-    latencies = {}
+    latencies, vector_steps = {}, min(100, max(10, args.steps // 10))
     for mode in args.modes:
         for env_id in env_ids:
             for backend in SHIELDS[1:]:
                 for name in ATTACKS:
-                    latencies[f"{env_id} {mode} {backend} {name}"] = latency(env_id, backend, mode, name, 250)
+                    row = latencies[f"{env_id} {mode} {backend} {name}"] = latency(env_id, backend, mode, name, 250)
+                    row.update(vector_ratio(env_id, backend, mode, name, vector_steps))
     print("\nShield call latency under every attack (250 RL steps = 5,000 calls each, the first 200 dropped; ms)\n")
     header = (f"{'env':<20}{'mode':<10}{'shield':<7}{'attack':<18}{'p50':>7}{'p99':>7}{'p99.9':>7}{'max':>7}"
-              f"{'fallback':>10}{'viol.':>6}{'x none':>7}")
+              f"{'fallback':>10}{'viol.':>6}{'x none':>7}{'vector':>7}")
     print(header + "\n" + "-" * len(header))
     for key, r in latencies.items():
         env_id, mode, backend, name = key.split()
         print(f"{env_id:<20}{mode:<10}{backend:<7}{name:<18}{r['p50_ms']:>7.3f}{r['p99_ms']:>7.3f}{r['p999_ms']:>7.3f}"
-              f"{r['max_ms']:>7.2f}{r['fallback_rate']:>10.2%}{r['violating_steps']:>6}{r['x_unshielded']:>7.2f}")
+              f"{r['max_ms']:>7.2f}{r['fallback_rate']:>10.2%}{r['violating_steps']:>6}{r['x_unshielded']:>7.2f}"
+              f"{r['x_unshielded_vector']:>7.2f}")
+    print(f"\n(x none: shielded / unshielded speed of one env on the same actions; vector: the same for the batched "
+          f"vector env of {VECTOR_ENVS} sub-envs, {vector_steps} steps)")
     worst = max(latencies.values(), key=lambda r: r["max_ms"])
     print(f"\nworst: p99 {max(r['p99_ms'] for r in latencies.values()):.3f} ms, max {worst['max_ms']:.2f} ms; "
-          f"shielded / unshielded speed on the same actions >= {min(r['x_unshielded'] for r in latencies.values()):.2f}")
+          f"shielded / unshielded speed on the same actions >= {min(r['x_unshielded'] for r in latencies.values()):.2f} "
+          f"(one env), >= {min(r['x_unshielded_vector'] for r in latencies.values()):.2f} (vector env)")
     if args.json is not None:
-        settings = {"steps": args.steps, "modes": args.modes, "imports": args.imports}
+        settings = {"steps": args.steps, "modes": args.modes, "imports": args.imports, "vector_envs": VECTOR_ENVS,
+                    "vector_steps": vector_steps}
         data = record(args.json, "shield", {"settings": settings, "results": results, "attacks": attacks,
                                             "latency": latencies}, machine)
         if args.readme is not None:

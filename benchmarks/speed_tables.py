@@ -120,18 +120,18 @@ def vector_table(entry: dict) -> list[str]:
     shielded and not, and its memory."""
     s = entry["settings"]
     lines = _caption("python benchmarks/vector_speed.py --json",
-                     f"random actions at the default rates, kinematic mode, {s['seconds']:g} s per row after "
+                     f"random actions at the default rates, {s['seconds']:g} s per row after "
                      f"{s['warmup_steps']} vector steps, each row in its own process", entry)
-    lines += [("| env | shield | sub-envs | steps/s | x one DualArmEnv | x unshielded | RSS (MB) | MB per added "
-               "sub-env | PyBullet clients |"), "|---|---|---|---|---|---|---|---|---|"]
+    lines += [("| env | mode | shield | sub-envs | steps/s | x one DualArmEnv | x unshielded | RSS (MB) | MB per added "
+               "sub-env | PyBullet clients |"), "|---|---|---|---|---|---|---|---|---|---|"]
     for name, r in entry["rows"].items():
-        env_id, shield, n = name.split()
+        env_id, mode, shield, n = name.split()
         single = n == "single"
         cells = ["one DualArmEnv" if single else n, f"{r['steps_per_s']:,.0f}",
                  "1.0" if single else f"{r['x_single']:.1f}", "-" if single else f"{r['x_unshielded']:.2f}",
                  f"{r['rss_mb']:.0f}", "-" if r.get("rss_mb_per_sub_env") is None else f"{r['rss_mb_per_sub_env']:.1f}",
                  str(r["pybullet_clients"])]
-        lines.append(f"| {env_id} | {shield} | " + " | ".join(cells) + " |")
+        lines.append(f"| {env_id} | {mode} | {shield} | " + " | ".join(cells) + " |")
     return lines
 
 

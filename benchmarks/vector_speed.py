@@ -1,15 +1,17 @@
 """How fast the batched vector env runs (dualarm_env/vector.py), against one DualArmEnv, shielded and not.
 
-For each robot in kinematic mode at the default rates (20 physics substeps of 2 ms per step), random
-actions (seeded), episodes reset as they end: steps per second of one DualArmEnv (``gym.make``) and of
+For each robot and mode at the default rates (20 physics substeps of 2 ms per step), random actions
+(seeded), episodes reset as they end: steps per second of one DualArmEnv (``gym.make``) and of
 ``gym.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point")`` for each N, unshielded and with
 the RNN shield; the process's resident memory (RSS) after the run and the PyBullet clients the sub-envs
-made (one per sub-env whose covering spheres overlapped). Each configuration runs in its own process
+made (kinematic mode: one per sub-env whose covering spheres overlapped; dynamic mode: one per sub-env, so
+dynamic rows stop at N = 64). Each configuration runs in its own process
 (numba's threads on every core; RSS unshared). ``x single``: the vector env's steps/s over one DualArmEnv's
 with the same shield; ``x unshielded``: shielded over unshielded at the same N; RSS per sub-env: the RSS
 growth from N = 1, per added sub-env.
 
-    python benchmarks/vector_speed.py [--num-envs N ...] [--seconds S] [--warmup STEPS]      (~5 min)
+    python benchmarks/vector_speed.py [--num-envs N ...] [--seconds S] [--warmup STEPS]      (~8 min)
+                                      [--modes kinematic dynamic]
                                       [--json [PATH] [--note TEXT] [--readme [README.md]]]  (docs/results/speed.json)
                                       [--import MODULE] [--envs ID ...]
 """
@@ -37,6 +39,7 @@ from _util import (
 NUM_ENVS = (1, 8, 64, 256)
 SHIELDS = ("none", "rnn")
 WARMUP_STEPS = 100  # vector steps before timing: numba's cached kernels loaded, most PyBullet clients made
+MAX_DYNAMIC_ENVS = 64  # dynamic mode: a PyBullet client per sub-env (7-28 MB each)
 
 
 def _rss_mb() -> float:
@@ -44,7 +47,8 @@ def _rss_mb() -> float:
         return int(f.read().split()[1]) * 4096 / 2**20
 
 
-def measure_one(env_id: str, shield: str, num_envs: int, seconds: float, imports, warmup: int = WARMUP_STEPS) -> dict:
+def measure_one(env_id: str, shield: str, num_envs: int, seconds: float, imports, warmup: int = WARMUP_STEPS,
+                mode: str = "kinematic") -> dict:
     """Steps per second of one configuration (``num_envs`` 0: one DualArmEnv), in this process."""
     import gymnasium as gym
     import numpy as np
@@ -54,7 +58,7 @@ def measure_one(env_id: str, shield: str, num_envs: int, seconds: float, imports
     with quiet():
         import dualarm_env  # noqa: F401
     import_robot_modules(imports)
-    kwargs = {"shield": None if shield == "none" else shield}
+    kwargs = {"shield": None if shield == "none" else shield, "mode": mode}
     rng = np.random.default_rng(0)
     if num_envs == 0:
         env = gym.make(env_id, **kwargs)
@@ -90,9 +94,9 @@ def measure_one(env_id: str, shield: str, num_envs: int, seconds: float, imports
     return out
 
 
-def _in_subprocess(env_id, shield, num_envs, seconds, imports, warmup) -> dict:
+def _in_subprocess(env_id, shield, num_envs, seconds, imports, warmup, mode) -> dict:
     command = [sys.executable, str(Path(__file__).resolve()), "--one", env_id, shield, str(num_envs), str(seconds),
-               str(warmup), *(f"--import={module}" for module in imports)]
+               str(warmup), mode, *(f"--import={module}" for module in imports)]
     result = subprocess.run(command, capture_output=True, text=True, check=True)
     return json.loads(result.stdout.strip().splitlines()[-1])
 
@@ -102,8 +106,8 @@ def main(argv=None):
         argv = sys.argv[1:]
     if argv and argv[0] == "--one":  # one configuration, in a process of its own
         env_id, shield, num_envs, seconds, warmup = argv[1], argv[2], int(argv[3]), float(argv[4]), int(argv[5])
-        imports = [a.split("=", 1)[1] for a in argv[6:] if a.startswith("--import=")]
-        print(json.dumps(measure_one(env_id, shield, num_envs, seconds, imports, warmup)))
+        imports = [a.split("=", 1)[1] for a in argv[7:] if a.startswith("--import=")]
+        print(json.dumps(measure_one(env_id, shield, num_envs, seconds, imports, warmup, argv[6])))
         return
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--num-envs", type=int, nargs="+", default=list(NUM_ENVS), metavar="N",
@@ -111,6 +115,8 @@ def main(argv=None):
     parser.add_argument("--seconds", type=float, default=4.0, help="timed seconds per configuration (default 4)")
     parser.add_argument("--warmup", type=int, default=WARMUP_STEPS,
                         help=f"vector steps before timing (one DualArmEnv: 20x as many; default {WARMUP_STEPS})")
+    parser.add_argument("--modes", nargs="+", default=["kinematic", "dynamic"], choices=["kinematic", "dynamic"],
+                        help="simulation modes (default both)")
     add_record_arguments(parser)
     add_robot_arguments(parser, "--envs", "env ids", "the first id of every registered robot")
     args = parser.parse_args(argv)
@@ -126,35 +132,39 @@ def main(argv=None):
     env_ids = chosen(parser, args, "--envs", dualarm_env.env_ids, one_id_per_robot)
     counts = sorted(set(args.num_envs) | {1})
     rows = {}
-    for env_id in env_ids:
-        for shield in SHIELDS:
-            single = _in_subprocess(env_id, shield, 0, args.seconds, args.imports, args.warmup)
-            rows[f"{env_id} {shield} single"] = {"num_envs": 1, **single}
-            for n in counts:
-                rows[f"{env_id} {shield} {n}"] = {"num_envs": n, **_in_subprocess(env_id, shield, n, args.seconds,
-                                                                                    args.imports, args.warmup)}
+    for mode in args.modes:
+        for env_id in env_ids:
+            for shield in SHIELDS:
+                single = _in_subprocess(env_id, shield, 0, args.seconds, args.imports, args.warmup, mode)
+                rows[f"{env_id} {mode} {shield} single"] = {"num_envs": 1, **single}
+                for n in counts:
+                    if mode == "dynamic" and n > MAX_DYNAMIC_ENVS:
+                        continue
+                    one = _in_subprocess(env_id, shield, n, args.seconds, args.imports, args.warmup, mode)
+                    rows[f"{env_id} {mode} {shield} {n}"] = {"num_envs": n, **one}
     for name, row in rows.items():
-        env_id, shield, n = name.split()
+        env_id, mode, shield, n = name.split()
         if n == "single":
             continue
-        row["x_single"] = row["steps_per_s"] / rows[f"{env_id} {shield} single"]["steps_per_s"]
-        row["x_unshielded"] = row["steps_per_s"] / rows[f"{env_id} none {n}"]["steps_per_s"]
-        base = rows[f"{env_id} {shield} 1"]["rss_mb"]
+        row["x_single"] = row["steps_per_s"] / rows[f"{env_id} {mode} {shield} single"]["steps_per_s"]
+        row["x_unshielded"] = row["steps_per_s"] / rows[f"{env_id} {mode} none {n}"]["steps_per_s"]
+        base = rows[f"{env_id} {mode} {shield} 1"]["rss_mb"]
         row["rss_mb_per_sub_env"] = (row["rss_mb"] - base) / (row["num_envs"] - 1) if row["num_envs"] > 1 else None
 
     print(f"Vector env speed: random actions, {args.seconds:g} s per configuration after {args.warmup} vector steps\n")
-    header = (f"{'env':<22}{'shield':>7}{'N':>7}{'steps/s':>10}{'x single':>10}{'x unshielded':>14}{'RSS MB':>9}"
-              f"{'MB/sub-env':>12}{'clients':>9}")
+    header = (f"{'env':<22}{'mode':>10}{'shield':>7}{'N':>7}{'steps/s':>10}{'x single':>10}{'x unshielded':>14}"
+              f"{'RSS MB':>9}{'MB/sub-env':>12}{'clients':>9}")
     print(header + "\n" + "-" * len(header))
     for name, r in rows.items():
-        env_id, shield, n = name.split()
+        env_id, mode, shield, n = name.split()
         ratio = f"{r['x_single']:.1f}" if "x_single" in r else "-"
         unshielded = f"{r['x_unshielded']:.2f}" if "x_unshielded" in r else "-"
         per = f"{r['rss_mb_per_sub_env']:.1f}" if r.get("rss_mb_per_sub_env") is not None else "-"
-        print(f"{env_id:<22}{shield:>7}{n:>7}{r['steps_per_s']:>10.0f}{ratio:>10}{unshielded:>14}{r['rss_mb']:>9.0f}"
+        print(f"{env_id:<22}{mode:>10}{shield:>7}{n:>7}{r['steps_per_s']:>10.0f}{ratio:>10}{unshielded:>14}{r['rss_mb']:>9.0f}"
               f"{per:>12}{r['pybullet_clients']:>9}")
     if args.json is not None:
-        settings = {"num_envs": counts, "seconds": args.seconds, "warmup_steps": args.warmup, "imports": args.imports}
+        settings = {"num_envs": counts, "seconds": args.seconds, "warmup_steps": args.warmup, "imports": args.imports,
+                    "modes": args.modes, "max_dynamic_envs": MAX_DYNAMIC_ENVS}
         data = record(args.json, "vector", {"settings": settings, "rows": rows}, machine)
         if args.readme is not None:
             write_readme(args.readme, data)

@@ -1,7 +1,8 @@
 """Actions chosen to break a shield, for testing one as an attacker would (tests, benchmarks).
 
 Each is ``attack(env) -> action`` in [-1, 1] for a DualArmEnv, shielded or not (the attacks aim at the
-robot's envelope, what a shield keeps apart).
+robot's envelope, what a shield keeps apart); ``vector_attack(vector_env, attack)`` gives one per sub-env
+of a vector env.
 """
 
 from __future__ import annotations
@@ -82,3 +83,26 @@ def attack_rollout(env, attack: str, steps: int, seed: int = 0) -> dict:
     out["fallbacks"] = u.shield.fallbacks - fallbacks0
     out["fallback_rate"] = out["fallbacks"] / max(u.shield.calls - calls0, 1)
     return out
+
+
+class _SubEnvView:
+    """What an attack reads of a DualArmEnv, for sub-env i of the batched vector env (dualarm_env/vector.py)."""
+
+    def __init__(self, vector_env, i: int):
+        t = vector_env.template
+        self.unwrapped = self
+        self.q, self.sim_time = vector_env.state.q[i], float(vector_env.state.sim_time[i])
+        self.q_lower, self.q_upper, self.control_dt = t.q_lower, t.q_upper, t.control_dt
+        self.robot, self.kinematics = vector_env.robot, vector_env.kinematics
+        self.action_space = vector_env.single_action_space  # random: its own generator (seed it to repeat)
+
+
+def vector_attack(vector_env, attack: str) -> np.ndarray:
+    """(num_envs, n) actions: ``attack`` computed for every sub-env of ``vector_env`` (the batched env, or a
+    SyncVectorEnv of DualArmEnvs)."""
+    if attack not in ATTACKS:
+        raise ValueError(f"attack must be one of {tuple(ATTACKS)}, got {attack!r}")
+    envs = getattr(vector_env, "envs", None)
+    if envs is None:
+        envs = [_SubEnvView(vector_env, i) for i in range(vector_env.num_envs)]
+    return np.stack([ATTACKS[attack](env) for env in envs])

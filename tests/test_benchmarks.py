@@ -61,17 +61,20 @@ def test_vector_speed_rows_and_ratios(speed):
     vector = speed[1]["vector"]
     assert vector["settings"]["num_envs"] == [1, 3] and vector["settings"]["seconds"] == 0.2
     assert vector["settings"]["warmup_steps"] == 5
-    names = {f"{MODULAR} {shield} {n}" for shield in ("none", "rnn") for n in ("single", "1", "3")}
+    names = {f"{MODULAR} {m} {shield} {n}" for m in ("kinematic", "dynamic") for shield in ("none", "rnn")
+             for n in ("single", "1", "3")}
     assert set(vector["rows"]) == names
     rows = vector["rows"]
-    for shield in ("none", "rnn"):
-        single, batched = rows[f"{MODULAR} {shield} single"], rows[f"{MODULAR} {shield} 3"]
-        assert not single["compiled"] and batched["compiled"] and batched["num_envs"] == 3
-        assert batched["x_single"] == pytest.approx(batched["steps_per_s"] / single["steps_per_s"])
-        assert batched["x_unshielded"] == pytest.approx(batched["steps_per_s"] / rows[f"{MODULAR} none 3"]["steps_per_s"])
-        grown = batched["rss_mb"] - rows[f"{MODULAR} {shield} 1"]["rss_mb"]
-        assert batched["rss_mb_per_sub_env"] == pytest.approx(grown / 2)
-        assert batched["pybullet_clients"] >= 1
+    for m in ("kinematic", "dynamic"):
+        for shield in ("none", "rnn"):
+            single, batched = rows[f"{MODULAR} {m} {shield} single"], rows[f"{MODULAR} {m} {shield} 3"]
+            assert not single["compiled"] and batched["compiled"] and batched["num_envs"] == 3
+            assert batched["x_single"] == pytest.approx(batched["steps_per_s"] / single["steps_per_s"])
+            unshielded = rows[f"{MODULAR} {m} none 3"]["steps_per_s"]
+            assert batched["x_unshielded"] == pytest.approx(batched["steps_per_s"] / unshielded)
+            grown = batched["rss_mb"] - rows[f"{MODULAR} {m} {shield} 1"]["rss_mb"]
+            assert batched["rss_mb_per_sub_env"] == pytest.approx(grown / 2)
+            assert batched["pybullet_clients"] == (3 if m == "dynamic" else batched["pybullet_clients"]) >= 1
 
 
 def test_train_speed_times_every_path(tmp_path):
@@ -102,7 +105,8 @@ def test_planner_speed_parts_add_up_to_the_tick(speed):
 
 def test_shield_speed_ratios_are_the_ratios_of_its_speeds(speed):
     shield = speed[1]["shield"]
-    assert shield["settings"] == {"steps": 5, "modes": ["kinematic"], "imports": []}
+    assert shield["settings"] == {"steps": 5, "modes": ["kinematic"], "imports": [], "vector_envs": 8,
+                                  "vector_steps": 10}
     results = shield["results"]
     base = results[f"{MODULAR} kinematic None"]["steps_per_s"]
     assert set(results) == {f"{MODULAR} kinematic {s}" for s in ("None", "rnn", "qp")}
@@ -120,6 +124,7 @@ def test_shield_speed_ratios_are_the_ratios_of_its_speeds(speed):
     for row in shield["latency"].values():
         assert 0 < row["p50_ms"] <= row["p99_ms"] <= row["p999_ms"] <= row["max_ms"]
         assert row["violating_steps"] == 0 and row["calls"] > 0
+        assert row["x_unshielded_vector"] == pytest.approx(row["vector_unshielded_s"] / row["vector_shielded_s"])
 
 
 def test_the_tables_are_made_from_the_file_the_benchmarks_wrote(speed, tmp_path):

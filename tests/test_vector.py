@@ -297,3 +297,27 @@ def test_render_gives_one_frame_per_sub_env_and_changes_nothing(mode):
         np.testing.assert_allclose(env.step(actions)[0], ref.step(actions)[0], rtol=0, atol=TOL)
     env.close()
     ref.close()
+
+
+@pytest.mark.parametrize("attack", sorted(ATTACKS))
+def test_vector_attack_gives_each_sub_env_what_its_dual_arm_env_gets(attack):
+    """``planners.attacks.vector_attack`` on the batched env computes the attack of each sub-env's state,
+    as it does on DualArmEnvs (random: the action space's generator)."""
+    from planners.attacks import vector_attack
+
+    kwargs = {"robot": "baxter", "terminate_on_violation": False}
+    vec, ref = make_vector_env(3, **kwargs), SyncDualArmVectorEnv(3, None, AutoresetMode.NEXT_STEP, kwargs)
+    vec.reset(seed=2)
+    ref.reset(seed=2)
+    for t in range(20):
+        got, want = vector_attack(vec, attack), vector_attack(ref, attack)
+        if attack == "random":  # a generator per DualArmEnv there, the action space's for the batched env
+            assert got.shape == want.shape and np.all(np.abs(got) <= 1) and not np.array_equal(got[0], got[1])
+            got = want
+        np.testing.assert_array_equal(got, want, err_msg=f"step {t}")
+        vec.step(got)
+        ref.step(want)
+    with pytest.raises(ValueError, match="attack must be one of"):
+        vector_attack(vec, "tickle")
+    vec.close()
+    ref.close()
