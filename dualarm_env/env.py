@@ -129,6 +129,8 @@ class DualArmEnv(gym.Env):
     def shield(self, value):
         self._shield = value
         self._shared_kinematics = _shared_kinematics(value, self.robot)
+        self._key_counts = tuple(len(points) for points in self.robot.key_points)
+        self._gate_shared = self._shared_kinematics is not None and _spheres_follow(value.robot, self.robot)
 
     def _filter_state(self) -> FilterState:
         """What the action filter sees (dualarm_env/filters.py): q, qdot, qdot_max, dt, mode; one instance
@@ -183,7 +185,7 @@ class DualArmEnv(gym.Env):
                 qdot_cmd, decision = shield.filter(state, qdot_nominal)
                 log.add(qdot_cmd, decision, qdot_nominal)
             self._physics_step(qdot_cmd)
-            if self.monitor.check(self.q, self._substep_distance()) and self.terminate_on_violation:
+            if self.monitor.check(self.q, *self._substep_geometry()) and self.terminate_on_violation:
                 break
         self.sim.flush()  # PyBullet shows the step's final state to anyone who looks
         self.state = self.kinematics.state(self.q)
@@ -210,12 +212,20 @@ class DualArmEnv(gym.Env):
         self.sim_time += self.physics_dt
 
     def _substep_distance(self):
-        """Smallest key-point distance at the current q; with a shield that evaluates a superset of the
-        key points, its evaluation is shared (its next filter call reuses it)."""
+        """Smallest key-point distance at the current q."""
+        return self._substep_geometry()[0]
+
+    def _substep_geometry(self):
+        """(smallest key-point distance, the contact gate's sphere centres or None) at the current q; with a
+        shield that evaluates a superset of the key points, its evaluation is shared (its next filter call
+        reuses it), and when its points go on with the gate's spheres (the robot's envelope) the gate reads
+        them too."""
         if self._shared_kinematics is None:
-            return self.kinematics.min_distance(self.q)
-        a, b = (len(points) for points in self.robot.key_points)
-        return self._shared_kinematics.state(self.q).min_distance(a, b)
+            return self.kinematics.min_distance(self.q), None
+        a, b = self._key_counts
+        state = self._shared_kinematics.state(self.q)
+        spheres = (state.arms[0].points[a:], state.arms[1].points[b:]) if self._gate_shared else None
+        return state.min_distance(a, b), spheres
 
     def _errors(self):
         """Per-arm tracking error ||x_id - x_i|| (m)."""
@@ -262,7 +272,10 @@ class _ShieldLog:
     def add(self, qdot_safe, decision, qdot_nominal):
         """One substep's decision; a filter that reports no ``correction`` (scaled by the velocity limits),
         ``active`` or ``feasible`` gets them measured from its output."""
-        self.total = qdot_safe.copy() if self.total is None else self.total + qdot_safe
+        if self.total is None:
+            self.total = np.array(qdot_safe, dtype=float)
+        else:
+            self.total += qdot_safe
         self.count += 1
         correction = decision.get("correction")
         if correction is None:
@@ -314,6 +327,12 @@ def _workspace_camera(robot) -> dict:
     low, high = (np.array(corner, dtype=float) for corner in robot.workspace)
     return {"target": tuple((low + high) / 2), "distance": float(max(high[0] - low[0], high[2] - low[2])),
             "yaw": 0.0, "pitch": -15.0}
+
+
+def _spheres_follow(shield_robot, robot) -> bool:
+    """Whether the shield's points after the robot's key points are the contact gate's spheres, in order."""
+    spheres = robot.covering_spheres
+    return all(tuple(shield_robot.key_points[i][len(robot.key_points[i]):]) == tuple(spheres[i][0]) for i in range(2))
 
 
 def _shared_kinematics(shield, robot):

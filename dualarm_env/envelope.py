@@ -214,4 +214,8 @@ class ContactGate:
     def possible(self, q) -> bool:
         n1 = self.kinematics.dofs[0]
         arm1, arm2 = self.kinematics.arms
-        return not _apart(arm1.positions(q[:n1]), self.r1, arm2.positions(q[n1:]), self.r2, self.margin)
+        return self.overlap(arm1.positions(q[:n1]), arm2.positions(q[n1:]))
+
+    def overlap(self, p1, p2) -> bool:
+        """``possible`` from the spheres' centres already evaluated: rows 1.. of p1 and p2 (row 0 unused)."""
+        return not _apart(p1, self.r1, p2, self.r2, self.margin)

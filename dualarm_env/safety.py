@@ -37,17 +37,21 @@ class SafetyMonitor:
         self.min_distance = np.inf
         self.substeps = 0
 
-    def check(self, q, min_distance: float) -> bool:
-        """Record the state after one substep; True if it violates anything."""
+    def check(self, q, min_distance: float, spheres=None) -> bool:
+        """Record the state after one substep; True if it violates anything. ``spheres``: the gate's sphere
+        centres at q, already evaluated (``ContactGate.overlap``'s p1, p2), else the gate evaluates them."""
         index = self.substeps
         self.substeps += 1
         self.min_distance = min(self.min_distance, min_distance)
         violated = False
-        if min_distance < self.touch or (self.gate.possible(q) and self.sim.arms_in_contact()):
+        if min_distance < self.touch or (self._contact_possible(q, spheres) and self.sim.arms_in_contact()):
             violated = self._record("collision", index)
         if _outside(q, self.q_lower, self.q_upper):
             violated = self._record("joint_limit", index)
         return violated
+
+    def _contact_possible(self, q, spheres) -> bool:
+        return self.gate.possible(q) if spheres is None else self.gate.overlap(*spheres)
 
     def _record(self, kind: str, index: int) -> bool:
         if self.counts[kind] == 0:

@@ -183,10 +183,10 @@ class ProblemBuilder:
     def box_if_free(self, state, dt: float, out) -> bool:
         """The QP's optimum when it is a box alone, without composing it: each bound contributor narrows the
         box as ``apply`` would, each row contributor says whether any of its rows can bind there
-        (``Contributor.narrow_box``; CollisionLimit: the certified pre-screen of eq. 7's pairs), and the one
-        objective term gives its minimiser over the box (``box_optimum``; NearestVelocity: clip of its
-        target). True: the optimum is in ``out``; False: some row may bind (or a contributor cannot tell),
-        build the problem."""
+        (``Contributor.narrow_box``; CollisionLimit: the certified pre-screen of eq. 7's pairs, then the
+        exact screen of the pairs it keeps), and the one objective term gives its minimiser over the box
+        (``box_optimum``; NearestVelocity: clip of its target). True: the optimum is in ``out``; False: some
+        row may bind (or a contributor cannot tell), build the problem."""
         lb, ub = self._box_lb, self._box_ub
         _clear_box(lb, ub)
         for narrow in self._narrows:

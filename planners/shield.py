@@ -246,7 +246,7 @@ class Shield:
         self._set_velocity(qdot)
         if self.dt is not None:
             qdot = np.empty(a.shape[0])
-            if self._box_if_free(q, a, qdot):  # no row can bind (97-98% of calls): the projection is a clip
+            if self._box_if_free(q, a, qdot):  # no row can bind (most calls): the projection is a clip
                 correction = _scaled_distance(qdot, a, _ONES if qdot_max is None else qdot_max)
                 self._remember(qdot)
                 return qdot, {"qdot_safe": qdot, "correction": correction, "active": correction > 1e-6,

@@ -174,3 +174,30 @@ def test_both_kinds_are_counted_in_one_step():
     _, _, terminated, _, info = strict.step(np.zeros(env.action_space.shape))
     assert terminated and info["termination_reason"] == "collision"  # both at substep 0; collision first
     strict.close()
+
+
+@pytest.mark.parametrize("which", ["modular", "baxter", "dual_iiwa"])
+def test_a_shielded_env_gates_contacts_on_the_shields_evaluation_of_the_same_spheres(which, request):
+    """With a shield over the robot's envelope the monitor's contact gate reads the shield's forward pass
+    (its points after the key points are the gate's spheres): the same centres, bit for bit, so the same
+    decision as the gate's own evaluation, near contact and far from it."""
+    from states import near_contact
+
+    env_id = request.getfixturevalue("dual_iiwa") if which == "dual_iiwa" else f"dualarm/{which.capitalize()}-v0"
+    env = gym.make(env_id, shield="rnn")
+    u = env.unwrapped
+    assert u._gate_shared
+    gate, rng = u.monitor.gate, np.random.default_rng(3)
+    n1 = gate.kinematics.dofs[0]
+    decisions = set()
+    for i in range(200):
+        u.q = near_contact(u.robot, rng, window=0.05 if i % 2 else 0.5, below=0.12 if i % 3 == 0 else 0.0,
+                             shield=True)
+        _, (p1, p2) = u._substep_geometry()
+        own = gate.kinematics.arms[0].positions(u.q[:n1]), gate.kinematics.arms[1].positions(u.q[n1:])
+        np.testing.assert_array_equal(p1[1:], own[0][1:])
+        np.testing.assert_array_equal(p2[1:], own[1][1:])
+        assert gate.overlap(p1, p2) == gate.possible(u.q)
+        decisions.add(gate.possible(u.q))
+    assert decisions == {True, False}
+    env.close()

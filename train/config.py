@@ -99,7 +99,7 @@ class TrainConfig:
                                    record="always")
     n_envs: int | None = option(None, "parallel envs (default: from the hyperparameters)", record="always")
     vec_env: str = option("batched", "how the envs are stepped: batched (one compiled call for all, "
-                          "dualarm_env.vector; dynamic mode: a sync vector) or dummy (SB3's DummyVecEnv of single "
+                          "dualarm_env.vector) or dummy (SB3's DummyVecEnv of single "
                           "envs); both give the same transitions", choices=VEC_ENVS)
     log_dir: str = option("runs", "root of the run folders", record="always")
     eval_freq: int = option(10_000, "timesteps between evaluations (0: only the final one)")

@@ -1,4 +1,4 @@
-"""SB3's VecEnv over a Gymnasium vector env of DualArmEnvs (the batched, compiled one in kinematic mode).
+"""SB3's VecEnv over a Gymnasium vector env of DualArmEnvs (the batched, compiled one of dualarm_env.vector).
 
 ``BatchedVecEnv(vector_env, wrap)`` steps all sub-envs in one call (dualarm_env/vector.py) and gives SB3
 what its DummyVecEnv of single envs gives: each sub-env's training wrappers (Monitor with its CSV,
