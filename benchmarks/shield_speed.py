@@ -125,13 +125,18 @@ def latency(env_id, backend, mode, attack, steps) -> dict:
     instrument(env.unwrapped.shield, log)
     shielded, actions, violations = _timed_steps(env, attack, steps)
     unshielded, _, _ = _timed_steps(plain, actions, steps)
+    physics = {name: e.unwrapped.sim.physics_seconds / max(e.unwrapped.sim.physics_steps, 1)
+               for name, e in (("shielded", env), ("unshielded", plain))}
     env.close()
     plain.close()
     ms = np.array(log["call"][200:]) * 1e3
-    return {"p50_ms": float(np.median(ms)), "p99_ms": float(np.percentile(ms, 99)),
-            "p999_ms": float(np.percentile(ms, 99.9)), "max_ms": float(ms.max()), "calls": int(ms.size),
-            "fallback_rate": float(np.mean(log["fallback"][200:])), "violating_steps": int(violations),
-            "x_unshielded": unshielded / shielded}
+    out = {"p50_ms": float(np.median(ms)), "p99_ms": float(np.percentile(ms, 99)),
+           "p999_ms": float(np.percentile(ms, 99.9)), "max_ms": float(ms.max()), "calls": int(ms.size),
+           "fallback_rate": float(np.mean(log["fallback"][200:])), "violating_steps": int(violations),
+           "x_unshielded": unshielded / shielded}
+    if mode == "dynamic":  # PyBullet's physics step alone (its cost depends on what the motors do)
+        out.update({f"physics_us_{name}": seconds * 1e6 for name, seconds in physics.items()})
+    return out
 
 
 def vector_ratio(env_id, backend, mode, attack, steps, num_envs=VECTOR_ENVS) -> dict:

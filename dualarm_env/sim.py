@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import os
 import sys
+import time
 
 import numpy as np
 
@@ -89,6 +90,7 @@ class BulletSim:
         self._filter_to_arm_pairs(children)
         self._closed = False
         self._pending = None
+        self.physics_steps, self.physics_seconds = 0, 0.0  # dynamic mode: PyBullet's physics steps, their time
 
     def _hold_other_joints_at_zero(self):
         """Joints that move but are not arm joints (a gripper's fingers, a slider) stay at zero, where the
@@ -143,7 +145,10 @@ class BulletSim:
     def step(self):
         """One physics step (dynamic mode); returns the joint positions and velocities."""
         self.flush()
+        start = time.perf_counter()
         p.stepSimulation(physicsClientId=self._id)
+        self.physics_seconds += time.perf_counter() - start
+        self.physics_steps += 1
         states = p.getJointStates(self.body, self.joint_indices, physicsClientId=self._id)
         return np.array([s[0] for s in states]), np.array([s[1] for s in states])
 

@@ -333,3 +333,15 @@ def test_frames_show_the_targets():
     blue = (frame[..., 2] > 180) & (frame[..., 0] < 90)
     assert red.sum() > 3 and blue.sum() > 3, "both target markers should be in view"
     env.close()
+
+
+def test_the_sim_counts_its_physics_steps_and_their_time():
+    """Dynamic mode: one PyBullet physics step per substep, counted with its time (the benchmarks read it);
+    kinematic mode steps no physics."""
+    for mode, steps in (("dynamic", 3 * 20), ("kinematic", 0)):
+        env = DualArmEnv("modular", mode=mode)
+        env.reset(seed=0)
+        for _ in range(3):
+            env.step(np.zeros(8))
+        assert env.sim.physics_steps == steps and (env.sim.physics_seconds > 0) == (steps > 0)
+        env.close()
