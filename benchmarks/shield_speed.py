@@ -115,7 +115,8 @@ def _timed_steps(env, actions_or_attack, steps, seed=44009):
 
 
 def latency(env_id, backend, mode, attack, steps) -> dict:
-    """Per-call latency of ``filter`` (ms: p50, p99, p99.9, max, after the first 200 calls) and the RNN's
+    """Per-call latency of ``filter`` (ms: p50, p99, p99.9, max, after the first 200 calls; the calls longer
+    than the physics period, the deadline a real controller would miss) and the RNN's
     fallback rate, with ``attack`` (planners/attacks.py) choosing the actions; and the shielded env's speed
     against the unshielded env's on the same actions (time inside ``env.step`` only)."""
     with quiet():
@@ -127,11 +128,13 @@ def latency(env_id, backend, mode, attack, steps) -> dict:
     unshielded, _, _ = _timed_steps(plain, actions, steps)
     physics = {name: e.unwrapped.sim.physics_seconds / max(e.unwrapped.sim.physics_steps, 1)
                for name, e in (("shielded", env), ("unshielded", plain))}
+    period_ms = env.unwrapped.physics_dt * 1e3
     env.close()
     plain.close()
     ms = np.array(log["call"][200:]) * 1e3
     out = {"p50_ms": float(np.median(ms)), "p99_ms": float(np.percentile(ms, 99)),
            "p999_ms": float(np.percentile(ms, 99.9)), "max_ms": float(ms.max()), "calls": int(ms.size),
+           "over_period_calls": int(np.sum(ms > period_ms)), "period_ms": period_ms,
            "fallback_rate": float(np.mean(log["fallback"][200:])), "violating_steps": int(violations),
            "x_unshielded": unshielded / shielded}
     if mode == "dynamic":  # PyBullet's physics step alone (its cost depends on what the motors do)
@@ -241,17 +244,19 @@ def main(argv=None):
                     row.update(vector_ratio(env_id, backend, mode, name, vector_steps))
     print("\nShield call latency under every attack (250 RL steps = 5,000 calls each, the first 200 dropped; ms)\n")
     header = (f"{'env':<20}{'mode':<10}{'shield':<7}{'attack':<18}{'p50':>7}{'p99':>7}{'p99.9':>7}{'max':>7}"
-              f"{'fallback':>10}{'viol.':>6}{'x none':>7}{'vector':>7}")
+              f"{'>period':>8}{'fallback':>10}{'viol.':>6}{'x none':>7}{'vector':>7}")
     print(header + "\n" + "-" * len(header))
     for key, r in latencies.items():
         env_id, mode, backend, name = key.split()
         print(f"{env_id:<20}{mode:<10}{backend:<7}{name:<18}{r['p50_ms']:>7.3f}{r['p99_ms']:>7.3f}{r['p999_ms']:>7.3f}"
-              f"{r['max_ms']:>7.2f}{r['fallback_rate']:>10.2%}{r['violating_steps']:>6}{r['x_unshielded']:>7.2f}"
+              f"{r['max_ms']:>7.2f}{r['over_period_calls']:>8}{r['fallback_rate']:>10.2%}{r['violating_steps']:>6}{r['x_unshielded']:>7.2f}"
               f"{r['x_unshielded_vector']:>7.2f}")
     print(f"\n(x none: shielded / unshielded speed of one env on the same actions; vector: the same for the batched "
           f"vector env of {VECTOR_ENVS} sub-envs, {vector_steps} steps)")
     worst = max(latencies.values(), key=lambda r: r["max_ms"])
-    print(f"\nworst: p99 {max(r['p99_ms'] for r in latencies.values()):.3f} ms, max {worst['max_ms']:.2f} ms; "
+    print(f"\nworst: p99 {max(r['p99_ms'] for r in latencies.values()):.3f} ms, max {worst['max_ms']:.2f} ms, "
+          f"{sum(r['over_period_calls'] for r in latencies.values())} of "
+          f"{sum(r['calls'] for r in latencies.values()):,} calls longer than the physics period; "
           f"shielded / unshielded speed on the same actions >= {min(r['x_unshielded'] for r in latencies.values()):.2f} "
           f"(one env), >= {min(r['x_unshielded_vector'] for r in latencies.values()):.2f} (vector env)")
     if args.json is not None:

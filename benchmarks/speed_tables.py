@@ -3,8 +3,9 @@
     python benchmarks/speed_tables.py [--json PATH] [--readme [README.md]]    (no measurement; prints without --readme)
 
 Each table lies between a ``<!-- speed table NAME -->`` line and the next ``<!-- /speed table -->`` line:
-NAME ``env`` (benchmarks/env_speed.py), ``vector`` (vector_speed.py), ``train`` (train_speed.py), ``planner`` (planner_speed.py), ``shield`` and ``attacks``
-(shield_speed.py). A table's first line names the command, the machine, the date, the commit and the load.
+NAME ``env`` (benchmarks/env_speed.py), ``vector`` (vector_speed.py), ``train`` (train_speed.py), ``planner``
+(planner_speed.py), ``shield``, ``attacks`` and ``latency`` (shield_speed.py). A table's first line names the
+command, the machine, the date, the commit and the load.
 """
 
 from __future__ import annotations
@@ -115,6 +116,29 @@ def attacks_table(entry: dict) -> list[str]:
     return lines
 
 
+def latency_table(entry: dict) -> list[str]:
+    """benchmarks/shield_speed.py's latency section: the per-call latency distribution of each backend under
+    every attack, the calls longer than the physics period, the fallbacks and violations, and the shielded /
+    unshielded speed on the same actions."""
+    vector_envs, rows = entry["settings"]["vector_envs"], entry["latency"]
+    period = next(iter(rows.values()))["period_ms"]
+    lines = _caption("python benchmarks/shield_speed.py --json",
+                     "each backend under each attack of `planners/attacks.py`, 250 RL steps = 5,000 filter calls, "
+                     f"the first 200 dropped; milliseconds per call; over the period: calls longer than the {period:g} "
+                     "ms physics step they filter; x unshielded: the shielded env's speed over the unshielded env's "
+                     f"on the same actions, one env and the batched env of {vector_envs} sub-envs", entry)
+    lines += [("| env | mode | shield | attack | p50 (ms) | p99 (ms) | p99.9 (ms) | max (ms) | over the period "
+               f"| RNN fallbacks | violating steps | x unshielded (one env) | x unshielded ({vector_envs} sub-envs) |"),
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for name, r in rows.items():
+        env_id, mode, backend, attack = name.split()
+        fallbacks = f"{r['fallback_rate']:.1%}" if backend == "rnn" else "-"
+        lines.append(f"| {env_id} | {mode} | {backend} | {attack} | {r['p50_ms']:.3f} | {r['p99_ms']:.3f} | "
+                     f"{r['p999_ms']:.3f} | {r['max_ms']:.2f} | {r['over_period_calls']} | {fallbacks} | "
+                     f"{r['violating_steps']} | {r['x_unshielded']:.2f} | {r['x_unshielded_vector']:.2f} |")
+    return lines
+
+
 def vector_table(entry: dict) -> list[str]:
     """benchmarks/vector_speed.py's results: the batched vector env's steps per second against one DualArmEnv,
     shielded and not, and its memory."""
@@ -153,8 +177,9 @@ def train_table(entry: dict) -> list[str]:
     return lines
 
 
-TABLES = {"env": ("env", env_table), "vector": ("vector", vector_table), "train": ("train", train_table), "planner": ("planner", planner_table), "shield": ("shield", shield_table),
-          "attacks": ("shield", attacks_table)}  # marker name -> (speed.json key, table function)
+TABLES = {"env": ("env", env_table), "vector": ("vector", vector_table), "train": ("train", train_table),
+          "planner": ("planner", planner_table), "shield": ("shield", shield_table), "attacks": ("shield", attacks_table),
+          "latency": ("shield", latency_table)}  # marker name -> (speed.json key, table function)
 
 
 def readme_blocks(data: dict) -> dict:

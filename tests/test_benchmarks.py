@@ -124,6 +124,8 @@ def test_shield_speed_ratios_are_the_ratios_of_its_speeds(speed):
     for row in shield["latency"].values():
         assert 0 < row["p50_ms"] <= row["p99_ms"] <= row["p999_ms"] <= row["max_ms"]
         assert row["violating_steps"] == 0 and row["calls"] > 0
+        assert row["period_ms"] == pytest.approx(2.0) and 0 <= row["over_period_calls"] <= row["calls"]
+        assert (row["over_period_calls"] > 0) == (row["max_ms"] > row["period_ms"])
         assert row["x_unshielded_vector"] == pytest.approx(row["vector_unshielded_s"] / row["vector_shielded_s"])
 
 
@@ -136,6 +138,17 @@ def test_the_tables_are_made_from_the_file_the_benchmarks_wrote(speed, tmp_path)
     assert data["env"]["machine"]["commit"][:10] in text  # the captions name the measured commit
     rate = data["env"]["ours"][f"{MODULAR} kinematic"]["steps_per_s"]
     assert f"{rate:,.0f}" in text or f"{rate:.0f}" in text
+    from planners.attacks import ATTACKS
+
+    performance = tmp_path / "performance.md"
+    performance.write_text((REPO / "docs" / "performance.md").read_text())
+    bench("speed_tables.py", "--json", path, "--readme", performance)
+    cells = [line.split(" | ") for line in performance.read_text().splitlines()]
+    latency_rows = {row[3]: row for row in cells if len(row) == 13 and row[1:3] == ["kinematic", "rnn"]}
+    assert set(latency_rows) == set(ATTACKS)  # the latency table: a row per attack and backend
+    for attack, row in latency_rows.items():
+        measured = data["shield"]["latency"][f"{MODULAR} kinematic rnn {attack}"]
+        assert row[5] == f"{measured['p99_ms']:.3f}" and row[7] == f"{measured['max_ms']:.2f}"
 
 
 def test_a_json_file_that_holds_no_json_is_refused_before_measuring(tmp_path):
