@@ -11,7 +11,7 @@ shield under every attack of ``planners/attacks.py`` (what broke), and each back
 under every attack with the shielded / unshielded speed on the same actions, of one env and of the
 batched vector env (8 sub-envs, the attack chosen per sub-env).
 
-    python benchmarks/shield_speed.py [--steps N] [--modes kinematic dynamic]    (~8 min)
+    python benchmarks/shield_speed.py [--steps N] [--modes kinematic dynamic]    (~6 min)
                                       [--json [PATH] [--note TEXT] [--readme [README.md]]]  (docs/results/speed.json)
                                       [--import MODULE] [--envs ID ...]  (a robot of your own, only some envs)
 """
