@@ -97,21 +97,24 @@ def rollout(env_id, shield, steps, mode):
     return out
 
 
-def _timed_steps(env, actions_or_attack, steps, seed=44009):
-    """Steps driven by an attack (a name of planners/attacks.py) or replaying a list of actions: the seconds
-    spent inside ``env.step``, the actions taken, the steps costed."""
-    env.reset(seed=seed)
-    inside, actions, violations = 0.0, [], 0
-    for k in range(steps):
-        action = ATTACKS[actions_or_attack](env) if isinstance(actions_or_attack, str) else actions_or_attack[k]
-        start = time.perf_counter()
-        _, _, _, truncated, info = env.step(action)
-        inside += time.perf_counter() - start
-        actions.append(action)
-        violations += info["cost"] > 0
-        if truncated:
-            env.reset()
-    return inside, actions, violations
+def _paired_steps(shielded, plain, attack, steps, seed=44009):
+    """The shielded env driven by ``attack`` (a name of planners/attacks.py) and the unshielded env given the
+    same actions, a step of each in turn, so that a slow spell of the machine weighs on both alike: the
+    seconds spent inside each env's ``step`` and the shielded env's steps costed."""
+    inside, violations = {shielded: 0.0, plain: 0.0}, 0
+    for env in inside:
+        env.reset(seed=seed)
+    shielded.action_space.seed(seed)  # the random attack's draws
+    for _ in range(steps):
+        action = ATTACKS[attack](shielded)
+        for env in inside:
+            start = time.perf_counter()
+            _, _, _, truncated, info = env.step(action)
+            inside[env] += time.perf_counter() - start
+            violations += env is shielded and info["cost"] > 0
+            if truncated:
+                env.reset()
+    return inside[shielded], inside[plain], violations
 
 
 def latency(env_id, backend, mode, attack, steps) -> dict:
@@ -124,8 +127,7 @@ def latency(env_id, backend, mode, attack, steps) -> dict:
         plain = gym.make(env_id, mode=mode, terminate_on_violation=False)
     log = {k: [] for k in ("call", "collision_rows", "iterations", "fallback", "active", "feasible")}
     instrument(env.unwrapped.shield, log)
-    shielded, actions, violations = _timed_steps(env, attack, steps)
-    unshielded, _, _ = _timed_steps(plain, actions, steps)
+    shielded, unshielded, violations = _paired_steps(env, plain, attack, steps)
     physics = {name: e.unwrapped.sim.physics_seconds / max(e.unwrapped.sim.physics_steps, 1)
                for name, e in (("shielded", env), ("unshielded", plain))}
     period_ms = env.unwrapped.physics_dt * 1e3
@@ -144,26 +146,24 @@ def latency(env_id, backend, mode, attack, steps) -> dict:
 
 def vector_ratio(env_id, backend, mode, attack, steps, num_envs=VECTOR_ENVS) -> dict:
     """The batched vector env's shielded / unshielded speed on the same actions: ``attack`` chosen for every
-    sub-env of the shielded env (planners.attacks.vector_attack), replayed on the unshielded one (time inside
-    ``step`` only; autoreset at the id's time limit, no termination)."""
-    def make(shield):
-        with quiet():
-            return gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point", shield=shield,
-                                mode=mode, terminate_on_violation=False)
-
-    inside, actions = {}, []
-    for shield in (backend, None):
-        env = make(shield)
+    sub-env of the shielded env (planners.attacks.vector_attack) and given to the unshielded one too, a step
+    of each in turn (time inside ``step`` only; autoreset at the id's time limit, no termination)."""
+    with quiet():
+        envs = {shield: gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point",
+                                     shield=shield, mode=mode, terminate_on_violation=False)
+                for shield in (backend, None)}
+    inside = dict.fromkeys(envs, 0.0)
+    envs[backend].single_action_space.seed(44009)  # the random attack's draws
+    for env in envs.values():
         env.reset(seed=44009)
-        env.single_action_space.seed(44009)
         env.step(np.zeros(env.action_space.shape))  # warm-up (numba)
-        inside[shield] = 0.0
-        for k in range(steps):
-            if shield is not None:
-                actions.append(vector_attack(env, attack))
+    for _ in range(steps):
+        actions = vector_attack(envs[backend], attack)
+        for shield, env in envs.items():
             start = time.perf_counter()
-            env.step(actions[k])
+            env.step(actions)
             inside[shield] += time.perf_counter() - start
+    for env in envs.values():
         env.close()
     return {"vector_shielded_s": inside[backend], "vector_unshielded_s": inside[None],
             "x_unshielded_vector": inside[None] / inside[backend]}
