@@ -45,13 +45,15 @@ VECTOR_ENVS = 8  # sub-envs of the batched vector env in the latency section's s
 
 
 def instrument(shield, log):
-    """Time every ``filter`` call of a Shield instance into ``log``, with what it reports."""
+    """Time every ``filter`` call of a Shield instance into ``log`` (wall-clock and the thread's CPU time),
+    with what it reports."""
     filter_ = shield.filter
 
     def filter(env, qdot):
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.thread_time()
         qdot_safe, info = filter_(env, qdot)
         log["call"].append(time.perf_counter() - start)
+        log["cpu"].append(time.thread_time() - cpu)  # the call's own work: no time pre-empted by the OS
         log["collision_rows"].append(info["rows"])
         for key in ("iterations", "fallback", "active", "feasible"):
             log[key].append(info[key])
@@ -81,7 +83,7 @@ def rollout(env_id, shield, steps, mode):
     rate, violations = _rollout(env, steps)
     out = {"steps_per_s": rate, "violations": int(violations)}
     if shield is not None:
-        log = {k: [] for k in ("call", "collision_rows", "iterations", "fallback", "active", "feasible")}
+        log = {k: [] for k in ("call", "cpu", "collision_rows", "iterations", "fallback", "active", "feasible")}
         instrument(env.unwrapped.shield, log)
         _rollout(env, max(100, steps // 4))
         fallback, with_rows = np.array(log["fallback"]), np.array(log["collision_rows"]) > 0
@@ -119,13 +121,14 @@ def _paired_steps(shielded, plain, attack, steps, seed=44009):
 
 def latency(env_id, backend, mode, attack, steps) -> dict:
     """Per-call latency of ``filter`` (ms: p50, p99, p99.9, max, after the first 200 calls; the calls longer
-    than the physics period, the deadline a real controller would miss) and the RNN's
+    than the physics period, the deadline a real controller would miss; the largest call's CPU time, its own
+    work without what the OS pre-empted) and the RNN's
     fallback rate, with ``attack`` (planners/attacks.py) choosing the actions; and the shielded env's speed
     against the unshielded env's on the same actions (time inside ``env.step`` only)."""
     with quiet():
         env = gym.make(env_id, shield=backend, mode=mode, terminate_on_violation=False)
         plain = gym.make(env_id, mode=mode, terminate_on_violation=False)
-    log = {k: [] for k in ("call", "collision_rows", "iterations", "fallback", "active", "feasible")}
+    log = {k: [] for k in ("call", "cpu", "collision_rows", "iterations", "fallback", "active", "feasible")}
     instrument(env.unwrapped.shield, log)
     shielded, unshielded, violations = _paired_steps(env, plain, attack, steps)
     physics = {name: e.unwrapped.sim.physics_seconds / max(e.unwrapped.sim.physics_steps, 1)
@@ -137,6 +140,7 @@ def latency(env_id, backend, mode, attack, steps) -> dict:
     out = {"p50_ms": float(np.median(ms)), "p99_ms": float(np.percentile(ms, 99)),
            "p999_ms": float(np.percentile(ms, 99.9)), "max_ms": float(ms.max()), "calls": int(ms.size),
            "over_period_calls": int(np.sum(ms > period_ms)), "period_ms": period_ms,
+           "max_cpu_ms": float(np.max(log["cpu"][200:]) * 1e3),
            "fallback_rate": float(np.mean(log["fallback"][200:])), "violating_steps": int(violations),
            "x_unshielded": unshielded / shielded}
     if mode == "dynamic":  # PyBullet's physics step alone (its cost depends on what the motors do)
@@ -244,17 +248,18 @@ def main(argv=None):
                     row.update(vector_ratio(env_id, backend, mode, name, vector_steps))
     print("\nShield call latency under every attack (250 RL steps = 5,000 calls each, the first 200 dropped; ms)\n")
     header = (f"{'env':<20}{'mode':<10}{'shield':<7}{'attack':<18}{'p50':>7}{'p99':>7}{'p99.9':>7}{'max':>7}"
-              f"{'>period':>8}{'fallback':>10}{'viol.':>6}{'x none':>7}{'vector':>7}")
+              f"{'>period':>8}{'cpu max':>8}{'fallback':>10}{'viol.':>6}{'x none':>7}{'vector':>7}")
     print(header + "\n" + "-" * len(header))
     for key, r in latencies.items():
         env_id, mode, backend, name = key.split()
         print(f"{env_id:<20}{mode:<10}{backend:<7}{name:<18}{r['p50_ms']:>7.3f}{r['p99_ms']:>7.3f}{r['p999_ms']:>7.3f}"
-              f"{r['max_ms']:>7.2f}{r['over_period_calls']:>8}{r['fallback_rate']:>10.2%}{r['violating_steps']:>6}{r['x_unshielded']:>7.2f}"
+              f"{r['max_ms']:>7.2f}{r['over_period_calls']:>8}{r['max_cpu_ms']:>8.2f}{r['fallback_rate']:>10.2%}{r['violating_steps']:>6}{r['x_unshielded']:>7.2f}"
               f"{r['x_unshielded_vector']:>7.2f}")
     print(f"\n(x none: shielded / unshielded speed of one env on the same actions; vector: the same for the batched "
           f"vector env of {VECTOR_ENVS} sub-envs, {vector_steps} steps)")
     worst = max(latencies.values(), key=lambda r: r["max_ms"])
-    print(f"\nworst: p99 {max(r['p99_ms'] for r in latencies.values()):.3f} ms, max {worst['max_ms']:.2f} ms, "
+    print(f"\nworst: p99 {max(r['p99_ms'] for r in latencies.values()):.3f} ms, max {worst['max_ms']:.2f} ms "
+          f"(CPU time: {max(r['max_cpu_ms'] for r in latencies.values()):.2f} ms), "
           f"{sum(r['over_period_calls'] for r in latencies.values())} of "
           f"{sum(r['calls'] for r in latencies.values()):,} calls longer than the physics period; "
           f"shielded / unshielded speed on the same actions >= {min(r['x_unshielded'] for r in latencies.values()):.2f} "

@@ -125,16 +125,17 @@ def latency_table(entry: dict) -> list[str]:
     lines = _caption("python benchmarks/shield_speed.py --json",
                      "each backend under each attack of `planners/attacks.py`, 250 RL steps = 5,000 filter calls, "
                      f"the first 200 dropped; milliseconds per call; over the period: calls longer than the {period:g} "
-                     "ms physics step they filter; x unshielded: the shielded env's speed over the unshielded env's "
+                     "ms physics step they filter; max CPU time: the largest call's CPU time (its own work, not the time the "
+                     "operating system gave other processes); x unshielded: the shielded env's speed over the unshielded env's "
                      f"on the same actions, one env and the batched env of {vector_envs} sub-envs", entry)
-    lines += [("| env | mode | shield | attack | p50 (ms) | p99 (ms) | p99.9 (ms) | max (ms) | over the period "
+    lines += [("| env | mode | shield | attack | p50 (ms) | p99 (ms) | p99.9 (ms) | max (ms) | over the period | max CPU time (ms) "
                f"| RNN fallbacks | violating steps | x unshielded (one env) | x unshielded ({vector_envs} sub-envs) |"),
-              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for name, r in rows.items():
         env_id, mode, backend, attack = name.split()
         fallbacks = f"{r['fallback_rate']:.1%}" if backend == "rnn" else "-"
         lines.append(f"| {env_id} | {mode} | {backend} | {attack} | {r['p50_ms']:.3f} | {r['p99_ms']:.3f} | "
-                     f"{r['p999_ms']:.3f} | {r['max_ms']:.2f} | {r['over_period_calls']} | {fallbacks} | "
+                     f"{r['p999_ms']:.3f} | {r['max_ms']:.2f} | {r['over_period_calls']} | {r['max_cpu_ms']:.2f} | {fallbacks} | "
                      f"{r['violating_steps']} | {r['x_unshielded']:.2f} | {r['x_unshielded_vector']:.2f} |")
     return lines
 

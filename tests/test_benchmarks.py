@@ -126,6 +126,7 @@ def test_shield_speed_ratios_are_the_ratios_of_its_speeds(speed):
         assert row["violating_steps"] == 0 and row["calls"] > 0
         assert row["period_ms"] == pytest.approx(2.0) and 0 <= row["over_period_calls"] <= row["calls"]
         assert (row["over_period_calls"] > 0) == (row["max_ms"] > row["period_ms"])
+        assert 0 < row["max_cpu_ms"] <= row["max_ms"] + 1e-3  # CPU time inside wall-clock time
         assert row["x_unshielded_vector"] == pytest.approx(row["vector_unshielded_s"] / row["vector_shielded_s"])
 
 
@@ -144,7 +145,7 @@ def test_the_tables_are_made_from_the_file_the_benchmarks_wrote(speed, tmp_path)
     performance.write_text((REPO / "docs" / "performance.md").read_text())
     bench("speed_tables.py", "--json", path, "--readme", performance)
     cells = [line.split(" | ") for line in performance.read_text().splitlines()]
-    latency_rows = {row[3]: row for row in cells if len(row) == 13 and row[1:3] == ["kinematic", "rnn"]}
+    latency_rows = {row[3]: row for row in cells if len(row) == 14 and row[1:3] == ["kinematic", "rnn"]}
     assert set(latency_rows) == set(ATTACKS)  # the latency table: a row per attack and backend
     for attack, row in latency_rows.items():
         measured = data["shield"]["latency"][f"{MODULAR} kinematic rnn {attack}"]
