@@ -50,10 +50,12 @@ def instrument(shield, log):
     filter_ = shield.filter
 
     def filter(env, qdot):
-        start, cpu = time.perf_counter(), time.thread_time()
+        start = time.perf_counter()
+        cpu = time.thread_time()  # the call's own work, without time pre-empted by the OS: inside the wall-clock
         qdot_safe, info = filter_(env, qdot)
+        cpu = time.thread_time() - cpu
         log["call"].append(time.perf_counter() - start)
-        log["cpu"].append(time.thread_time() - cpu)  # the call's own work: no time pre-empted by the OS
+        log["cpu"].append(cpu)
         log["collision_rows"].append(info["rows"])
         for key in ("iterations", "fallback", "active", "feasible"):
             log[key].append(info[key])

@@ -126,7 +126,7 @@ def test_shield_speed_ratios_are_the_ratios_of_its_speeds(speed):
         assert row["violating_steps"] == 0 and row["calls"] > 0
         assert row["period_ms"] == pytest.approx(2.0) and 0 <= row["over_period_calls"] <= row["calls"]
         assert (row["over_period_calls"] > 0) == (row["max_ms"] > row["period_ms"])
-        assert 0 < row["max_cpu_ms"] <= row["max_ms"] + 1e-3  # CPU time inside wall-clock time
+        assert 0 < row["max_cpu_ms"] <= row["max_ms"] + 0.01  # CPU time inside wall-clock time (clock steps)
         assert row["x_unshielded_vector"] == pytest.approx(row["vector_unshielded_s"] / row["vector_shielded_s"])
 
 
