@@ -211,10 +211,6 @@ class DualArmEnv(gym.Env):
             self.q, self.qdot = self.sim.step()
         self.sim_time += self.physics_dt
 
-    def _substep_distance(self):
-        """Smallest key-point distance at the current q."""
-        return self._substep_geometry()[0]
-
     def _substep_geometry(self):
         """(smallest key-point distance, the contact gate's sphere centres or None) at the current q; with a
         shield that evaluates a superset of the key points, its evaluation is shared (its next filter call

@@ -159,7 +159,7 @@ def test_env_and_shield_share_one_kinematic_evaluation(env_id):
     # kinematics), and perhaps one for the first substep (a random start already evaluated it);
     # without sharing it would be two per substep
     assert len(calls) <= base.n_substeps + 2
-    np.testing.assert_allclose(base._substep_distance(), base.kinematics.min_distance(base.q), atol=1e-12)
+    np.testing.assert_allclose(base._substep_geometry()[0], base.kinematics.min_distance(base.q), atol=1e-12)
     env.close()
 
 
