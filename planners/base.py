@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from dualarm_env.robots import RobotSpec
-from planners.contributors import TrackingTask
+from planners.contributors import EscapeVelocityLimit, TrackingTask
 from planners.problem import ProblemSettings, QPProblem
 from planners.recipes import planner_builder
 from planners.solver_registry import make_solver
@@ -41,9 +41,19 @@ class PlanResult:
 
 
 class Planner:
-    """Base class: ``plan(q, x_d, xdot_d, dt)`` builds this tick's QP and hands it to ``solve``."""
+    """Base class: ``plan(q, x_d, xdot_d, dt)`` builds this tick's QP and hands it to ``solve``.
+
+    A planner that ``keeps_limits`` returns a command inside eq. (10)'s box exactly, whatever its solver's
+    tolerance: the solver's answer is clipped to the box, then the rows are checked at the clipped command
+    (``info["row_violation"]``, unit rows, m/s; ``info["box"]`` is the box as (lb, ub)). With
+    ``q_resolution`` (rad, one value or one per joint: how far the given q may be from the true one, e.g. a
+    float32 observation's rounding) the box is the one that holds for every q within it, so that the true
+    joint angles keep their limits too (eq. 10 evaluated at q - resolution for the lower bound and at
+    q + resolution for the upper one: both bounds fall as q rises).
+    """
 
     name = "planner"
+    keeps_limits = True
 
     def __init__(self, robot: RobotSpec, settings: ProblemSettings | None = None, extra=()):
         self.robot = robot
@@ -55,13 +65,34 @@ class Planner:
     def reset(self):
         """Forget any warm start (call at the start of an episode)."""
 
-    def plan(self, q, x_d, xdot_d, dt: float) -> PlanResult:
+    def plan(self, q, x_d, xdot_d, dt: float, q_resolution=0.0) -> PlanResult:
         if not (isinstance(dt, (int, float, np.floating)) and math.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
+        resolution = np.broadcast_to(np.asarray(q_resolution, dtype=float), (self.robot.n,))
+        if not (np.all(np.isfinite(resolution)) and np.all(resolution >= 0)):
+            raise ValueError(f"q_resolution must be >= 0 rad (one value or one per joint), got {q_resolution!r}")
+        q = np.asarray(q, dtype=float)
         state = self.robot.kinematics.state(q)
         self.tracking.set_target(x_d, xdot_d)
         self.last_problem = self.builder.build(state, dt)
-        return self.solve(self.last_problem)
+        result = self.solve(self.last_problem)
+        return self._within_box(result, q, resolution) if self.keeps_limits else result
+
+    def _within_box(self, result: PlanResult, q, resolution) -> PlanResult:
+        """``result`` with its command clipped to the box (class docstring), the rows checked after it."""
+        problem = self.last_problem
+        lb, ub = problem.lb.copy(), problem.ub.copy()
+        if np.any(resolution > 0):
+            escape = self.builder.get(EscapeVelocityLimit)
+            low, _ = escape.bounds(q - resolution)
+            _, high = escape.bounds(q + resolution)
+            lb, ub = np.maximum(lb, low), np.minimum(ub, high)
+            empty = lb > ub  # a joint range narrower than the resolution: the box at q itself
+            lb[empty], ub[empty] = problem.lb[empty], problem.ub[empty]
+        result.qdot = np.clip(result.qdot, lb, ub)
+        _, result.info["row_violation"] = problem.residuals(result.qdot)
+        result.info["box"] = (lb, ub)
+        return result
 
     def solve(self, problem: QPProblem) -> PlanResult:
         raise NotImplementedError
@@ -78,6 +109,12 @@ class QPPlanner(Planner):
         self.solver = make_solver(solver, self.settings, **solver_options)
         self.name = solver if isinstance(solver, str) else self.solver.name
         self._warm: Solution | None = None
+
+    @property
+    def keeps_limits(self) -> bool:
+        """False for a solver that adds feedback noise (the RNN's ``velocity_noise``, Section III-A-4): its
+        output models the noisy joint velocity itself, reported as it is."""
+        return getattr(self.solver, "velocity_noise", 0.0) == 0.0
 
     def reset(self):
         self._warm = None

@@ -140,6 +140,12 @@ class EscapeVelocityLimit(Contributor):
     def apply(self, builder, state, dt):
         _escape_bounds(state.q, self.q_lower, self.q_upper, self.qdot_max, self.alpha, builder.lb, builder.ub)
 
+    def bounds(self, q):
+        """(lb, ub) of eq. (10) alone at joint angles q."""
+        lb, ub = np.full(self.alpha.shape[0], -np.inf), np.full(self.alpha.shape[0], np.inf)
+        _escape_bounds(np.asarray(q, dtype=float), self.q_lower, self.q_upper, self.qdot_max, self.alpha, lb, ub)
+        return lb, ub
+
     def narrow_box(self, state, dt, lb, ub):
         _escape_bounds(state.q, self.q_lower, self.q_upper, self.qdot_max, self.alpha, lb, ub)
         return True
@@ -147,9 +153,7 @@ class EscapeVelocityLimit(Contributor):
 
 def escape_velocity_bounds(robot: RobotSpec, q, alpha: float):
     """Eq. (10) on its own: (lb, ub) at q."""
-    lb, ub = np.full(robot.n, -np.inf), np.full(robot.n, np.inf)
-    _escape_bounds(np.asarray(q, dtype=float), *robot.limits, EscapeVelocityLimit(robot, alpha).alpha, lb, ub)
-    return lb, ub
+    return EscapeVelocityLimit(robot, alpha).bounds(q)
 
 
 @njit(cache=True)

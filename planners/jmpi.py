@@ -20,6 +20,7 @@ from planners.problem import ProblemSettings, QPProblem
 
 class JMPIPlanner(Planner):
     name = "jmpi"
+    keeps_limits = False  # the comparison's point: no joint limit is handled
 
     def __init__(self, robot, settings: ProblemSettings | None = None, gain: float = 5.0, influence: float | None = None):
         settings = replace(settings or ProblemSettings.of(robot), screen=False)

@@ -2,6 +2,12 @@
 
 It reads everything from the observation (joint angles, references), so it works on vectorised envs
 and needs no access to the env's internals; the env only tells it the robot and the control step.
+
+The observation and the action are float32, the env float64: a planner that keeps the joint limits
+(``Planner.keeps_limits``) plans with the box that holds for every q within the observation's rounding
+(one float32 spacing per joint, ``Planner.plan(q_resolution=)``), and the action is rounded towards the
+inside of that box, so that the env's own command, ``float64(action) * qdot_max``, keeps eq. (10) for
+the env's true joint angles: the expert never ends an episode on a joint limit by rounding.
 """
 
 from __future__ import annotations
@@ -68,12 +74,32 @@ class ExpertPolicy:
         actions = np.empty((batch.shape[0],) + self.action_space.shape, dtype=np.float32)
         m = self.robot.m
         _, _, qdot_max = self.robot.limits
-        for i, o in enumerate(batch):
+        for i, (o, o_raw) in enumerate(zip(batch, np.asarray(observation).reshape(batch.shape))):
             planner = self._planner(i)
             if episode_start is not None and np.atleast_1d(episode_start)[i]:
                 planner.reset()
             x_d = o[self.layout["x_d"]].reshape(2, m)
             xdot_d = o[self.layout["xdot_d"]].reshape(2, m)
-            result = planner.plan(o[self.layout["q"]], x_d, xdot_d, self.dt)
-            actions[i] = np.clip(result.qdot / qdot_max, -1.0, 1.0)
+            q_raw = o_raw[self.layout["q"]]
+            resolution = np.spacing(np.abs(q_raw)).astype(float) if np.issubdtype(q_raw.dtype, np.floating) else 0.0
+            result = planner.plan(o[self.layout["q"]], x_d, xdot_d, self.dt, q_resolution=resolution)
+            actions[i] = action_within(result.qdot, qdot_max, *result.info.get("box", (None, None)))
         return (actions[0] if single else actions), state
+
+
+def action_within(qdot, qdot_max, lb=None, ub=None, dtype=np.float32) -> np.ndarray:
+    """The action (``dtype``, in [-1, 1]) whose command ``float64(action) * qdot_max`` is nearest ``qdot``
+    and, given a box [lb, ub] (which ``qdot`` meets), inside it: the rounded action is moved by one spacing
+    towards the inside where rounding took the command out."""
+    action = np.clip(np.asarray(qdot, dtype=float) / qdot_max, -1.0, 1.0).astype(dtype)
+    if lb is None:
+        return action
+    lb, ub = np.maximum(lb, -qdot_max), np.minimum(ub, qdot_max)
+    for _ in range(4):  # one spacing is enough: rounding moved the command by at most half of one
+        command = action.astype(float) * qdot_max
+        low, high = command < lb, command > ub
+        if not (low.any() or high.any()):
+            break
+        action[low] = np.nextafter(action[low], dtype(1.0))
+        action[high] = np.nextafter(action[high], dtype(-1.0))
+    return action
