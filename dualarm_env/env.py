@@ -32,6 +32,7 @@ from typing import ClassVar
 import gymnasium as gym
 import numpy as np
 
+from dualarm_env.body import CollisionWorld
 from dualarm_env.filters import MODES, FilterState, resolve_filter
 from dualarm_env.observations import tracking_observation
 from dualarm_env.robots import get_robot
@@ -39,6 +40,7 @@ from dualarm_env.safety import KINDS, SafetyMonitor
 from dualarm_env.sim import BulletSim
 from dualarm_env.tasks import TASK_SPLITS, TaskStream, make_task
 from dualarm_env.validation import boolean, choice, integer, real
+from dualarm_env.world import obstacles_of
 
 TERMINATION_REASONS = (None, *KINDS)  # values of info["termination_reason"]
 MAX_SUBSTEPS = 10_000  # physics steps per control step
@@ -69,10 +71,17 @@ class DualArmEnv(gym.Env):
                  control_dt: float = 0.04, physics_dt: float = 0.002, render_mode: str | None = None,
                  width: int = 480, height: int = 360, camera: dict | None = None, reward_scale: float = 0.1,
                  action_rate_weight: float = 0.01, terminate_on_violation: bool = True,
-                 gravity_compensation: bool = True, task_split: str = "train"):
+                 gravity_compensation: bool = True, task_split: str = "train", whole_body: bool = False,
+                 obstacles=None):
         self._closed = True  # until the simulator exists
         self.robot = get_robot(robot)
-        self.task = make_task(task, self.robot, reward_scale=reward_scale, action_rate_weight=action_rate_weight)
+        #: the whole robot kept safe (body.py): each arm against the fixed links and its own links too
+        self.whole_body = boolean("whole_body", whole_body)
+        self.obstacles = obstacles_of(obstacles)
+        self.world = CollisionWorld(self.robot, self.whole_body, self.obstacles) if (
+            self.whole_body or self.obstacles) else None
+        self.task = make_task(task, self.robot, reward_scale=reward_scale, action_rate_weight=action_rate_weight,
+                              world=self.world)
         self.task_name = self.task.name
         #: "train" (default) or "eval": the stream random tasks are drawn from (``tasks.task_generator``)
         self.task_split = choice("task_split", task_split, TASK_SPLITS)
@@ -109,9 +118,9 @@ class DualArmEnv(gym.Env):
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(self.robot.n,), dtype=np.float32)
 
         self.sim = BulletSim(self.robot, self.physics_dt, gui=render_mode == "human", dynamic=self.mode == "dynamic",
-                             gravity=not self.gravity_compensation)
+                             gravity=not self.gravity_compensation, world=self.world)
         self._closed = False
-        self.monitor = SafetyMonitor(self.robot, self.sim)
+        self.monitor = SafetyMonitor(self.robot, self.sim, self.world)
         self.q = np.array(self.robot.nominal_q, dtype=float)
         self.qdot = np.zeros(self.robot.n)
         self.sim_time = 0.0
@@ -139,7 +148,7 @@ class DualArmEnv(gym.Env):
         if state is None:
             limits = self.qdot_max.copy()
             limits.flags.writeable = False  # a filter cannot change the env's action scaling
-            state = self._filter_view = FilterState(self.q, self.qdot, limits, self.physics_dt, self.mode)
+            state = self._filter_view = FilterState(self.q, self.qdot, limits, self.physics_dt, self.mode, self.world)
         state.q, state.qdot = self.q, self.qdot
         return state
 

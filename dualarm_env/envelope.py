@@ -149,9 +149,10 @@ def _shape_spheres(geometry, urdf: Path, target_radius: float, spacing: float):
     return hull_spheres(_mesh_vertices(shape, urdf), target_radius, spacing)
 
 
-def collision_spheres(robot):
+def collision_spheres(robot, with_links: bool = False):
     """Per arm: KeyPoints (sphere centres on chain links) and radii covering every collision shape of the
-    arm's links. Raises ValueError naming the link and the shape that cannot be covered."""
+    arm's links (and, ``with_links``, the name of the URDF link each sphere covers a shape of). Raises
+    ValueError naming the link and the shape that cannot be covered."""
     urdf = Path(robot.urdf)
     root = ET.parse(urdf).getroot()
     joints = {j.find("child").get("link"): j for j in root.findall("joint")}
@@ -165,7 +166,7 @@ def collision_spheres(robot):
             link = joints[link].find("parent").get("link")
         first = next(j.find("child").get("link") for j in joints.values() if j.get("name") == robot.arm_joints[arm][0])
         chain = set(chain[: chain.index(first) + 1])  # the arm's moving links
-        points, radii = [], []
+        points, radii, owners = [], [], []
         for name, node in links.items():
             # walk up to the chain link carrying this one (its frame: R, t) through joints that are not
             # arm joints: fixed ones, and others (a gripper's fingers) that the simulator holds at zero
@@ -187,7 +188,8 @@ def collision_spheres(robot):
                 for centre, radius in spheres:
                     points.append(KeyPoint(carrier, tuple(R @ (Rs @ centre + ts) + t)))
                     radii.append(radius)
-        out.append((tuple(points), np.array(radii)))
+                    owners.append(name)
+        out.append((tuple(points), np.array(radii), tuple(owners)) if with_links else (tuple(points), np.array(radii)))
     return out
 
 

@@ -43,14 +43,17 @@ FILTERS: dict[str, Callable] = {}
 @dataclass
 class FilterState:
     """What a filter sees of the env at a substep: ``q``, ``qdot`` (n,), ``qdot_max`` (n, read-only), ``dt``
-    (the physics step, s) and ``mode`` (one of ``MODES``). Each env keeps one instance and updates its ``q``
-    and ``qdot`` before every ``reset`` and ``filter`` call."""
+    (the physics step, s), ``mode`` (one of ``MODES``) and ``world`` (the env's ``body.CollisionWorld``: the
+    fixed links, the robot's own pairs and the obstacles a whole-body filter keeps apart; None: arm against
+    arm only). Each env keeps one instance and updates its ``q`` and ``qdot`` before every ``reset`` and
+    ``filter`` call."""
 
     q: np.ndarray
     qdot: np.ndarray
     qdot_max: np.ndarray
     dt: float
     mode: str
+    world: object = None
 
     @property
     def physics_dt(self) -> float:  # the env's name for dt (filters written against the env read it)

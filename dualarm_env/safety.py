@@ -1,13 +1,18 @@
 """SafetyMonitor: every physics substep checked, every violation counted, nothing lost.
 
-Two kinds of violation, each with its own cost: ``collision`` (PyBullet reports a penetration between a
-link of arm 1 and a link of arm 2, or two key points closer than the sum of their envelope radii;
-PyBullet is asked only when spheres covering every collision shape (envelope.py) overlap, so the check
-stays exact) and
-``joint_limit`` (a joint outside the paper's angle limits). Over one control step the monitor records,
-per kind, how many substeps violated it and the first one that did; the step's costs are 1 per kind
-seen (``cost = cost_collision + cost_joint_limit``), whether or not the episode terminates. Cost-based
-safe RL (Lagrangian methods) trains with ``terminate_on_violation=False`` and needs exactly this.
+Four kinds of violation, each with its own cost:
+- ``collision``: PyBullet reports a penetration between a link of arm 1 and a link of arm 2, or two key
+  points are closer than the sum of their envelope radii;
+- ``joint_limit``: a joint outside the paper's angle limits;
+- ``body_collision`` (whole-body envs): a link of an arm penetrates a fixed link of the robot (torso,
+  pedestal) or a link of its own arm, for the pairs the collision model checks (body.py);
+- ``obstacle_collision`` (envs with ``obstacles``): a link of the robot penetrates an obstacle.
+PyBullet is asked only when spheres covering every collision shape (envelope.py) come within ``MARGIN``
+of each other, of a fixed link or of an obstacle, so each check stays exact. Over one control step the
+monitor records, per kind, how many substeps violated it and the first one that did; the step's costs are
+1 per kind seen (``cost`` their sum), whether or not the episode terminates. Cost-based safe RL
+(Lagrangian methods) trains with ``terminate_on_violation=False`` and needs exactly this. A kind an env
+does not check (the last two on the v0 ids) is reported with zero counts.
 """
 
 from __future__ import annotations
@@ -15,19 +20,25 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from dualarm_env.envelope import ContactGate
+from dualarm_env.body import OBSTACLE
+from dualarm_env.envelope import MARGIN, ContactGate
 
-KINDS = ("collision", "joint_limit")
+KINDS = ("collision", "joint_limit", "body_collision", "obstacle_collision")
+WORLD_KINDS = ("body_collision", "obstacle_collision")  # by the group of the pair's static piece: BODY, OBSTACLE
 
 
 class SafetyMonitor:
     """``begin()`` each control step, ``check(q, min_distance)`` each substep, ``report()`` at the end."""
 
-    def __init__(self, robot, sim):
+    def __init__(self, robot, sim, world=None):
         self.q_lower, self.q_upper, _ = robot.limits
         self.touch = 2 * robot.envelope_radius
         self.sim = sim
         self.gate = ContactGate(robot)  # PyBullet is asked only when a contact is geometrically possible
+        self.world = None if world is None or world.empty else world
+        if self.world is not None:
+            self._envelope = robot.enveloped.kinematics
+            self._obstacle_pair = self.world.pair_groups == OBSTACLE
         self.begin()
 
     def begin(self):
@@ -35,6 +46,7 @@ class SafetyMonitor:
         self.first = dict.fromkeys(KINDS)
         self.order: list[str] = []  # kinds in the order they first occurred
         self.min_distance = np.inf
+        self.min_body_distance = np.inf  # the world's pairs: smallest d - radii over the step (m)
         self.substeps = 0
 
     def check(self, q, min_distance: float, spheres=None) -> bool:
@@ -43,12 +55,29 @@ class SafetyMonitor:
         index = self.substeps
         self.substeps += 1
         self.min_distance = min(self.min_distance, min_distance)
-        violated = False
-        if min_distance < self.touch or (self._contact_possible(q, spheres) and self.sim.arms_in_contact()):
+        violated, kinds = False, None
+        if min_distance < self.touch:
             violated = self._record("collision", index)
+        elif self._contact_possible(q, spheres):
+            kinds = self.sim.contact_kinds()
+            if "collision" in kinds:
+                violated = self._record("collision", index)
         if _outside(q, self.q_lower, self.q_upper):
             violated = self._record("joint_limit", index)
+        if self.world is not None and self._world_contact_possible(q):
+            kinds = self.sim.contact_kinds() if kinds is None else kinds
+            for kind in WORLD_KINDS:
+                if kind in kinds:
+                    violated = self._record(kind, index)
         return violated
+
+    def _world_contact_possible(self, q) -> bool:
+        """Whether some checked pair of the world (an arm sphere and a fixed link or an obstacle, two spheres
+        of one arm) comes within MARGIN: else no such contact exists (the spheres cover every shape)."""
+        arms = self._envelope.state(q).arms
+        distances = self.world.signed_distances(arms[0].points, arms[1].points)
+        self.min_body_distance = min(self.min_body_distance, float(distances.min(initial=np.inf)))
+        return bool(distances.min(initial=np.inf) <= MARGIN)
 
     def _contact_possible(self, q, spheres) -> bool:
         return self.gate.possible(q) if spheres is None else self.gate.overlap(*spheres)

@@ -1,8 +1,10 @@
 """The PyBullet side of an environment: one client per instance, the robot, contacts, rendering.
 
 PyBullet is the world here (physics in dynamic mode, contact detection, pictures); the planners never
-call it. Only contacts between a link of arm 1 and a link of arm 2 are enabled: every other pair of the
-robot's links (and the robot's body) is filtered out, so a contact always means the arms touch.
+call it. Contacts between a link of arm 1 and a link of arm 2 are enabled; with a ``CollisionWorld``
+(dualarm_env/body.py) also its checked pairs (an arm against a fixed link, two links of one arm), and its
+obstacles are bodies of their own. Every other pair is filtered out, so a contact is always one the
+monitor counts, of the kind ``contact_kinds`` names.
 """
 
 from __future__ import annotations
@@ -54,7 +56,7 @@ class BulletSim:
     """One PyBullet client holding one dual-arm robot."""
 
     def __init__(self, robot: RobotSpec, physics_dt: float, gui: bool = False, dynamic: bool = False,
-                 gravity: bool = True):
+                 gravity: bool = True, world=None):
         global _gui_owner
         if gui and _gui_owner is not None:
             raise RuntimeError(
@@ -79,15 +81,30 @@ class BulletSim:
         self.body = self.client.loadURDF(str(robot.urdf), useFixedBase=True, flags=flags)
         names = {}
         children = {}
+        self.link_names = {-1: self.client.getBodyInfo(self.body)[0].decode()}
         for j in range(self.client.getNumJoints(self.body)):
             info = self.client.getJointInfo(self.body, j)
             names[info[1].decode()] = j
             children[j] = info[16]  # parent link index
+            self.link_names[j] = info[12].decode()
         self.joint_indices = [names[name] for arm in robot.arm_joints for name in arm]
         self._id = self.client._client  # hot paths call pybullet directly: BulletClient adds ~2 us a call
         self._efforts = [self.client.getJointInfo(self.body, j)[10] for j in self.joint_indices]
         self._hold_other_joints_at_zero()
         self._filter_to_arm_pairs(children)
+        self._kinds = {}  # (link, link) -> violation kind, for the pairs a contact may come from
+        for a in self.arm_links[0]:
+            for b in self.arm_links[1]:
+                self._kinds[(min(a, b), max(a, b))] = "collision"
+        self.obstacle_ids = ()
+        if world is not None:
+            self._enable_world_pairs(world)
+            self.obstacle_ids = tuple(self._load_obstacle(item) for item in world.obstacles)
+            on_arms = set(self.arm_links[0]) | set(self.arm_links[1])
+            for obstacle in self.obstacle_ids:  # a fixed link on or in an obstacle (a base on its table) is no contact
+                for link in self.link_names:
+                    if link not in on_arms:
+                        self.client.setCollisionFilterPair(self.body, obstacle, link, -1, 0)
         self._closed = False
         self._pending = None
         self.physics_steps, self.physics_seconds = 0, 0.0  # dynamic mode: PyBullet's physics steps, their time
@@ -115,6 +132,45 @@ class BulletSim:
                 enable = {arm_of[a], arm_of[b]} == {0, 1}
                 self.client.setCollisionFilterPair(self.body, self.body, a, b, int(enable))
         self.arm_links = tuple(tuple(lk for lk in links if arm_of[lk] == k) for k in (0, 1))
+
+    def _enable_world_pairs(self, world):
+        """Enable the collision model's checked pairs (dualarm_env/body.py) beside arm against arm."""
+        if world.model is None:
+            return
+        index = {name: link for link, name in self.link_names.items()}
+        for a, b in world.model.checked:
+            i, j = index[a], index[b]
+            self.client.setCollisionFilterPair(self.body, self.body, i, j, 1)
+            self._kinds[(min(i, j), max(i, j))] = "body_collision"
+
+    def _load_obstacle(self, item) -> int:
+        """A static body for one obstacle (world.py), with a grey visual shape of the same geometry."""
+        f, c = dict(item.fields), self.client
+        colour = [0.55, 0.5, 0.45, 1.0]
+        position, orientation = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]
+        if item.shape == "box":
+            half = list(f["half_extents"])
+            shape = c.createCollisionShape(p.GEOM_BOX, halfExtents=half)
+            visual = c.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=colour)
+            position, orientation = list(f["position"]), list(c.getQuaternionFromEuler(f.get("rpy", (0, 0, 0))))
+        elif item.shape == "sphere":
+            shape = c.createCollisionShape(p.GEOM_SPHERE, radius=f["radius"])
+            visual = c.createVisualShape(p.GEOM_SPHERE, radius=f["radius"], rgbaColor=colour)
+            position = list(f["position"])
+        elif item.shape == "capsule":
+            start, end = np.array(f["start"]), np.array(f["end"])
+            axis = end - start
+            length = float(np.linalg.norm(axis))
+            shape = c.createCollisionShape(p.GEOM_CAPSULE, radius=f["radius"], height=length)
+            visual = c.createVisualShape(p.GEOM_CAPSULE, radius=f["radius"], length=length, rgbaColor=colour)
+            position, orientation = ((start + end) / 2).tolist(), _quaternion_from_z(axis / length)
+        else:  # a plane: PyBullet's infinite plane collides as the half-space behind its normal
+            normal = np.array(f["normal"]) / np.linalg.norm(f["normal"])
+            shape = c.createCollisionShape(p.GEOM_PLANE, planeNormal=[0, 0, 1])
+            visual = c.createVisualShape(p.GEOM_BOX, halfExtents=[2.0, 2.0, 0.001], rgbaColor=colour)
+            position, orientation = list(f.get("point", (0.0, 0.0, 0.0))), _quaternion_from_z(normal)
+        return c.createMultiBody(baseMass=0.0, baseCollisionShapeIndex=shape, baseVisualShapeIndex=visual,
+                                 basePosition=position, baseOrientation=orientation)
 
     def set_state(self, q, qdot, lazy: bool = False):
         """Teleport the joints (positions and velocities), and zero the motor targets in dynamic mode.
@@ -154,10 +210,24 @@ class BulletSim:
 
     def arms_in_contact(self) -> bool:
         """True when a link of arm 1 penetrates a link of arm 2 at the current state."""
+        return "collision" in self.contact_kinds()
+
+    def contact_kinds(self) -> set:
+        """The violation kinds of the penetrations at the current state: ``collision`` (arm against arm),
+        ``body_collision`` (a checked pair of the collision model), ``obstacle_collision`` (a link inside an
+        obstacle)."""
         self.flush()
         if not self.dynamic:
             p.performCollisionDetection(physicsClientId=self._id)
-        return any(c[8] < 0.0 for c in p.getContactPoints(self.body, self.body, physicsClientId=self._id))
+        kinds = set()
+        for c in p.getContactPoints(self.body, physicsClientId=self._id):
+            if c[8] >= 0.0:
+                continue
+            if c[2] != self.body:
+                kinds.add("obstacle_collision")
+            else:
+                kinds.add(self._kinds.get((min(c[3], c[4]), max(c[3], c[4])), "collision"))
+        return kinds
 
     def _markers(self):
         """Visual-only bodies (no collision shape, so never a contact): a floor and one sphere per target."""
@@ -201,3 +271,54 @@ class BulletSim:
         self.client.disconnect()
         if _gui_owner is self:
             _gui_owner = None
+
+
+def _quaternion_from_z(direction) -> list:
+    """The rotation (x, y, z, w) taking the z axis to the unit vector ``direction``."""
+    z = np.array([0.0, 0.0, 1.0])
+    axis = np.cross(z, direction)
+    s, c = np.linalg.norm(axis), float(z @ direction)
+    if s < 1e-12:
+        return [0.0, 0.0, 0.0, 1.0] if c > 0 else [1.0, 0.0, 0.0, 0.0]
+    half = np.arctan2(s, c) / 2
+    return [*(axis / s * np.sin(half)).tolist(), float(np.cos(half))]
+
+
+def contact_sampler(robot: RobotSpec, samples: int, seed: int):
+    """Per pair of links (sorted names), in how many of ``samples`` configurations drawn uniformly within the
+    joint limits (seeded) PyBullet finds them penetrating, with every pair enabled but parent-child; and the
+    pairs in contact at ``nominal_q``. Joints that are not arm joints stay at zero (as the env holds them)."""
+    with silenced_output():
+        client = bullet_client.BulletClient(connection_mode=p.DIRECT)
+    try:
+        flags = p.URDF_USE_SELF_COLLISION
+        for name in robot.urdf_flags:
+            flags |= getattr(p, name)
+        body = client.loadURDF(str(robot.urdf), useFixedBase=True, flags=flags)
+        names = {-1: client.getBodyInfo(body)[0].decode()}
+        joints = {}
+        for j in range(client.getNumJoints(body)):
+            info = client.getJointInfo(body, j)
+            names[j], joints[info[1].decode()] = info[12].decode(), j
+        for i in names:
+            for k in names:
+                if i < k:
+                    client.setCollisionFilterPair(body, body, i, k, 1)
+        indices = [joints[name] for arm in robot.arm_joints for name in arm]
+
+        def pairs_at(q):
+            for j, value in zip(indices, q):
+                client.resetJointState(body, j, float(value))
+            client.performCollisionDetection()
+            return {tuple(sorted((names[c[3]], names[c[4]]))) for c in client.getContactPoints(body, body) if c[8] < 0}
+
+        default = pairs_at(robot.nominal_q)
+        lower, upper, _ = robot.limits
+        rng = np.random.default_rng(seed)
+        counts = {}
+        for _ in range(samples):
+            for pair in pairs_at(rng.uniform(lower, upper)):
+                counts[pair] = counts.get(pair, 0) + 1
+        return counts, default
+    finally:
+        client.disconnect()

@@ -75,8 +75,9 @@ class Task:
     """
 
     def __init__(self, robot: RobotSpec, reward_scale: float = 0.1, action_rate_weight: float = 0.01,
-                 success_tolerance: float = 0.01):
+                 success_tolerance: float = 0.01, world=None):
         self.robot = robot
+        self.world = world  # a whole-body env's body.CollisionWorld: random starts keep its pairs apart too
         self.reward_scale = real("reward_scale", reward_scale, 0.0)
         self.action_rate_weight = real("action_rate_weight", action_rate_weight, 0.0, low_open=False)
         self.success_tolerance = real("success_tolerance", success_tolerance, 0.0)
@@ -111,7 +112,7 @@ class RandomCircles(Task):
         self.name = RANDOM_WITHIN_REACH if within_reach else RANDOM
 
     def start(self, rng):
-        return random_task(self.robot, rng, reach_margin=self.reach_margin)
+        return random_task(self.robot, rng, reach_margin=self.reach_margin, world=self.world)
 
 
 class PaperScenario(Task):
@@ -143,13 +144,14 @@ def make_task(name, robot: RobotSpec, **kwargs) -> Task:
 
 
 def random_task(robot: RobotSpec, rng: np.random.Generator, max_tries: int = 1000,
-                reach_margin: float | None = None):
+                reach_margin: float | None = None, world=None):
     """A random start state and a random circle per arm that starts at that arm's end effector.
 
     The start is drawn uniformly within ``random_spread`` of the robot's nominal configuration (inside
     the joint limits with a 0.1 rad margin) and rejected until every pair of the shield's envelope (the
     paper's key points and the spheres covering every collision shape) keeps its distance with
-    ``START_MARGIN`` to spare: a start never violates a shield row.
+    ``START_MARGIN`` to spare: a start never violates a shield row. With a ``world`` (a whole-body env's
+    ``body.CollisionWorld``) its pairs must keep their clearance with the same margin to spare.
     Each circle has radius 0.02-0.10 m, angular speed 0.3-1.0 rad/s of random sign, and a random plane
     (the task plane itself for a planar robot), so the initial tracking error is zero. The circles may
     bring the arms into conflict: resolving it is the planner's or the agent's job.
@@ -161,7 +163,7 @@ def random_task(robot: RobotSpec, rng: np.random.Generator, max_tries: int = 100
     the same generator, so a seed whose v0 task already fits gets the same task.
     """
     for _ in range(max_tries):
-        q0, reference, slack = _random_circles(robot, rng, max_tries)
+        q0, reference, slack = _random_circles(robot, rng, max_tries, world)
         if reach_margin is None or np.all(slack >= reach_margin):
             return q0, reference
     raise RuntimeError(f"no task inside the reach (margin {reach_margin} m) found in {max_tries} draws "
@@ -181,7 +183,7 @@ def reach_slack(robot: RobotSpec, centres, radii, planes) -> np.ndarray:
     return out
 
 
-def _random_circles(robot: RobotSpec, rng: np.random.Generator, max_tries: int):
+def _random_circles(robot: RobotSpec, rng: np.random.Generator, max_tries: int, world=None):
     """One draw of ``random_task`` without the reach condition: (q0, reference, reach_slack per arm)."""
     q_lower, q_upper, _ = robot.limits
     nominal = np.array(robot.nominal_q)
@@ -191,7 +193,8 @@ def _random_circles(robot: RobotSpec, rng: np.random.Generator, max_tries: int):
     keep = shield.pair_safety_distances() + START_MARGIN
     for _ in range(max_tries):
         q0 = rng.uniform(lo, hi)
-        if np.all(shield.kinematics.state(q0).pair_distances() >= keep):
+        if np.all(shield.kinematics.state(q0).pair_distances() >= keep) and (
+                world is None or world.clear_at(q0, START_MARGIN)):
             state = robot.kinematics.state(q0)
             break
     else:

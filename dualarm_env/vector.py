@@ -25,6 +25,7 @@ Episodes are truncated after ``max_episode_steps`` (the id's, passed by ``make_v
 
 from __future__ import annotations
 
+import warnings
 from typing import ClassVar
 
 import gymnasium as gym
@@ -56,7 +57,11 @@ def make_vector_env(num_envs: int = 1, max_episode_steps: int | None = None,
         max_episode_steps = integer("max_episode_steps", max_episode_steps, 1, 10**9)
     template = DualArmEnv(**env_kwargs)
     filter_batch = None
-    if template.render_mode != "human":
+    if template.world is not None:
+        warnings.warn("the batched vector env does not yet check the whole body or obstacles: this vector env steps "
+                      f"{num_envs} DualArmEnvs one after the other (docs/limitations.md has the cost)", UserWarning,
+                      stacklevel=2)
+    elif template.render_mode != "human":
         filter_batch = _filter_batch(template, num_envs)
         if template.shield is None or filter_batch is not None:
             return DualArmVectorEnv(template, num_envs, filter_batch, max_episode_steps, autoreset_mode, env_kwargs)
@@ -82,7 +87,7 @@ def _filter_batch(env: DualArmEnv, num_envs: int):
     batched = getattr(env.shield, "batched", None)
     if not callable(batched):
         return None
-    state = FilterState(env.q, env.qdot, env.qdot_max.copy(), env.physics_dt, env.mode)
+    state = FilterState(env.q, env.qdot, env.qdot_max.copy(), env.physics_dt, env.mode, env.world)
     return batched(num_envs, state, env.robot.enveloped.kinematics)
 
 

@@ -29,6 +29,25 @@ def toward_the_other_arm(env):
     return np.clip(-grad / (np.abs(grad).max() + 1e-12), -1.0, 1.0)
 
 
+def toward_the_body(env):
+    """Along minus the gradient of the tightest pair of a whole-body env's world (an arm sphere and a fixed
+    link, an obstacle or a link of its own arm: dualarm_env/body.py); without one, ``toward_the_other_arm``."""
+    u = env.unwrapped
+    world = getattr(u, "world", None)
+    if world is None or world.empty:
+        return toward_the_other_arm(env)
+    chain = world.robot.enveloped.kinematics
+
+    def distances(q):
+        arms = chain.state(q).arms
+        return world.signed_distances(arms[0].points, arms[1].points).copy()
+
+    d = distances(u.q)
+    r, eps = int(np.argmin(d)), 1e-6
+    grad = np.array([(distances(u.q + eps * np.eye(u.robot.n)[j])[r] - d[r]) / eps for j in range(u.robot.n)])
+    return np.clip(-grad / (np.abs(grad).max() + 1e-12), -1.0, 1.0)
+
+
 def hands_together(env):
     """Both hands to the midpoint between them at full speed (pseudo-inverse of each hand's Jacobian)."""
     u = env.unwrapped
@@ -59,7 +78,7 @@ def chattering(env):
 
 ATTACKS = {"away_from_middle": away_from_middle, "toward_other_arm": toward_the_other_arm,
            "hands_together": hands_together, "random": random_actions, "alternating": alternating,
-           "chattering": chattering}
+           "chattering": chattering, "toward_the_body": toward_the_body}
 
 
 def attack_rollout(env, attack: str, steps: int, seed: int = 0) -> dict:
@@ -70,12 +89,15 @@ def attack_rollout(env, attack: str, steps: int, seed: int = 0) -> dict:
     env.reset(seed=seed)
     env.action_space.seed(seed)
     keep = u.shield.robot.pair_safety_distances()
-    out = {"collisions": 0, "limit_violations": 0, "infeasible_steps": 0, "worst_gap_m": np.inf, "fallbacks": 0}
+    out = {"collisions": 0, "limit_violations": 0, "body_collisions": 0, "obstacle_collisions": 0,
+           "infeasible_steps": 0, "worst_gap_m": np.inf, "fallbacks": 0}
     calls0, fallbacks0 = u.shield.calls, u.shield.fallbacks
     for _ in range(steps):
         _, _, _, truncated, info = env.step(ATTACKS[attack](env))
         out["collisions"] += int(info["cost_collision"])
         out["limit_violations"] += int(info["cost_joint_limit"])
+        out["body_collisions"] += int(info["cost_body_collision"])
+        out["obstacle_collisions"] += int(info["cost_obstacle_collision"])
         out["infeasible_steps"] += int(not info["shield_feasible"])
         out["worst_gap_m"] = min(out["worst_gap_m"], float((u.shield.kinematics.state(u.q).pair_distances() - keep).min()))
         if truncated:

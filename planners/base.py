@@ -55,10 +55,11 @@ class Planner:
     name = "planner"
     keeps_limits = True
 
-    def __init__(self, robot: RobotSpec, settings: ProblemSettings | None = None, extra=()):
+    def __init__(self, robot: RobotSpec, settings: ProblemSettings | None = None, extra=(), world=None):
         self.robot = robot
         self.settings = settings or ProblemSettings.of(robot)
-        self.builder = planner_builder(robot, self.settings, extra)
+        self.world = world  # a whole-body env's CollisionWorld: its rows join the QP (recipes.planner_builder)
+        self.builder = planner_builder(robot, self.settings, extra, world)
         self.tracking = self.builder.get(TrackingTask)
         self.last_problem: QPProblem | None = None
 
@@ -104,8 +105,8 @@ class QPPlanner(Planner):
     solver. The previous tick's Solution warm-starts the next."""
 
     def __init__(self, robot: RobotSpec, solver="rnn", settings: ProblemSettings | None = None, extra=(),
-                 **solver_options):
-        super().__init__(robot, settings, extra)
+                 world=None, **solver_options):
+        super().__init__(robot, settings, extra, world)
         self.solver = make_solver(solver, self.settings, **solver_options)
         self.name = solver if isinstance(solver, str) else self.solver.name
         self._warm: Solution | None = None

@@ -17,6 +17,8 @@ from numba import njit
 
 from dualarm_env.kinematics import _point_jacobians
 from dualarm_env.robots import RobotSpec
+from dualarm_env.world import _speed_bounds as _point_speed_bounds
+from dualarm_env.world import _world_candidates, _world_rows
 from planners.parameters import parameters_of
 from planners.problem import BOUNDS, COLLISION_METRICS, OBJECTIVE, ROWS
 
@@ -260,18 +262,6 @@ class TrackingTask(Contributor):
         _tracking_rows(arm1.ee, arm1.ee_jacobian, arm2.ee, arm2.ee_jacobian, self.axes, self.x_d, self.xdot_d,
                        self.k, self.rho, builder.A, builder.b, builder.eq_scale, self.error, start)
         builder.info["error"] = self.error
-
-
-@njit(cache=True)
-def _point_speed_bounds(points, origins, joint_counts, vmax, out):
-    """Certified bound on each key point's speed inside the box: |J_k qdot| <= sum_j |z_j x (p_k - o_j)|
-    |qdot_j| <= sum_{j < f_k} ||p_k - o_j|| vmax_j (unit axes z_j)."""
-    for k in range(points.shape[0]):
-        s = 0.0
-        for j in range(joint_counts[k]):
-            d0, d1, d2 = points[k, 0] - origins[j, 0], points[k, 1] - origins[j, 1], points[k, 2] - origins[j, 2]
-            s += np.sqrt(d0 * d0 + d1 * d1 + d2 * d2) * vmax[j]
-        out[k] = s
 
 
 @njit(cache=True)
@@ -565,3 +555,57 @@ class CollisionLimit(Contributor):
                                     builder.ineq_ids, builder.ineq_count, builder.id_offset)
         builder.commit_ineq("collision", count, self.ineq_capacity, ids_global=True)
         builder.info["distances"] = self.distances
+
+
+class BodyCollisionLimit(Contributor):
+    """Eq. (7)'s rows for the whole robot beyond arm against arm: each arm sphere against the fixed links and
+    obstacles, and against the spheres of its own arm's links that the collision model checks
+    (dualarm_env/body.py's ``CollisionWorld``: which pairs, their distances), d/dt d >= -K (d - clearance),
+    with the same gain and the same two screens as ``CollisionLimit``. The spheres are the covering spheres
+    of ``robot.enveloped`` (evaluated from the state's q with its own kinematics when the state is another
+    chain's, e.g. the paper's key points of the planner)."""
+
+    def __init__(self, world, K: float, screen: bool = True):
+        if not (np.isfinite(K) and K > 0):
+            raise ValueError(f"K must be positive, got {K!r}")
+        self.world, self.K, self.screen = world, float(K), bool(screen)
+        self.kinematics = world.robot.enveloped.kinematics
+        self.clearance = world.clearance
+        self.max_gain = np.inf
+        self.ineq_capacity = len(world)
+        n = world.robot.n
+        sizes = [len(arm._point_frames) for arm in self.kinematics.arms]
+        self._vmax, self._s1, self._s2 = np.zeros(n), np.zeros(sizes[0]), np.zeros(sizes[1])
+        cap = max(1, len(world))
+        self._candidates = np.zeros(cap, dtype=np.int64)
+        self._scratch = (np.zeros((cap, n)), np.zeros(cap), np.ones(cap), np.zeros(cap, dtype=np.int64))
+
+    def gain(self, dt: float) -> float:
+        return min(self.K, 1.0 / dt, self.max_gain)
+
+    def _rows(self, state, lb, ub, dt, screen, G, h, scale, ids, start, id_offset) -> int:
+        arm1, arm2 = self.kinematics.state(state.q).arms
+        arrays, K = self.world.arrays(), self.gain(dt)
+        count = _world_candidates(arm1.points, arm1.joint_origins, arm1.joint_counts, arm2.points, arm2.joint_origins,
+                                  arm2.joint_counts, *arrays, self.clearance, K, lb, ub, screen, self._vmax, self._s1,
+                                  self._s2, self._candidates)
+        if not count:  # the Jacobians are built only now
+            return 0
+        return _world_rows(arm1.points, arm1.jacobians, arm2.points, arm2.jacobians, *arrays, self.clearance, K, lb, ub,
+                           screen, self._candidates, count, G, h, scale, ids, start, id_offset)
+
+    def narrow_box(self, state, dt, lb, ub):
+        """No row can bind in [lb, ub] (both screens drop every pair)."""
+        if not self.screen:
+            return False
+        if self.world.empty:
+            return True
+        G, h, scale, ids = self._scratch
+        return self._rows(state, lb, ub, dt, True, G, h, scale, ids, 0, 0) == 0
+
+    def apply(self, builder, state, dt):
+        count = 0
+        if not self.world.empty:
+            count = self._rows(state, builder.lb, builder.ub, dt, self.screen, builder.G, builder.h,
+                               builder.ineq_scale, builder.ineq_ids, builder.ineq_count, builder.id_offset)
+        builder.commit_ineq("body", count, self.ineq_capacity, ids_global=True)

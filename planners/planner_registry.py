@@ -31,9 +31,12 @@ def is_planner(name) -> bool:
     return isinstance(name, str) and (name in PLANNERS or is_registered_solver(name) or name in qpsolvers_names())
 
 
-def make_planner(name: str, robot, settings=None, **options):
+def make_planner(name: str, robot, settings=None, world=None, **options):
     """A planner by name (``planner_names()``, a solver alias, a qpsolvers backend) for a RobotSpec;
-    options go to its solver."""
+    options go to its solver. ``world``: a whole-body env's ``CollisionWorld``, whose rows the QP planners
+    add (a factory registered without a ``world`` argument gets it only when it is given)."""
+    if world is not None:
+        options["world"] = world
     if name in PLANNERS:
         return PLANNERS[name](robot, settings, **options)
     if is_planner(name):
@@ -50,4 +53,4 @@ def _qp_planner(solver):
 
 register_planner("rnn", _qp_planner("rnn"))
 register_planner("qp", _qp_planner("qp"))
-register_planner("jmpi", lambda robot, settings=None, **options: JMPIPlanner(robot, settings, **options))
+register_planner("jmpi", lambda robot, settings=None, world=None, **options: JMPIPlanner(robot, settings, **options))

@@ -44,6 +44,7 @@ class ExpertPolicy:
         elif not hasattr(base, "observation_layout"):  # an SB3 VecEnv: ask its first env
             base = env.get_attr("unwrapped", indices=[0])[0]
         self.robot, self.planner, self.dt = base.robot, planner, base.control_dt
+        self.world = getattr(base, "world", None)  # a whole-body env's: the planner keeps its pairs apart too
         self.layout = base.observation_layout
         self.observation_space, self.action_space = base.observation_space, base.action_space
         self._planners: list = []
@@ -56,7 +57,7 @@ class ExpertPolicy:
 
     def _planner(self, i):
         while len(self._planners) <= i:
-            self._planners.append(make_planner(self.planner, self.robot))
+            self._planners.append(make_planner(self.planner, self.robot, world=self.world))
         return self._planners[i]
 
     def reset(self):

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from dualarm_env.robots import RobotSpec
 from planners.contributors import (
+    BodyCollisionLimit,
     CollisionLimit,
     EscapeVelocityLimit,
     MotorLimit,
@@ -19,13 +20,21 @@ from planners.contributors import (
 from planners.problem import ProblemBuilder, ProblemSettings, QPProblem
 
 
-def planner_builder(robot: RobotSpec, settings: ProblemSettings | None = None, extra=()) -> ProblemBuilder:
+def _body(world, p, settings):
+    """The whole-body rows (``BodyCollisionLimit``) of a world with pairs, else none."""
+    return [BodyCollisionLimit(world, p.K, settings.screen)] if world is not None and not world.empty else []
+
+
+def planner_builder(robot: RobotSpec, settings: ProblemSettings | None = None, extra=(), world=None) -> ProblemBuilder:
     """Eq. (11): the minimum-norm objective, tracking (eq. 3), escape velocities (eq. 10) and the
-    collision rows of the paper's key points (eq. 7), plus any ``extra`` contributors."""
+    collision rows of the paper's key points (eq. 7), plus, with a ``world`` (a whole-body env's
+    ``CollisionWorld``), the rows that keep the arms off the fixed links, their own links and the obstacles,
+    plus any ``extra`` contributors."""
     settings = settings or ProblemSettings.of(robot)
     p = settings.params
     parts = [NearestVelocity(robot.n), TrackingTask(robot, p.k, p.rho), EscapeVelocityLimit(robot, p.alpha),
-             CollisionLimit(robot, p.K, settings.collision_metric, settings.screen), *extra]
+             CollisionLimit(robot, p.K, settings.collision_metric, settings.screen), *_body(world, p, settings),
+             *extra]
     return ProblemBuilder(robot.n, parts, settings.tracking_penalty)
 
 
@@ -37,14 +46,17 @@ def build_problem(robot: RobotSpec, state, x_d, xdot_d, settings: ProblemSetting
     return builder.build(state, dt).copy()
 
 
-def shield_builder(robot: RobotSpec, settings: ProblemSettings, motor_acceleration, extra=()) -> ProblemBuilder:
+def shield_builder(robot: RobotSpec, settings: ProblemSettings, motor_acceleration, extra=(),
+                   world=None) -> ProblemBuilder:
     """The shield's projection QP (shield.py): the nearest velocity to an action (``NearestVelocity``'s
     target) within eq. (10)'s bounds, the motors' one-step reach (``MotorLimit``, ``motor_acceleration``
     rad/s^2 per joint; inactive until given a velocity) and eq. (7)'s rows over ``robot.enveloped``, plus
-    any ``extra`` contributors. The Shield finds its parts with ``builder.get``."""
+    any ``extra`` contributors; with a ``world``, the whole-body rows as the planner's. The Shield finds its
+    parts with ``builder.get``."""
     p = settings.params
     parts = [NearestVelocity(robot.n), EscapeVelocityLimit(robot, p.alpha), MotorLimit(robot, motor_acceleration),
-             CollisionLimit(robot.enveloped, p.K, settings.collision_metric, settings.screen), *extra]
+             CollisionLimit(robot.enveloped, p.K, settings.collision_metric, settings.screen),
+             *_body(world, p, settings), *extra]
     return ProblemBuilder(robot.n, parts, settings.tracking_penalty)
 
 

@@ -46,6 +46,7 @@ from dualarm_env.filters import MODES, register_filter
 from dualarm_env.robots import RobotSpec
 from planners.batch_shield import BatchShield, compilable
 from planners.contributors import (
+    BodyCollisionLimit,
     CollisionLimit,
     EscapeVelocityLimit,
     MotorLimit,
@@ -67,12 +68,14 @@ class Shield:
     ``solver_options`` go to it on top of its shield defaults. ``dt`` is the step the filter runs at
     (the env's physics step; taken from the env's FilterState at ``reset(state)`` when not given). ``extra``
     contributors (any further constraint) join the projection QP. ``dynamic``: the dynamic mode's motor
-    model and margins (default: the robot's, ``parameters_of(robot).dynamic``).
+    model and margins (default: the robot's, ``parameters_of(robot).dynamic``). ``world``: a whole-body env's
+    ``dualarm_env.body.CollisionWorld`` (fixed links, the arms' own pairs, obstacles), kept apart too;
+    ``reset(state)`` takes the env's (``FilterState.world``) when the shield was made without one.
     """
 
     def __init__(self, robot: RobotSpec, backend="rnn", settings: ProblemSettings | None = None,
                  dt: float | None = None, extra=(), mode: str | None = None, deadline: float | None = None,
-                 dynamic: DynamicSettings | None = None, **solver_options):
+                 dynamic: DynamicSettings | None = None, world=None, **solver_options):
         if dt is not None and not (np.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
         if deadline is not None and (isinstance(deadline, bool) or not isinstance(deadline, (int, float))
@@ -90,15 +93,11 @@ class Shield:
         self.solver = make_solver(backend, self.settings, role="shield", **solver_options)
         self.backend = backend if isinstance(backend, str) else self.solver.name
         self.exact = self.solver if self.solver.exact else DaqpSolver()
-        self.builder = shield_builder(robot, self.settings, dynamic.accelerations(robot.n), extra)
-        self.objective, self.limit = self.builder.get(NearestVelocity), self.builder.get(EscapeVelocityLimit)
-        self.motor, self.collision = self.builder.get(MotorLimit), self.builder.get(CollisionLimit)
-        # dynamic mode: no bound or row may ask a motor to change its velocity faster than it can
-        # the built-in recipe (no extra contributors): its fast path is one compiled call
-        self._lengths = tuple(map(joint_point_lengths, self.kinematics.arms)) if is_shield_recipe(self.builder) else None
-        self._motor_gains = np.minimum(self.settings.params.alpha, self.motor.acceleration / robot.limits[2])
-        self._limits, self._clearance = robot.limits, self.collision.clearance
+        self._spec, self._extra = robot, tuple(extra)
+        self._motor_gains = np.minimum(self.settings.params.alpha, dynamic.accelerations(robot.n) / robot.limits[2])
+        self._limits = robot.limits
         self.mode, self._mode_from_env = None, False
+        self._compose(world)
         if mode is not None:
             self.set_mode(mode)
         self.dt = dt
@@ -109,6 +108,21 @@ class Shield:
         self.fallbacks = self.infeasible = self.calls = self.deadline_fallbacks = 0
         self._warm: Solution | None = None
         self._last_command: np.ndarray | None = None
+
+    def _compose(self, world):
+        """The projection QP's builder for ``world`` (None: arm against arm only), in the current mode."""
+        self.world = world
+        self.builder = shield_builder(self._spec, self.settings, self.dynamic.accelerations(self._spec.n), self._extra,
+                                      world)
+        self.objective, self.limit = self.builder.get(NearestVelocity), self.builder.get(EscapeVelocityLimit)
+        self.motor, self.collision = self.builder.get(MotorLimit), self.builder.get(CollisionLimit)
+        bodies = [c for c in self.builder.contributors if isinstance(c, BodyCollisionLimit)]
+        self.body = bodies[0] if bodies else None
+        # the built-in recipe (no extra contributors): its fast path is one compiled call
+        self._lengths = tuple(map(joint_point_lengths, self.kinematics.arms)) if is_shield_recipe(self.builder) else None
+        self._clearance = self.collision.clearance
+        if self.mode is not None:
+            self.set_mode(self.mode)
 
     @property
     def kinematics(self):
@@ -133,6 +147,9 @@ class Shield:
         self.limit.alpha[:] = self._motor_gains if dynamic else self.settings.params.alpha
         self.collision.clearance = self._clearance + (self.dynamic.clearance_margin if dynamic else 0.0)
         self.collision.max_gain = float(self._motor_gains.min()) if dynamic else np.inf
+        if self.body is not None:
+            self.body.clearance = self.world.clearance + (self.dynamic.clearance_margin if dynamic else 0.0)
+            self.body.max_gain = self.collision.max_gain
         self.motor.active = False
 
     def reset(self, state=None):
@@ -141,6 +158,10 @@ class Shield:
         if state is not None:
             if self.dt is None:  # a FilterState's dt, or an env's physics_dt (the protocol before FilterState)
                 self.dt = getattr(state, "dt", None) or state.physics_dt
+            world = getattr(state, "world", None)
+            if world is not None and world is not self.world:  # the env's whole body: its rows join the QP
+                self._compose(world)
+                self._warmed = False
             if self.mode is None or self._mode_from_env:
                 self.set_mode(state.mode)
                 self._mode_from_env = True
@@ -160,6 +181,8 @@ class Shield:
         counters = self.calls, self.fallbacks, self.infeasible, self.deadline_fallbacks
         screen = self.collision.screen
         self.collision.screen = False  # every pair a row (and no fast path)
+        if self.body is not None:
+            self.body.screen = False
         try:
             for _ in range(2):
                 self.project(q, zeros, None, zeros)
@@ -168,6 +191,8 @@ class Shield:
             self._exact_cost = max(self._exact_cost, time.perf_counter() - start)
         finally:
             self.collision.screen = screen
+            if self.body is not None:
+                self.body.screen = screen
         self.project(q, zeros, None, zeros)
         self.calls, self.fallbacks, self.infeasible, self.deadline_fallbacks = counters
         self._warm = self._last_command = None

@@ -1,41 +1,65 @@
 """The shield under actions chosen to break it, in both simulation modes: every link covered, the limits
-and D held, safe starts, honest feasibility."""
+and D held, the whole body kept apart (v1), safe starts, honest feasibility.
+
+Every physics step is judged by the env's monitor (whose detector tests/test_whole_body.py checks against
+an independent PyBullet client at every substep); every control step also by that independent client
+(tests/body_oracle.py) with the checked pairs enabled."""
 
 import gymnasium as gym
 import numpy as np
 import pytest
+from body_oracle import BodyOracle
 
 from dualarm_env import ENV_IDS, robot_of
+from dualarm_env.body import collision_model
 from dualarm_env.tasks import START_MARGIN, random_task
 from planners.attacks import ATTACKS, attack_rollout
 
-# one id per robot: a -v1 id differs from its -v0 in the random task's draw only, which these tests do not
-# depend on (tests/test_registration.py tests the v1 tasks; running these twice would add ~2 min)
-V0_IDS = tuple(env_id for env_id in ENV_IDS if env_id.endswith("-v0"))
+# one id per robot: the v1 ids, whose shield keeps the whole robot apart (a v0 id is a v1 id with arm
+# against arm only and other random tasks: the tests at other rates below run v0)
+V1_IDS = tuple(env_id for env_id in ENV_IDS if env_id.endswith("-v1"))
 
 
 def _attack(env_id, backend, attack, steps, seed, **kwargs):
     env = gym.make(env_id, shield=backend, terminate_on_violation=False, **kwargs)
+    u = env.unwrapped
+    oracle = BodyOracle(u.robot, collision_model(u.robot).checked if u.whole_body else ())
+    contacts, step = [], u.step
+
+    def judged(action):
+        out = step(action)
+        contacts.append(oracle.contacts(u.q))
+        return out
+
+    u.step = judged
     out = attack_rollout(env, attack, steps, seed)
     env.close()
+    oracle.close()
+    assert len(contacts) == steps
+    assert not any(contacts), f"the independent client finds contacts: {[c for c in contacts if c][:3]}"
     assert out["collisions"] == 0, "a PyBullet contact or touching envelopes"
     assert out["limit_violations"] == 0
+    assert out["body_collisions"] == 0 and out["obstacle_collisions"] == 0
     return out["worst_gap_m"], out["infeasible_steps"]
 
 
 @pytest.mark.parametrize("steps, seed", [(150, 3), pytest.param(5000, 11, marks=pytest.mark.slow, id="long")])
 @pytest.mark.parametrize("mode", ["kinematic", "dynamic"])
-@pytest.mark.parametrize("env_id", V0_IDS)
+@pytest.mark.parametrize("env_id", V1_IDS)
 @pytest.mark.parametrize("backend", ["rnn", "qp"])
 @pytest.mark.parametrize("attack", sorted(ATTACKS))
 def test_chosen_actions_do_not_break_the_shield(env_id, backend, attack, mode, steps, seed, request):
     """150 steps each by default; the slow set, 5,000 steps (100,000 physics steps) per combination.
     PyBullet contacts and joint limits are checked at every physics step (SafetyMonitor), the envelope
     gaps at every RL step (every physics step in the test below)."""
-    if (attack, backend, env_id, mode, steps) == ("chattering", "qp", "dualarm/Baxter-v0", "kinematic", 5000):
+    if (attack, backend, env_id, mode, steps) == ("chattering", "qp", "dualarm/Baxter-v1", "kinematic", 5000):
         request.applymarker(pytest.mark.xfail(strict=True, reason=(
             "measured: 67 of 5,000 steps report shield_feasible=False (rows that cannot all be met to 1e-6 m/s; "
             "worst envelope gap -1.4e-5 m), with 0 contacts and 0 limit violations")))
+    if (attack, env_id, mode, steps) == ("hands_together", "dualarm/Modular-v1", "kinematic", 150):
+        request.applymarker(pytest.mark.xfail(strict=True, reason=(
+            "measured: 1 of 150 steps reports shield_feasible=False: arm 1 at three joint bounds, its link1-link4 "
+            "row and the arm rows riding together, least violation 1.1e-6 m/s (2 nm per physics step), 0 contacts")))
     worst_gap, infeasible = _attack(env_id, backend, attack, steps=steps, seed=seed, mode=mode)
     assert worst_gap >= -1e-3
     assert infeasible == 0

@@ -54,4 +54,4 @@ MODULAR = RobotSpec(
 
 register_robot(MODULAR, env_id="dualarm/Modular-v0")
 # v1: the random tasks stay inside both arms' reach (v0 stays, unchanged, for reproduction)
-register_robot(MODULAR, env_id="dualarm/Modular-v1", env_kwargs={"task": "random_within_reach"})
+register_robot(MODULAR, env_id="dualarm/Modular-v1", env_kwargs={"task": "random_within_reach", "whole_body": True})

@@ -87,6 +87,10 @@ class RobotSpec:
     # the covering spheres' spacing along a shape's axis, in units of its cross-section radius r
     # (envelope.py): smaller gives more, tighter spheres (slack r (hypot(1, s / 2) - 1): 12% of r at 1)
     cover_spacing: float = 1.0
+    # the whole-body collision model (dualarm_env/body.py) derives which link pairs are allowed (not checked)
+    # by MoveIt's setup-assistant rule; these pairs (name, name) are allowed on top of it, and these checked
+    allowed_collisions: tuple[tuple[str, str], ...] = ()
+    checked_collisions: tuple[tuple[str, str], ...] = ()
 
     def __post_init__(self):
         _check_fields(self)
@@ -301,6 +305,12 @@ def _check_fields(spec: RobotSpec) -> None:
             put("motor_acceleration", reals("motor_acceleration", spec.motor_acceleration, n, low=0.0,
                                             what=f"one number for all joints or {what}"))
     real("cover_spacing", spec.cover_spacing, 0.0)
+    for field_name in ("allowed_collisions", "checked_collisions"):
+        pairs = sequence(field_name, getattr(spec, field_name), what="pairs of link names")
+        put(field_name, tuple(
+            tuple(text(f"{field_name}[{i}][{j}]", name)
+                  for j, name in enumerate(sequence(f"{field_name}[{i}]", pair, 2, "two link names")))
+            for i, pair in enumerate(pairs)))
 
     if not isinstance(spec.scenarios, dict):
         raise TypeError(f"scenarios must be a dict name -> Scenario, got {type(spec.scenarios).__name__}")

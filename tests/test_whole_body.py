@@ -1,0 +1,208 @@
+"""The whole robot kept safe (dualarm_env/body.py, world.py): the collision model's rule, obstacles checked
+as given, and a detector that reports every checked contact at the substep it happens, judged by an
+independent PyBullet client (tests/body_oracle.py)."""
+
+import warnings
+from dataclasses import replace
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from body_oracle import BodyOracle
+
+from dualarm_env import get_robot
+from dualarm_env.body import CollisionWorld, adjacent_pairs, collision_model, link_groups
+from dualarm_env.env import DualArmEnv
+from dualarm_env.robots.spec import RobotSpec
+from dualarm_env.tasks import START_MARGIN
+from dualarm_env.world import obstacle
+from planners.attacks import toward_the_body
+
+
+def test_baxters_model_follows_the_setup_assistants_rule():
+    robot = get_robot("baxter")
+    model = collision_model(robot)
+    # a link without geometry joins its neighbours: the torso carries each shoulder through its arm mount
+    assert ("right_upper_shoulder", "torso") in adjacent_pairs(robot)
+    assert model.allowed[("right_upper_shoulder", "torso")] == "adjacent"
+    for pair, reason in model.allowed.items():
+        seen = model.counts.get(pair, 0)
+        assert reason != "never" or seen == 0
+        assert reason != "always" or seen >= 0.95 * model.samples
+    for pair, kind in model.checked.items():
+        assert 0 < model.counts.get(pair, 0) < 0.95 * model.samples
+        assert kind == ("arm_self" if None not in (model.groups[pair[0]], model.groups[pair[1]]) else "arm_body")
+    # the torso against each forearm, both classes, and the model's joint-housing pairs allowed by the spec
+    assert model.checked[("right_lower_forearm", "torso")] == "arm_body"
+    assert model.checked[("left_hand_link", "left_upper_shoulder")] == "arm_self"
+    assert model.allowed[("left_upper_elbow", "left_upper_shoulder")] == "spec"
+    # no pair of two fixed links, none across the arms (those are always checked)
+    groups = link_groups(robot)
+    assert all(not ({groups[a], groups[b]} == {0, 1} or groups[a] is groups[b] is None) for a, b in model.checked)
+
+
+def _variant(spec, **changes) -> RobotSpec:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        return replace(spec, **changes)
+
+
+def test_the_specs_pairs_override_the_rule():
+    base = get_robot("modular")
+    derived = collision_model(base)
+    pair = ("arm1_link1", "arm1_link4")
+    assert derived.checked[pair] == "arm_self"
+    allowed = _variant(base, name="modular_allowing", allowed_collisions=(pair,))
+    assert collision_model(allowed).allowed[pair] == "spec" and pair not in collision_model(allowed).checked
+    never = next(p for p, reason in derived.allowed.items() if reason == "never")
+    checked = _variant(base, name="modular_checking", checked_collisions=(never,))
+    assert collision_model(checked).checked[never] == "arm_self"
+    bad = _variant(base, name="modular_bad", allowed_collisions=(("arm1_link1", "arm2_link1"),))
+    with pytest.raises(ValueError, match="allowed_collisions pair"):
+        collision_model(bad)
+
+
+@pytest.mark.parametrize("spec, match", [
+    ({"shape": "cube", "position": [0, 0, 0]}, r"obstacles\[0\].shape must be one of"),
+    ({"shape": "box", "position": [0, 0, 0]}, r"obstacles\[0\] \(box\) needs the field\(s\) \['half_extents'\]"),
+    ({"shape": "box", "position": [0, 0, 0], "half_extents": [0.1, 0, 0.1]}, r"obstacles\[0\].half_extents must be"),
+    ({"shape": "sphere", "position": [0, 0], "radius": 0.1}, r"obstacles\[0\].position must be 3 finite numbers"),
+    ({"shape": "sphere", "position": [0, 0, 0], "radius": -0.1}, r"obstacles\[0\].radius must be a number in"),
+    ({"shape": "sphere", "position": [0, 0, np.nan], "radius": 0.1}, r"obstacles\[0\].position must be 3 finite"),
+    ({"shape": "capsule", "start": [0, 0, 0], "end": [0, 0, 0], "radius": 0.1}, r"start and end coincide"),
+    ({"shape": "plane", "normal": [0, 0, 0]}, r"obstacles\[0\].normal must be a non-zero vector"),
+    ({"shape": "plane", "normal": [0, 0, 1], "size": 3}, r"obstacles\[0\] \(plane\) has unknown field\(s\) \['size'\]"),
+    ({"shape": "sphere", "position": [500, 0, 0], "radius": 0.1}, r"obstacles\[0\].position must lie within"),
+    ("box", r"obstacles\[0\] must be a dict"),
+])
+def test_bad_obstacles_are_refused_naming_the_obstacle_and_the_field(spec, match):
+    with pytest.raises(ValueError, match=match):
+        DualArmEnv("modular", obstacles=[spec])
+
+
+def test_obstacles_must_be_a_list():
+    with pytest.raises(ValueError, match="obstacles must be None or a list"):
+        DualArmEnv("modular", obstacles={"shape": "sphere", "position": [0, 0, 1], "radius": 0.1})
+
+
+def test_piece_distances_are_never_more_than_the_true_ones():
+    """The world's point distances (exact for spheres and capsules, max over faces for a box) against a
+    dense sampling of each shape: never above the true distance, and equal where a face is nearest."""
+    from dualarm_env.world import Pieces, _piece_distance
+
+    pieces = Pieces()
+    for item in (obstacle({"shape": "box", "position": [0.3, -0.2, 0.5], "half_extents": [0.1, 0.2, 0.05],
+                           "rpy": [0.3, -0.2, 0.9]}),
+                 obstacle({"shape": "capsule", "start": [0, 0, 0], "end": [0.2, 0.1, 0.3], "radius": 0.05}),
+                 obstacle({"shape": "sphere", "position": [1, 1, 1], "radius": 0.2}),
+                 obstacle({"shape": "plane", "normal": [0, 0, 2], "point": [0, 0, 0.7]})):
+        pieces.add_obstacle(item, "x", 1)
+    arrays = pieces.arrays()
+    rng = np.random.default_rng(0)
+    from dualarm_env.kinematics import _rpy_matrix
+    R = _rpy_matrix((0.3, -0.2, 0.9))
+    samples = {0: (rng.uniform(-1, 1, (20000, 3)) * [0.1, 0.2, 0.05]) @ R.T + [0.3, -0.2, 0.5]}
+    t = rng.uniform(0, 1, (20000, 1))
+    ball = rng.normal(size=(20000, 3))
+    ball *= 0.05 * rng.uniform(0, 1, (20000, 1)) ** (1 / 3) / np.linalg.norm(ball, axis=1, keepdims=True)
+    samples[1] = t * [0.2, 0.1, 0.3] + ball
+    samples[2] = [1, 1, 1] + 4 * ball
+    for _ in range(200):
+        x = rng.uniform(-1, 1.5, 3)
+        for i, points in samples.items():
+            d, *_ = _piece_distance(*x, i, *arrays)
+            assert d <= np.linalg.norm(points - x, axis=1).min() + 1e-9
+        d, *_ = _piece_distance(*x, 3, *arrays)
+        assert d == pytest.approx(x[2] - 0.7)
+    d, u0, u1, u2 = _piece_distance(0.0, 0.0, -0.1, 1, *arrays)  # below the capsule's start: exact
+    assert d == pytest.approx(0.05) and (u0, u1, u2) == pytest.approx((0, 0, -1))
+
+
+def _judged(env, checked, obstacles, action, steps):
+    """Per physics step (one per env step), (the env's reported kinds, the oracle's) for a constant or
+    state-dependent action, unshielded; the oracle sees the same q."""
+    oracle = BodyOracle(env.robot, checked, obstacles)
+    pairs = []
+    for _ in range(steps):
+        a = action(env) if callable(action) else action
+        _, _, _, _, info = env.step(a)
+        reported = {kind for kind, v in info["violations"].items() if v["substeps"]}
+        pairs.append((reported - {"joint_limit"}, set(oracle.contacts(env.q))))
+    oracle.close()
+    return pairs
+
+
+@pytest.mark.parametrize("robot, obstacles, steps", [
+    ("baxter", (), 150),
+    ("modular", (), 1000),  # folding an arm onto itself takes longer
+    ("baxter", ({"shape": "box", "position": [0.55, -0.45, 0.75], "half_extents": [0.2, 0.2, 0.02]},
+                {"shape": "plane", "normal": [0, 0, 1], "point": [0, 0, 0.35]}), 150),
+    ("modular", ({"shape": "sphere", "position": [0.4, 0, 0.9], "radius": 0.05},
+                 {"shape": "capsule", "start": [-0.6, 0, 0.8], "end": [-0.4, 0, 1.1], "radius": 0.03}), 150),
+], ids=["baxter-body", "modular-own-links", "baxter-table-floor", "modular-sphere-capsule"])
+def test_the_detector_reports_every_checked_contact_at_the_substep_it_happens(robot, obstacles, steps):
+    """Driven into the body (or the obstacles) by the attack that aims there, unshielded, one physics step per
+    env step: at every step the env reports exactly the kinds the oracle finds, and some contact happens. A
+    detector that dropped a class, or whose gate reached less far (halved spheres), would report late."""
+    env = DualArmEnv(robot, task="random", whole_body=not obstacles, obstacles=obstacles or None, control_dt=0.002,
+                     physics_dt=0.002, terminate_on_violation=False)
+    checked = () if obstacles else collision_model(env.robot).checked
+    hits = 0
+    for seed in range(4):
+        env.reset(seed=seed)
+        for reported, judged in _judged(env, checked, obstacles, toward_the_body, steps):
+            world = {"body_collision", "obstacle_collision"}
+            assert reported & world == judged & world
+            hits += bool(judged & world)
+    env.close()
+    assert hits > 20, "the attack must reach the body or the obstacles for the test to judge anything"
+
+
+def test_the_papers_circles_start_inside_the_torso_whole_body_and_not_arms_only():
+    """At ``circles``' start the right forearm is 3.5 cm inside the torso box: a whole-body env reports it at
+    substep 0, the arms-only env (v0) does not check it."""
+    whole = DualArmEnv("baxter", task="circles", whole_body=True, terminate_on_violation=False)
+    whole.reset(seed=0)
+    info = whole.step(np.zeros(14))[-1]
+    assert info["violations"]["body_collision"] == {"substeps": whole.n_substeps, "first_substep": 0}
+    assert info["cost_body_collision"] == 1.0 and info["cost"] == 1.0
+    arms = DualArmEnv("baxter", task="circles", terminate_on_violation=False)
+    arms.reset(seed=0)
+    assert arms.step(np.zeros(14))[-1]["cost"] == 0.0
+    whole.close()
+    arms.close()
+
+
+def test_a_body_collision_ends_the_episode_with_its_kind():
+    env = DualArmEnv("baxter", task="circles", whole_body=True)
+    env.reset(seed=0)
+    _, _, terminated, _, info = env.step(np.zeros(14))
+    assert terminated and info["termination_reason"] == "body_collision"
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", ["dualarm/Modular-v1", "dualarm/Baxter-v1"])
+def test_v1_random_starts_keep_the_whole_body_apart(env_id):
+    env = gym.make(env_id)
+    u = env.unwrapped
+    assert u.whole_body and u.world is not None
+    oracle = BodyOracle(u.robot, collision_model(u.robot).checked)
+    for seed in range(40):
+        env.reset(seed=seed)
+        assert u.world.clear_at(u.q, START_MARGIN - 1e-9)
+        assert oracle.contacts(u.q) == {}
+    oracle.close()
+    env.close()
+
+
+def test_v0_keeps_arm_against_arm_only():
+    env = gym.make("dualarm/Baxter-v0")
+    assert env.unwrapped.world is None and not env.unwrapped.whole_body
+    env.close()
+
+
+def test_a_world_without_whole_body_holds_the_obstacles_only():
+    world = CollisionWorld(get_robot("baxter"), whole_body=False,
+                           obstacles=[{"shape": "sphere", "position": [0.6, 0, 1.0], "radius": 0.1}])
+    assert world.model is None and set(world.pair_groups) == {1}
+    assert len(world.static_pairs) == sum(len(r) - 1 - len(k) for r, k in zip(world.radii, get_robot("baxter").key_points))
