@@ -6,8 +6,9 @@ key-point distance, the covering-sphere gate and the joint limits, exactly as ``
 ``SafetyMonitor.check`` do them, with the same compiled kernels. What numba cannot do stops a sub-env and
 hands it back to Python, which answers and calls ``advance`` again (each sub-env resumes where it stopped):
 
-- ``EVENT_CONTACT``: the covering spheres overlap, so PyBullet must say whether the links touch (the
-  sub-env's own client, as DualArmEnv asks its own);
+- ``EVENT_CONTACT``: the covering spheres overlap, or (a whole-body env) come near a fixed link, an obstacle
+  or a checked link of their own arm, so PyBullet must say which links touch (the sub-env's own client, as
+  DualArmEnv asks its own; ``contact`` then holds the kinds as bits, ``KIND_BITS``);
 - ``EVENT_SOLVE``: an action filter's exact QP solve (planners' compiled shield: ``filters.py``);
 - ``EVENT_PHYSICS`` (dynamic mode): PyBullet's physics step of the sub-env's velocity motors, which sets
   the new q and qdot.
@@ -21,12 +22,19 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from dualarm_env.envelope import _apart
+from dualarm_env.envelope import MARGIN, _apart
 from dualarm_env.kinematics import _chain_points, _min_pair_distance
+from dualarm_env.safety import KINDS
+from dualarm_env.world import _world_distances
 
 PHASE_FILTER, PHASE_STEP, PHASE_MONITOR = 0, 1, 2
 EVENT_NONE, EVENT_CONTACT, EVENT_SOLVE, EVENT_PHYSICS = 0, 1, 2, 3
-COLLISION, JOINT_LIMIT = 0, 1  # column of each violation kind (safety.KINDS order)
+COLLISION, JOINT_LIMIT, BODY_COLLISION, OBSTACLE_COLLISION = 0, 1, 2, 3  # column of each kind (safety.KINDS order)
+
+
+def kind_bits(kinds) -> int:
+    """PyBullet's answer (``BulletSim.contact_kinds``) as the kernels read it: bit k for KINDS[k]."""
+    return sum(1 << k for k, kind in enumerate(KINDS) if kind in kinds)
 
 
 class BatchState:
@@ -48,8 +56,8 @@ class BatchState:
         self.phase = np.zeros(num_envs, dtype=np.int64)
         self.event = np.zeros(num_envs, dtype=np.int64)
         self.contact = np.full(num_envs, -1, dtype=np.int64)  # PyBullet's answer at this substep (-1: not asked)
-        self.counts = np.zeros((num_envs, 2), dtype=np.int64)  # substeps in violation, per kind
-        self.first = np.full((num_envs, 2), -1, dtype=np.int64)  # first substep of each kind (-1: none)
+        self.counts = np.zeros((num_envs, len(KINDS)), dtype=np.int64)  # substeps in violation, per kind
+        self.first = np.full((num_envs, len(KINDS)), -1, dtype=np.int64)  # first substep of each kind (-1: none)
         self.first_kind = np.full(num_envs, -1, dtype=np.int64)  # the kind seen first (-1: none)
         self.min_distance = np.full(num_envs, np.inf)
         self.points1, self.points2 = np.zeros((num_envs, P1, 3)), np.zeros((num_envs, P2, 3))
@@ -76,16 +84,22 @@ class BatchState:
                 self.points2, self.origins1, self.axes1, self.origins2, self.axes2, self.fk_valid)
 
 
-def robot_constants(robot, physics_dt: float, n_substeps: int, terminate: bool, gate, dynamic: bool = False) -> tuple:
+def robot_constants(robot, physics_dt: float, n_substeps: int, terminate: bool, gate, dynamic: bool = False,
+                    world=None) -> tuple:
     """What the kernels need of the robot and the env, as two flat tuples: the step, the limits, the key
     points' count per arm, the contact gate's radii and margin (envelope.ContactGate, whose spheres
-    follow the key points in the envelope's chain) and the mode; the envelope's chains (kinematics.py)."""
+    follow the key points in the envelope's chain), the mode and the whole-body world's arrays
+    (body.CollisionWorld; none: no pair); the envelope's chains (kinematics.py)."""
     lower, upper, _ = robot.limits
     a, b = (len(points) for points in robot.key_points)
     if len(gate.r1) + a + 1 != len(robot.enveloped.kinematics.arms[0]._point_frames):
         raise ValueError("the contact gate's spheres must be the envelope's points after the key points")
+    if world is None or world.empty:
+        from dualarm_env.body import CollisionWorld
+
+        world = CollisionWorld(robot, whole_body=False)
     constants = (float(physics_dt), int(n_substeps), bool(terminate), float(2 * robot.envelope_radius), lower, upper,
-                 gate.r1, gate.r2, float(gate.margin), a, b, bool(dynamic))
+                 gate.r1, gate.r2, float(gate.margin), a, b, bool(dynamic), *world.arrays())  # flat: prange takes no nesting
     return constants, robot.enveloped.kinematics._chain_args
 
 
@@ -115,7 +129,8 @@ def env_phases(i, state, robot, chain, next_phase):
     PyBullet must answer (``physics_done`` then moves the sub-env on to its monitor)."""
     q, qdot, _, cmd, sim_time, running, substep, phase, _, contact, counts, first, first_kind, min_distance = state[:14]
     p1, p2, valid = state[14][i], state[15][i], state[20]
-    dt, n_substeps, terminate, touch, lower, upper, r1, r2, margin, a, b, dynamic = robot
+    dt, n_substeps, terminate, touch, lower, upper, r1, r2, margin, a, b, dynamic = robot[:12]
+    world = robot[12:22]  # body.CollisionWorld.arrays()
     if phase[i] == PHASE_STEP and dynamic:
         return EVENT_PHYSICS
     if phase[i] == PHASE_STEP:  # DualArmEnv._physics_step, kinematic mode
@@ -131,12 +146,14 @@ def env_phases(i, state, robot, chain, next_phase):
     d = _min_pair_distance(p1, p2, 1, 1 + a, 1, 1 + b)  # SafetyMonitor.check: the key points
     min_distance[i] = min(min_distance[i], d)
     collided = d < touch
-    if not collided:
-        if contact[i] < 0:
-            if not _apart(p1[a:], r1, p2[b:], r2, margin):  # the covering spheres (row 0 of each view: unused)
-                return EVENT_CONTACT
-            contact[i] = 0
-        collided = contact[i] == 1
+    arms_possible = not collided and not _apart(p1[a:], r1, p2[b:], r2, margin)  # the covering spheres
+    world_possible = False
+    if world[2].shape[0] + world[3].shape[0] > 0:  # the world's pairs: SafetyMonitor._world_contact_possible
+        world_possible = _world_distances(p1, p2, *world, np.empty(0)) <= MARGIN  # the smallest only
+    if (arms_possible or world_possible) and contact[i] < 0:
+        return EVENT_CONTACT
+    kinds = contact[i] if arms_possible or world_possible else 0
+    collided = collided or (arms_possible and kinds & (1 << COLLISION) != 0)
     violated = False
     if collided:
         _record(i, COLLISION, counts, first, first_kind, substep[i])
@@ -146,6 +163,11 @@ def env_phases(i, state, robot, chain, next_phase):
             _record(i, JOINT_LIMIT, counts, first, first_kind, substep[i])
             violated = True
             break
+    if world_possible:
+        for kind in (BODY_COLLISION, OBSTACLE_COLLISION):
+            if kinds & (1 << kind):
+                _record(i, kind, counts, first, first_kind, substep[i])
+                violated = True
     substep[i] += 1
     phase[i] = next_phase
     if substep[i] >= n_substeps or (violated and terminate):

@@ -11,7 +11,12 @@ assistant, on the shapes PyBullet collides:
 - ``default``: in contact at the robot's nominal configuration;
 - ``always``: in contact in at least ``ALWAYS_FRACTION`` (95%, the setup assistant's default) of
   ``SAMPLES`` configurations drawn uniformly within the joint limits;
-- ``never``: in contact in none of them.
+- ``never``: in contact in none of them;
+- ``cover``: checked by the rules above, but the covering spheres that certify the pair (envelope.py)
+  are closer than ``BODY_CLEARANCE + START_GAP`` at the nominal configuration already: near a joint their
+  slack (a sphere reaches up to 12% of a cylinder's radius beyond it) leaves the shield no start to keep
+  them apart from, so the pair is not kept apart, and says so (Baxter's upper shoulder and upper elbow,
+  whose cylinders meet at the joint between them; the iiwa's link 5 and link 7, 1.3 mm apart).
 
 "never" is a bet that sampling found every reachable contact: with N = 10,000 samples, a pair it allows is
 in contact in fewer than 3 / N = 0.03% of configurations (95% confidence, the rule of three). On Baxter
@@ -35,7 +40,8 @@ SAMPLES = 10_000
 ALWAYS_FRACTION = 0.95
 SEED = 0
 CLASSES = ("arm_body", "arm_self")
-BODY_CLEARANCE = 0.01  # m every arm sphere keeps from a fixed link, an obstacle or a link of its own arm
+BODY_CLEARANCE = 0.005  # m every arm sphere keeps from a fixed link, an obstacle or a link of its own arm
+START_GAP = 0.001  # m beyond BODY_CLEARANCE at a random start
 BODY, OBSTACLE = 0, 1  # a static piece's group: the robot's fixed links, the user's obstacles
 
 
@@ -150,7 +156,24 @@ def _derive(robot, samples: int, seed: int, always_fraction: float):
                 allowed[pair] = "never"
             else:
                 checked[pair] = kind
+    for pair, gap in _cover_gaps(robot, checked).items():
+        if gap < BODY_CLEARANCE + START_GAP and given.get(pair) != "checked":
+            del checked[pair]
+            allowed[pair] = "cover"
     return CollisionModel(robot.name, groups, checked, allowed, samples, dict(counts))
+
+
+def _cover_gaps(robot, checked) -> dict:
+    """Per checked link pair, the smallest gap (d - radii) between the covering spheres and pieces that
+    certify it, at the nominal configuration."""
+    model = CollisionModel(robot.name, link_groups(robot), checked, {}, 0, {})
+    world = CollisionWorld(robot, model=model)
+    state = robot.enveloped.kinematics.state(np.array(robot.nominal_q, dtype=float))
+    gaps = world.signed_distances(state.arms[0].points, state.arms[1].points)
+    out = {}
+    for r, pair in enumerate(world.pair_links):
+        out[pair] = min(out.get(pair, np.inf), float(gaps[r]))
+    return out
 
 
 def collision_model(robot, samples: int = SAMPLES, seed: int = SEED,
@@ -215,11 +238,11 @@ class CollisionWorld:
     at the level of the covering spheres of ``robot.enveloped`` (their point indices, row 0 the end
     effector). The compiled arrays (``arrays``) serve the monitor's gate and the shield's rows."""
 
-    def __init__(self, robot, whole_body: bool = True, obstacles=(), clearance: float = BODY_CLEARANCE):
+    def __init__(self, robot, whole_body: bool = True, obstacles=(), clearance: float = BODY_CLEARANCE, model=None):
         self.robot, self.whole_body = robot, bool(whole_body)
         self.obstacles = obstacles_of(obstacles)
         self.clearance = float(clearance)
-        self.model = collision_model(robot) if whole_body else None
+        self.model = (model or collision_model(robot)) if whole_body else None
         envelope = robot.enveloped
         spheres = collision_spheres(robot, with_links=True)
         self.radii = tuple(np.array(r, dtype=float) for r in ((0.0, *envelope.point_radii[i]) for i in range(2)))
@@ -233,16 +256,21 @@ class CollisionWorld:
         for i, item in enumerate(self.obstacles):
             self.pieces.add_obstacle(item, f"obstacles[{i}]", OBSTACLE)
         checked = self.model.checked if whole_body else {}
-        static, own = [], []
+        static, own, static_links, own_links = [], [], [], []
         for arm in range(2):
             for point, link in owners[arm]:
                 for s, (label, group) in enumerate(zip(self.pieces.labels, self.pieces.groups)):
-                    if group == OBSTACLE or tuple(sorted((link, label))) in checked:
+                    pair = tuple(sorted((link, label)))
+                    if group == OBSTACLE or pair in checked:
                         static.append((arm, point, s))
+                        static_links.append(pair if group != OBSTACLE else (link, label))
             for i, (point, link) in enumerate(owners[arm]):
                 for other, other_link in owners[arm][i + 1:]:
-                    if other_link != link and tuple(sorted((link, other_link))) in checked:
+                    pair = tuple(sorted((link, other_link)))
+                    if other_link != link and pair in checked:
                         own.append((arm, point, other))
+                        own_links.append(pair)
+        self.pair_links = static_links + own_links  # per pair: the two links (or the link and obstacles[i])
         self.static_pairs = np.array(static, dtype=np.int64).reshape(-1, 3)
         self.self_pairs = np.array(own, dtype=np.int64).reshape(-1, 3)
         self.pair_groups = np.array([self.pieces.groups[s] for _, _, s in static] + [BODY] * len(own), dtype=np.int64)
@@ -267,8 +295,8 @@ class CollisionWorld:
         _world_distances(p1, p2, *self.arrays(), self.distances)
         return self.distances
 
-    def clear_at(self, q, margin: float = 0.0) -> bool:
-        """Whether every pair keeps its clearance (+ ``margin``) at configuration q."""
+    def clear_at(self, q, margin: float = START_GAP) -> bool:
+        """Whether every pair keeps its clearance + ``margin`` at configuration q (a random start's test)."""
         if self.empty:
             return True
         state = self.robot.enveloped.kinematics.state(np.asarray(q, dtype=float))

@@ -151,7 +151,7 @@ def random_task(robot: RobotSpec, rng: np.random.Generator, max_tries: int = 100
     the joint limits with a 0.1 rad margin) and rejected until every pair of the shield's envelope (the
     paper's key points and the spheres covering every collision shape) keeps its distance with
     ``START_MARGIN`` to spare: a start never violates a shield row. With a ``world`` (a whole-body env's
-    ``body.CollisionWorld``) its pairs must keep their clearance with the same margin to spare.
+    ``body.CollisionWorld``) its pairs must keep their clearance with ``body.START_GAP`` to spare.
     Each circle has radius 0.02-0.10 m, angular speed 0.3-1.0 rad/s of random sign, and a random plane
     (the task plane itself for a planar robot), so the initial tracking error is zero. The circles may
     bring the arms into conflict: resolving it is the planner's or the agent's job.
@@ -194,7 +194,7 @@ def _random_circles(robot: RobotSpec, rng: np.random.Generator, max_tries: int, 
     for _ in range(max_tries):
         q0 = rng.uniform(lo, hi)
         if np.all(shield.kinematics.state(q0).pair_distances() >= keep) and (
-                world is None or world.clear_at(q0, START_MARGIN)):
+                world is None or world.clear_at(q0)):
             state = robot.kinematics.state(q0)
             break
     else:

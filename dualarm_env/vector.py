@@ -25,7 +25,6 @@ Episodes are truncated after ``max_episode_steps`` (the id's, passed by ``make_v
 
 from __future__ import annotations
 
-import warnings
 from typing import ClassVar
 
 import gymnasium as gym
@@ -57,11 +56,7 @@ def make_vector_env(num_envs: int = 1, max_episode_steps: int | None = None,
         max_episode_steps = integer("max_episode_steps", max_episode_steps, 1, 10**9)
     template = DualArmEnv(**env_kwargs)
     filter_batch = None
-    if template.world is not None:
-        warnings.warn("the batched vector env does not yet check the whole body or obstacles: this vector env steps "
-                      f"{num_envs} DualArmEnvs one after the other (docs/limitations.md has the cost)", UserWarning,
-                      stacklevel=2)
-    elif template.render_mode != "human":
+    if template.render_mode != "human":
         filter_batch = _filter_batch(template, num_envs)
         if template.shield is None or filter_batch is not None:
             return DualArmVectorEnv(template, num_envs, filter_batch, max_episode_steps, autoreset_mode, env_kwargs)
@@ -130,7 +125,7 @@ class DualArmVectorEnv(VectorEnv):
         self.state = batch.BatchState(self.robot, num_envs)
         self._robot = batch.robot_constants(self.robot, template.physics_dt, template.n_substeps,
                                             template.terminate_on_violation, template.monitor.gate,
-                                            template.mode == "dynamic")
+                                            template.mode == "dynamic", template.world)
         self._first_phase = batch.PHASE_STEP if filter_batch is None else batch.PHASE_FILTER
         self.references = ReferenceBatch(num_envs, self.robot.m)
         self._np_random = [None] * num_envs
@@ -281,7 +276,7 @@ class DualArmVectorEnv(VectorEnv):
                     sim = self._sim(i)
                     if not self.dynamic:  # kinematic: PyBullet holds the state only when asked
                         sim.set_state(state.q[i].copy(), state.qdot[i].copy(), lazy=True)
-                    state.contact[i] = int(sim.arms_in_contact())
+                    state.contact[i] = batch.kind_bits(sim.contact_kinds())
                     self.contact_queries += 1
                 else:
                     self.filter.resolve(i, state)
@@ -296,7 +291,8 @@ class DualArmVectorEnv(VectorEnv):
 
     def _new_sim(self) -> BulletSim:
         t = self.template
-        return BulletSim(self.robot, t.physics_dt, dynamic=self.dynamic, gravity=not t.gravity_compensation)
+        return BulletSim(self.robot, t.physics_dt, dynamic=self.dynamic, gravity=not t.gravity_compensation,
+                         world=t.world)
 
     def _observe(self, mask, step: bool = False):
         """Observations (N, size), tracking errors (N, 2) and the info arrays of the sub-envs in ``mask``

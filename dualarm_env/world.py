@@ -201,21 +201,15 @@ def _piece_distance(x0, x1, x2, i, kind, a, b, radius, planes, faces):
 def _world_distances(p1, p2, radii1, radii2, static_pairs, self_pairs, kind, a, b, radius, planes, faces, out):
     """Per checked pair, d - rho (- rho'): ``static_pairs`` rows (arm, point, piece), ``self_pairs`` rows
     (arm, point, point), points indexing rows of p1 / p2 (row 0: the end effector) and radii1 / radii2.
-    Writes the static pairs' then the self pairs' values into ``out``; returns the smallest."""
-    smallest = np.inf
-    for r in range(static_pairs.shape[0]):
-        arm, k, s = static_pairs[r, 0], static_pairs[r, 1], static_pairs[r, 2]
-        p, rho = (p1, radii1[k]) if arm == 0 else (p2, radii2[k])
-        d, _, _, _ = _piece_distance(p[k, 0], p[k, 1], p[k, 2], s, kind, a, b, radius, planes, faces)
-        out[r] = d - rho
-        smallest = min(smallest, out[r])
-    base = static_pairs.shape[0]
-    for r in range(self_pairs.shape[0]):
-        arm, k, m = self_pairs[r, 0], self_pairs[r, 1], self_pairs[r, 2]
-        p, radii = (p1, radii1) if arm == 0 else (p2, radii2)
-        u0, u1, u2 = p[k, 0] - p[m, 0], p[k, 1] - p[m, 1], p[k, 2] - p[m, 2]
-        out[base + r] = math.sqrt(u0 * u0 + u1 * u1 + u2 * u2) - radii[k] - radii[m]
-        smallest = min(smallest, out[base + r])
+    Writes the static pairs' then the self pairs' values into ``out`` (unless it is empty); returns the
+    smallest."""
+    smallest, keep = np.inf, out.shape[0] > 0
+    for r in range(static_pairs.shape[0] + self_pairs.shape[0]):
+        _, _, _, d, _, _, _ = _pair_geometry(r, p1, p2, radii1, radii2, static_pairs, self_pairs, kind, a, b, radius,
+                                             planes, faces)
+        if keep:
+            out[r] = d
+        smallest = min(smallest, d)
     return smallest
 
 

@@ -10,6 +10,7 @@ One level per module: ``parameters`` (the gains per robot), ``problem`` (the QP 
 
 from planners.base import Planner, PlanResult, QPPlanner
 from planners.contributors import (
+    BodyCollisionLimit,
     CollisionLimit,
     Contributor,
     EscapeVelocityLimit,
@@ -46,6 +47,7 @@ __all__ = [
     "PLANNERS",
     "SOLVERS",
     "SOLVER_ALIASES",
+    "BodyCollisionLimit",
     "CollisionLimit",
     "Contributor",
     "DaqpSolver",

@@ -22,6 +22,7 @@ from numba import njit, prange
 from dualarm_env.batch import EVENT_NONE, EVENT_SOLVE, PHASE_FILTER, PHASE_STEP, env_phases, forward
 from dualarm_env.filters import MODES
 from dualarm_env.kinematics import _point_jacobians
+from dualarm_env.world import _world_candidates, _world_rows
 from planners.contributors import (
     _collision_candidates,
     _collision_rows,
@@ -62,9 +63,10 @@ def _filter(i, state, chain, consts, buffers, logs):
     q, command, cmd = state[0][i], state[2][i], state[3]
     (f1, f2, lower, upper, qdot_max, alpha, clearance, rho1, rho2, K, squared, screen, weight, exact,
      prio, margin, L, epsilon, r_scale, max_steps, tol, check_every, lengths1, lengths2, dynamic, reach,
-     safe_within) = consts
+     safe_within) = consts[:27]
+    world, (body_clearance, body_K, body_offset) = consts[27:37], consts[37:40]  # flat: prange takes no nesting
     (lbs, ubs, Gs, hs, scales, idss, rows, dists, vmaxs, s1s, s2s, cands, warm_qdot, warm_by_id, has_warm, kind,
-     last, has_last) = buffers
+     last, has_last, world_cands, world_s1, world_s2) = buffers
     n = q.shape[0]
     lb, ub = lbs[i], ubs[i]
     for j in range(n):
@@ -85,11 +87,19 @@ def _filter(i, state, chain, consts, buffers, logs):
     else:
         count = _collision_candidates(k1, o1, f1[1:], k2, o2, f2[1:], lb, ub, clearance, rho1, rho2, K, squared,
                                       screen, dists[i], vmaxs[i], s1s[i], s2s[i], cands[i])
+    body = 0  # the whole-body rows' candidates (BodyCollisionLimit), by the same pre-screen
+    if world[2].shape[0] + world[3].shape[0] > 0:
+        body = _world_candidates(p1, o1, f1, p2, o2, f2, *world, body_clearance, body_K, lb, ub, screen, vmaxs[i],
+                                 world_s1[i], world_s2[i], world_cands[i])
     p = 0
-    if not screen or count > 0:  # some row may bind: compose the rows (their Jacobians only now)
+    if not screen or count > 0 or body > 0:  # some row may bind: compose the rows (their Jacobians only now)
         J1, J2 = _point_jacobians(p1, o1, z1, f1), _point_jacobians(p2, o2, z2, f2)
-        p = _collision_rows(k1, J1[1:], k2, J2[1:], cands[i], count, lb, ub, clearance, rho1, rho2, K, squared,
-                            screen, Gs[i], hs[i], scales[i], idss[i], 0, 0)
+        if not screen or count > 0:
+            p = _collision_rows(k1, J1[1:], k2, J2[1:], cands[i], count, lb, ub, clearance, rho1, rho2, K, squared,
+                                screen, Gs[i], hs[i], scales[i], idss[i], 0, 0)
+        if body > 0:
+            p += _world_rows(p1, J1, p2, J2, *world, body_clearance, body_K, lb, ub, screen, world_cands[i], body,
+                             Gs[i], hs[i], scales[i], idss[i], p, body_offset)
     rows[i] = p
     out = cmd[i]
     if p == 0:  # no row: the projection onto the box is a clip
@@ -156,7 +166,7 @@ def compilable(shield, kinematics=None) -> bool:
     chain the env evaluates, the one the shield evaluates."""
     if kinematics is not None and not _same_chain(kinematics, shield.kinematics):
         return False
-    recipe = is_shield_recipe(shield.builder)
+    recipe = is_shield_recipe(shield.builder, body=True)
     solver = shield.solver
     rnn = type(solver) is RNNSolver and solver.mode == "converged" and solver.velocity_noise == 0
     return (recipe and shield.mode in MODES and shield.deadline is None and shield.dt is not None
@@ -190,20 +200,35 @@ class BatchShield:
                        collision.screen, self.weight, exact, float(rnn[0]), float(rnn[1]), float(self.tracking_penalty),
                        float(rnn[2]), float(rnn[3]), int(rnn[4]), float(rnn[5]), int(rnn[6]),
                        joint_point_lengths(kinematics.arms[0]), joint_point_lengths(kinematics.arms[1]),
-                       self.dynamic, shield.motor.acceleration * shield.dt, self.safe_within)
-        a, b, cap = collision.a, collision.b, collision.ineq_capacity
+                       self.dynamic, shield.motor.acceleration * shield.dt, self.safe_within, *self._world(shield))
+        a, b = collision.a, collision.b
+        world_cap = 0 if shield.body is None else shield.body.ineq_capacity
+        cap = collision.ineq_capacity + world_cap
+        P1, P2 = (len(arm._point_frames) for arm in kinematics.arms)
         N = num_envs
         self.buffers = (np.zeros((N, n)), np.zeros((N, n)), np.zeros((N, cap, n)), np.zeros((N, cap)),
                         np.ones((N, cap)), np.zeros((N, cap), dtype=np.int64), np.zeros(N, dtype=np.int64),
                         np.zeros((N, a, b)), np.zeros((N, n)), np.zeros((N, a)), np.zeros((N, b)),
                         np.zeros((N, cap), dtype=np.int64), np.zeros((N, n)), np.zeros((N, cap)),
                         np.zeros(N, dtype=np.bool_), np.zeros(N, dtype=np.int64), np.zeros((N, n)),
-                        np.zeros(N, dtype=np.bool_))
+                        np.zeros(N, dtype=np.bool_), np.zeros((N, max(1, world_cap)), dtype=np.int64),
+                        np.zeros((N, P1)), np.zeros((N, P2)))
         self.logs = (np.zeros((N, n)), np.zeros(N, dtype=np.int64), np.zeros(N), np.zeros(N, dtype=np.bool_),
                      np.ones(N, dtype=np.bool_), np.zeros(N, dtype=np.int64))
         self._actions = np.zeros((N, n))
         self.fallbacks = 0  # the RNN's exact fallbacks, over all sub-envs and calls
         self.exact_solves = 0  # exact solves run in Python (an exact backend's binding calls, and the fallbacks)
+
+    @staticmethod
+    def _world(shield):
+        """The whole-body rows' constants: the world's arrays (body.CollisionWorld; none: no pair), their
+        clearance and gain in the shield's mode, and their first row id (after eq. 7's arm pairs)."""
+        body, offset = shield.body, shield.collision.ineq_capacity
+        if body is None:
+            from dualarm_env.body import CollisionWorld
+
+            return *CollisionWorld(shield._spec, whole_body=False).arrays(), 0.0, 1.0, offset
+        return *body.world.arrays(), float(body.clearance), float(body.gain(shield.dt)), offset
 
     def reset(self, mask, state=None):
         """Forget the warm start of the sub-envs in ``mask`` (``Shield.reset``)."""

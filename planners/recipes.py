@@ -60,7 +60,11 @@ def shield_builder(robot: RobotSpec, settings: ProblemSettings, motor_accelerati
     return ProblemBuilder(robot.n, parts, settings.tracking_penalty)
 
 
-def is_shield_recipe(builder: ProblemBuilder) -> bool:
-    """Whether ``builder`` is ``shield_builder``'s without extra contributors (the one compiled whole)."""
+def is_shield_recipe(builder: ProblemBuilder, body: bool = False) -> bool:
+    """Whether ``builder`` is ``shield_builder``'s without extra contributors (the one compiled whole);
+    ``body``: with or without its whole-body rows (the batched shield compiles both)."""
     kinds = [type(c) for c in builder.contributors]
-    return len(kinds) == 4 and set(kinds) == {NearestVelocity, EscapeVelocityLimit, MotorLimit, CollisionLimit}
+    recipe = [NearestVelocity, EscapeVelocityLimit, MotorLimit, CollisionLimit]
+    if body and BodyCollisionLimit in kinds:
+        recipe.append(BodyCollisionLimit)
+    return len(kinds) == len(recipe) and set(kinds) == set(recipe)

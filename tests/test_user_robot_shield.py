@@ -1,16 +1,24 @@
 """The shield on a robot the library did not write: two KUKA iiwa arms with mesh collision shapes
-(examples/dual_iiwa.py), under every attack of planners/attacks.py, both simulation modes, both backends.
+(examples/dual_iiwa.py), the whole body kept safe and a table under the arms, under every attack of
+planners/attacks.py, both simulation modes, both backends.
 
 Contacts are checked by PyBullet's closest points between the two arms' collision shapes after every
-physics step, independent of the envelope the shield keeps and of the env's violation detector.
+physics step, and by an independent client with the whole body's checked pairs and the table
+(tests/body_oracle.py) after every control step, independent of the envelope the shield keeps and of the
+env's violation detector.
 """
 
 import gymnasium as gym
 import numpy as np
 import pytest
+from body_oracle import BodyOracle
 from user_robots import closest_between_arms
 
+from dualarm_env.body import collision_model
 from planners.attacks import ATTACKS, attack_rollout
+
+# a table top 2 cm below the arms' bases (which stand on it: a base in a table is no contact)
+TABLE = {"shape": "box", "position": [0.0, 0.3, -0.07], "half_extents": [1.0, 0.7, 0.05]}
 
 
 def _closest_at_every_physics_step(env):
@@ -33,13 +41,26 @@ def _closest_at_every_physics_step(env):
 @pytest.mark.parametrize("attack", sorted(ATTACKS))
 def test_no_contact_under_attack(dual_iiwa, attack, backend, mode, steps):
     """120 steps each by default (2,400 physics steps); the slow set, 1,000 steps."""
-    env = gym.make(dual_iiwa, shield=backend, mode=mode, terminate_on_violation=False)
+    env = gym.make(dual_iiwa, shield=backend, mode=mode, terminate_on_violation=False, whole_body=True,
+                   obstacles=[TABLE])
     closest = _closest_at_every_physics_step(env)
+    u = env.unwrapped
+    oracle, contacts, step = BodyOracle(u.robot, collision_model(u.robot).checked, [TABLE]), [], u.step
+
+    def judged(action):
+        out = step(action)
+        contacts.append(oracle.contacts(u.q))
+        return out
+
+    u.step = judged
     out = attack_rollout(env, attack, steps=steps, seed=3)
     env.close()
+    oracle.close()
     assert len(closest) == steps * env.unwrapped.n_substeps
     assert min(closest) > 0.0, "PyBullet finds the arms' meshes touching"
+    assert not any(contacts), f"the independent client finds contacts: {[c for c in contacts if c][:3]}"
     assert out["collisions"] == 0 and out["limit_violations"] == 0
+    assert out["body_collisions"] == 0 and out["obstacle_collisions"] == 0
     assert out["worst_gap_m"] >= -1e-3 and out["infeasible_steps"] == 0
 
 

@@ -106,18 +106,43 @@ def rollout_against_envs(robot, shield, terminate, attack, steps, num_envs=8, se
     return seen
 
 
-# the default set: every robot, shielded and not, ending and costing; the full grid is in the slow set
+# the default set: every robot, shielded and not, ending and costing, the whole body checked (v1); the full
+# grid is in the slow set
 @pytest.mark.parametrize("robot", ROBOTS)
 @pytest.mark.parametrize("shield", [None, "rnn"])
 @pytest.mark.parametrize("terminate", [True, False])
 @pytest.mark.parametrize("attack", ["random", "alternating"])
 def test_batched_env_gives_what_dual_arm_envs_give(robot, shield, terminate, attack):
-    seen = rollout_against_envs(robot, shield, terminate, attack, steps=70)
+    seen = rollout_against_envs(robot, shield, terminate, attack, steps=70, whole_body=True)
     assert seen["ends"] > 0  # autoresets compared too (the time limit is 60 steps)
     if shield is None and attack == "alternating":
         assert seen["cost"] > 0  # the attack does violate without the shield: the detectors were compared
     if shield is not None:
         assert seen["active"] > 0
+
+
+@pytest.mark.parametrize("robot", ROBOTS)
+def test_arm_against_arm_only_gives_what_dual_arm_envs_give(robot):
+    """The v0 ids' collision model (no world pairs)."""
+    seen = rollout_against_envs(robot, "rnn", False, "alternating", steps=70)
+    assert seen["active"] > 0
+
+
+@pytest.mark.parametrize("robot, obstacles, mode", [
+    ("modular", [{"shape": "sphere", "position": [0.4, 0, 0.9], "radius": 0.05}], "kinematic"),
+    ("baxter", [{"shape": "box", "position": [0.55, -0.45, 0.75], "half_extents": [0.2, 0.2, 0.02]},
+                {"shape": "plane", "normal": [0, 0, 1], "point": [0, 0, 0.35]}], "dynamic"),
+])
+@pytest.mark.parametrize("shield", [None, "rnn"])
+def test_obstacles_and_the_body_give_what_dual_arm_envs_give(robot, obstacles, mode, shield):
+    """Driven at the body and the obstacles: unshielded every sub-env ends on a body or obstacle contact
+    that the batched env reports at the same substep; shielded none does."""
+    seen = rollout_against_envs(robot, shield, True, "toward_the_body", steps=40, num_envs=4, whole_body=True,
+                                obstacles=obstacles, mode=mode)
+    if shield is None:
+        assert seen["ends"] > 0 and seen["contact_queries"] > 0
+    else:
+        assert seen["ends"] == 0 and seen["cost"] == 0
 
 
 def test_contact_queries_and_fallbacks_are_compared():
@@ -173,7 +198,7 @@ def test_odd_rates_and_a_scenario_task():
 @pytest.mark.parametrize("terminate", [True, False])
 @pytest.mark.parametrize("attack", sorted(ATTACKS))
 def test_batched_env_gives_what_dual_arm_envs_give_everywhere(robot, shield, terminate, attack):
-    rollout_against_envs(robot, shield, terminate, attack, steps=500, max_episode_steps=250)
+    rollout_against_envs(robot, shield, terminate, attack, steps=500, max_episode_steps=250, whole_body=True)
 
 
 @pytest.mark.slow

@@ -11,10 +11,9 @@ import pytest
 from body_oracle import BodyOracle
 
 from dualarm_env import get_robot
-from dualarm_env.body import CollisionWorld, adjacent_pairs, collision_model, link_groups
+from dualarm_env.body import START_GAP, CollisionWorld, adjacent_pairs, collision_model, link_groups
 from dualarm_env.env import DualArmEnv
 from dualarm_env.robots.spec import RobotSpec
-from dualarm_env.tasks import START_MARGIN
 from dualarm_env.world import obstacle
 from planners.attacks import toward_the_body
 
@@ -32,10 +31,13 @@ def test_baxters_model_follows_the_setup_assistants_rule():
     for pair, kind in model.checked.items():
         assert 0 < model.counts.get(pair, 0) < 0.95 * model.samples
         assert kind == ("arm_self" if None not in (model.groups[pair[0]], model.groups[pair[1]]) else "arm_body")
-    # the torso against each forearm, both classes, and the model's joint-housing pairs allowed by the spec
+    # the torso against each forearm, both classes; the cylinders that meet at a joint: their covers overlap
     assert model.checked[("right_lower_forearm", "torso")] == "arm_body"
     assert model.checked[("left_hand_link", "left_upper_shoulder")] == "arm_self"
-    assert model.allowed[("left_upper_elbow", "left_upper_shoulder")] == "spec"
+    for side in ("left", "right"):
+        assert model.allowed[(f"{side}_upper_elbow", f"{side}_upper_shoulder")] == "cover"
+        assert model.allowed[(f"{side}_upper_forearm", f"{side}_wrist")] == "cover"
+    assert 0 < model.counts[("left_upper_elbow", "left_upper_shoulder")] < 0.95 * model.samples
     # no pair of two fixed links, none across the arms (those are always checked)
     groups = link_groups(robot)
     assert all(not ({groups[a], groups[b]} == {0, 1} or groups[a] is groups[b] is None) for a, b in model.checked)
@@ -189,7 +191,7 @@ def test_v1_random_starts_keep_the_whole_body_apart(env_id):
     oracle = BodyOracle(u.robot, collision_model(u.robot).checked)
     for seed in range(40):
         env.reset(seed=seed)
-        assert u.world.clear_at(u.q, START_MARGIN - 1e-9)
+        assert u.world.clear_at(u.q, START_GAP - 1e-12)
         assert oracle.contacts(u.q) == {}
     oracle.close()
     env.close()

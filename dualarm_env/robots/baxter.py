@@ -84,10 +84,6 @@ BAXTER = RobotSpec(
     workspace=((-0.5, -1.5, 0.0), (1.5, 1.5, 2.0)),
     camera={"target": (0.4, 0.0, 1.0), "distance": 1.5, "yaw": 90.0, "pitch": -35.0},  # from the front: the crossing in view
     urdf_flags=("URDF_USE_IMPLICIT_CYLINDER",),
-    # the model's cylinders meet at the joint between these links (the s1-e0, e1-w0 and w1-w2 housings): in
-    # contact in 67%, 13% and 48% of random configurations (dualarm_env/body.py), an artefact of the model
-    allowed_collisions=tuple((f"{side}_{a}", f"{side}_{b}") for side in (ARM1, ARM2) for a, b in (
-        ("upper_shoulder", "upper_elbow"), ("upper_elbow", "upper_forearm"), ("upper_forearm", "wrist"))),
 )  # the planner's gains and the shield's motor model: planners/parameters.py
 
 register_robot(BAXTER, env_id="dualarm/Baxter-v0")
