@@ -212,22 +212,31 @@ class BulletSim:
         """True when a link of arm 1 penetrates a link of arm 2 at the current state."""
         return "collision" in self.contact_kinds()
 
+    def penetration(self, kind: str) -> float:
+        """The deepest penetration (m, 0 if none) among the current contacts of one kind (``contact_kinds``)."""
+        return self._contacts().get(kind, 0.0)
+
     def contact_kinds(self) -> set:
         """The violation kinds of the penetrations at the current state: ``collision`` (arm against arm),
         ``body_collision`` (a checked pair of the collision model), ``obstacle_collision`` (a link inside an
         obstacle)."""
+        return set(self._contacts())
+
+    def _contacts(self) -> dict:
+        """kind -> deepest penetration (m) at the current state."""
         self.flush()
         if not self.dynamic:
             p.performCollisionDetection(physicsClientId=self._id)
-        kinds = set()
+        depths = {}
         for c in p.getContactPoints(self.body, physicsClientId=self._id):
             if c[8] >= 0.0:
                 continue
             if c[2] != self.body:
-                kinds.add("obstacle_collision")
+                kind = "obstacle_collision"
             else:
-                kinds.add(self._kinds.get((min(c[3], c[4]), max(c[3], c[4])), "collision"))
-        return kinds
+                kind = self._kinds.get((min(c[3], c[4]), max(c[3], c[4])), "collision")
+            depths[kind] = max(depths.get(kind, 0.0), -c[8])
+        return depths
 
     def _markers(self):
         """Visual-only bodies (no collision shape, so never a contact): a floor and one sphere per target."""

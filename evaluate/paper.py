@@ -197,12 +197,14 @@ def paper_table(runs: dict, names: bool = False, timing: bool = False) -> list[s
     """The results table, with the paper's reported values beside ours, from each run's metrics by run
     name (``paper_metrics.json``'s "runs"): the README's table, and with ``names`` (the run folders) and
     ``timing`` (the median planner tick) ``summary.md``'s. Bold: a smallest distance more than 1 mm below
-    D, a joint more than 1 mrad past its limit, a commanded speed above the velocity limit."""
+    D, a joint more than 1 mrad past its limit, a commanded speed above the velocity limit. The paper's
+    scope is arm against arm; the column after it, beyond that scope, is the deepest an arm went into the
+    robot's own body (the whole-body collision model's checked pairs, dualarm_env/body.py)."""
     tick = " median tick (us) |" if timing else ""
     lines = [(f"| run | steady error arm 1 / arm 2 (m) | max error after 1 s (m) | on target (< {ON_TARGET * 100:g} cm) "
-              f"from (s) | min distance (m) / D | joint-limit excess (rad) | max commanded speed (rad/s) |{tick} "
-              "paper reports |"),
-             "|---|---|---|---|---|---|---|" + ("---|" if timing else "") + "---|"]
+              f"from (s) | min distance (m) / D | joint-limit excess (rad) | max commanded speed (rad/s) | "
+              f"arm in the body: deepest (cm) |{tick} paper reports |"),
+             "|---|---|---|---|---|---|---|---|" + ("---|" if timing else "") + "---|"]
     for name, m in runs.items():
         excess = m["joint_limit_violation_rad"]
         excess = "0" if excess == 0 else _bold(f"{excess:.1e}" if excess < LIMIT_TOLERANCE else f"{excess:.3f}",
@@ -211,10 +213,16 @@ def paper_table(runs: dict, names: bool = False, timing: bool = False) -> list[s
         speed = _bold(f"{m['max_joint_speed_rad_s']:.2f}", m["velocity_limit_violation_rad_s"] > 0)
         cells = [f"`{name}`" if names else run_label(m), _pair(m["steady_state_error_m"]),
                  _pair(m["max_error_after_settle_m"]), _pair(m.get("on_target_from_s", ()), "{:.1f}"),
-                 f"{distance} / {m['safety_distance_m']:g}", excess, speed,
+                 f"{distance} / {m['safety_distance_m']:g}", excess, speed, _body(m),
                  *([f"{m['step_time_us']['median']:.0f}"] if timing else []), paper_value(m).replace("|", "\\|")]
         lines.append("| " + " | ".join(cells) + " |")
     return lines
+
+
+def _body(m: dict) -> str:
+    """The deepest arm-against-body penetration (cm) of a run, "-" for metrics made before it was measured."""
+    depth = m.get("max_body_penetration_m")
+    return "-" if depth is None else "0" if depth == 0 else f"{100 * depth:.1f}"
 
 
 def readme_blocks(data: dict) -> dict:

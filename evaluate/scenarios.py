@@ -9,6 +9,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from dualarm_env import ROBOTS, DualArmEnv, get_robot
+from dualarm_env.body import CollisionWorld
+from dualarm_env.sim import BulletSim
 from planners import QPPlanner, SecondaryObjective, make_planner
 
 
@@ -100,6 +102,8 @@ def run_scenario(robot: str, scenario: str, planner: str, duration: float = 10.0
     keys = ("t", "error", "min_distance", "residual", "solution_error", "lambda1", "lambda2", "qdot", "q",
             "slack", "step_time")
     traces = {k: [] for k in keys}
+    traces["body_penetration"] = []
+    body = BulletSim(spec, control_dt, world=CollisionWorld(spec))  # the whole body, beside the paper's scope
     for i in range(steps):
         x_d, xdot_d = env.reference(env.sim_time)
         start = time.perf_counter()
@@ -118,6 +122,8 @@ def run_scenario(robot: str, scenario: str, planner: str, duration: float = 10.0
         traces["slack"].append(np.linalg.norm(result.slack))
         _, _, _, _, info = env.step(np.clip(result.qdot / qdot_max, -1.0, 1.0))
         traces["q"].append(env.q.copy())
+        body.set_state(env.q, np.zeros_like(env.q))
+        traces["body_penetration"].append(body.penetration("body_collision"))
         traces["error"].append(info["tracking_error"])
         traces["min_distance"].append(info["min_distance"])
         if rendering:
@@ -125,6 +131,7 @@ def run_scenario(robot: str, scenario: str, planner: str, duration: float = 10.0
         if progress is not None and i % 100 == 0:
             progress(100)
     env.close()
+    body.close()
     traces = {k: np.asarray(v) for k, v in traces.items()}
     traces["t"] = traces["t"] + control_dt  # errors and distances are measured after each step
     return RunResult(_metrics(spec, scenario, planner, duration, noise, traces, control_dt), traces, frames)
@@ -150,6 +157,9 @@ def _metrics(spec, scenario, planner, duration, noise, traces, control_dt):
         "min_distance_m": float(traces["min_distance"].min()),
         "safety_distance_m": spec.safety_distance,
         "joint_limit_violation_rad": float(max(0.0, np.max(q - q_upper), np.max(q_lower - q))),
+        # beyond the paper's scope (arm against arm): an arm inside the robot's own body (dualarm_env/body.py)
+        "max_body_penetration_m": float(traces["body_penetration"].max(initial=0.0)),
+        "body_contact_steps": int(np.count_nonzero(traces["body_penetration"] > 0)),
         "velocity_limit_violation_rad_s": float(max(0.0, np.max(np.abs(qdot) - qdot_max))),
         "max_joint_speed_rad_s": float(np.abs(qdot).max()),
         "max_qp_residual": float(traces["residual"][after].max()),

@@ -11,6 +11,7 @@ from gymnasium.utils.env_checker import check_env as gym_check_env
 
 import dualarm_env
 from dualarm_env import ENV_IDS, ENV_ROBOTS, DualArmEnv, get_robot
+from dualarm_env.safety import KINDS
 
 ROBOT_OF = ENV_ROBOTS
 
@@ -92,13 +93,14 @@ def test_thousand_random_steps(env_id):
         obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
         assert env.observation_space.contains(obs)
         assert np.isfinite(reward) and -1.0 <= reward <= 1.0
-        assert info["cost"] == info["cost_collision"] + info["cost_joint_limit"]
+        assert info["cost"] == sum(info[f"cost_{kind}"] for kind in KINDS)
         assert info["cost"] == 0 or terminated
         assert info["tracking_error"].shape == (2,)
         if terminated or truncated:
             reasons.add(info["termination_reason"])
             env.reset()
-    assert reasons <= {None, "collision", "joint_limit"}
+    assert reasons <= {None, *KINDS}
+    assert env.unwrapped.whole_body or "body_collision" not in reasons
     env.close()
 
 

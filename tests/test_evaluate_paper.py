@@ -150,3 +150,22 @@ def test_the_table_marks_a_distance_below_d_a_joint_past_its_limit_and_a_speed_a
     assert cells(max_joint_speed_rad_s=2.5, velocity_limit_violation_rad_s=0.0)[speed] == "2.50"
     assert cells()[0] == f"| {LABELS[spec.scenario]}"
     assert cells(noise_std_rad_s=math.sqrt(50))[0] == f"| {LABELS[spec.scenario]}, noise cov. 50"
+
+
+def test_each_run_reports_how_deep_an_arm_went_into_the_body():
+    """Beyond the paper's scope: the deepest arm-against-body penetration of the run, as an independent
+    PyBullet client with the collision model's checked pairs measures it at every tick's joint angles."""
+    from body_oracle import BodyOracle
+
+    from dualarm_env.body import collision_model
+    from evaluate.scenarios import run_scenario
+
+    result = run_scenario("baxter", "circles", "rnn", duration=0.05, solution_error=False)
+    robot = get_robot("baxter")
+    oracle = BodyOracle(robot, collision_model(robot).checked)
+    depths = [oracle.contacts(q).get("body_collision", 0.0) for q in result.traces["q"]]
+    oracle.close()
+    assert result.metrics["max_body_penetration_m"] == pytest.approx(max(depths), abs=1e-6)
+    assert result.metrics["body_contact_steps"] == sum(d > 0 for d in depths) == 50
+    assert 0.03 < max(depths) < 0.1  # the start's forearm is 3.5 cm inside the torso box
+    assert "arm in the body: deepest (cm)" in paper.paper_table({"x": result.metrics})[0]

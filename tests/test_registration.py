@@ -56,11 +56,13 @@ def test_v0_still_draws_tasks_beyond_the_reach_and_v1_none():
 
 
 @pytest.mark.parametrize("v0, v1", [("dualarm/Modular-v0", "dualarm/Modular-v1"), ("dualarm/Baxter-v0", "dualarm/Baxter-v1")])
-def test_v1_is_v0_but_for_the_random_task(v0, v1):
-    """Same robot, spaces, limits, reward and episode length; the task is v0's conditioned on the reach, so a
-    seed whose first v0 draw fits has the very same task in v1, and a scenario is the same in both."""
+def test_v1_is_v0_but_for_the_random_task_and_the_whole_body(v0, v1):
+    """Same robot, spaces, limits, reward and episode length; the task is v0's conditioned on the reach and on
+    a whole-body-safe start, so a seed whose first v0 draw fits has the very same task in v1, and a scenario
+    is the same in both."""
     a, b = gym.make(v0), gym.make(v1)
-    assert b.spec.kwargs == {**a.spec.kwargs, "task": "random_within_reach"}
+    assert b.spec.kwargs == {**a.spec.kwargs, "task": "random_within_reach", "whole_body": True}
+    assert not a.unwrapped.whole_body and b.unwrapped.whole_body
     assert a.unwrapped.task_name == "random" and b.unwrapped.task_name == "random_within_reach"
     assert robot_of(v0) is robot_of(v1) and a.spec.max_episode_steps == b.spec.max_episode_steps
     assert a.observation_space == b.observation_space and a.action_space == b.action_space
