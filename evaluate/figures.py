@@ -25,7 +25,7 @@ def run_figure(result, path: Path):
     spec = get_robot(m["robot"])
     q_lower, q_upper, qdot_max = spec.limits
     t = tr["t"]
-    fig, axes = plt.subplots(2, 4, figsize=(18, 8))
+    fig, axes = plt.subplots(2, 4, figsize=(18, 8), layout="constrained")
     (a, b, c, d), (e, f, g, h) = axes
     a.semilogy(t, np.maximum(tr["error"], 1e-12), lw=1)
     a.set(title="(a) tracking error ||x_id - x_i|| (m)", xlabel="t (s)")
@@ -51,7 +51,6 @@ def run_figure(result, path: Path):
     g.set(title="(g) joint angles (rad)", xlabel="t (s)")
     snapshot(spec, tr["q"], t, h)
     fig.suptitle(f"{m['robot']} / {m['scenario']} / {m['planner']}" + (f" / noise {m['noise_std_rad_s']:.3g}" if m["noise_std_rad_s"] else ""))
-    fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
 
@@ -69,12 +68,17 @@ def snapshot(spec, qs, t, ax, count: int = 5):
         ax.plot([], [], color=color, label=f"t = {t[i]:.1f} s")
     ax.set(title="(h) snapshots (arm 1 solid, arm 2 dashed)", aspect="equal",
            xlabel="x (m)", ylabel="z (m)" if spec.m == 2 else "y (m)")
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1))  # beside: a flat panel is lower than it
 
 
 def comparison_figure(results, path: Path, title: str):
-    """Fig. 6/7 style: tracking-error norm and minimum distance of several runs on shared axes."""
-    fig, (a, b) = plt.subplots(1, 2, figsize=(12, 4))
+    """Fig. 6/7 style: tracking-error norm and minimum distance of several runs on shared axes, one legend
+    below both."""
+    if not results:
+        raise ValueError("results must hold at least one run, got none")
+    columns = min(len(results) + 1, 4)
+    fig, (a, b) = plt.subplots(1, 2, figsize=(12, 3.6 + 0.22 * -(-(len(results) + 1) // columns)),
+                               layout="constrained")
     for r in results:
         label = r.metrics["planner"] + (f" noise {r.metrics['noise_std_rad_s']:.3g}" if r.metrics["noise_std_rad_s"] else "")
         a.semilogy(r.traces["t"], np.maximum(np.linalg.norm(r.traces["error"], axis=1), 1e-12), lw=1, label=label)
@@ -82,10 +86,8 @@ def comparison_figure(results, path: Path, title: str):
     b.axhline(get_robot(results[0].metrics["robot"]).safety_distance, color="r", ls="--", lw=1, label="D")
     a.set(title="(a) ||e|| (m)", xlabel="t (s)")
     b.set(title="(b) minimum key-point distance (m)", xlabel="t (s)")
-    a.legend()
-    b.legend()
+    fig.legend(*b.get_legend_handles_labels(), loc="outside lower center", ncol=columns, fontsize=9)
     fig.suptitle(title)
-    fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
 
@@ -96,7 +98,7 @@ def joint_range_figure(result, path: Path):
     q_lower, q_upper, _ = spec.limits
     t, q = result.traces["t"], result.traces["q"]
     n1 = spec.kinematics.dofs[0]
-    fig, axes = plt.subplots(2, n1, figsize=(2.6 * n1, 5), sharex=True)
+    fig, axes = plt.subplots(2, n1, figsize=(2.6 * n1, 5), sharex=True, layout="constrained")
     for arm in range(2):
         for j in range(n1):
             ax, k = axes[arm, j], arm * n1 + j
@@ -104,22 +106,27 @@ def joint_range_figure(result, path: Path):
             ax.plot(t, q[:, k], lw=1)
             ax.set_title(f"arm {arm + 1} joint {j + 1}", fontsize=9)
     fig.suptitle(f"{spec.name}: joint angles (rad) and their accessible ranges ({result.metrics['planner']})")
-    fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
 
 
 def snapshot_figure(snapshots: dict, path: Path, title: str = ""):
-    """Fig. 11 style: PyBullet frames at a few instants side by side (targets: arm 1 red, arm 2 blue)."""
+    """Fig. 11 style: PyBullet frames at a few instants side by side, at most four a row (targets: arm 1
+    red, arm 2 blue)."""
     times = sorted(snapshots)
-    fig, axes = plt.subplots(1, len(times), figsize=(4.2 * len(times), 3.6), squeeze=False)
-    for ax, t in zip(axes[0], times):
+    if not times:
+        raise ValueError("snapshots must hold at least one frame, got none")
+    cols = min(len(times), 4)
+    rows = -(-len(times) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.6 * rows), squeeze=False,
+                             layout="constrained")
+    for ax in axes.flat:
+        ax.axis("off")
+    for ax, t in zip(axes.flat, times):
         ax.imshow(snapshots[t])
         ax.set_title(f"t = {t:g} s")
-        ax.axis("off")
     if title:
         fig.suptitle(title)
-    fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
 

@@ -30,3 +30,23 @@ def test_readme_tables_are_rewritten_between_their_markers_only(tmp_path):
     plain.write_text("<!-- agents table dualarm/Modular-v0 -->\n| open |\n")
     with pytest.raises(ValueError, match="agents table"):
         update_readme(plain, rows)
+
+
+def test_the_caption_names_each_envs_task_split_and_tasks_from_the_data(tmp_path):
+    """agents.md's caption: per env the task, split and number of tasks its data records, "not recorded"
+    for what the data lacks (never a fixed task)."""
+    from evaluate.agents.tables import write_tables
+
+    rows = [{"env": env, "group": "planner rnn", "kind": "planner", "runs": 1, "episodes": 3,
+             "ci_over": "tasks", "return": 1.0} for env in ("dualarm/Modular-v1", "dualarm/Baxter-v0")]
+    data = {"evaluation_seeds": [7, 8, 9], "task_split": "eval",
+            "tasks": [{"env": "dualarm/Modular-v1", "task": "random_within_reach", "reach_excess": [0.0]}]}
+    write_tables(rows, [], tmp_path, data=data)
+    caption = next(line for line in (tmp_path / "agents.md").read_text().splitlines()
+                   if line.startswith("Deterministic rollouts"))
+    assert ("dualarm/Baxter-v0: task not recorded, split eval, 3 tasks (reset seeds 7-9); "
+            "dualarm/Modular-v1: task random_within_reach, split eval, 3 tasks (reset seeds 7-9)") in caption
+    assert "`random`" not in caption
+    write_tables(rows, [], tmp_path)
+    caption = (tmp_path / "agents.md").read_text()
+    assert "; dualarm/Modular-v1: task not recorded, split not recorded)" in caption

@@ -47,6 +47,8 @@ def test_evaluate_agents_table(runs, capsys):
     data = json.loads((out / "rl_benchmark.json").read_text())
     groups = {r["group"]: r for r in data["rows"]}
     assert groups.keys() == rows.keys() and data["evaluation_seeds"] == [100000, 100001]
+    assert [(t["env"], t["task"]) for t in data["tasks"]] == [("dualarm/Modular-v0", "random")]  # its default
+    assert "(dualarm/Modular-v0: task random, split eval, 2 tasks (reset seeds 100000-100001))" in table
     ppo = groups["ppo / shield rnn"]
     for key in ("runs", "steps_per_run", "train_collisions_total", "train_joint_limit_violations_total",
                 "train_violating_episodes_total", "train_violating_episode_fraction", "return",

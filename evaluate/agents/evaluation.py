@@ -13,7 +13,7 @@ from dualarm_env.plugins import import_robot_modules
 from evaluate.agents.figures import aggregates, learning_curves, per_task_figure, return_vs_violations
 from evaluate.agents.metrics import PER_TASK
 from evaluate.agents.rl_benchmark import benchmark_data, merge_kept, write_data
-from evaluate.agents.rollouts import default_planners, evaluate_one, reach_excess
+from evaluate.agents.rollouts import default_planners, evaluate_one, reach_excess, task_of
 from evaluate.agents.rows import restat
 from evaluate.agents.run_data import (
     evaluate_run,
@@ -115,11 +115,12 @@ def evaluate_all(runs_root: Path, out: Path, seeds, planners=None, json_path=Non
     if not episodes:
         raise ValueError(f"nothing to evaluate: no runs under {runs_root} and no planners")
     out.mkdir(parents=True, exist_ok=True)
-    tasks = [{"env": env_id, "reach_excess": reach_excess(env_id, seeds)} for env_id in env_ids]
+    tasks = [{"env": env_id, "task": task_of(env_id), "reach_excess": reach_excess(env_id, seeds)}
+             for env_id in env_ids]
     data = merge_kept(benchmark_data([], run_records(runs, episodes), seeds, planner_records(episodes), tasks),
                       json_path, env_ids)
     data = restat(data)  # every env's rows from the per-task records (the kept envs' too)
-    write_tables(data["rows"], episodes, out, data["comparisons"])
+    write_tables(data["rows"], episodes, out, data["comparisons"], data)
     write_data(data, [out / "rl_benchmark.json", json_path])
     render(data, out, figures)
     return data
@@ -131,9 +132,9 @@ def render(data: dict, out: Path, figures: Path | None = None):
     figures = Path(figures or out)
     for folder in (out, figures):
         folder.mkdir(parents=True, exist_ok=True)
-    write_tables(data["rows"], [], out, data.get("comparisons", ()))
+    write_tables(data["rows"], [], out, data.get("comparisons", ()), data)
     if data["runs"]:
-        learning_curves(data["runs"], figures)
-        return_vs_violations(data["runs"], data["rows"], figures)
+        learning_curves(data["runs"], figures, data["rows"])
+        return_vs_violations(data["runs"], data["rows"], figures, data)
         aggregates(data, figures)
         per_task_figure(data, figures)

@@ -4,12 +4,14 @@ scenarios' figures are ``evaluate.figures``.)"""
 
 from __future__ import annotations
 
+import textwrap
 from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
 
 from evaluate.agents.metrics import REFERENCE
+from evaluate.agents.rl_benchmark import evaluated_on
 from evaluate.agents.statistics import ci95, seeded_intervals
 
 
@@ -23,17 +25,42 @@ def _pyplot():
     return plt
 
 
-def learning_curves(records: list[dict], out: Path):
+def _wrapped(text: str, width: float, fontsize: float = 10) -> str:
+    """``text`` in lines that fit ``width`` inches at ``fontsize`` points (a character: <= 0.6 em)."""
+    return textwrap.fill(text, max(20, int(width * 72 / (0.6 * fontsize))))
+
+
+def _checked(data: dict) -> dict:
+    """``data`` if it is rl_benchmark.json's content (its ``rows`` and ``runs`` lists), else a ValueError."""
+    missing = [key for key in ("rows", "runs")
+               if not isinstance(data, dict) or not isinstance(data.get(key), list)]
+    if missing:
+        raise ValueError(f"data must be rl_benchmark.json's content, with the lists {missing}")
+    return data
+
+
+def _planner_lines(ax, rows: list[dict], env_id: str, where: str):
+    """Each planner's mean return on ``env_id``'s evaluation tasks as a black horizontal line, labelled."""
+    planners = [r for r in rows if r["env"] == env_id and r["kind"] == "planner"]
+    for row, style in zip(planners, (":", "--", "-.", (0, (1, 4)), (0, (5, 1)))):
+        value = row.get("return_mean", row["return"])
+        ax.axhline(value, ls=style, color="k", lw=1, label=f"{row['group']}: {value:.1f} ({where})")
+    return planners
+
+
+def learning_curves(records: list[dict], out: Path, rows=()):
     """Per env: eval return and cumulative training violations vs timesteps; mean over seeds with a 95%
-    bootstrap band; solid unshielded, dashed shielded."""
+    bootstrap band; solid unshielded, dashed shielded; the planners' mean returns on the evaluation tasks
+    (``rows``) as horizontal lines on the return panel. One legend below both panels."""
     plt = _pyplot()
 
     for env_id in sorted({r["env"] for r in records}):
-        fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
         groups = defaultdict(list)
         for r in records:
             if r["env"] == env_id:
                 groups[r["group"]].append(r)
+        entries = len(groups) + sum(r["env"] == env_id and r["kind"] == "planner" for r in rows)
+        fig, axes = plt.subplots(1, 2, figsize=(12, 4.5 + 0.17 * -(-entries // 3)), layout="constrained")
         colours = group_colours(groups)
         for group, members in sorted(groups.items()):
             style = {"color": colours[group], "ls": "-" if "shield none" in group else "--"}
@@ -49,16 +76,16 @@ def learning_curves(records: list[dict], out: Path):
                 ax.plot(grid, mean, label=f"{group} (n={len(curves)})", **style)
                 if len(curves) > 1:
                     ax.fill_between(grid, lo, hi, color=style["color"], alpha=0.2)
+        _planner_lines(axes[0], rows, env_id, "mean on the evaluation tasks")
         axes[0].set(xlabel="timesteps", ylabel="eval return (deterministic)", title=f"{env_id}: return")
         axes[1].set(xlabel="timesteps", ylabel="cumulative collisions + limit violations",
                     title="training-time violations")
         for ax in axes:
             ax.grid(alpha=0.3)
         handles, labels = axes[0].get_legend_handles_labels()
-        if handles:  # one legend below both panels: inside either it hid the curves once there were ~10 groups
-            fig.legend(handles, labels, fontsize=8, ncol=3, loc="upper center", bbox_to_anchor=(0.5, 0.0))
-        fig.tight_layout()
-        fig.savefig(out / f"learning_curves_{env_id.split('/')[-1]}.png", dpi=120, bbox_inches="tight")
+        if handles:  # below both panels: inside either it hid the curves once there were ~10 groups
+            fig.legend(handles, labels, fontsize=8, ncol=3, loc="outside lower center")
+        fig.savefig(out / f"learning_curves_{env_id.split('/')[-1]}.png", dpi=120)
         plt.close(fig)
 
 
@@ -70,30 +97,29 @@ def group_colours(groups) -> dict:
     return {g: plt.cm.tab20(order[i % 20]) for i, g in enumerate(sorted(groups))}
 
 
-def return_vs_violations(records: list[dict], rows: list[dict], out: Path):
+def return_vs_violations(records: list[dict], rows: list[dict], out: Path, data: dict | None = None):
     """Per env: each run's mean evaluation return against its training-time violations (one point per
-    run, one colour per method), with the planners' mean returns on the same tasks as horizontal lines."""
+    run, one colour per method), with the planners' mean returns on the same tasks as horizontal lines; the
+    title names the tasks as ``data`` (rl_benchmark.json's content) records them."""
     plt = _pyplot()
 
     for env_id in sorted({r["env"] for r in records}):
-        fig, ax = plt.subplots(figsize=(10, 4.5))
-        planners = [r for r in rows if r["env"] == env_id and r["kind"] == "planner"]
-        for row, style in zip(planners, (":", "--", "-.", (0, (1, 4)))):
-            ax.axhline(row.get("return_mean", row["return"]), ls=style, color="k", lw=1, label=f"{row['group']} (mean)")
+        fig, ax = plt.subplots(figsize=(10, 4.5), layout="constrained")
+        planners = _planner_lines(ax, rows, env_id, "mean over the tasks")
         groups = sorted({r["group"] for r in records if r["env"] == env_id})
         colours = group_colours(groups)
         for group in groups:
             members = [r for r in records if r["env"] == env_id and r["group"] == group]
             ax.scatter([m["train_violations"] for m in members], [m["eval_return"] for m in members],
                        color=colours[group], label=group, s=25)
+        title = f"{env_id}: return against training violations"
         ax.set(xlabel="training-time violating steps per run (collisions + joint limits)",
                ylabel="evaluation return (mean over tasks)",
-               title=f"{env_id}: return against training violations")
+               title=title if data is None else f"{title}\n{evaluated_on(_checked(data), env_id)}")
         ax.set_xscale("symlog")
         ax.grid(alpha=0.3)
         if groups or planners:
             ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5))
-        fig.tight_layout()
         fig.savefig(out / f"return_vs_violations_{env_id.split('/')[-1]}.png", dpi=120)
         plt.close(fig)
 
@@ -121,30 +147,48 @@ def aggregates(data: dict, out: Path):
     """Per env: rliable's median, IQM, mean and optimality gap (to 1 = the RNN planner) of the runs' scores
     (a run's score: its mean normalised return over the evaluation tasks, ``normalised_scores``), each with
     its 95% bootstrap interval over the runs (runs x 1 score matrices), per method group (rliable's interval
-    plot); a planner is one deterministic run (no interval)."""
+    plot, drawn here so that the layout follows the number of groups); a planner is one deterministic run
+    (no interval)."""
     plt = _pyplot()
+    from matplotlib.ticker import MaxNLocator
     from rliable import metrics as rly_metrics
-    from rliable import plot_utils
 
     def aggregate(x):
         return np.array([rly_metrics.aggregate_median(x), rly_metrics.aggregate_iqm(x),
                          rly_metrics.aggregate_mean(x), rly_metrics.aggregate_optimality_gap(x, 1.0)])
 
+    _checked(data)
     for env_id in sorted({r["env"] for r in data["runs"]}):
         if not any(r["env"] == env_id and r["group"] == REFERENCE for r in data["rows"]):
             continue
-        runs = {g: m.mean(axis=1, keepdims=True) for g, m in normalised_scores(data, env_id).items()}
+        scores = normalised_scores(data, env_id)
+        runs = {g: m.mean(axis=1, keepdims=True) for g, m in scores.items()}
         point, interval = seeded_intervals(runs, aggregate, task_bootstrap=False)
         order = sorted(runs, key=lambda g: point[g][1])
-        fig, axes = plot_utils.plot_interval_estimates(
-            point, interval, metric_names=AGGREGATES, algorithms=order, subfigure_width=3.2,
-            row_height=0.4, xlabel="run's mean return / RNN planner's",
-            colors={**group_colours(order), **{g: "0.4" for g in order if g.startswith("planner")}})
-        for ax in np.atleast_1d(axes)[1:3]:
+        colours = {**group_colours(order), **{g: "0.4" for g in order if g.startswith("planner")}}
+        counts = sorted({len(m) for g, m in scores.items() if not g.startswith("planner")})
+        fig, axes = plt.subplots(1, len(AGGREGATES), figsize=(13, 1.9 + 0.28 * len(order)), sharey=True,
+                                 layout="constrained")
+        for i, (ax, name) in enumerate(zip(axes, AGGREGATES)):
+            for y, group in enumerate(order):
+                low, high = interval[group][:, i]
+                ax.barh(y, high - low, left=low, height=0.6, color=colours[group], alpha=0.75)
+                ax.vlines(point[group][i], y - 0.3, y + 0.3, color="k", alpha=0.6)
+            ax.set_title(name)
+            ax.xaxis.set_major_locator(MaxNLocator(4))
+            ax.grid(True, axis="x", alpha=0.25)
+            ax.spines[["top", "right", "left"]].set_visible(False)
+            ax.tick_params(axis="y", length=0)
+        axes[0].set_yticks(range(len(order)), order)
+        for ax in axes[1:3]:
             ax.axvline(1.0, color="k", lw=0.8, ls=":")
-        fig.suptitle(f"{env_id}: aggregates over runs (95% bootstrap CI over runs; 3 runs: the range of their "
-                     "scores; a planner: one run)", y=1.02, fontsize=10)
-        fig.savefig(out / f"aggregates_{env_id.split('/')[-1]}.png", dpi=120, bbox_inches="tight")
+        fig.supxlabel("run's mean return / RNN planner's (optimality gap: the mean shortfall below 1)",
+                      fontsize=10)
+        runs_per_group = "-".join(map(str, (counts[0], counts[-1]) if len(counts) > 1 else counts)) or "no"
+        title = (f"{env_id} ({evaluated_on(data, env_id)}): aggregates over runs, 95% bootstrap CI over a "
+                 f"group's runs ({runs_per_group} per agent group); a planner: one run")
+        fig.suptitle(_wrapped(title, 13), fontsize=10)
+        fig.savefig(out / f"aggregates_{env_id.split('/')[-1]}.png", dpi=120)
         plt.close(fig)
 
 
@@ -155,6 +199,7 @@ def per_task_figure(data: dict, out: Path):
     reach for part of the episode (``reach_excess`` > 0: no controller tracks it to the end)."""
     plt = _pyplot()
 
+    _checked(data)
     for env_id in sorted({r["env"] for r in data["runs"]}):
         reference = next((p for p in data.get("planners", []) if p["env"] == env_id and p["group"] == REFERENCE),
                          None)
@@ -167,32 +212,41 @@ def per_task_figure(data: dict, out: Path):
         far = np.array(excess, dtype=float) > 0 if len(excess) == len(planner) else np.zeros(len(planner), bool)
         cols = min(len(groups), 5)
         rows = -(-len(groups) // cols)
-        fig, axes = plt.subplots(rows, cols, figsize=(3 * cols, 3.3 * rows), squeeze=False, sharex=True, sharey=True)
-        for ax, group in zip(axes.flat, groups):
+        width = max(3.5 * cols, 6.0)
+        fig, axes = plt.subplots(rows, cols, figsize=(width, 1.2 + 3.5 * rows), squeeze=False, sharex=True,
+                                 sharey=True, layout="constrained")
+        agents = {}
+        for group in groups:
             runs = [r["eval_returns"] for r in data["runs"] if r["env"] == env_id and r["group"] == group]
             n = min(len(planner), *(len(v) for v in runs))
-            agent = np.mean([v[:n] for v in runs], axis=0)
+            agents[group] = np.mean([v[:n] for v in runs], axis=0)
+        values = np.concatenate([planner, *agents.values()])
+        pad = 0.05 * (np.ptp(values) or 1.0)
+        low, high = values.min() - pad, values.max() + pad  # shared by every panel
+        for ax, (group, agent) in zip(axes.flat, agents.items()):
+            n = len(agent)
             better, off, beyond = agent > planner[:n], stalled[:n], far[:n]
             for shape, marker in ((~off & ~beyond, "o"), (~off & beyond, "^"), (off, "x")):
-                for mask, colour in ((shape & ~better, "C0"), (shape & better, "C3")):
-                    ax.scatter(planner[:n][mask], agent[mask], s=12, color=colour, marker=marker)
-            ax.set_title(f"{group}\nabove the planner on {better.sum()}/{n}: {(better & off).sum()} of its "
-                         f"{off.sum()} misses,\n{(better & beyond).sum()} of the {beyond.sum()} tasks out of reach",
-                         fontsize=8)
-        low, high = axes[0, 0].get_xlim()  # shared by every panel
-        low, high = min(low, axes[0, 0].get_ylim()[0]), max(high, axes[0, 0].get_ylim()[1])
-        for ax in axes.flat:
+                if shape.any():
+                    ax.scatter(planner[:n][shape], agent[shape], s=12, c=np.where(better[shape], "C3", "C0"),
+                               marker=marker)
+            ax.set_title(f"{_wrapped(group, 3.2, 8)}\nabove the planner on {better.sum()}/{n}: "
+                         f"{(better & off).sum()} of its {off.sum()} misses,\n"
+                         f"{(better & beyond).sum()} of the {beyond.sum()} tasks out of reach", fontsize=8)
+        for i, ax in enumerate(axes.flat):
             ax.plot([low, high], [low, high], color="k", lw=0.8, ls=":")
             ax.set(xlim=(low, high), ylim=(low, high))
             ax.grid(alpha=0.3)
-        for ax in axes[-1]:
-            ax.set_xlabel("RNN planner's return", fontsize=8)
+            if i >= len(groups):
+                ax.set_visible(False)
+            elif i + cols >= len(groups):  # the lowest panel of its column: its x axis is labelled
+                ax.xaxis.set_tick_params(labelbottom=True)
+                ax.set_xlabel("RNN planner's return", fontsize=8)
         for ax in axes[:, 0]:
             ax.set_ylabel("agent's return (mean over seeds)", fontsize=8)
-        for ax in list(axes.flat)[len(groups):]:
-            ax.set_visible(False)
-        fig.suptitle(f"{env_id}: per evaluation task, agent against the RNN planner (red: agent higher; "
-                     "x: a task the planner misses; triangle: its target leaves the arm's reach)", fontsize=10)
-        fig.tight_layout()
+        title = (f"{env_id} ({evaluated_on(data, env_id)}): per evaluation task, agent against the RNN "
+                 "planner (red: agent higher; x: a task the planner misses; triangle: its target leaves the "
+                 "arm's reach)")
+        fig.suptitle(_wrapped(title, width), fontsize=10)
         fig.savefig(out / f"per_task_{env_id.split('/')[-1]}.png", dpi=120)
         plt.close(fig)

@@ -19,9 +19,23 @@ def benchmark_data(rows: list[dict], records: list[dict], seeds, planners=(), ta
     over the runs, the paired difference to the RNN planner per seed and over seeds, the probability of
     improvement; for agents the seeds, steps per run, training-time costs and the wall-clock per run), the
     planners' rows on the same seeds, each run's curves and per-task results, the planners' per-task
-    results, per env the tasks' reach excess (``reach_excess``), and the ``comparisons`` of COMPARISONS."""
+    results, per env its task (``task_of``) and the tasks' reach excess (``reach_excess``), and the
+    ``comparisons`` of COMPARISONS."""
     return {"evaluation_seeds": [int(x) for x in seeds], "task_split": TASK_SPLIT, "metrics": list(METRICS),
             "rows": rows, "runs": records, "planners": list(planners), "tasks": list(tasks)}
+
+
+def evaluated_on(data: dict, env_id: str) -> str:
+    """What ``data`` (rl_benchmark.json's content) records of the tasks ``env_id`` was evaluated on: the
+    task, the split and their number (reset seeds); "not recorded" for what it lacks."""
+    entry = next((t for t in data.get("tasks", []) if t["env"] == env_id), {})
+    seeds = [int(s) for s in data.get("evaluation_seeds", [])]
+    parts = [f"task {entry['task']}" if entry.get("task") else "task not recorded",
+             f"split {data['task_split']}" if data.get("task_split") else "split not recorded"]
+    if seeds:
+        contiguous = seeds == list(range(seeds[0], seeds[0] + len(seeds)))
+        parts.append(f"{len(seeds)} tasks" + (f" (reset seeds {seeds[0]}-{seeds[-1]})" if contiguous else ""))
+    return ", ".join(parts)
 
 
 def write_data(data: dict, paths):

@@ -89,6 +89,16 @@ def evaluate_one(env_id: str, shield: str, make_policy, seeds, residual: bool = 
     return episodes
 
 
+def task_of(env_id: str) -> str:
+    """The task ``env_id``'s evaluation rolls out: the id's default (``DualArmEnv.task_name``)."""
+    import gymnasium as gym
+
+    env = gym.make(env_id, task_split=TASK_SPLIT)
+    name = env.unwrapped.task_name
+    env.close()
+    return name
+
+
 def reach_excess(env_id: str, seeds, task_split: str = TASK_SPLIT) -> list[float]:
     """Per evaluation task: how far (m) its targets go beyond their arm's reach over the episode, at most
     (``ArmChain.reach``: a bound no configuration beats; 0: always within it). A task above 0 cannot be

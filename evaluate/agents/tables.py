@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from evaluate.agents.metrics import METRICS, NOT_MEASURED, REFERENCE, TRAINING, interval_keys
+from evaluate.agents.rl_benchmark import evaluated_on
 from evaluate.agents.rollouts import FINAL_STEPS, SUCCESS_ERROR
 
 
@@ -131,7 +132,9 @@ STATISTICS_NOTE = (
     "that made the file.")
 
 
-def write_tables(rows: list[dict], episodes: list[dict], out: Path, comparisons=()):
+def write_tables(rows: list[dict], episodes: list[dict], out: Path, comparisons=(), data: dict | None = None):
+    """agents.csv, episodes.csv (if any) and agents.md in ``out``; its caption names each env's task, split
+    and tasks as ``data`` (rl_benchmark.json's content) records them."""
     fields = list(dict.fromkeys(key for row in rows for key in row))
     with open(out / "agents.csv", "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=fields, restval="")
@@ -143,18 +146,21 @@ def write_tables(rows: list[dict], episodes: list[dict], out: Path, comparisons=
             writer.writeheader()
             writer.writerows(episodes)
     lines = ["# Trained agents vs planners", "", STATISTICS_NOTE, ""]
-    for env_id in sorted({r["env"] for r in rows}):
+    envs = sorted({r["env"] for r in rows})
+    for env_id in envs:
         lines += summary_table(rows, env_id, comparisons) + [""]
+    settings = "; ".join(f"{env_id}: {evaluated_on(data or {}, env_id)}" for env_id in envs)
     lines += ["## Every metric", "",
-             ("Deterministic rollouts on the same seeded tasks (task `random`); per group the value [95% bootstrap "
-              "interval] over its runs (planners: over tasks; above). Success: no termination within the episode and "
-              f"each arm's tracking error, averaged over the final second ({FINAL_STEPS} steps), below "
-              f"{SUCCESS_ERROR * 1e3:g} mm. Evaluation cost: the episode's summed step costs (collision + joint "
-              "limit; an evaluation episode ends at its first violating step). Shield: the fraction of steps it "
-              "changed the action, and the mean over steps of ||a - a_shielded|| / ||a||. Agents run with the "
-              "shield (and residual planner) they were trained with; planners unshielded. Training: violations "
-              "(collisions + joint-limit violations, violating steps) per run; cost rate: cumulative cost / "
-              "cumulative steps (Safety Gym's); -: none (imitation only takes no env step and has no curve)."), ""]
+             (f"Deterministic rollouts, every group of an env on the same seeded tasks ({settings}); "
+              "per group the value [95% bootstrap interval] over its runs (planners: over tasks; above). "
+              "Success: no termination within the episode and each arm's tracking error, averaged over the "
+              f"final second ({FINAL_STEPS} steps), below {SUCCESS_ERROR * 1e3:g} mm. Evaluation cost: the "
+              "episode's summed step costs (collision + joint limit; an evaluation episode ends at its first "
+              "violating step). Shield: the fraction of steps it changed the action, and the mean over steps "
+              "of ||a - a_shielded|| / ||a||. Agents run with the shield (and residual planner) they were "
+              "trained with; planners unshielded. Training: violations (collisions + joint-limit violations, "
+              "violating steps) per run; cost rate: cumulative cost / cumulative steps (Safety Gym's); -: "
+              "none (imitation only takes no env step and has no curve)."), ""]
     header = ["env", "group", "runs", "episodes", "CI over", "return (mean)", *(m[0] for m in METRICS.values()),
               *(t[0] for t in TRAINING.values())]
     lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
