@@ -40,11 +40,14 @@ def _checked(data: dict) -> dict:
 
 
 def _planner_lines(ax, rows: list[dict], env_id: str, where: str):
-    """Each planner's mean return on ``env_id``'s evaluation tasks as a black horizontal line, labelled."""
+    """Each planner's mean return on ``env_id``'s evaluation tasks as a black horizontal line, labelled; the
+    RNN planner's (the reference) solid."""
     planners = [r for r in rows if r["env"] == env_id and r["kind"] == "planner"]
-    for row, style in zip(planners, (":", "--", "-.", (0, (1, 4)), (0, (5, 1)))):
+    styles = iter((":", "--", "-.", (0, (1, 4)), (0, (5, 1))))
+    for row in planners:
         value = row.get("return_mean", row["return"])
-        ax.axhline(value, ls=style, color="k", lw=1, label=f"{row['group']}: {value:.1f} ({where})")
+        style = ("-", 1.3) if row["group"] == REFERENCE else (next(styles, ":"), 1.0)
+        ax.axhline(value, ls=style[0], lw=style[1], color="k", label=f"{row['group']}: {value:.1f} ({where})")
     return planners
 
 
