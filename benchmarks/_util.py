@@ -33,8 +33,8 @@ def add_robot_arguments(parser, flag: str, what: str, default: str = "every regi
 
 
 def one_id_per_robot() -> list[str]:
-    """The first registered env id of each robot: ids of one robot differ in their task defaults only, which
-    the speed benchmarks do not measure."""
+    """The first registered env id of each robot (the v0 ids: arm against arm, the paper's scope); pass
+    ``--envs`` for the v1 ids, which also check and shield the whole body (docs/performance.md has both)."""
     from dualarm_env.robots.registry import ENV_ROBOTS
 
     first = {}

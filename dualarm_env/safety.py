@@ -24,6 +24,9 @@ from dualarm_env.body import OBSTACLE
 from dualarm_env.envelope import MARGIN, ContactGate
 
 KINDS = ("collision", "joint_limit", "body_collision", "obstacle_collision")
+#: each kind's name as a count (training's ``ep_<name>``, ``total_<name>``, ``train_<name>``)
+COUNT_NAMES = {"collision": "collisions", "joint_limit": "joint_limit_violations", "body_collision": "body_collisions",
+               "obstacle_collision": "obstacle_collisions"}
 WORLD_KINDS = ("body_collision", "obstacle_collision")  # by the group of the pair's static piece: BODY, OBSTACLE
 
 

@@ -11,8 +11,9 @@ from dualarm_env import ENV_IDS
 from planners import parameters_of
 from planners.attacks import ATTACKS
 
-# one id per robot: a -v1 id differs from its -v0 in the random task's draw only, which these tests do not
-# depend on (tests/test_registration.py tests the v1 tasks; running these twice would add ~2 min)
+# one id per robot: a -v1 id differs from its -v0 in the random task's draw and in the whole body's rows, which
+# tests/test_registration.py, test_whole_body.py and test_shield_attack.py test (running these twice would
+# add ~2 min)
 V0_IDS = tuple(env_id for env_id in ENV_IDS if env_id.endswith("-v0"))
 
 

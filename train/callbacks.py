@@ -11,17 +11,19 @@ from pathlib import Path
 
 from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, EvalCallback
 
+from dualarm_env.safety import COUNT_NAMES, KINDS
 from train.run_folder import SAFETY_COLUMNS, read_safety_csv
 
 __all__ = ["SAFETY_COLUMNS", "FixedSeedEval", "LastCheckpoint", "SafetyCallback", "read_safety_csv"]
 
 
 class SafetyCallback(BaseCallback):
-    """Counts collisions, joint-limit violations and shield interventions of finished training episodes.
+    """Counts the violations of every kind (``dualarm_env.safety.KINDS``: collisions, joint-limit violations,
+    body and obstacle collisions) and the shield interventions of finished training episodes.
 
     Reads the ``ep_*`` sums that ``EpisodeSafety`` puts in the final info; logs ``safety/*`` to TensorBoard
     and appends a row to ``safety.csv`` per finished episode, as it finishes. Continues the totals of an
-    existing file.
+    existing file (one made before a kind existed is rewritten with its column, at 0).
     """
 
     def __init__(self, path, verbose: int = 0):
@@ -29,28 +31,38 @@ class SafetyCallback(BaseCallback):
         self.path = Path(path)
         start = read_safety_csv(self.path)
         self.episodes = start["episodes"]
-        self.collisions = start["total_collisions"]
-        self.limits = start["total_joint_limit_violations"]
+        self.counts = {name: start[f"total_{name}"] for name in _NAMES}
         self.interventions = start["total_shield_interventions"]
         self._rows = [] if self.path.exists() else [SAFETY_COLUMNS]
+        if self.path.exists():
+            _upgrade(self.path)
+
+    @property
+    def collisions(self) -> int:
+        return self.counts["collisions"]
+
+    @property
+    def limits(self) -> int:
+        return self.counts["joint_limit_violations"]
+
+    def _row(self):
+        return (self.num_timesteps, self.episodes, *self.counts.values(), self.interventions)
 
     def _on_step(self) -> bool:
         for info in self.locals["infos"]:
             if "episode" not in info:  # Monitor marks a finished episode
                 continue
             self.episodes += 1
-            self.collisions += int(info["ep_collisions"])
-            self.limits += int(info["ep_joint_limit_violations"])
+            for name in _NAMES:
+                self.counts[name] += int(info.get(f"ep_{name}", 0))
+                self.logger.record_mean(f"safety/ep_{name}", info.get(f"ep_{name}", 0))
             self.interventions += int(info["ep_shield_interventions"])
-            self.logger.record_mean("safety/ep_collisions", info["ep_collisions"])
-            self.logger.record_mean("safety/ep_joint_limit_violations", info["ep_joint_limit_violations"])
             self.logger.record_mean("safety/ep_shield_interventions", info["ep_shield_interventions"])
             self.logger.record_mean("safety/ep_shield_correction", info["ep_shield_correction"])
-            self._rows.append((self.num_timesteps, self.episodes, self.collisions, self.limits,
-                               self.interventions))
+            self._rows.append(self._row())
         self._write_rows()  # at once: a checkpoint's progress record covers every finished episode
-        self.logger.record("safety/total_collisions", self.collisions)
-        self.logger.record("safety/total_joint_limit_violations", self.limits)
+        for name, count in self.counts.items():
+            self.logger.record(f"safety/total_{name}", count)
         self.logger.record("safety/total_shield_interventions", self.interventions)
         self.logger.record("safety/episodes", self.episodes)
         return True
@@ -63,12 +75,29 @@ class SafetyCallback(BaseCallback):
         self._rows = []
 
     def _on_training_end(self):  # a last row at the final timestep, so the file covers the whole budget
-        self._rows.append((self.num_timesteps, self.episodes, self.collisions, self.limits, self.interventions))
+        self._rows.append(self._row())
         self._write_rows()
 
     def totals(self) -> dict:
-        return {"episodes": self.episodes, "train_collisions": self.collisions,
-                "train_joint_limit_violations": self.limits, "train_shield_interventions": self.interventions}
+        return {"episodes": self.episodes, **{f"train_{name}": count for name, count in self.counts.items()},
+                "train_shield_interventions": self.interventions}
+
+
+_NAMES = tuple(COUNT_NAMES[kind] for kind in KINDS)
+
+
+def _upgrade(path: Path):
+    """Rewrite a safety.csv whose header is not ``SAFETY_COLUMNS`` (a run made before a violation kind
+    existed) with every column, the missing ones at 0, so that the rows appended after it line up."""
+    with open(path) as f:
+        rows = list(csv.DictReader(f))
+        header = tuple(rows[0].keys()) if rows else None
+    if header is None or header == SAFETY_COLUMNS:
+        return
+    with open(path, "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(SAFETY_COLUMNS)
+        writer.writerows([row.get(k) or 0 for k in SAFETY_COLUMNS] for row in rows)
 
 
 class FixedSeedEval(EvalCallback):

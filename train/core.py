@@ -26,6 +26,7 @@ import yaml
 
 import dualarm_env  # noqa: F401  (importing it registers the env ids)
 from dualarm_env.plugins import import_robot_modules
+from dualarm_env.safety import COUNT_NAMES, KINDS
 from dualarm_env.validation import real, writable_folder
 from train.config import (  # noqa: F401  (ALGOS, HYPERPARAMS_DIR, PRETRAIN: importable from here too)
     ALGOS,
@@ -52,12 +53,11 @@ def __getattr__(name):
 # step info key -> per-episode sum written to the final info (and the Monitor CSV)
 EPISODE_SUMS = {
     "cost": "ep_cost",
-    "cost_collision": "ep_collisions",
-    "cost_joint_limit": "ep_joint_limit_violations",
+    **{f"cost_{kind}": f"ep_{COUNT_NAMES[kind]}" for kind in KINDS},  # every violation kind (safety.KINDS)
     "shield_correction": "ep_shield_correction",
     "shield_active": "ep_shield_interventions",
 }
-MONITOR_KEYS = ("cost", "cost_collision", "cost_joint_limit", "shield_correction", "termination_reason",
+MONITOR_KEYS = ("cost", *(f"cost_{kind}" for kind in KINDS), "shield_correction", "termination_reason",
                 *EPISODE_SUMS.values())
 
 

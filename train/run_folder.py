@@ -22,18 +22,21 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-SAFETY_COLUMNS = ("timesteps", "episodes", "total_collisions", "total_joint_limit_violations",
-                  "total_shield_interventions")
+from dualarm_env.safety import COUNT_NAMES, KINDS
+
+VIOLATION_TOTALS = tuple(f"total_{COUNT_NAMES[kind]}" for kind in KINDS)  # one column per violation kind
+SAFETY_COLUMNS = ("timesteps", "episodes", *VIOLATION_TOTALS, "total_shield_interventions")
 
 
 def read_safety_csv(path) -> dict:
-    """The last row of a safety.csv as ints (zeros when the file is absent or empty)."""
+    """The last row of a safety.csv as ints (zeros when the file is absent or empty; a column a file made
+    before that kind existed lacks reads 0)."""
     totals = dict.fromkeys(SAFETY_COLUMNS, 0)
     if Path(path).exists():
         with open(path) as f:
             rows = list(csv.DictReader(f))
         if rows:
-            totals = {k: int(float(rows[-1][k])) for k in SAFETY_COLUMNS}
+            totals = {k: int(float(rows[-1].get(k) or 0)) for k in SAFETY_COLUMNS}
     return totals
 
 
@@ -210,7 +213,7 @@ class RunFolder:
         log = self.monitor()
         if not len(log):
             return 0, 0
-        bad = log.extra["ep_collisions"] + log.extra["ep_joint_limit_violations"] > 0
+        bad = sum(log.extra.get(f"ep_{COUNT_NAMES[kind]}", 0.0) for kind in KINDS) > 0
         return int(np.sum(bad)), len(log)
 
     def monitor_return_curve(self, window: int = 20):
@@ -237,12 +240,12 @@ class RunFolder:
         if self.safety_file.exists():
             with open(self.safety_file) as f:
                 rows = list(csv.DictReader(f))
-        return {key: np.array([float(row[key]) for row in rows]) for key in SAFETY_COLUMNS}
+        return {key: np.array([float(row.get(key) or 0) for row in rows]) for key in SAFETY_COLUMNS}
 
     def violation_curve(self):
-        """(timesteps, cumulative collisions + joint-limit violations) of safety.csv (unthinned)."""
+        """(timesteps, cumulative violations of every kind) of safety.csv (unthinned)."""
         rows = self.safety_rows()
-        return rows["timesteps"], rows["total_collisions"] + rows["total_joint_limit_violations"]
+        return rows["timesteps"], sum(rows[key] for key in VIOLATION_TOTALS)
 
     def evaluations(self, up_to: int | None = None) -> dict:
         """evaluations.npz (EvalCallback's): ``timesteps``, ``results`` and ``ep_lengths`` (one row per

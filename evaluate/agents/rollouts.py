@@ -62,7 +62,7 @@ def rollout(env, policy, seed: int) -> dict:
         "tracking_error_arm1": errors[:, 0].mean(),
         "tracking_error_arm2": errors[:, 1].mean(),
         "success": float(not terminated and truncated and bool(np.all(final < SUCCESS_ERROR))),
-        "collisions": float(reason == "collision"),
+        "collisions": float(reason in ("collision", "body_collision", "obstacle_collision")),  # any contact
         "joint_limit_violations": float(reason == "joint_limit"),
         "shield_interventions": active / len(errors),
         "length": len(errors),

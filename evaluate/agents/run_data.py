@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from dualarm_env.safety import COUNT_NAMES
 from evaluate.agents.metrics import METRICS, PER_TASK
 from evaluate.agents.rl_benchmark import json_default
 from evaluate.agents.rollouts import TASK_SPLIT, evaluate_one
@@ -57,12 +58,12 @@ def violating_episodes(run_dir) -> tuple[int, int]:
 
 
 def training_stats(run_dir) -> dict:
-    """A run's training-time violations (collisions + joint-limit violations: violating steps), per
-    1,000 training episodes, the fraction of training episodes with a violation, and wall-clock, from
-    results.json, safety.csv and the Monitor CSVs."""
+    """A run's training-time violations (violating steps of every kind: collisions, joint limits, body and
+    obstacle collisions), per 1,000 training episodes, the fraction of training episodes with a violation,
+    and wall-clock, from results.json, safety.csv and the Monitor CSVs."""
     folder = _folder(run_dir)
     results, safety = folder.results(), folder.safety()
-    total = results.get("train_collisions", 0) + results.get("train_joint_limit_violations", 0)
+    total = sum(results.get(f"train_{name}", 0) for name in COUNT_NAMES.values())  # every violation kind
     bad, episodes = folder.violating_episodes()
     late, rise = late_curve(*return_curve(folder))
     return {"train_violations": float(total),
