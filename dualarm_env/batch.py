@@ -22,7 +22,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from dualarm_env.envelope import MARGIN, _apart
+from dualarm_env.body import WORLD_MARGIN
+from dualarm_env.envelope import _apart
 from dualarm_env.kinematics import _chain_points, _min_pair_distance
 from dualarm_env.safety import KINDS
 from dualarm_env.world import _world_distances
@@ -130,7 +131,7 @@ def env_phases(i, state, robot, chain, next_phase):
     q, qdot, _, cmd, sim_time, running, substep, phase, _, contact, counts, first, first_kind, min_distance = state[:14]
     p1, p2, valid = state[14][i], state[15][i], state[20]
     dt, n_substeps, terminate, touch, lower, upper, r1, r2, margin, a, b, dynamic = robot[:12]
-    world = robot[12:22]  # body.CollisionWorld.arrays()
+    world = robot[12:15]  # body.CollisionWorld.arrays()
     if phase[i] == PHASE_STEP and dynamic:
         return EVENT_PHYSICS
     if phase[i] == PHASE_STEP:  # DualArmEnv._physics_step, kinematic mode
@@ -148,8 +149,8 @@ def env_phases(i, state, robot, chain, next_phase):
     collided = d < touch
     arms_possible = not collided and not _apart(p1[a:], r1, p2[b:], r2, margin)  # the covering spheres
     world_possible = False
-    if world[2].shape[0] + world[3].shape[0] > 0:  # the world's pairs: SafetyMonitor._world_contact_possible
-        world_possible = _world_distances(p1, p2, *world, np.empty(0)) <= MARGIN  # the smallest only
+    if world[0].shape[0] > 0:  # the world's pairs: SafetyMonitor._world_contact_possible
+        world_possible = _world_distances(p1, p2, *world, np.empty(0)) <= WORLD_MARGIN  # the smallest only
     if (arms_possible or world_possible) and contact[i] < 0:
         return EVENT_CONTACT
     kinds = contact[i] if arms_possible or world_possible else 0

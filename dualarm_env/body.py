@@ -42,6 +42,10 @@ SEED = 0
 CLASSES = ("arm_body", "arm_self")
 BODY_CLEARANCE = 0.005  # m every arm sphere keeps from a fixed link, an obstacle or a link of its own arm
 START_GAP = 0.001  # m beyond BODY_CLEARANCE at a random start
+# m: the monitor asks PyBullet about the world's pairs only when one comes this close (its spheres contain the
+# shapes, and PyBullet reports a contact only at a penetration); below BODY_CLEARANCE, so that a shielded arm
+# riding its clearance costs no query (tests/test_whole_body.py checks the detector against PyBullet itself)
+WORLD_MARGIN = 0.002
 BODY, OBSTACLE = 0, 1  # a static piece's group: the robot's fixed links, the user's obstacles
 
 
@@ -274,6 +278,13 @@ class CollisionWorld:
         self.static_pairs = np.array(static, dtype=np.int64).reshape(-1, 3)
         self.self_pairs = np.array(own, dtype=np.int64).reshape(-1, 3)
         self.pair_groups = np.array([self.pieces.groups[s] for _, _, s in static] + [BODY] * len(own), dtype=np.int64)
+        # the kernels' pairs (world._pair_geometry): (arm, k, piece, -1) then (arm, k, -1, m)
+        self.pairs = np.array([(arm, k, s, -1) for arm, k, s in static] + [(arm, k, -1, m) for arm, k, m in own],
+                              dtype=np.int64).reshape(-1, 4)
+        size = max(len(r) for r in self.radii)
+        self._radii = np.zeros((2, size))
+        for arm in range(2):
+            self._radii[arm, :len(self.radii[arm])] = self.radii[arm]
         self._pieces = self.pieces.arrays()
         self.distances = np.zeros(len(self))
 
@@ -285,8 +296,8 @@ class CollisionWorld:
         return len(self) == 0
 
     def arrays(self):
-        """(radii1, radii2, static_pairs, self_pairs, kind, a, b, radius, planes, faces): the kernels' input."""
-        return (*self.radii, self.static_pairs, self.self_pairs, *self._pieces)
+        """(pairs, radii, pieces): the kernels' input (world.py)."""
+        return self.pairs, self._radii, self._pieces
 
     def signed_distances(self, p1, p2) -> np.ndarray:
         """Per pair (static pairs, then self pairs), d - rho (- rho') at the envelope's points p1, p2."""

@@ -7,8 +7,9 @@ Four kinds of violation, each with its own cost:
 - ``body_collision`` (whole-body envs): a link of an arm penetrates a fixed link of the robot (torso,
   pedestal) or a link of its own arm, for the pairs the collision model checks (body.py);
 - ``obstacle_collision`` (envs with ``obstacles``): a link of the robot penetrates an obstacle.
-PyBullet is asked only when spheres covering every collision shape (envelope.py) come within ``MARGIN``
-of each other, of a fixed link or of an obstacle, so each check stays exact. Over one control step the
+PyBullet is asked only when spheres covering every collision shape (envelope.py) come within ``MARGIN`` of
+each other, or within ``body.WORLD_MARGIN`` of a fixed link, an obstacle or a checked link of their own arm,
+so each check stays exact. Over one control step the
 monitor records, per kind, how many substeps violated it and the first one that did; the step's costs are
 1 per kind seen (``cost`` their sum), whether or not the episode terminates. Cost-based safe RL
 (Lagrangian methods) trains with ``terminate_on_violation=False`` and needs exactly this. A kind an env
@@ -20,8 +21,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from dualarm_env.body import OBSTACLE
-from dualarm_env.envelope import MARGIN, ContactGate
+from dualarm_env.body import OBSTACLE, WORLD_MARGIN
+from dualarm_env.envelope import ContactGate
 
 KINDS = ("collision", "joint_limit", "body_collision", "obstacle_collision")
 #: each kind's name as a count (training's ``ep_<name>``, ``total_<name>``, ``train_<name>``)
@@ -76,11 +77,11 @@ class SafetyMonitor:
 
     def _world_contact_possible(self, q) -> bool:
         """Whether some checked pair of the world (an arm sphere and a fixed link or an obstacle, two spheres
-        of one arm) comes within MARGIN: else no such contact exists (the spheres cover every shape)."""
+        of one arm) comes within WORLD_MARGIN: else no such contact exists (the spheres cover every shape)."""
         arms = self._envelope.state(q).arms
         distances = self.world.signed_distances(arms[0].points, arms[1].points)
         self.min_body_distance = min(self.min_body_distance, float(distances.min(initial=np.inf)))
-        return bool(distances.min(initial=np.inf) <= MARGIN)
+        return bool(distances.min(initial=np.inf) <= WORLD_MARGIN)
 
     def _contact_possible(self, q, spheres) -> bool:
         return self.gate.possible(q) if spheres is None else self.gate.overlap(*spheres)

@@ -164,49 +164,69 @@ class Pieces:
             n = np.array(f["normal"]) / np.linalg.norm(f["normal"])
             self.polytope([n], [n @ np.array(f.get("point", (0.0, 0.0, 0.0)))], label, group)
 
-    def arrays(self):
-        """(kind (P,), a (P, 3), b (P, 3), radius (P,), planes (P, F, 4) padded, faces (P,))."""
-        count = len(self.kind)
-        faces = np.array([len(pl) for pl in self.planes], dtype=np.int64) if count else np.zeros(0, dtype=np.int64)
-        planes = np.zeros((count, max(1, int(faces.max(initial=0))), 4))
-        for i, pl in enumerate(self.planes):
-            planes[i, :len(pl)] = pl
-        return (np.array(self.kind, dtype=np.int64), np.array(self.a).reshape(count, 3),
-                np.array(self.b).reshape(count, 3), np.array(self.radius, dtype=float), planes, faces)
+    def arrays(self) -> np.ndarray:
+        """The pieces packed in one float array (P, 9 + 4 F), a row per piece: kind, a (3), b (3), radius, the
+        number of faces f, then f planes (n, o) (padded): one array to pass, whatever the pieces."""
+        faces = max([len(planes) for planes in self.planes] + [1])
+        out = np.zeros((len(self.kind), 9 + 4 * faces))
+        for i, planes in enumerate(self.planes):
+            out[i, :9] = (self.kind[i], *self.a[i], *self.b[i], self.radius[i], len(planes))
+            out[i, 9:9 + 4 * len(planes)] = np.asarray(planes).ravel()
+        return out
 
 
-@njit(cache=True)
-def _piece_distance(x0, x1, x2, i, kind, a, b, radius, planes, faces):
-    """(distance lower bound, unit direction away from the piece) from point x to static piece i."""
-    if kind[i] == SWEPT:
-        d0, d1, d2 = b[i, 0] - a[i, 0], b[i, 1] - a[i, 1], b[i, 2] - a[i, 2]
+@njit(cache=True, inline="always")
+def _piece_distance(x0, x1, x2, i, pieces):
+    """(distance lower bound, unit direction away from the piece) from point x to static piece i. Scalar
+    indexing only: a view or an array chosen per call would cost reference counting at every pair."""
+    if pieces[i, 0] == SWEPT:
+        d0, d1, d2 = pieces[i, 4] - pieces[i, 1], pieces[i, 5] - pieces[i, 2], pieces[i, 6] - pieces[i, 3]
         length2 = d0 * d0 + d1 * d1 + d2 * d2
         t = 0.0
         if length2 > 0.0:
-            t = min(max(((x0 - a[i, 0]) * d0 + (x1 - a[i, 1]) * d1 + (x2 - a[i, 2]) * d2) / length2, 0.0), 1.0)
-        u0, u1, u2 = x0 - a[i, 0] - t * d0, x1 - a[i, 1] - t * d1, x2 - a[i, 2] - t * d2
+            t = ((x0 - pieces[i, 1]) * d0 + (x1 - pieces[i, 2]) * d1 + (x2 - pieces[i, 3]) * d2) / length2
+            t = min(max(t, 0.0), 1.0)
+        u0, u1, u2 = x0 - pieces[i, 1] - t * d0, x1 - pieces[i, 2] - t * d1, x2 - pieces[i, 3] - t * d2
         norm = math.sqrt(u0 * u0 + u1 * u1 + u2 * u2)
         if norm < 1e-12:
-            return -radius[i], 0.0, 0.0, 1.0
-        return norm - radius[i], u0 / norm, u1 / norm, u2 / norm
-    best, f_best = -np.inf, 0
-    for f in range(faces[i]):
-        s = planes[i, f, 0] * x0 + planes[i, f, 1] * x1 + planes[i, f, 2] * x2 - planes[i, f, 3]
-        if s > best:
-            best, f_best = s, f
-    return best, planes[i, f_best, 0], planes[i, f_best, 1], planes[i, f_best, 2]
+            return -pieces[i, 7], 0.0, 0.0, 1.0
+        return norm - pieces[i, 7], u0 / norm, u1 / norm, u2 / norm
+    best, f_best = -np.inf, 9
+    for f in range(9, 9 + 4 * int(pieces[i, 8]), 4):
+        value = pieces[i, f] * x0 + pieces[i, f + 1] * x1 + pieces[i, f + 2] * x2 - pieces[i, f + 3]
+        if value > best:
+            best, f_best = value, f
+    return best, pieces[i, f_best], pieces[i, f_best + 1], pieces[i, f_best + 2]
+
+
+@njit(cache=True, inline="always")
+def _pair_geometry(r, p1, p2, pairs, radii, pieces):
+    """Pair r of the world: (arm, point k, other point or -1, d - radii, unit direction u). ``pairs`` rows are
+    (arm, k, piece, -1) for a point against a static piece, (arm, k, -1, m) for two points of one arm;
+    ``radii`` (2, points) each arm's sphere radii."""
+    arm, k, piece, m = pairs[r, 0], pairs[r, 1], pairs[r, 2], pairs[r, 3]
+    if arm == 0:
+        x0, x1, x2 = p1[k, 0], p1[k, 1], p1[k, 2]
+    else:
+        x0, x1, x2 = p2[k, 0], p2[k, 1], p2[k, 2]
+    if m < 0:
+        d, u0, u1, u2 = _piece_distance(x0, x1, x2, piece, pieces)
+        return arm, k, -1, d - radii[arm, k], u0, u1, u2
+    if arm == 0:
+        u0, u1, u2 = x0 - p1[m, 0], x1 - p1[m, 1], x2 - p1[m, 2]
+    else:
+        u0, u1, u2 = x0 - p2[m, 0], x1 - p2[m, 1], x2 - p2[m, 2]
+    norm = max(math.sqrt(u0 * u0 + u1 * u1 + u2 * u2), 1e-12)
+    return arm, k, m, norm - radii[arm, k] - radii[arm, m], u0 / norm, u1 / norm, u2 / norm
 
 
 @njit(cache=True)
-def _world_distances(p1, p2, radii1, radii2, static_pairs, self_pairs, kind, a, b, radius, planes, faces, out):
-    """Per checked pair, d - rho (- rho'): ``static_pairs`` rows (arm, point, piece), ``self_pairs`` rows
-    (arm, point, point), points indexing rows of p1 / p2 (row 0: the end effector) and radii1 / radii2.
-    Writes the static pairs' then the self pairs' values into ``out`` (unless it is empty); returns the
-    smallest."""
+def _world_distances(p1, p2, pairs, radii, pieces, out):
+    """Per checked pair (``_pair_geometry``), d - rho (- rho') at the envelope's points p1, p2 (row 0: the end
+    effector), written into ``out`` unless it is empty; returns the smallest."""
     smallest, keep = np.inf, out.shape[0] > 0
-    for r in range(static_pairs.shape[0] + self_pairs.shape[0]):
-        _, _, _, d, _, _, _ = _pair_geometry(r, p1, p2, radii1, radii2, static_pairs, self_pairs, kind, a, b, radius,
-                                             planes, faces)
+    for r in range(pairs.shape[0]):
+        _, _, _, d, _, _, _ = _pair_geometry(r, p1, p2, pairs, radii, pieces)
         if keep:
             out[r] = d
         smallest = min(smallest, d)
@@ -214,38 +234,24 @@ def _world_distances(p1, p2, radii1, radii2, static_pairs, self_pairs, kind, a, 
 
 
 @njit(cache=True)
-def _pair_geometry(r, p1, p2, radii1, radii2, static_pairs, self_pairs, kind, a, b, radius, planes, faces):
-    """Pair r of the world (static pairs first): (arm, point k, other point or -1, d, unit direction u)."""
-    if r < static_pairs.shape[0]:
-        arm, k, piece = static_pairs[r, 0], static_pairs[r, 1], static_pairs[r, 2]
-        p, radii = (p1, radii1) if arm == 0 else (p2, radii2)
-        d, u0, u1, u2 = _piece_distance(p[k, 0], p[k, 1], p[k, 2], piece, kind, a, b, radius, planes, faces)
-        return arm, k, -1, d - radii[k], u0, u1, u2
-    row = self_pairs[r - static_pairs.shape[0]]
-    arm, k, m = row[0], row[1], row[2]
-    p, radii = (p1, radii1) if arm == 0 else (p2, radii2)
-    u0, u1, u2 = p[k, 0] - p[m, 0], p[k, 1] - p[m, 1], p[k, 2] - p[m, 2]
-    norm = max(math.sqrt(u0 * u0 + u1 * u1 + u2 * u2), 1e-12)
-    return arm, k, m, norm - radii[k] - radii[m], u0 / norm, u1 / norm, u2 / norm
-
-
-@njit(cache=True)
-def _world_candidates(p1, o1, f1, p2, o2, f2, radii1, radii2, static_pairs, self_pairs, kind, a, b, radius, planes,
-                      faces, clearance, K, lb, ub, screen, vmax, s1, s2, candidates):
+def _world_candidates(p1, o1, f1, p2, o2, f2, pairs, radii, pieces, clearance, K, lb, ub, screen, vmax, s1, s2,
+                      candidates):
     """The world's pairs whose row a velocity in [lb, ub] might violate, by the certified pre-screen (1): a pair
-    whose points' speed bounds (s_k, + s_m for a self pair) cannot close K (d - clearance) is dropped. No
-    Jacobian is needed. Writes their indices to ``candidates``; returns how many (every pair unscreened)."""
+    whose points' speed bounds (s_k, + s_m for a pair of one arm's points) cannot close K (d - clearance) is
+    dropped. No Jacobian is needed. Writes their indices to ``candidates``; returns how many (every pair
+    unscreened)."""
     n1 = o1.shape[0]
     for j in range(lb.shape[0]):
         vmax[j] = max(abs(lb[j]), abs(ub[j]))
     _speed_bounds(p1, o1, f1, vmax[:n1], s1)
     _speed_bounds(p2, o2, f2, vmax[n1:], s2)
     count = 0
-    for r in range(static_pairs.shape[0] + self_pairs.shape[0]):
-        arm, k, m, d, _, _, _ = _pair_geometry(r, p1, p2, radii1, radii2, static_pairs, self_pairs, kind, a, b, radius,
-                                               planes, faces)
-        s = s1 if arm == 0 else s2
-        speed = s[k] + (s[m] if m >= 0 else 0.0)
+    for r in range(pairs.shape[0]):
+        arm, k, m, d, _, _, _ = _pair_geometry(r, p1, p2, pairs, radii, pieces)
+        if arm == 0:
+            speed = s1[k] + (s1[m] if m >= 0 else 0.0)
+        else:
+            speed = s2[k] + (s2[m] if m >= 0 else 0.0)
         if not screen or speed > K * (d - clearance):
             candidates[count] = r
             count += 1
@@ -253,18 +259,18 @@ def _world_candidates(p1, o1, f1, p2, o2, f2, radii1, radii2, static_pairs, self
 
 
 @njit(cache=True)
-def _world_rows(p1, J1, p2, J2, radii1, radii2, static_pairs, self_pairs, kind, a, b, radius, planes, faces,
-                clearance, K, lb, ub, screen, candidates, n_candidates, G, h, scale, ids, start, id_offset):
+def _world_rows(p1, J1, p2, J2, pairs, radii, pieces, clearance, K, lb, ub, screen, candidates, n_candidates, G, h,
+                scale, ids, start, id_offset):
     """Eq. (7)'s rows for the candidate pairs (``_world_candidates``): a pair at distance d (module docstring)
-    whose points move with J (static: J_k, self: J_k - J_m) keeps d/dt d >= -K (d - clearance), i.e.
-    -u^T J qdot <= K (d - clearance), written unit-norm from row ``start`` with ids id_offset + pair index;
-    with ``screen`` a row that no velocity in [lb, ub] violates is dropped (2, exact). Returns the rows kept."""
+    whose points move with J (static: J_k, one arm's two points: J_k - J_m) keeps d/dt d >= -K (d - clearance),
+    i.e. -u^T J qdot <= K (d - clearance), written unit-norm from row ``start`` with ids id_offset + pair
+    index; with ``screen`` a row that no velocity in [lb, ub] violates is dropped (2, exact). Returns the rows
+    kept."""
     n1, n = J1.shape[2], lb.shape[0]
     count = start
     for c in range(n_candidates):
         r = candidates[c]
-        arm, k, m, d, u0, u1, u2 = _pair_geometry(r, p1, p2, radii1, radii2, static_pairs, self_pairs, kind, a, b,
-                                                  radius, planes, faces)
+        arm, k, m, d, u0, u1, u2 = _pair_geometry(r, p1, p2, pairs, radii, pieces)
         J = J1 if arm == 0 else J2
         offset, width = (0, n1) if arm == 0 else (n1, n - n1)
         rhs = K * (d - clearance)

@@ -64,7 +64,7 @@ def _filter(i, state, chain, consts, buffers, logs):
     (f1, f2, lower, upper, qdot_max, alpha, clearance, rho1, rho2, K, squared, screen, weight, exact,
      prio, margin, L, epsilon, r_scale, max_steps, tol, check_every, lengths1, lengths2, dynamic, reach,
      safe_within) = consts[:27]
-    world, (body_clearance, body_K, body_offset) = consts[27:37], consts[37:40]  # flat: prange takes no nesting
+    world, (body_clearance, body_K, body_offset) = consts[27:30], consts[30:33]  # flat: prange takes no nesting
     (lbs, ubs, Gs, hs, scales, idss, rows, dists, vmaxs, s1s, s2s, cands, warm_qdot, warm_by_id, has_warm, kind,
      last, has_last, world_cands, world_s1, world_s2) = buffers
     n = q.shape[0]
@@ -88,7 +88,7 @@ def _filter(i, state, chain, consts, buffers, logs):
         count = _collision_candidates(k1, o1, f1[1:], k2, o2, f2[1:], lb, ub, clearance, rho1, rho2, K, squared,
                                       screen, dists[i], vmaxs[i], s1s[i], s2s[i], cands[i])
     body = 0  # the whole-body rows' candidates (BodyCollisionLimit), by the same pre-screen
-    if world[2].shape[0] + world[3].shape[0] > 0:
+    if world[0].shape[0] > 0:
         body = _world_candidates(p1, o1, f1, p2, o2, f2, *world, body_clearance, body_K, lb, ub, screen, vmaxs[i],
                                  world_s1[i], world_s2[i], world_cands[i])
     p = 0

@@ -112,11 +112,11 @@ def test_piece_distances_are_never_more_than_the_true_ones():
     for _ in range(200):
         x = rng.uniform(-1, 1.5, 3)
         for i, points in samples.items():
-            d, *_ = _piece_distance(*x, i, *arrays)
+            d, *_ = _piece_distance(*x, i, arrays)
             assert d <= np.linalg.norm(points - x, axis=1).min() + 1e-9
-        d, *_ = _piece_distance(*x, 3, *arrays)
+        d, *_ = _piece_distance(*x, 3, arrays)
         assert d == pytest.approx(x[2] - 0.7)
-    d, u0, u1, u2 = _piece_distance(0.0, 0.0, -0.1, 1, *arrays)  # below the capsule's start: exact
+    d, u0, u1, u2 = _piece_distance(0.0, 0.0, -0.1, 1, arrays)  # below the capsule's start: exact
     assert d == pytest.approx(0.05) and (u0, u1, u2) == pytest.approx((0, 0, -1))
 
 
@@ -208,3 +208,15 @@ def test_a_world_without_whole_body_holds_the_obstacles_only():
                            obstacles=[{"shape": "sphere", "position": [0.6, 0, 1.0], "radius": 0.1}])
     assert world.model is None and set(world.pair_groups) == {1}
     assert len(world.static_pairs) == sum(len(r) - 1 - len(k) for r, k in zip(world.radii, get_robot("baxter").key_points))
+
+
+def test_obstacles_are_drawn():
+    ball = {"shape": "sphere", "position": [0.0, -0.3, 0.9], "radius": 0.15}
+    frames = []
+    for obstacles in (None, [ball]):
+        env = DualArmEnv("modular", task="regulation", obstacles=obstacles, render_mode="rgb_array", width=96,
+                         height=72)
+        env.reset(seed=0)
+        frames.append(env.render().astype(int))
+        env.close()
+    assert np.abs(frames[0] - frames[1]).sum(axis=2).astype(bool).mean() > 0.01
