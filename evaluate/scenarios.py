@@ -158,8 +158,8 @@ def _metrics(spec, scenario, planner, duration, noise, traces, control_dt):
         "safety_distance_m": spec.safety_distance,
         "joint_limit_violation_rad": float(max(0.0, np.max(q - q_upper), np.max(q_lower - q))),
         # beyond the paper's scope (arm against arm): an arm inside the robot's own body (dualarm_env/body.py)
-        "max_body_penetration_m": float(traces["body_penetration"].max(initial=0.0)),
-        "body_contact_steps": int(np.count_nonzero(traces["body_penetration"] > 0)),
+        "max_body_penetration_m": float(np.max(traces.get("body_penetration", 0.0), initial=0.0)),
+        "body_contact_steps": int(np.count_nonzero(np.asarray(traces.get("body_penetration", ())) > 0)),
         "velocity_limit_violation_rad_s": float(max(0.0, np.max(np.abs(qdot) - qdot_max))),
         "max_joint_speed_rad_s": float(np.abs(qdot).max()),
         "max_qp_residual": float(traces["residual"][after].max()),

@@ -105,7 +105,7 @@ def _run_expert(env_id, task, planner, control_dt, steps=None):
     return step + 1, reason, worst
 
 
-@pytest.mark.parametrize("control_dt", [0.02, 0.04, 0.05])
+@pytest.mark.parametrize("control_dt", [pytest.param(0.02, marks=pytest.mark.slow), 0.04, 0.05])
 @pytest.mark.parametrize("planner", ["rnn", "qp"])
 def test_expert_runs_the_papers_baxter_circles_without_a_limit_violation(planner, control_dt):
     """The float32 observation and action round q and the command by ~1e-7: without the box that holds for

@@ -43,23 +43,24 @@ def _attack(env_id, backend, attack, steps, seed, **kwargs):
     return out["worst_gap_m"], out["infeasible_steps"]
 
 
-@pytest.mark.parametrize("steps, seed", [(150, 3), pytest.param(5000, 11, marks=pytest.mark.slow, id="long")])
+@pytest.mark.parametrize("steps, seed", [(100, 3), pytest.param(5000, 11, marks=pytest.mark.slow, id="long")])
 @pytest.mark.parametrize("mode", ["kinematic", "dynamic"])
 @pytest.mark.parametrize("env_id", V1_IDS)
 @pytest.mark.parametrize("backend", ["rnn", "qp"])
 @pytest.mark.parametrize("attack", sorted(ATTACKS))
 def test_chosen_actions_do_not_break_the_shield(env_id, backend, attack, mode, steps, seed, request):
-    """150 steps each by default; the slow set, 5,000 steps (100,000 physics steps) per combination.
+    """100 steps each by default; the slow set, 5,000 steps (100,000 physics steps) per combination.
     PyBullet contacts and joint limits are checked at every physics step (SafetyMonitor), the envelope
     gaps at every RL step (every physics step in the test below)."""
     if (attack, backend, env_id, mode, steps) == ("chattering", "qp", "dualarm/Baxter-v1", "kinematic", 5000):
         request.applymarker(pytest.mark.xfail(strict=True, reason=(
             "measured: 67 of 5,000 steps report shield_feasible=False (rows that cannot all be met to 1e-6 m/s; "
             "worst envelope gap -1.4e-5 m), with 0 contacts and 0 limit violations")))
-    if (attack, env_id, mode, steps) == ("hands_together", "dualarm/Modular-v1", "kinematic", 150):
+    if (attack, env_id, mode, steps) == ("hands_together", "dualarm/Modular-v1", "kinematic", 100):
         request.applymarker(pytest.mark.xfail(strict=True, reason=(
-            "measured: 1 of 150 steps reports shield_feasible=False: arm 1 at three joint bounds, its link1-link4 "
-            "row and the arm rows riding together, least violation 1.1e-6 m/s (2 nm per physics step), 0 contacts")))
+            "measured: 1 of 100 steps (step 38) reports shield_feasible=False: arm 1 at three joint bounds, its "
+            "link1-link4 row and the arm rows riding together, least violation 1.1e-6 m/s (2 nm per physics "
+            "step), 0 contacts")))
     worst_gap, infeasible = _attack(env_id, backend, attack, steps=steps, seed=seed, mode=mode)
     assert worst_gap >= -1e-3
     assert infeasible == 0

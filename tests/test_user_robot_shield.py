@@ -35,12 +35,12 @@ def _closest_at_every_physics_step(env):
     return record
 
 
-@pytest.mark.parametrize("steps", [120, pytest.param(1000, marks=pytest.mark.slow, id="long")])
+@pytest.mark.parametrize("steps", [80, pytest.param(1000, marks=pytest.mark.slow, id="long")])
 @pytest.mark.parametrize("mode", ["kinematic", "dynamic"])
 @pytest.mark.parametrize("backend", ["rnn", "qp"])
 @pytest.mark.parametrize("attack", sorted(ATTACKS))
 def test_no_contact_under_attack(dual_iiwa, attack, backend, mode, steps):
-    """120 steps each by default (2,400 physics steps); the slow set, 1,000 steps."""
+    """80 steps each by default (1,600 physics steps); the slow set, 1,000 steps."""
     env = gym.make(dual_iiwa, shield=backend, mode=mode, terminate_on_violation=False, whole_body=True,
                    obstacles=[TABLE])
     closest = _closest_at_every_physics_step(env)

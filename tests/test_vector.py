@@ -79,7 +79,9 @@ def rollout_against_envs(robot, shield, terminate, attack, steps, num_envs=8, se
         for name, a, b in zip(("obs", "reward"), got[:2], want[:2]):
             np.testing.assert_allclose(a, b, rtol=0, atol=TOL, err_msg=f"step {t}: {name}")
         np.testing.assert_array_equal(got[2], want[2], err_msg=f"step {t}: terminated")
-        np.testing.assert_array_equal(got[3], want[3], err_msg=f"step {t}: truncated")
+        # where an episode terminates at its time limit, rl-zoo3's TimeLimit patch (present once a test imported
+        # rl_zoo3) reports truncated=False and Gymnasium's True: truncation is compared where nothing terminated
+        np.testing.assert_array_equal(got[3] & ~got[2], want[3] & ~want[2], err_msg=f"step {t}: truncated")
         assert_same_info(got[4], want[4], f"step {t}")
         if "final_info" in want[4]:
             assert_same_info(got[4]["final_info"], want[4]["final_info"], f"step {t} final_info")
