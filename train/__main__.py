@@ -8,6 +8,7 @@
     python -m train --algo ppo --shield rnn --residual                        # residual RL on the planner
     python -m train --algo bc --bc-steps 20000                                # imitation of the planner only
     python -m train sweep train/sweeps/modular.yml [--backend local|ray] [--workers N] [--address ADDR]
+    python -m train tune train/tuning/modular.yml --trials 12 [--backend local|ray] [--best PATH] [--report-dir DIR]
     python -m train --import examples.dual_iiwa --env dualarm/DualIiwa-v0 --shield rnn   # a robot of your own
     python -m train options [--readme docs/training.md]     # every config key and flag, as a markdown table
 """
@@ -35,6 +36,10 @@ def main(argv=None):
         from train.sweep import main as sweep_main
 
         return sweep_main(argv[1:])
+    if argv and argv[0] == "tune":
+        from train.tune import main as tune_main
+
+        return tune_main(argv[1:])
     if argv and argv[0] == "options":
         return options_main(argv[1:])
     config = config_of_args(parse_args(argv), argv)

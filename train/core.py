@@ -385,7 +385,7 @@ def run(config: dict | TrainConfig) -> dict:
     callbacks = _callbacks(cfg, folder, eval_env, progress, wall_offset, {"bc": bc} if bc else {})
     safety, evaluation, saver = callbacks
     remaining = 0 if cfg["algo"] == "bc" else max(cfg["timesteps"] - model.num_timesteps, 0)
-    if cfg["algo"] == "bc":  # no learn(): give the model the logger learn() would have set up
+    if not remaining:  # no learn() (imitation only, or a checkpoint already at the target): the logger it sets up
         from stable_baselines3.common.logger import configure
 
         model.set_logger(configure(tb, ["csv", "tensorboard"]))
@@ -395,7 +395,7 @@ def run(config: dict | TrainConfig) -> dict:
                     reset_num_timesteps=not resuming)
     wall = time.perf_counter() - start
     total_wall = wall_offset + wall
-    if remaining or not resuming:  # a resumed run already at its target has nothing new to save
+    if remaining or not resuming or not folder.model.exists():  # a finished run resumed has nothing new to save
         model.save(folder.model)
         if normalize:
             model.get_vec_normalize_env().save(str(folder.vecnormalize))

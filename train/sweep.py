@@ -10,6 +10,7 @@ The file (see ``train/sweeps/``)::
     methods:                         # one entry per method: any train config keys (algo, shield, ...)
       - {algo: ppo, shield: rnn}
       - {algo: sac, constraint: lagrangian}
+      - {tuned: ppo_shielded}        # the config python -m train tune --best chose for each env
     budgets: {ppo: 500000, sac: 100000}   # timesteps per algorithm (optional)
     overrides: {eval_freq: 20000, eval_episodes: 10, progress_bar: false}   # every trial (optional)
     imports: [examples.dual_iiwa]    # modules that register the envs of your own robots (optional)
@@ -72,7 +73,8 @@ def trials(spec: dict) -> list[dict]:
     for env in spec["envs"]:
         for method in spec["methods"]:
             for seed in spec["seeds"]:
-                cfg = {**spec["overrides"], **method, "env": env, "seed": seed, "log_dir": spec["log_dir"]}
+                cfg = {**spec["overrides"], **tuned_method(env, method), "env": env, "seed": seed,
+                       "log_dir": spec["log_dir"]}
                 extra = cfg.get("imports", [])
                 if spec.get("imports") and isinstance(extra, list):  # not a list: resolve_config names the error
                     cfg["imports"] = list(dict.fromkeys([*spec["imports"], *extra]))
@@ -82,6 +84,22 @@ def trials(spec: dict) -> list[dict]:
                 resolve_config(cfg)  # a bad trial fails the sweep at once, naming the key
                 out.append(cfg)
     return out
+
+
+def tuned_method(env: str, method: dict) -> dict:
+    """A method entry ``{tuned: NAME, ...}``: the config ``python -m train tune --best`` chose for ``env`` and
+    NAME (``train/hyperparams/tuned.yml``), the entry's other keys on top."""
+    if "tuned" not in method:
+        return method
+    from train.tune import TUNED_FILE
+
+    table = yaml.safe_load(TUNED_FILE.read_text()) if TUNED_FILE.is_file() else {}
+    name, extra = method["tuned"], {k: v for k, v in method.items() if k != "tuned"}
+    known = sorted((table or {}).get(env, {}))
+    if name not in known:
+        raise ValueError(f"tuned method {name!r} has no entry for {env} in {TUNED_FILE.name}; known: {known}")
+    chosen = {k: v for k, v in table[env][name].items() if k != "tuned_score"}
+    return {**chosen, **extra, "hyperparams": {**chosen.get("hyperparams", {}), **extra.get("hyperparams", {})}}
 
 
 def state_of(cfg: dict) -> str:

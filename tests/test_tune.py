@@ -1,0 +1,140 @@
+"""python -m train tune: Optuna studies on one budget, scored on validation seeds, pruned, resumable."""
+
+import json
+
+import pytest
+import yaml
+
+pytest.importorskip("optuna")
+
+from train import sweep, tune
+
+TINY = {"algo": "ppo", "n_envs": 1, "hyperparams": {"n_steps": 64, "batch_size": 64}}
+
+
+def _spec(tmp_path, **extra):
+    spec = {"log_dir": str(tmp_path / "runs"), "envs": ["dualarm/Modular-v0"], "seeds": [0, 1],
+            "budget": {"ppo": 128}, "reports": 2,
+            "overrides": {"eval_freq": 0, "eval_episodes": 1, "checkpoint_freq": 64},
+            "space": {"learning_rate": {"log": [1.0e-5, 1.0e-3]}, "net_arch": {"choice": [[16], [32, 32]]}},
+            "methods": [{"name": "ppo", "config": TINY, "space": {"max_tracking_error": {"choice": [None, 0.3]}}}],
+            **extra}
+    path = tmp_path / "tune.yml"
+    path.write_text(yaml.safe_dump(spec))
+    return path
+
+
+def _run_configs(folder):
+    return {p.parent.name: yaml.safe_load(p.read_text()) for p in sorted(folder.glob("ppo/*/config.yml"))}
+
+
+def _returns(folder):
+    return [json.loads(p.read_text())["final_eval_return"] for p in sorted(folder.glob("ppo/*/results.json"))]
+
+
+@pytest.mark.parametrize(("change", "match"), [
+    ({"budgets": {"ppo": 1}}, "unknown keys"),
+    ({"space": {"learning_rate": {"normal": [0, 1]}}}, "learning_rate"),
+    ({"space": {"learning_rate": {"log": [0.0, 1.0]}}}, "lo > 0"),
+    ({"space": {"learning_rate": {"uniform": [1.0, 0.5]}}}, "lo < hi"),
+    ({"space": {"n_epochs": {"int": [1.5, 4]}}}, "integer bounds"),
+    ({"space": {"learning_rat": {"log": [1e-5, 1e-3]}}}, "learning_rat"),
+    ({"space": {"cost_weight": {"uniform": [-1.0, 1.0]}}}, "cost_weight"),
+    ({"budget": {"sac": 100}}, "'ppo' entry"),
+    ({"reports": 0}, "reports"),
+    ({"methods": [{"name": "a", "config": TINY}, {"name": "a", "config": TINY}]}, "unique"),
+])
+def test_bad_tuning_files_fail_before_any_trial(change, match, tmp_path):
+    with pytest.raises(ValueError, match=match):
+        tune.load_spec(_spec(tmp_path, **change))
+    assert not (tmp_path / "runs" / tune.JOURNAL).exists()
+
+
+def test_a_study_scores_its_trials_on_validation_runs_and_writes_the_best(tmp_path):
+    best_file, report = tmp_path / "tuned.yml", tmp_path / "report"
+    code = tune.main([str(_spec(tmp_path)), "--trials", "2", "--best", str(best_file), "--report-dir", str(report)])
+    assert code == 0
+    summary = json.loads((report / "Modular-v0-ppo.json").read_text())
+    assert summary["finished"] == 2 and len(summary["trials"]) == 2
+    for trial in summary["trials"]:
+        folder = tune.trial_folder(tune.load_spec(tmp_path / "tune.yml"), "Modular-v0-ppo", trial["values"])
+        configs = _run_configs(folder)
+        assert sorted(configs) == ["Modular-v0_none_s0", "Modular-v0_none_s1"]
+        for cfg in configs.values():  # each knob reached the run where it acts
+            assert cfg["hyperparams"]["learning_rate"] == pytest.approx(trial["values"]["learning_rate"])
+            assert cfg["hyperparams"]["policy_kwargs"]["net_arch"] == trial["values"]["net_arch"]
+            assert cfg["max_tracking_error"] == trial["values"]["max_tracking_error"]
+            assert cfg["env_kwargs"]["task_split"] == "train"
+        assert trial["steps"] == 2 * 128
+        assert trial["score"] == pytest.approx(sum(_returns(folder)) / 2)
+        assert set(trial["reports"]) == {"1", "2"}
+        assert not list(folder.glob("ppo/*/checkpoints"))  # a finished trial drops its checkpoints
+    best = max(summary["trials"], key=lambda t: t["score"])
+    assert summary["best"]["number"] == best["number"]
+    chosen = yaml.safe_load(best_file.read_text())["dualarm/Modular-v0"]["ppo"]
+    assert chosen["hyperparams"]["learning_rate"] == pytest.approx(best["values"]["learning_rate"])
+    assert chosen["hyperparams"]["policy_kwargs"]["net_arch"] == best["values"]["net_arch"]
+    assert chosen["tuned_score"] == pytest.approx(best["score"], abs=0.01)
+    assert "Modular-v0-ppo" in (report / "README.md").read_text()
+
+
+def test_a_trial_below_the_median_of_earlier_ones_is_pruned(tmp_path):
+    import optuna
+
+    spec = tune.load_spec(_spec(tmp_path, startup_trials=2))
+    name, env, method = tune.studies(spec)[0]
+    study = tune._study(spec, name)
+    space = {**spec["space"], **method["space"]}
+    dists = {"learning_rate": optuna.distributions.FloatDistribution(1e-5, 1e-3, log=True),
+             "net_arch": optuna.distributions.CategoricalDistribution(tune._encode(space["net_arch"]["choice"])),
+             "max_tracking_error": optuna.distributions.CategoricalDistribution([None, 0.3])}
+    for lr in (1e-4, 2e-4):  # two earlier trials far above anything 64 steps can reach
+        study.add_trial(optuna.trial.create_trial(
+            params={"learning_rate": lr, "net_arch": "[16]", "max_tracking_error": None}, distributions=dists,
+            value=1e6, intermediate_values={1: 1e6, 2: 1e6}))
+    assert tune.work(spec, name, env, method, trials=3, threads=1) == 3
+    last = tune._study(spec, name).trials[-1]
+    assert last.state == optuna.trial.TrialState.PRUNED
+    assert list(last.intermediate_values) == [1] and last.user_attrs["steps"] == 2 * 64
+
+
+def test_a_trial_cut_off_by_a_stop_is_retried_with_its_values_from_its_checkpoints(tmp_path):
+    spec = tune.load_spec(_spec(tmp_path))
+    name, env, method = tune.studies(spec)[0]
+    study = tune._study(spec, name)
+    # left RUNNING, as by a killed command, after its first chunk; values the seeded sampler would not draw
+    study.enqueue_trial({"learning_rate": 3.3e-4, "net_arch": "[32, 32]", "max_tracking_error": 0.3})
+    stopped = study.ask()
+    values = tune.suggest(stopped, {**spec["space"], **method["space"]})
+    folder = tune.trial_folder(spec, name, values)
+    for cfg in tune.trial_configs(spec, env, method, values, log_dir=str(folder)):
+        sweep.run_trial({**cfg, "timesteps": 64}, threads=1)
+    assert tune.retry_stopped(spec, name) == 1
+    assert tune.work(spec, name, env, method, trials=1, threads=1) == 1
+    study = tune._study(spec, name)
+    assert [t.state.name for t in study.trials] == ["FAIL", "COMPLETE"]
+    assert study.trials[1].params == stopped.params
+    for run in folder.glob("ppo/*"):  # resumed, not restarted: the first chunk's command and the resume's
+        assert len((run / "command.txt").read_text().strip().splitlines()) == 2
+        assert json.loads((run / "results.json").read_text())["timesteps"] == 128
+
+
+def test_sweep_methods_take_the_tuned_config(tmp_path, monkeypatch):
+    tuned = tmp_path / "tuned.yml"
+    tune.write_best(tuned, {"dualarm/Modular-v0": {"fast": {**TINY, "max_tracking_error": 0.3, "tuned_score": 5.0}}})
+    monkeypatch.setattr(tune, "TUNED_FILE", tuned)
+    spec = {"log_dir": str(tmp_path / "s"), "envs": ["dualarm/Modular-v0"], "seeds": [0], "budgets": {},
+            "overrides": {}, "imports": [], "methods": [{"tuned": "fast", "hyperparams": {"n_epochs": 2}}]}
+    (cfg,) = sweep.trials(spec)
+    assert cfg["max_tracking_error"] == 0.3 and cfg["n_envs"] == 1 and "tuned_score" not in cfg
+    assert cfg["hyperparams"] == {"n_steps": 64, "batch_size": 64, "n_epochs": 2}
+    with pytest.raises(ValueError, match="slow.*known: \\['fast'\\]"):
+        sweep.trials({**spec, "methods": [{"tuned": "slow"}]})
+
+
+@pytest.mark.parametrize("name", ["modular", "baxter"])
+def test_the_shipped_tuning_files_resolve(name):
+    from pathlib import Path
+
+    spec = tune.load_spec(Path(tune.__file__).parent / "tuning" / f"{name}.yml")
+    assert len(tune.studies(spec)) == 10 and spec["seeds"] == [0, 1]
