@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 
 from dualarm_env.plugins import import_robot_modules
+from dualarm_env.records import load_average, provenance, read_block, write_blocks
 from dualarm_env.sim import silenced_output
-from evaluate.records import load_average, provenance, read_block, write_blocks
 
 SPEED_JSON = Path(__file__).resolve().parents[1] / "docs" / "results" / "speed.json"  # the committed results
 

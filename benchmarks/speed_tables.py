@@ -15,7 +15,7 @@ import json
 import sys
 from pathlib import Path
 
-from evaluate.records import machine_line, write_blocks
+from dualarm_env.records import machine_line, write_blocks
 
 SPEED_JSON = Path(__file__).resolve().parents[1] / "docs" / "results" / "speed.json"
 END = "<!-- /speed table -->"
@@ -172,7 +172,11 @@ def train_table(entry: dict) -> list[str]:
     for name, r in entry["rows"].items():
         algo, path = name.split(" ", 1)
         how = {"dummy": "DummyVecEnv", "batched": "batched vector env",
-               "batched, many envs": "batched vector env, many-env hyperparameters"}[path]
+               "batched, many envs": "batched vector env, many-env hyperparameters"}.get(path)
+        if how is None:  # K runs side by side, one thread each: their summed steps/s
+            k = path.rsplit(", ", 1)[1].split()[0]
+            how = (f"{k} many-env runs side by side, 1 thread each ({r['x_alone']:.2f}x one alone at "
+                   f"{r['alone_steps_per_s']:,.0f})")
         lines.append(f"| {algo.upper()} | {how} | {r['n_envs']} | {r['steps_per_s']:,.0f} | {r['x_dummy']:.2f} | "
                      f"{r['env_share']:.0%} |")
     return lines

@@ -4,12 +4,14 @@ For each algorithm, ``train.run`` trains a shielded (RNN) agent on one env id fo
 ways, each in its own process: ``dummy`` (SB3's DummyVecEnv of DualArmEnvs, the hyperparameter file's
 ``default`` entry), ``batched`` (the batched vector env, the same hyperparameters) and ``batched, many envs``
 (the batched env with the hyperparameter file's entry for the ``--many-from`` id: many sub-envs and the
-learner settings for them). Steps per second are timed from the end of the first third of the budget (SAC:
+learner settings for them). ``--side-by-side K`` also trains K copies of the many-env run at once, each in
+its own process with one torch and one numba thread: their summed steps per second against one alone says
+whether runs in parallel use the cores better than one run does. Steps per second are timed from the end of the first third of the budget (SAC:
 after ``learning_starts``) to the end, and split by where the time went: stepping the envs (the VecEnv's
 ``step_wait`` and ``reset``) or the rest (the learner, SB3's bookkeeping, callbacks).
 
     python benchmarks/train_speed.py [--env ID] [--many-from ID] [--ppo-steps N] [--sac-steps N]   (~6 min)
-                                     [--algos ppo sac] [--json [PATH] [--note TEXT] [--readme [README.md]]]
+                                     [--algos ppo sac] [--side-by-side K] [--json [PATH] [--note TEXT] [--readme [README.md]]]
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from pathlib import Path
 from _util import add_record_arguments, checked_record_arguments, quiet, record, write_readme
 
 PATHS = ("dummy", "batched", "batched, many envs")
+MANY = "batched, many envs"
 
 
 def measure_one(algo: str, path: str, env_id: str, many_from: str, steps: int) -> dict:
@@ -91,6 +94,26 @@ def measure_one(algo: str, path: str, env_id: str, many_from: str, steps: int) -
             "hyperparams": config.get("hyperparams", {})}
 
 
+def _one(algo: str, path: str, args, steps: int, env: dict | None = None) -> subprocess.Popen:
+    """One ``--one`` run started in its own process (``env``: extra environment variables)."""
+    import os
+
+    command = [sys.executable, str(Path(__file__).resolve()), "--one", algo, path, args.env, args.many_from, str(steps)]
+    return subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, **(env or {})})
+
+
+def _measured(processes: list[subprocess.Popen]) -> list[dict]:
+    """The rows of runs started by ``_one`` (all running at once), once each has finished."""
+    rows = []
+    for process in processes:
+        out, err = process.communicate()
+        if process.returncode:
+            raise RuntimeError(f"a timed run failed:\n{err[-3000:]}")
+        rows.append(json.loads(out.strip().splitlines()[-1]))
+    return rows
+
+
 def main(argv=None):
     if argv is None:
         argv = sys.argv[1:]
@@ -106,21 +129,31 @@ def main(argv=None):
     parser.add_argument("--sac-steps", type=int, default=6000, help="SAC's budget per run (default 6000)")
     parser.add_argument("--algos", nargs="+", choices=("ppo", "sac"), default=["ppo", "sac"],
                         help="the algorithms to time (default both)")
+    parser.add_argument("--side-by-side", type=int, default=1, metavar="K",
+                        help="also train K many-env runs at once, one thread each (default 1: not measured)")
     add_record_arguments(parser)
     args = parser.parse_args(argv)
+    if args.side_by_side < 1:
+        parser.error(f"--side-by-side must be >= 1, got {args.side_by_side}")
     machine = checked_record_arguments(parser, args)
     rows = {}
     budgets = {"ppo": args.ppo_steps, "sac": args.sac_steps}
     for algo in args.algos:
         steps = budgets[algo]
         for path in PATHS:
-            command = [sys.executable, str(Path(__file__).resolve()), "--one", algo, path, args.env, args.many_from,
-                       str(steps)]
-            out = subprocess.run(command, capture_output=True, text=True, check=True).stdout
-            rows[f"{algo} {path}"] = json.loads(out.strip().splitlines()[-1])
+            rows[f"{algo} {path}"] = _measured([_one(algo, path, args, steps)])[0]
         base = rows[f"{algo} dummy"]["steps_per_s"]
         for path in PATHS:
             rows[f"{algo} {path}"]["x_dummy"] = rows[f"{algo} {path}"]["steps_per_s"] / base
+        if args.side_by_side > 1:
+            threads = {"OMP_NUM_THREADS": "1", "NUMBA_NUM_THREADS": "1"}
+            alone = _measured([_one(algo, MANY, args, steps, threads)])[0]
+            runs = _measured([_one(algo, MANY, args, steps, threads) for _ in range(args.side_by_side)])
+            total = sum(r["steps_per_s"] for r in runs)
+            rows[f"{algo} {MANY}, {args.side_by_side} side by side"] = {
+                **runs[0], "steps_per_s": total, "per_run_steps_per_s": [r["steps_per_s"] for r in runs],
+                "alone_steps_per_s": alone["steps_per_s"], "x_alone": total / alone["steps_per_s"],
+                "x_dummy": total / base, "env_share": sum(r["env_share"] for r in runs) / len(runs)}
     print(f"Training speed, shielded (rnn) on {args.env}; timed from a third of the budget (SAC: from learning_starts)\n")
     header = f"{'run':<26}{'envs':>6}{'steps/s':>10}{'x dummy':>9}{'env share':>11}"
     print(header + "\n" + "-" * len(header))
@@ -128,7 +161,7 @@ def main(argv=None):
         print(f"{name:<26}{r['n_envs'] or '':>6}{r['steps_per_s']:>10.0f}{r['x_dummy']:>9.2f}{r['env_share']:>11.0%}")
     if args.json is not None:
         settings = {"env": args.env, "many_from": args.many_from, "algos": args.algos, "ppo_steps": args.ppo_steps,
-                    "sac_steps": args.sac_steps}
+                    "sac_steps": args.sac_steps, "side_by_side": args.side_by_side}
         data = record(args.json, "train", {"settings": settings, "rows": rows}, machine)
         if args.readme is not None:
             write_readme(args.readme, data)

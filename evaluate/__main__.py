@@ -18,10 +18,10 @@ from pathlib import Path
 
 from dualarm_env import ROBOTS
 from dualarm_env.plugins import import_robot_modules
+from dualarm_env.records import provenance, read_block, write_blocks
 from dualarm_env.validation import writable_folder
 from evaluate import paper
 from evaluate.paper import RunSpec, execute, paper_runs, run_one
-from evaluate.records import provenance, read_block, write_blocks
 from evaluate.scenarios import PAPER_SCENARIOS
 from planners import planner_names
 from planners.planner_registry import is_planner

@@ -10,8 +10,8 @@ from pathlib import Path
 from tqdm import tqdm
 
 from dualarm_env import ROBOTS
+from dualarm_env.records import load_average, provenance
 from evaluate import figures
-from evaluate.records import load_average, provenance
 from evaluate.scenarios import CONTROL_DT, ON_TARGET, SETTLE_FRACTION, robot_with_scenario, run_scenario
 from planners import PLANNERS, planner_names
 from planners.planner_registry import is_planner

@@ -1,5 +1,10 @@
 """Fixtures shared by test modules."""
 
+import os
+
+if os.environ.get("PYTEST_XDIST_WORKER"):  # before numba is imported: its threads spin, and the workers share the cores
+    os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+
 import shutil
 from pathlib import Path
 

@@ -80,8 +80,11 @@ def test_vector_speed_rows_and_ratios(speed):
 def test_train_speed_times_every_path(tmp_path):
     path = tmp_path / "speed.json"
     bench("train_speed.py", "--env", MODULAR, "--many-from", "dualarm/Modular-v1", "--algos", "ppo", "--ppo-steps", 600,
-          json_path=path)
+          "--side-by-side", 2, json_path=path)
     rows = json.loads(path.read_text())["train"]["rows"]
+    pair = rows.pop("ppo batched, many envs, 2 side by side")
+    assert pair["steps_per_s"] == pytest.approx(sum(pair["per_run_steps_per_s"])) and len(pair["per_run_steps_per_s"]) == 2
+    assert pair["x_alone"] == pytest.approx(pair["steps_per_s"] / pair["alone_steps_per_s"])
     assert set(rows) == {"ppo dummy", "ppo batched", "ppo batched, many envs"}
     assert rows["ppo dummy"]["n_envs"] == 4 and rows["ppo batched, many envs"]["n_envs"] == 32
     for row in rows.values():

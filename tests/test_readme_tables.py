@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from dualarm_env.records import provenance, read_block, write_blocks
 from evaluate import paper
-from evaluate.records import provenance, read_block, write_blocks
 from evaluate.scenarios import _on_target
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -35,6 +35,7 @@ def _sweep(spec, *extra, timeout=600):
                           text=True, timeout=timeout)
 
 
+@pytest.mark.xdist_group("ray")  # one local Ray instance at a time (they share a temp dir)
 def test_local_and_ray_sweeps_give_identical_results(tmp_path):
     pytest.importorskip("ray")
     local = _sweep(_spec(tmp_path, "local.yml"), "--workers", "2")

@@ -150,7 +150,7 @@ def test_the_docs_options_table_is_the_declarations():
     """docs/training.md's table of config keys and flags is what ``python -m train options`` makes now."""
     from pathlib import Path
 
-    from evaluate.records import read_block
+    from dualarm_env.records import read_block
     from train.config import OPTIONS_TABLE, options_table
 
     page = (Path(__file__).resolve().parents[1] / "docs" / "training.md").read_text()

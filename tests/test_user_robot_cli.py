@@ -267,6 +267,7 @@ def test_sweep_trials_carry_the_imports(tmp_path, forget):
         [["collections", "examples.dual_iiwa", "json"]] * 2
 
 
+@pytest.mark.xdist_group("ray")  # one local Ray instance at a time (they share a temp dir)
 @pytest.mark.parametrize("backend", ["local", "ray"])
 def test_sweep_cli_passes_the_imports_to_its_workers(backend, tmp_path):
     """Each trial runs in a fresh process (a spawned pool worker, a Ray worker) that imports the modules."""

@@ -57,7 +57,7 @@ def options_main(argv) -> int:
     """Print the options table, or with ``--readme PATH`` write it between PATH's train options markers."""
     from pathlib import Path
 
-    from evaluate.records import write_blocks
+    from dualarm_env.records import write_blocks
     from train.config import OPTIONS_TABLE, options_table
 
     parser = argparse.ArgumentParser(prog="python -m train options", description=options_main.__doc__)

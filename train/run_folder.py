@@ -161,7 +161,7 @@ class RunFolder:
     def full_config(self) -> dict:
         """config.yml over the defaults: an older run's config lacks keys added since (it trained with
         their defaults)."""
-        from train.core import DEFAULTS
+        from train.config import DEFAULTS
 
         return {**DEFAULTS, **self.config()}
 
@@ -182,7 +182,7 @@ class RunFolder:
     def reproducing_command(self, seed="SEED") -> str:
         """The ``python -m train`` command that trains this run again from scratch, ``seed`` in place of
         its seed (default the placeholder ``SEED``: a group's command)."""
-        from train.core import command_of
+        from train.config import command_of
 
         return command_of({**self.full_config(), "seed": seed, "resume": False})
 

@@ -34,8 +34,9 @@ each: the same budget in steps for every method of one algorithm, on every robot
 resumes: the studies live in ``log_dir/optuna.journal``; a trial cut off by a stopped run is tried again
 with the same parameters, from its runs' checkpoints. ``--best PATH`` merges each study's best
 configuration into a tuned-hyperparameters file (``train/hyperparams/tuned.yml``: sweep methods name
-them as ``{tuned: NAME}``); ``--report-dir DIR`` writes every trial of every study (config, score, steps,
-wall-clock) as ``DIR/{study}.json`` and ``DIR/README.md``.
+them as ``{tuned: NAME}``); ``--report-dir DIR`` writes every trial of each study (config, score, steps,
+wall-clock) as ``DIR/{study}.json`` and a table of the folder's studies in ``DIR/README.md``. Both write a
+study only once it has all ``--trials`` trials.
 """
 
 from __future__ import annotations
@@ -45,6 +46,7 @@ import copy
 import hashlib
 import json
 import math
+import multiprocessing
 import os
 import shutil
 import sys
@@ -303,9 +305,10 @@ def work(spec: dict, name: str, env: str, method: dict, trials: int, threads: in
 
 
 def run_local(spec: dict, trials: int, workers: int) -> None:
+    """``workers`` fresh processes per study (spawned: a fork of a process that ran OpenMP is unsafe)."""
     threads = max(1, (os.cpu_count() or 1) // workers)
     for name, env, method in studies(spec):
-        with ProcessPoolExecutor(max_workers=workers) as pool:
+        with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
             done = [f.result() for f in [pool.submit(work, spec, name, env, method, trials, threads)
                                          for _ in range(workers)]]
         print(f"{name}: {max(done)} trials finished", flush=True)
@@ -369,7 +372,7 @@ def study_summary(spec: dict, name: str, env: str, method: dict) -> dict:
             "best": best, "trials": rows}
 
 
-def best_config(spec: dict, env: str, method: dict, summary: dict) -> dict | None:
+def best_config(env: str, method: dict, summary: dict) -> dict | None:
     """The best trial's train config keys (the method's config and its knob values), without seed or paths."""
     if summary["best"] is None:
         return None
@@ -387,10 +390,15 @@ def write_best(path: Path, entries: dict) -> None:
 
 
 def write_report(directory: Path, summaries: list[dict]) -> None:
+    """``DIR/{study}.json`` per study; ``DIR/README.md`` tables every study whose JSON the folder holds."""
     directory.mkdir(parents=True, exist_ok=True)
-    lines = ["# Tuning", "", "| study | finished | steps | wall-clock (h) | best score | best values |", "|---|---|---|---|---|---|"]
     for s in summaries:
         (directory / f"{s['study']}.json").write_text(json.dumps(s, indent=1) + "\n")
+    summaries = [json.loads(p.read_text()) for p in sorted(directory.glob("*.json"))]
+    intro = "Made by `python -m train tune FILE --trials N --report-dir DIR`: every study with all its trials finished."
+    lines = ["# Tuning", "", intro, "", "| study | finished | steps | wall-clock (h) | best score | best values |",
+             "|---|---|---|---|---|---|"]
+    for s in summaries:
         score, values = ("-", "-") if s["best"] is None else (f"{s['best']['score']:.1f}", json.dumps(s["best"]["values"]))
         lines.append(f"| {s['study']} | {s['finished']} | {s['steps']:,} | {s['wall_time'] / 3600:.2f} | {score} | {values} |")
     (directory / "README.md").write_text("\n".join(lines) + "\n")
@@ -433,12 +441,13 @@ def main(argv) -> int:
     for s in summaries:
         best = "-" if s["best"] is None else f"{s['best']['score']:.1f} {json.dumps(s['best']['values'])}"
         print(f"{s['study']:<40} {s['finished']:>3} trials {s['steps']:>10,} steps  best {best}")
-    if args.report_dir:
-        write_report(args.report_dir, summaries)
+    done = [(s, study) for s, study in zip(summaries, studies(spec)) if s["finished"] >= args.trials]
+    if args.report_dir and done:  # a study's trials are reported, and its best config chosen, once it has all
+        write_report(args.report_dir, [s for s, _ in done])
     if args.best:
         entries = {}
-        for s, (_, env, method) in zip(summaries, studies(spec)):
-            chosen = best_config(spec, env, method, s)
+        for s, (_, env, method) in done:
+            chosen = best_config(env, method, s)
             if chosen is not None:
                 entries.setdefault(env, {})[method["name"]] = chosen
         write_best(args.best, entries)

@@ -102,8 +102,8 @@ def update_readme(path: Path, rows: list[dict], comparisons=()) -> list[str]:
     """In the markdown file at ``path``, replace the lines between ``<!-- agents table ENV -->`` and the next
     ``<!-- /agents table -->`` by ENV's summary table and its comparisons (``summary_table``), and those between
     ``<!-- agents headline ENV -->`` and ``<!-- /agents headline -->`` by its short table (``headline_table``);
-    return the envs rewritten (``evaluate.records.write_blocks``)."""
-    from evaluate.records import write_blocks
+    return the envs rewritten (``dualarm_env.records.write_blocks``)."""
+    from dualarm_env.records import write_blocks
 
     envs = sorted({r["env"] for r in rows})
     blocks = {(README_TABLE[0].format(env=env_id), README_TABLE[1]): summary_table(rows, env_id, comparisons)[2:]

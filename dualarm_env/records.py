@@ -1,4 +1,4 @@
-"""Committed result files: on what machine and commit they were measured, and the README's tables made
+"""Committed result files: on what machine and commit they were measured, and the tables made
 from them, written between marker lines."""
 
 from __future__ import annotations
