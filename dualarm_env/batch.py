@@ -26,7 +26,7 @@ from dualarm_env.body import WORLD_MARGIN
 from dualarm_env.envelope import _apart
 from dualarm_env.kinematics import _chain_points, _min_pair_distance
 from dualarm_env.safety import KINDS
-from dualarm_env.world import _world_distances
+from dualarm_env.world import _world_bounds, _world_gate, distance_cache
 
 PHASE_FILTER, PHASE_STEP, PHASE_MONITOR = 0, 1, 2
 EVENT_NONE, EVENT_CONTACT, EVENT_SOLVE, EVENT_PHYSICS = 0, 1, 2, 3
@@ -42,9 +42,11 @@ class BatchState:
     """The sub-envs' state and the current control step's records, one row per sub-env; ``points*``,
     ``origins*``, ``axes*`` hold each sub-env's forward pass of the robot's whole envelope
     (``RobotSpec.enveloped``: the end effector, the key points, the covering spheres) at its current q,
-    shared by the monitor, the contact gate and a filter (``fk_valid``: computed at this q)."""
+    shared by the monitor, the contact gate and a filter (``fk_valid``: computed at this q), and ``world_*``
+    the distances of the whole-body ``world``'s pairs at that q, shared by the monitor's gate and the filter's
+    screen (``world_valid``: computed since the last forward pass; world.distance_cache)."""
 
-    def __init__(self, robot, num_envs: int):
+    def __init__(self, robot, num_envs: int, world=None):
         chain = robot.enveloped.kinematics
         n, (n1, n2) = robot.n, chain.dofs
         P1, P2 = (len(arm._point_frames) for arm in chain.arms)
@@ -65,6 +67,8 @@ class BatchState:
         self.origins1, self.axes1 = np.zeros((num_envs, n1, 3)), np.zeros((num_envs, n1, 3))
         self.origins2, self.axes2 = np.zeros((num_envs, n2, 3)), np.zeros((num_envs, n2, 3))
         self.fk_valid = np.zeros(num_envs, dtype=np.bool_)
+        self.world_valid = np.zeros(num_envs, dtype=np.bool_)
+        self.world_cache = distance_cache(robot, 0 if world is None else len(world), (num_envs,))
 
     def begin(self, mask, first_phase: int):
         """Start a control step for the sub-envs in ``mask``."""
@@ -82,7 +86,8 @@ class BatchState:
         """The flat tuple the kernels take (numba's parallel loops take no nested tuples)."""
         return (self.q, self.qdot, self.command, self.cmd, self.sim_time, self.running, self.substep, self.phase,
                 self.event, self.contact, self.counts, self.first, self.first_kind, self.min_distance, self.points1,
-                self.points2, self.origins1, self.axes1, self.origins2, self.axes2, self.fk_valid)
+                self.points2, self.origins1, self.axes1, self.origins2, self.axes2, self.fk_valid, self.world_valid,
+                *self.world_cache)
 
 
 def robot_constants(robot, physics_dt: float, n_substeps: int, terminate: bool, gate, dynamic: bool = False,
@@ -112,6 +117,18 @@ def forward(i, state, chain):
     _chain_points(q[i, :n1], fR1, fp1, ax1, pf1, pl1, p1[i], o1[i], z1[i])
     _chain_points(q[i, n1:], fR2, fp2, ax2, pf2, pl2, p2[i], o2[i], z2[i])
     valid[i] = True
+    state[21][i] = False  # the world's distances are of the last q
+
+
+@njit(cache=True)
+def world_distances(i, state, world):
+    """Sub-env i's distances of the world's pairs (``world._world_bounds``) at its q (after ``forward``),
+    evaluated once per q; returns (dist, exact) for ``_world_gate`` and ``_world_candidates``."""
+    valid, ref1, ref2, dist, exact = state[21], state[22][i], state[23][i], state[24][i], state[25][i]
+    if not valid[i]:
+        _world_bounds(state[14][i], state[15][i], *world, ref1, ref2, dist, exact)
+        valid[i] = True
+    return dist, exact
 
 
 @njit(cache=True)
@@ -150,7 +167,7 @@ def env_phases(i, state, robot, chain, next_phase):
     arms_possible = not collided and not _apart(p1[a:], r1, p2[b:], r2, margin)  # the covering spheres
     world_possible = False
     if world[0].shape[0] > 0:  # the world's pairs: SafetyMonitor._world_contact_possible
-        world_possible = _world_distances(p1, p2, *world, np.empty(0)) <= WORLD_MARGIN  # the smallest only
+        world_possible = _world_gate(p1, p2, *world, *world_distances(i, state, world), WORLD_MARGIN)
     if (arms_possible or world_possible) and contact[i] < 0:
         return EVENT_CONTACT
     kinds = contact[i] if arms_possible or world_possible else 0

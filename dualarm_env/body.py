@@ -29,12 +29,13 @@ from __future__ import annotations
 
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
 
 from dualarm_env.envelope import _mesh_vertices, _origin, collision_spheres
-from dualarm_env.world import Pieces, obstacles_of
+from dualarm_env.world import Pieces, SharedDistances, obstacles_of
 
 SAMPLES = 10_000
 ALWAYS_FRACTION = 0.95
@@ -298,6 +299,11 @@ class CollisionWorld:
     def arrays(self):
         """(pairs, radii, pieces): the kernels' input (world.py)."""
         return self.pairs, self._radii, self._pieces
+
+    @cached_property
+    def shared(self):
+        """The distances at one configuration that the env's monitor and its shield share (world.SharedDistances)."""
+        return SharedDistances(self)
 
     def signed_distances(self, p1, p2) -> np.ndarray:
         """Per pair (static pairs, then self pairs), d - rho (- rho') at the envelope's points p1, p2."""

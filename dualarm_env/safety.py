@@ -50,7 +50,6 @@ class SafetyMonitor:
         self.first = dict.fromkeys(KINDS)
         self.order: list[str] = []  # kinds in the order they first occurred
         self.min_distance = np.inf
-        self.min_body_distance = np.inf  # the world's pairs: smallest d - radii over the step (m)
         self.substeps = 0
 
     def check(self, q, min_distance: float, spheres=None) -> bool:
@@ -77,11 +76,9 @@ class SafetyMonitor:
 
     def _world_contact_possible(self, q) -> bool:
         """Whether some checked pair of the world (an arm sphere and a fixed link or an obstacle, two spheres
-        of one arm) comes within WORLD_MARGIN: else no such contact exists (the spheres cover every shape)."""
-        arms = self._envelope.state(q).arms
-        distances = self.world.signed_distances(arms[0].points, arms[1].points)
-        self.min_body_distance = min(self.min_body_distance, float(distances.min(initial=np.inf)))
-        return bool(distances.min(initial=np.inf) <= WORLD_MARGIN)
+        of one arm) comes within WORLD_MARGIN: else no such contact exists (the spheres cover every shape).
+        The distances at q are the ones the shield's next call screens (``CollisionWorld.shared``)."""
+        return self.world.shared.gate(self._envelope.state(q), WORLD_MARGIN)
 
     def _contact_possible(self, q, spheres) -> bool:
         return self.gate.possible(q) if spheres is None else self.gate.overlap(*spheres)

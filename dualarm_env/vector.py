@@ -122,7 +122,7 @@ class DualArmVectorEnv(VectorEnv):
         self.observation_layout = template.observation_layout
         n = self.robot.n
         self.qdot_max = template.qdot_max
-        self.state = batch.BatchState(self.robot, num_envs)
+        self.state = batch.BatchState(self.robot, num_envs, template.world)
         self._robot = batch.robot_constants(self.robot, template.physics_dt, template.n_substeps,
                                             template.terminate_on_violation, template.monitor.gate,
                                             template.mode == "dynamic", template.world)

@@ -11,7 +11,8 @@ Every arm sphere (the covering spheres of ``RobotSpec.enveloped``, centre p, rad
 against every static piece it may touch, and against the spheres of the links of its own arm it may touch
 (``CollisionWorld``: which pairs, from the allowed-collision matrix, dualarm_env/body.py). A pair keeps
 d - rho (- rho') >= ``clearance``; the rows of the shield (planners.contributors.BodyCollisionLimit) and the
-monitor's contact gate (safety.py) read the same distances (``_world_distances``).
+monitor's contact gate (safety.py) read the same distances, evaluated once per configuration and only where a
+bound from a reference configuration cannot decide (``_world_bounds``, ``SharedDistances``).
 
 Obstacles are given in the world frame as dicts (or ``Obstacle``s):
 
@@ -233,29 +234,169 @@ def _world_distances(p1, p2, pairs, radii, pieces, out):
     return smallest
 
 
+# --- the distances shared at one configuration: bounds from a reference, exact where a bound cannot tell ---------
+REFERENCE_RADIUS = 0.02  # m: a sphere this far from its reference centre makes every pair's distance new
+BOUND_TOL = 1e-9  # m: a bound decides only with this much to spare (far beyond the kernels' rounding)
+
+
+def distance_cache(robot, pairs: int, leading: tuple = ()) -> tuple:
+    """What ``_world_bounds`` keeps for one env (``leading``: (N,) for N sub-envs): each arm's reference sphere
+    centres and how far each has moved since, (points, 4); each pair's distance at the reference and its bound
+    or exact distance now, (2, pairs); whether now's is exact, (pairs,). No reference yet: every centre at inf."""
+    p1, p2 = (len(arm._point_frames) for arm in robot.enveloped.kinematics.arms)
+    size = max(1, pairs)
+    return (np.full((*leading, p1, 4), np.inf), np.full((*leading, p2, 4), np.inf), np.zeros((*leading, 2, size)),
+            np.zeros((*leading, size), dtype=np.bool_))
+
+
+class SharedDistances:
+    """One env's distances of a ``CollisionWorld``'s pairs (``CollisionWorld.shared``) at the configuration last
+    asked, shared by the monitor's gate and the shield's screen: ``at(state)`` (a state of the robot's
+    ``enveloped.kinematics``; the kinematics hands the same state for the same q) gives ``_world_bounds``'s
+    (dist, exact), evaluated once per state, exact where a reader needed it."""
+
+    def __init__(self, world):
+        self.world = world
+        self.cache = distance_cache(world.robot, len(world))
+        self._state = None
+
+    def at(self, state):
+        if state is not self._state:
+            arms = state.arms
+            _world_bounds(arms[0].points, arms[1].points, *self.world.arrays(), *self.cache)
+            self._state = state  # held: its identity cannot pass to another state
+        return self.cache[2], self.cache[3]
+
+    def gate(self, state, margin: float) -> bool:
+        """Whether some pair comes within ``margin`` at ``state`` (``_world_gate``)."""
+        arms = state.arms
+        return bool(_world_gate(arms[0].points, arms[1].points, *self.world.arrays(), *self.at(state), margin))
+
+
 @njit(cache=True)
-def _world_candidates(p1, o1, f1, p2, o2, f2, pairs, radii, pieces, clearance, K, lb, ub, screen, vmax, s1, s2,
-                      candidates):
+def _moved(points, reference):
+    """How far each point is from its reference centre (into column 3); returns the farthest."""
+    farthest = 0.0
+    for k in range(points.shape[0]):
+        d0, d1, d2 = points[k, 0] - reference[k, 0], points[k, 1] - reference[k, 1], points[k, 2] - reference[k, 2]
+        reference[k, 3] = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        farthest = max(farthest, reference[k, 3])
+    return farthest
+
+
+@njit(cache=True)
+def _world_bounds(p1, p2, pairs, radii, pieces, ref1, ref2, dist, exact):
+    """Every pair's distance at p1, p2 as a lower bound (``dist[1]``, ``exact`` False), the distance at the
+    reference minus how far its points moved since: each distance of ``_pair_geometry`` is 1-Lipschitz in each
+    point (a face's n.x - o with |n| = 1, a segment's distance, two points' distance). When a sphere moved more
+    than REFERENCE_RADIUS (or there is no reference) every pair is evaluated exactly and p1, p2 become the
+    reference. The monitor's gate and the shield's screen then evaluate only the pairs a bound cannot decide
+    (``_exact_distance``)."""
+    if not max(_moved(p1, ref1), _moved(p2, ref2)) <= REFERENCE_RADIUS:  # no reference: inf (nan: exact too)
+        for r in range(pairs.shape[0]):
+            dist[0, r] = dist[1, r] = _pair_geometry(r, p1, p2, pairs, radii, pieces)[3]
+            exact[r] = True
+        for ref, points in ((ref1, p1), (ref2, p2)):
+            for k in range(points.shape[0]):
+                ref[k, 0], ref[k, 1], ref[k, 2], ref[k, 3] = points[k, 0], points[k, 1], points[k, 2], 0.0
+        return
+    for r in range(pairs.shape[0]):  # scalar reads only: an array chosen per pair would cost reference counts
+        k, m = pairs[r, 1], pairs[r, 3]
+        if pairs[r, 0] == 0:
+            moved = ref1[k, 3] + (ref1[m, 3] if m >= 0 else 0.0)
+        else:
+            moved = ref2[k, 3] + (ref2[m, 3] if m >= 0 else 0.0)
+        dist[1, r] = dist[0, r] - moved
+        exact[r] = False
+
+
+@njit(cache=True, inline="always")
+def _evaluate(r, p1, p2, pairs, radii, pieces, dist, exact):
+    """Pair r's exact distance now (``_pair_geometry``) in place of its bound. Called only where needed
+    (``if not exact[r]``): an inlined call taking arrays costs their reference counts each time."""
+    dist[1, r] = _pair_geometry(r, p1, p2, pairs, radii, pieces)[3]
+    exact[r] = True
+
+
+@njit(cache=True)
+def _world_gate(p1, p2, pairs, radii, pieces, dist, exact, margin):
+    """Whether some pair's distance (``_world_distances``) is <= margin, from the bounds of ``_world_bounds``
+    (a pair whose bound exceeds the margin by BOUND_TOL is apart)."""
+    for r in range(pairs.shape[0]):
+        if dist[1, r] > margin + BOUND_TOL:
+            continue
+        if not exact[r]:
+            _evaluate(r, p1, p2, pairs, radii, pieces, dist, exact)
+        if dist[1, r] <= margin:
+            return True
+    return False
+
+
+@njit(cache=True)
+def _world_candidates(p1, o1, f1, p2, o2, f2, pairs, radii, pieces, dist, exact, reach1, reach2, clearance, K, lb, ub,
+                      screen, vmax, s1, s2, candidates):
     """The world's pairs whose row a velocity in [lb, ub] might violate, by the certified pre-screen (1): a pair
     whose points' speed bounds (s_k, + s_m for a pair of one arm's points) cannot close K (d - clearance) is
-    dropped. No Jacobian is needed. Writes their indices to ``candidates``; returns how many (every pair
-    unscreened)."""
+    dropped. No Jacobian is needed. The distances are ``_world_bounds``'s at p1, p2; each arm's ``reach``
+    (per joint, the longest ``joint_point_lengths``) bounds every s_k by sum_j reach_j vmax_j without a root,
+    so a pair whose bound keeps K (d - clearance - BOUND_TOL) above it is dropped at once; the others get
+    their exact distance, their points' exact bounds (once per point) and the screen's own arithmetic.
+    Writes their indices to ``candidates``; returns how many (every pair unscreened)."""
     n1 = o1.shape[0]
+    if not screen:
+        for r in range(pairs.shape[0]):
+            candidates[r] = r
+        return pairs.shape[0]
+    u1, u2 = 0.0, 0.0
     for j in range(lb.shape[0]):
         vmax[j] = max(abs(lb[j]), abs(ub[j]))
-    _speed_bounds(p1, o1, f1, vmax[:n1], s1)
-    _speed_bounds(p2, o2, f2, vmax[n1:], s2)
+        if j < n1:
+            u1 += reach1[j] * vmax[j]
+        else:
+            u2 += reach2[j - n1] * vmax[j]
+    for k in range(s1.shape[0]):  # each point's exact bound, once needed
+        s1[k] = -1.0
+    for k in range(s2.shape[0]):
+        s2[k] = -1.0
     count = 0
     for r in range(pairs.shape[0]):
-        arm, k, m, d, _, _, _ = _pair_geometry(r, p1, p2, pairs, radii, pieces)
-        if arm == 0:
+        arm, k, m = pairs[r, 0], pairs[r, 1], pairs[r, 3]
+        if (u1 if arm == 0 else u2) * (2.0 if m >= 0 else 1.0) <= K * (dist[1, r] - clearance - BOUND_TOL):
+            continue
+        if not exact[r]:
+            _evaluate(r, p1, p2, pairs, radii, pieces, dist, exact)
+        if arm == 0:  # the speed bounds, inline (a helper taking the arrays would cost reference counts)
+            if s1[k] < 0.0:
+                s1[k] = _speed_bound(k, p1, o1, f1, vmax, 0)
+            if m >= 0 and s1[m] < 0.0:
+                s1[m] = _speed_bound(m, p1, o1, f1, vmax, 0)
             speed = s1[k] + (s1[m] if m >= 0 else 0.0)
         else:
+            if s2[k] < 0.0:
+                s2[k] = _speed_bound(k, p2, o2, f2, vmax, n1)
+            if m >= 0 and s2[m] < 0.0:
+                s2[m] = _speed_bound(m, p2, o2, f2, vmax, n1)
             speed = s2[k] + (s2[m] if m >= 0 else 0.0)
-        if not screen or speed > K * (d - clearance):
+        if speed > K * (dist[1, r] - clearance):
             candidates[count] = r
             count += 1
     return count
+
+
+@njit(cache=True, inline="always")
+def _keep_row(G, h, scale, ids, count, rhs, reach, norm, screen, row_id):
+    """The tail of eq. (7)'s row ``count`` (its n entries in G, their squared norm ``norm``): dropped (2) when
+    ``screen`` and no velocity in the box violates it (``reach`` <= rhs, exact), else written unit-norm with its
+    scale and id. Returns the next row."""
+    if screen and reach <= rhs:
+        return count
+    norm = max(math.sqrt(norm), 1e-12)
+    for j in range(G.shape[1]):
+        G[count, j] /= norm
+    h[count] = rhs / norm
+    scale[count] = norm
+    ids[count] = row_id
+    return count + 1
 
 
 @njit(cache=True)
@@ -284,24 +425,22 @@ def _world_rows(p1, J1, p2, J2, pairs, radii, pieces, clearance, K, lb, ub, scre
             G[count, offset + j] = g
             reach += max(g * lb[offset + j], g * ub[offset + j])
             norm += g * g
-        if screen and reach <= rhs:
-            continue  # (2): exact
-        norm = max(math.sqrt(norm), 1e-12)
-        for j in range(n):
-            G[count, j] /= norm
-        h[count] = rhs / norm
-        scale[count] = norm
-        ids[count] = id_offset + r
-        count += 1
+        count = _keep_row(G, h, scale, ids, count, rhs, reach, norm, screen, id_offset + r)
     return count - start
+
+
+@njit(cache=True, inline="always")
+def _speed_bound(k, points, origins, counts, vmax, offset):
+    """Point k's bound of ``_speed_bounds``, its joints' vmax from vmax[offset] on."""
+    total = 0.0
+    for j in range(counts[k]):
+        d0, d1, d2 = points[k, 0] - origins[j, 0], points[k, 1] - origins[j, 1], points[k, 2] - origins[j, 2]
+        total += math.sqrt(d0 * d0 + d1 * d1 + d2 * d2) * vmax[offset + j]
+    return total
 
 
 @njit(cache=True)
 def _speed_bounds(points, origins, counts, vmax, out):
     """|J_k qdot| <= sum over the joints that move point k of ||p_k - o_j|| vmax_j (unit axes)."""
     for k in range(points.shape[0]):
-        total = 0.0
-        for j in range(counts[k]):
-            d0, d1, d2 = points[k, 0] - origins[j, 0], points[k, 1] - origins[j, 1], points[k, 2] - origins[j, 2]
-            total += math.sqrt(d0 * d0 + d1 * d1 + d2 * d2) * vmax[j]
-        out[k] = total
+        out[k] = _speed_bound(k, points, origins, counts, vmax, 0)

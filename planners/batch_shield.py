@@ -19,7 +19,15 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from dualarm_env.batch import EVENT_NONE, EVENT_SOLVE, PHASE_FILTER, PHASE_STEP, env_phases, forward
+from dualarm_env.batch import (
+    EVENT_NONE,
+    EVENT_SOLVE,
+    PHASE_FILTER,
+    PHASE_STEP,
+    env_phases,
+    forward,
+    world_distances,
+)
 from dualarm_env.filters import MODES
 from dualarm_env.kinematics import _point_jacobians
 from dualarm_env.world import _world_candidates, _world_rows
@@ -64,7 +72,7 @@ def _filter(i, state, chain, consts, buffers, logs):
     (f1, f2, lower, upper, qdot_max, alpha, clearance, rho1, rho2, K, squared, screen, weight, exact,
      prio, margin, L, epsilon, r_scale, max_steps, tol, check_every, lengths1, lengths2, dynamic, reach,
      safe_within) = consts[:27]
-    world, (body_clearance, body_K, body_offset) = consts[27:30], consts[30:33]  # flat: prange takes no nesting
+    world, (body_clearance, body_K, body_offset, reach1, reach2) = consts[27:30], consts[30:35]  # flat: no nesting
     (lbs, ubs, Gs, hs, scales, idss, rows, dists, vmaxs, s1s, s2s, cands, warm_qdot, warm_by_id, has_warm, kind,
      last, has_last, world_cands, world_s1, world_s2) = buffers
     n = q.shape[0]
@@ -88,9 +96,10 @@ def _filter(i, state, chain, consts, buffers, logs):
         count = _collision_candidates(k1, o1, f1[1:], k2, o2, f2[1:], lb, ub, clearance, rho1, rho2, K, squared,
                                       screen, dists[i], vmaxs[i], s1s[i], s2s[i], cands[i])
     body = 0  # the whole-body rows' candidates (BodyCollisionLimit), by the same pre-screen
-    if world[0].shape[0] > 0:
-        body = _world_candidates(p1, o1, f1, p2, o2, f2, *world, body_clearance, body_K, lb, ub, screen, vmaxs[i],
-                                 world_s1[i], world_s2[i], world_cands[i])
+    if world[0].shape[0] > 0:  # at the distances the env's monitor evaluated at this q (the same world)
+        body = _world_candidates(p1, o1, f1, p2, o2, f2, *world, *world_distances(i, state, world), reach1, reach2,
+                                 body_clearance, body_K, lb, ub, screen, vmaxs[i], world_s1[i], world_s2[i],
+                                 world_cands[i])
     p = 0
     if not screen or count > 0 or body > 0:  # some row may bind: compose the rows (their Jacobians only now)
         J1, J2 = _point_jacobians(p1, o1, z1, f1), _point_jacobians(p2, o2, z2, f2)
@@ -160,11 +169,14 @@ def _advance(state, robot, chain, consts, buffers, logs):
         _run(i, state, robot, chain, consts, buffers, logs)
 
 
-def compilable(shield, kinematics=None) -> bool:
+def compilable(shield, kinematics=None, world=None) -> bool:
     """Whether ``shield`` is one ``BatchShield`` can run: the built-in recipe, a known mode, the RNN in
-    converged mode without noise or an exact backend, no deadline, and (when given) ``kinematics``, the
-    chain the env evaluates, the one the shield evaluates."""
+    converged mode without noise or an exact backend, no deadline, (when given) ``kinematics``, the
+    chain the env evaluates, the one the shield evaluates, and whole-body rows only of the env's ``world``
+    (whose distances the env's monitor evaluates for both)."""
     if kinematics is not None and not _same_chain(kinematics, shield.kinematics):
+        return False
+    if shield.body is not None and shield.body.world is not world:
         return False
     recipe = is_shield_recipe(shield.builder, body=True)
     solver = shield.solver
@@ -222,13 +234,15 @@ class BatchShield:
     @staticmethod
     def _world(shield):
         """The whole-body rows' constants: the world's arrays (body.CollisionWorld; none: no pair), their
-        clearance and gain in the shield's mode, and their first row id (after eq. 7's arm pairs)."""
+        clearance and gain in the shield's mode, their first row id (after eq. 7's arm pairs) and each arm's
+        reach per joint (``BodyCollisionLimit.reach``)."""
         body, offset = shield.body, shield.collision.ineq_capacity
         if body is None:
             from dualarm_env.body import CollisionWorld
 
-            return *CollisionWorld(shield._spec, whole_body=False).arrays(), 0.0, 1.0, offset
-        return *body.world.arrays(), float(body.clearance), float(body.gain(shield.dt)), offset
+            none = np.zeros(shield.robot.n)
+            return *CollisionWorld(shield._spec, whole_body=False).arrays(), 0.0, 1.0, offset, none, none
+        return *body.world.arrays(), float(body.clearance), float(body.gain(shield.dt)), offset, *body.reach
 
     def reset(self, mask, state=None):
         """Forget the warm start of the sub-envs in ``mask`` (``Shield.reset``)."""

@@ -119,7 +119,9 @@ class Shield:
         bodies = [c for c in self.builder.contributors if isinstance(c, BodyCollisionLimit)]
         self.body = bodies[0] if bodies else None
         # the built-in recipe (no extra contributors): its fast path is one compiled call
-        self._lengths = tuple(map(joint_point_lengths, self.kinematics.arms)) if is_shield_recipe(self.builder) else None
+        recipe = is_shield_recipe(self.builder, body=True)
+        self._lengths = tuple(map(joint_point_lengths, self.kinematics.arms)) if recipe else None
+        self._no_body = BodyCollisionLimit.no_fast_path_args(self._spec) if recipe and self.body is None else None
         self._clearance = self.collision.clearance
         if self.mode is not None:
             self.set_mode(self.mode)
@@ -222,12 +224,14 @@ class Shield:
         if self._lengths is None:
             return self.builder.box_if_free(state, self.dt, out)
         (arm1, arm2), limit, motor, collision = state.arms, self.limit, self.motor, self.collision
+        body = self._no_body if self.body is None else self.body.fast_path_args(state, self.dt)
+        screen = collision.screen and (self.body is None or self.body.screen)  # else rows always: no fast path
         return _shield_box_optimum(
             self.objective.target, state.q, limit.q_lower, limit.q_upper, limit.qdot_max, limit.alpha, motor.active,
             motor.qdot, motor.acceleration, self.dt, arm1.points, arm1.joint_origins, arm1.joint_axes,
             arm1.joint_counts, arm2.points, arm2.joint_origins, arm2.joint_axes, arm2.joint_counts, collision.clearance,
-            collision.rho1, collision.rho2, collision.gain(self.dt), collision.squared, collision.screen,
-            *self._lengths, collision.fast_path_buffers, self.builder._box_lb, self.builder._box_ub, out)
+            collision.rho1, collision.rho2, collision.gain(self.dt), collision.squared, screen,
+            *self._lengths, collision.fast_path_buffers, *body, self.builder._box_lb, self.builder._box_ub, out)
 
     def filter(self, state, qdot_nominal):
         """Safe velocity at the env's ``state`` (a FilterState: q, qdot, qdot_max, dt, mode); returns
@@ -243,7 +247,8 @@ class Shield:
         whose forward pass the env shares with the filter (the robot's envelope)."""
         if state is not None:
             self.reset(state)
-        return BatchShield(self, num_envs) if compilable(self, kinematics) else None
+        world = getattr(state, "world", None) if state is not None else self.world
+        return BatchShield(self, num_envs) if compilable(self, kinematics, world) else None
 
     def _set_velocity(self, qdot):
         """Dynamic mode: the motors' reach is centred on the last command (the velocity they track); the

@@ -120,6 +120,64 @@ def test_piece_distances_are_never_more_than_the_true_ones():
     assert d == pytest.approx(0.05) and (u0, u1, u2) == pytest.approx((0, 0, -1))
 
 
+@pytest.mark.parametrize("robot, obstacles", [
+    ("baxter", ({"shape": "box", "position": [0.55, -0.45, 0.75], "half_extents": [0.2, 0.2, 0.02]},
+                {"shape": "capsule", "start": [0.6, 0.3, 0.8], "end": [0.7, 0.4, 1.1], "radius": 0.05})),
+    ("modular", ({"shape": "sphere", "position": [0.4, 0, 0.9], "radius": 0.05},)),
+])
+def test_the_shared_distances_decide_as_every_pair_evaluated(robot, obstacles):
+    """The monitor's gate and the shield's screen read bounds from a reference configuration and evaluate a
+    pair only where a bound cannot tell (world._world_bounds): along a random walk of small and large moves,
+    each bound is below the pair's distance, and the gate and the candidates are those of every pair
+    evaluated exactly (``_world_distances``, ``_speed_bounds``), at margins and gains set on the boundary."""
+    from dualarm_env.world import (
+        _speed_bounds,
+        _world_bounds,
+        _world_candidates,
+        _world_distances,
+        _world_gate,
+        distance_cache,
+    )
+    from planners.contributors import BodyCollisionLimit
+
+    spec = get_robot(robot)
+    world = CollisionWorld(spec, obstacles=obstacles)
+    arrays, cache = world.arrays(), distance_cache(spec, len(world))
+    pairs, reach = world.pairs, BodyCollisionLimit(world, 1.0).reach
+    kinematics, (lower, upper, qdot_max) = spec.enveloped.kinematics, spec.limits
+    n, n1 = spec.n, kinematics.dofs[0]
+    rng = np.random.default_rng(0)
+    q, exact_evaluations = rng.uniform(lower, upper), 0
+    for t in range(600):
+        q = rng.uniform(lower, upper) if t % 97 == 0 else np.clip(q + rng.normal(0, 0.004, n), lower, upper)
+        arms = kinematics.state(q).arms
+        p1, p2 = arms[0].points, arms[1].points
+        d = np.zeros(len(world))
+        smallest = _world_distances(p1, p2, *arrays, d)
+        for margin in (smallest, np.nextafter(smallest, -np.inf), 0.002):
+            _world_bounds(p1, p2, *arrays, *cache)
+            dist, exact = cache[2], cache[3]
+            assert np.all(dist[1, :len(d)] <= d + 1e-12)
+            assert _world_gate(p1, p2, *arrays, dist, exact, margin) == (smallest <= margin)
+        vmax = rng.uniform(0.1, 1.0) * qdot_max
+        s1, s2 = np.zeros(len(p1)), np.zeros(len(p2))
+        _speed_bounds(p1, arms[0].joint_origins, arms[0].joint_counts, vmax[:n1], s1)
+        _speed_bounds(p2, arms[1].joint_origins, arms[1].joint_counts, vmax[n1:], s2)
+        s = np.where(pairs[:, 0] == 0, s1[pairs[:, 1]], s2[pairs[:, 1]])
+        s = s + np.where(pairs[:, 3] < 0, 0.0, np.where(pairs[:, 0] == 0, s1[pairs[:, 3]], s2[pairs[:, 3]]))
+        r = rng.integers(len(d))  # a gain that puts pair r exactly on the screen's boundary, and a random one
+        for clearance, K in ((0.005, rng.uniform(1, 300)), (d[r] - 1e-3, s[r] / 1e-3)):
+            want = np.flatnonzero(s > K * (d - clearance))
+            _world_bounds(p1, p2, *arrays, *cache)
+            out, scratch = np.zeros(len(d), dtype=np.int64), (np.zeros(n), np.zeros(len(p1)), np.zeros(len(p2)))
+            count = _world_candidates(p1, arms[0].joint_origins, arms[0].joint_counts, p2, arms[1].joint_origins,
+                                      arms[1].joint_counts, *arrays, *cache[2:], *reach, clearance, K, -vmax, vmax,
+                                      True, *scratch, out)
+            np.testing.assert_array_equal(out[:count], want)
+        exact_evaluations += int(cache[3].sum())
+    assert exact_evaluations < 0.5 * 600 * len(world)  # the bounds decided most pairs
+
+
 def _judged(env, checked, obstacles, action, steps):
     """Per physics step (one per env step), (the env's reported kinds, the oracle's) for a constant or
     state-dependent action, unshielded; the oracle sees the same q."""
