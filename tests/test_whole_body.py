@@ -147,7 +147,7 @@ def test_the_shared_distances_decide_as_every_pair_evaluated(robot, obstacles):
     kinematics, (lower, upper, qdot_max) = spec.enveloped.kinematics, spec.limits
     n, n1 = spec.n, kinematics.dofs[0]
     rng = np.random.default_rng(0)
-    q, exact_evaluations = rng.uniform(lower, upper), 0
+    q, bounded = rng.uniform(lower, upper), 0
     for t in range(600):
         q = rng.uniform(lower, upper) if t % 97 == 0 else np.clip(q + rng.normal(0, 0.004, n), lower, upper)
         arms = kinematics.state(q).arms
@@ -159,6 +159,7 @@ def test_the_shared_distances_decide_as_every_pair_evaluated(robot, obstacles):
             dist, exact = cache[2], cache[3]
             assert np.all(dist[1, :len(d)] <= d + 1e-12)
             assert _world_gate(p1, p2, *arrays, dist, exact, margin) == (smallest <= margin)
+        bounded += int(np.sum(~exact[:len(d)]))  # pairs the gate at 2 mm left to their bounds
         vmax = rng.uniform(0.1, 1.0) * qdot_max
         s1, s2 = np.zeros(len(p1)), np.zeros(len(p2))
         _speed_bounds(p1, arms[0].joint_origins, arms[0].joint_counts, vmax[:n1], s1)
@@ -174,8 +175,7 @@ def test_the_shared_distances_decide_as_every_pair_evaluated(robot, obstacles):
                                       arms[1].joint_counts, *arrays, *cache[2:], *reach, clearance, K, -vmax, vmax,
                                       True, *scratch, out)
             np.testing.assert_array_equal(out[:count], want)
-        exact_evaluations += int(cache[3].sum())
-    assert exact_evaluations < 0.5 * 600 * len(world)  # the bounds decided most pairs
+    assert bounded > 0.5 * 600 * len(world)  # the bounds decided most pairs
 
 
 def _judged(env, checked, obstacles, action, steps):
