@@ -380,15 +380,14 @@ def _screen_by_reach(p1, o1, f1, p2, o2, f2, lb, ub, clearance, rho1, rho2, K, v
 @njit(cache=True)
 def _shield_box_optimum(target, q, q_lower, q_upper, qdot_max, alpha, motor_active, center, acceleration, dt, p1, o1,
                         z1, f1, p2, o2, z2, f2, clearance, rho1, rho2, K, squared, screen, lengths1, lengths2, scratch,
-                        world, world_scratch, lb, ub, out):
+                        lb, ub, out):
     """The shield recipe's fast path (``ProblemBuilder.box_if_free`` over ``NearestVelocity(target)``,
-    ``EscapeVelocityLimit``, ``MotorLimit``, ``CollisionLimit`` and ``BodyCollisionLimit``) in one call, with
-    the same kernels: eq. (10)'s box, narrowed to the motors' one-step reach around ``center`` when
+    ``EscapeVelocityLimit``, ``MotorLimit`` and ``CollisionLimit``) in one call, with the same kernels in the
+    same order: eq. (10)'s box, narrowed to the motors' one-step reach around ``center`` when
     ``motor_active``; the pre-screen (1) (``_screen_by_reach``, or ``_collision_candidates`` for the
-    squared metric); the exact screen (2) of the pairs it keeps (``_collision_rows``); then the same two
-    screens of the whole-body pairs (``world``: ``BodyCollisionLimit.fast_path_args``, no pair without a
-    body). True: no row can bind and clip(target, lb, ub) is in ``out``. ``p*``, ``o*``, ``z*``, ``f*``: each
-    arm's points (row 0 the end effector), joint origins, axes and joint counts."""
+    squared metric); the exact screen (2) of the pairs it keeps (``_collision_rows``). True: no row can bind
+    and clip(target, lb, ub) is in ``out``. ``p*``, ``o*``, ``z*``, ``f*``: each arm's points (row 0 the end
+    effector), joint origins, axes and joint counts."""
     for j in range(q.shape[0]):
         lb[j], ub[j] = -np.inf, np.inf
     _escape_bounds(q, q_lower, q_upper, qdot_max, alpha, lb, ub)
@@ -409,16 +408,6 @@ def _shield_box_optimum(target, q, q_lower, q_upper, qdot_max, alpha, motor_acti
         if _collision_rows(k1, J1[1:], k2, J2[1:], candidates, count, lb, ub, clearance, rho1, rho2, K, squared,
                            True, G, h, scale, ids, 0, 0):
             return False
-    pairs, radii, pieces, dist, exact, reach1, reach2, body_clearance, body_K = world
-    if pairs.shape[0] > 0:
-        vmax, s1, s2, candidates, G, h, scale, ids = world_scratch
-        count = _world_candidates(p1, o1, f1, p2, o2, f2, pairs, radii, pieces, dist, exact, reach1, reach2,
-                                  body_clearance, body_K, lb, ub, True, vmax, s1, s2, candidates)
-        if count:
-            J1, J2 = _point_jacobians(p1, o1, z1, f1), _point_jacobians(p2, o2, z2, f2)
-            if _world_rows(p1, J1, p2, J2, pairs, radii, pieces, body_clearance, body_K, lb, ub, True, candidates,
-                           count, G, h, scale, ids, 0, 0):
-                return False
     _clip_into(target, lb, ub, out)
     return True
 
@@ -598,22 +587,6 @@ class BodyCollisionLimit(Contributor):
             return 0
         return _world_rows(arm1.points, arm1.jacobians, arm2.points, arm2.jacobians, *arrays, self.clearance, K, lb, ub,
                            screen, self._candidates, count, G, h, scale, ids, start, id_offset)
-
-    def fast_path_args(self, state, dt: float) -> tuple:
-        """(world, world_scratch) of ``_shield_box_optimum`` at ``state`` (one of ``kinematics``'s)."""
-        world = (*self.world.arrays(), *self.world.shared.at(state), *self.reach, self.clearance, self.gain(dt))
-        return world, (self._vmax, self._s1, self._s2, self._candidates, *self._scratch)
-
-    @staticmethod
-    def no_fast_path_args(robot: RobotSpec) -> tuple:
-        """``fast_path_args`` of no body: no pair."""
-        from dualarm_env.body import CollisionWorld
-
-        sizes = [len(arm._point_frames) for arm in robot.enveloped.kinematics.arms]
-        none, n = CollisionWorld(robot, whole_body=False), robot.n
-        world = (*none.arrays(), np.zeros((2, 1)), np.zeros(1, dtype=np.bool_), np.zeros(n), np.zeros(n), 0.0, 1.0)
-        return world, (np.zeros(n), np.zeros(sizes[0]), np.zeros(sizes[1]), np.zeros(1, dtype=np.int64),
-                       np.zeros((1, n)), np.zeros(1), np.ones(1), np.zeros(1, dtype=np.int64))
 
     def narrow_box(self, state, dt, lb, ub):
         """No row can bind in [lb, ub] (both screens drop every pair)."""

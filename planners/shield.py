@@ -121,7 +121,6 @@ class Shield:
         # the built-in recipe (no extra contributors): its fast path is one compiled call
         recipe = is_shield_recipe(self.builder, body=True)
         self._lengths = tuple(map(joint_point_lengths, self.kinematics.arms)) if recipe else None
-        self._no_body = BodyCollisionLimit.no_fast_path_args(self._spec) if recipe and self.body is None else None
         self._clearance = self.collision.clearance
         if self.mode is not None:
             self.set_mode(self.mode)
@@ -218,20 +217,21 @@ class Shield:
         """The fast path (``ProblemBuilder.box_if_free``) for the problem ``problem(q, a)`` would build: True
         with its optimum, clip(a), in ``out`` when no row can bind at q (call ``_set_velocity`` first). The
         built-in recipe's in one compiled call (``_shield_box_optimum``: the same answer, without a numba
-        dispatch per contributor)."""
+        dispatch per contributor), then the whole-body rows' (``BodyCollisionLimit.narrow_box``)."""
         self.objective.target[:] = a
         state = self.kinematics.state(q)
         if self._lengths is None:
             return self.builder.box_if_free(state, self.dt, out)
         (arm1, arm2), limit, motor, collision = state.arms, self.limit, self.motor, self.collision
-        body = self._no_body if self.body is None else self.body.fast_path_args(state, self.dt)
-        screen = collision.screen and (self.body is None or self.body.screen)  # else rows always: no fast path
-        return _shield_box_optimum(
+        free = _shield_box_optimum(
             self.objective.target, state.q, limit.q_lower, limit.q_upper, limit.qdot_max, limit.alpha, motor.active,
             motor.qdot, motor.acceleration, self.dt, arm1.points, arm1.joint_origins, arm1.joint_axes,
             arm1.joint_counts, arm2.points, arm2.joint_origins, arm2.joint_axes, arm2.joint_counts, collision.clearance,
-            collision.rho1, collision.rho2, collision.gain(self.dt), collision.squared, screen,
-            *self._lengths, collision.fast_path_buffers, *body, self.builder._box_lb, self.builder._box_ub, out)
+            collision.rho1, collision.rho2, collision.gain(self.dt), collision.squared, collision.screen,
+            *self._lengths, collision.fast_path_buffers, self.builder._box_lb, self.builder._box_ub, out)
+        # the whole-body rows' two screens in the same box (at the distances the env's monitor evaluated at q)
+        return free and (self.body is None or self.body.narrow_box(state, self.dt, self.builder._box_lb,
+                                                                   self.builder._box_ub))
 
     def filter(self, state, qdot_nominal):
         """Safe velocity at the env's ``state`` (a FilterState: q, qdot, qdot_max, dt, mode); returns
