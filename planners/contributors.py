@@ -17,8 +17,8 @@ from numba import njit
 
 from dualarm_env.kinematics import _point_jacobians
 from dualarm_env.robots import RobotSpec
+from dualarm_env.world import _keep_row, _world_candidates, _world_rows
 from dualarm_env.world import _speed_bounds as _point_speed_bounds
-from dualarm_env.world import _world_candidates, _world_rows
 from planners.parameters import parameters_of
 from planners.problem import BOUNDS, COLLISION_METRICS, OBJECTIVE, ROWS
 
@@ -439,15 +439,7 @@ def _collision_rows(p1, J1, p2, J2, candidates, n_candidates, lb, ub, clearance,
             G[count, n1 + j] = g
             reach += max(g * lb[n1 + j], g * ub[n1 + j])
             norm += g * g
-        if screen and reach <= rhs:
-            continue  # (2): exact
-        norm = max(np.sqrt(norm), 1e-12)
-        for j in range(n):
-            G[count, j] /= norm
-        h[count] = rhs / norm
-        scale[count] = norm
-        ids[count] = id_offset + candidates[c]
-        count += 1
+        count = _keep_row(G, h, scale, ids, count, rhs, reach, norm, screen, id_offset + candidates[c])
     return count - start
 
 
@@ -573,6 +565,8 @@ class BodyCollisionLimit(Contributor):
         self.clearance = world.clearance
         self.max_gain = np.inf
         self.ineq_capacity = len(world)
+        #: per arm and joint, the longest distance from the joint to a sphere it moves (``joint_point_lengths``)
+        self.reach = tuple(joint_point_lengths(arm).max(axis=0, initial=0.0) for arm in self.kinematics.arms)
         n = world.robot.n
         sizes = [len(arm._point_frames) for arm in self.kinematics.arms]
         self._vmax, self._s1, self._s2 = np.zeros(n), np.zeros(sizes[0]), np.zeros(sizes[1])
@@ -584,11 +578,11 @@ class BodyCollisionLimit(Contributor):
         return min(self.K, 1.0 / dt, self.max_gain)
 
     def _rows(self, state, lb, ub, dt, screen, G, h, scale, ids, start, id_offset) -> int:
-        arm1, arm2 = self.kinematics.state(state.q).arms
-        arrays, K = self.world.arrays(), self.gain(dt)
+        state = self.kinematics.state(state.q)
+        (arm1, arm2), arrays, K = state.arms, self.world.arrays(), self.gain(dt)
         count = _world_candidates(arm1.points, arm1.joint_origins, arm1.joint_counts, arm2.points, arm2.joint_origins,
-                                  arm2.joint_counts, *arrays, self.clearance, K, lb, ub, screen, self._vmax, self._s1,
-                                  self._s2, self._candidates)
+                                  arm2.joint_counts, *arrays, *self.world.shared.at(state), *self.reach,
+                                  self.clearance, K, lb, ub, screen, self._vmax, self._s1, self._s2, self._candidates)
         if not count:  # the Jacobians are built only now
             return 0
         return _world_rows(arm1.points, arm1.jacobians, arm2.points, arm2.jacobians, *arrays, self.clearance, K, lb, ub,
