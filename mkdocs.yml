@@ -24,6 +24,7 @@ nav:
       - Reproducing the paper: paper.md
       - Benchmark: benchmark.md
       - "Benchmark: every metric": results/agents.md
+      - "Tuning: every trial": results/tuning/README.md
       - Performance: performance.md
       - Known limitations: limitations.md
   - API reference:

@@ -76,6 +76,11 @@ def test_a_study_scores_its_trials_on_validation_runs_and_writes_the_best(tmp_pa
     assert chosen["hyperparams"]["policy_kwargs"]["net_arch"] == best["values"]["net_arch"]
     assert chosen["tuned_score"] == pytest.approx(best["score"], abs=0.01)
     assert "Modular-v0-ppo" in (report / "README.md").read_text()
+    # --summary-only runs nothing, and a study short of --trials is neither reported nor chosen
+    (report / "Modular-v0-ppo.json").unlink()
+    assert tune.main([str(tmp_path / "tune.yml"), "--trials", "3", "--summary-only", "--report-dir", str(report)]) == 0
+    assert len(tune._study(tune.load_spec(tmp_path / "tune.yml"), "Modular-v0-ppo").trials) == 2
+    assert not (report / "Modular-v0-ppo.json").exists()
 
 
 def test_a_trial_below_the_median_of_earlier_ones_is_pruned(tmp_path):

@@ -32,7 +32,8 @@ after each; the median pruner stops a trial whose score is below the median of e
 Every study gets ``--trials`` finished trials (complete or pruned) of at most ``len(seeds) x budget`` steps
 each: the same budget in steps for every method of one algorithm, on every robot. Re-running the command
 resumes: the studies live in ``log_dir/optuna.journal``; a trial cut off by a stopped run is tried again
-with the same parameters, from its runs' checkpoints. ``--best PATH`` merges each study's best
+with the same parameters, from its runs' checkpoints (so run one command per journal at a time;
+``--summary-only`` runs nothing and may run beside it). ``--best PATH`` merges each study's best
 configuration into a tuned-hyperparameters file (``train/hyperparams/tuned.yml``: sweep methods name
 them as ``{tuned: NAME}``); ``--report-dir DIR`` writes every trial of each study (config, score, steps,
 wall-clock) as ``DIR/{study}.json`` and a table of the folder's studies in ``DIR/README.md``. Both write a
@@ -415,6 +416,8 @@ def main(argv) -> int:
     p.add_argument("--best", type=Path, metavar="PATH", help=f"merge each study's best config into PATH "
                    f"(e.g. {TUNED_FILE.relative_to(TUNED_FILE.parents[2])})")
     p.add_argument("--report-dir", type=Path, metavar="DIR", help="write every trial of every study here")
+    p.add_argument("--summary-only", action="store_true", help="run nothing: report and choose from the trials "
+                   "the journal holds (safe beside a running command; without it, run one command per journal)")
     p.add_argument("--import", dest="imports", action="append", default=[], metavar="MODULE",
                    help="a module every trial imports first (repeatable)")
     args = p.parse_args(argv)
@@ -426,11 +429,13 @@ def main(argv) -> int:
     try:
         spec = load_spec(args.spec)
         spec["imports"] = [*args.imports, *spec["imports"]]
-        for name, _, _ in studies(spec):
+        for name, _, _ in [] if args.summary_only else studies(spec):
             retried = retry_stopped(spec, name)
             print(f"{name}: {_finished(_study(spec, name))} of {args.trials} trials finished"
                   + (f", {retried} stopped one(s) to retry" if retried else ""), flush=True)
-        if args.backend == "local":
+        if args.summary_only:
+            pass
+        elif args.backend == "local":
             run_local(spec, args.trials, args.workers)
         else:
             run_ray(spec, args.trials, args.workers, args.address)
