@@ -39,17 +39,33 @@ def load_average() -> float | None:
         return None
 
 
+PACKAGES = ("numpy", "numba", "pybullet", "gymnasium", "stable-baselines3", "torch", "qpsolvers", "daqp", "optuna")
+
+
+def versions() -> dict:
+    """The installed version of each package the results depend on (None: not installed)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    found = {}
+    for name in PACKAGES:
+        try:
+            found[name] = version(name)
+        except PackageNotFoundError:
+            found[name] = None
+    return found
+
+
 def provenance(note: str | None = None) -> dict:
     """Where and when a measurement was made: CPU model, core count, Python, date, git commit (and the
-    tracked files the working tree had changed from it), the load average at the start, and a free-text
-    ``note``."""
+    tracked files the working tree had changed from it), the load average at the start, the packages'
+    versions and a free-text ``note``."""
     status = _git("status", "--porcelain", "--untracked-files=no")
     changed = None if status is None else sorted(line[3:] for line in status.splitlines() if line.strip())
     commit = _git("rev-parse", "HEAD")
     return {"cpu": cpu_model(), "cores": os.cpu_count(), "python": platform.python_version(),
             "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
             "commit": commit and commit.strip(), "uncommitted_changes": changed,
-            "load_average_start": load_average(), "note": note}
+            "load_average_start": load_average(), "versions": versions(), "note": note}
 
 
 def machine_line(record: dict) -> str:

@@ -46,6 +46,7 @@ def test_each_benchmark_adds_its_key_and_keeps_the_others(speed):
         assert machine["cores"] >= 1 and machine["cpu"] and machine["python"]
         assert len(machine["commit"]) == 40 and machine["date"].startswith("20")
         assert machine["load_average_end"] is not None
+        assert machine["versions"]["numba"] and machine["versions"]["pybullet"] and machine["versions"]["torch"]
 
 
 def test_env_speed_records_what_it_was_asked(speed):

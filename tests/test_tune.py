@@ -56,6 +56,7 @@ def test_a_study_scores_its_trials_on_validation_runs_and_writes_the_best(tmp_pa
     assert code == 0
     summary = json.loads((report / "Modular-v0-ppo.json").read_text())
     assert summary["finished"] == 2 and len(summary["trials"]) == 2
+    assert summary["machine"]["versions"]["optuna"] and all(len(t["commit"]) == 40 for t in summary["trials"])
     for trial in summary["trials"]:
         folder = tune.trial_folder(tune.load_spec(tmp_path / "tune.yml"), "Modular-v0-ppo", trial["values"])
         configs = _run_configs(folder)

@@ -237,6 +237,7 @@ def objective(trial, spec: dict, study: str, env: str, method: dict, threads: in
     """Train the trial's seeds in ``reports`` chunks; report their mean validation return after each."""
     import optuna
 
+    from dualarm_env.records import provenance
     from train.sweep import run_trial
 
     space = {**spec["space"], **method.get("space", {})}
@@ -246,6 +247,7 @@ def objective(trial, spec: dict, study: str, env: str, method: dict, threads: in
     algo = configs[0].get("algo", "ppo")
     chunks = 1 if algo == "bc" else spec["reports"]
     trial.set_user_attr("folder", str(folder))
+    trial.set_user_attr("commit", provenance()["commit"])  # the code that trains it
     for chunk in range(1, chunks + 1):
         steps = None if algo == "bc" else math.ceil(spec["budget"][algo] * chunk / chunks)
         results = [run_trial({**cfg, **({} if steps is None else {"timesteps": steps})}, threads) for cfg in configs]
@@ -362,11 +364,13 @@ def study_summary(spec: dict, name: str, env: str, method: dict) -> dict:
             continue  # a trial cut off before its first report, retried under a new number
         rows.append({"number": t.number, "state": t.state.name.lower(), "values": decode(space, t.params),
                      "score": t.value, "reports": {str(k): v for k, v in sorted(t.intermediate_values.items())},
-                     **{k: t.user_attrs.get(k) for k in ("seed_scores", "steps", "wall_time", "violations")}})
+                     **{k: t.user_attrs.get(k) for k in ("seed_scores", "steps", "wall_time", "violations", "commit")}})
     complete = [r for r in rows if r["state"] == "complete"]
     best = max(complete, key=lambda r: r["score"]) if complete else None
     algo = method.get("config", {}).get("algo", "ppo")
-    return {"study": name, "env": env, "method": method["name"], "config": method.get("config", {}),
+    from dualarm_env.records import provenance
+
+    return {"study": name, "machine": provenance(), "env": env, "method": method["name"], "config": method.get("config", {}),
             "space": space, "seeds": spec["seeds"], "steps_per_seed": spec["budget"].get(algo),
             "reports": spec["reports"], "finished": sum(r["state"] in ("complete", "pruned") for r in rows),
             "steps": sum(r["steps"] or 0 for r in rows), "wall_time": round(sum(r["wall_time"] or 0 for r in rows), 1),
