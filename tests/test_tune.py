@@ -1,6 +1,7 @@
 """python -m train tune: Optuna studies on one budget, scored on validation seeds, pruned, resumable."""
 
 import json
+from pathlib import Path
 
 import pytest
 import yaml
@@ -144,3 +145,47 @@ def test_the_shipped_tuning_files_resolve(name):
 
     spec = tune.load_spec(Path(tune.__file__).parent / "tuning" / f"{name}.yml")
     assert len(tune.studies(spec)) == 10 and spec["seeds"] == [0, 1]
+
+
+def test_workers_side_by_side_draw_different_trials_and_a_stopped_pair_is_retried_once(tmp_path):
+    spec = tune.load_spec(_spec(tmp_path))
+    name, _, method = tune.studies(spec)[0]
+    space = {**spec["space"], **method["space"]}
+    first = [tune.suggest(tune._study(spec, name, worker).ask(), space) for worker in (0, 1)]
+    assert first[0] != first[1]
+    study = tune._study(spec, name)
+    for _ in range(2):  # two workers that drew the same values, both cut off
+        study.enqueue_trial(study.trials[0].params)
+        tune.suggest(study.ask(), space)
+    assert tune.retry_stopped(spec, name) == 2  # the two first draws, the twins of the first once
+    assert len(study.get_trials(states=(optuna_states().WAITING,))) == 2
+
+
+def optuna_states():
+    from optuna.trial import TrialState
+
+    return TrialState
+
+
+def test_a_terminated_command_stops_its_workers(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    spec = _spec(tmp_path, budget={"ppo": 100_000}, reports=1)
+    proc = subprocess.Popen([sys.executable, "-m", "train", "tune", str(spec), "--trials", "1"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline, workers = time.time() + 120, []
+    while time.time() < deadline and not list((tmp_path / "runs").glob("*/*/ppo/*/monitor")):
+        time.sleep(0.2)
+    children = subprocess.run(["pgrep", "-P", str(proc.pid)], check=False, capture_output=True,
+                              text=True).stdout.split()
+    workers = [int(p) for p in children if b"spawn_main" in Path(f"/proc/{p}/cmdline").read_bytes()]
+    assert workers, "the command had no worker process while its trial trained"
+    proc.send_signal(signal.SIGTERM)
+    proc.wait(timeout=30)
+    time.sleep(1)
+    for pid in workers:  # gone, or a zombie left for whoever adopted it to reap
+        stat = Path(f"/proc/{pid}/stat")
+        assert not stat.exists() or stat.read_text().rsplit(")", 1)[1].split()[0] == "Z", f"worker {pid} still runs"

@@ -50,6 +50,7 @@ import math
 import multiprocessing
 import os
 import shutil
+import signal
 import sys
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -223,11 +224,12 @@ def _storage(spec: dict):
     return optuna.storages.JournalStorage(JournalFileBackend(str(root / JOURNAL)))
 
 
-def _study(spec: dict, name: str):
+def _study(spec: dict, name: str, worker: int = 0):
+    """The study, its sampler seeded ``sampler_seed + worker``: workers side by side draw different trials."""
     import optuna
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    sampler = optuna.samplers.TPESampler(seed=spec["sampler_seed"], n_startup_trials=spec["startup_trials"])
+    sampler = optuna.samplers.TPESampler(seed=spec["sampler_seed"] + worker, n_startup_trials=spec["startup_trials"])
     pruner = optuna.pruners.MedianPruner(n_startup_trials=spec["startup_trials"], n_warmup_steps=0)
     return optuna.create_study(study_name=name, storage=_storage(spec), direction="maximize", sampler=sampler,
                                pruner=pruner, load_if_exists=True)
@@ -285,21 +287,25 @@ def retry_stopped(spec: dict, name: str) -> int:
 
     study = _study(spec, name)
     stale = study.get_trials(deepcopy=False, states=(TrialState.RUNNING,))
+    retried = []
     for frozen in stale:
         study._storage.set_trial_state_values(frozen._trial_id, TrialState.FAIL)
-        study.enqueue_trial(frozen.params, skip_if_exists=False)
-    return len(stale)
+        if frozen.params not in retried:  # one retry per set of values
+            study.enqueue_trial(frozen.params, skip_if_exists=False)
+            retried.append(frozen.params)
+    return len(retried)
 
 
-def work(spec: dict, name: str, env: str, method: dict, trials: int, threads: int) -> int:
-    """Run trials of one study until it has ``trials`` finished ones (several workers may share a study)."""
+def work(spec: dict, name: str, env: str, method: dict, trials: int, threads: int, worker: int = 0) -> int:
+    """Run trials of one study until it has ``trials`` finished ones (several workers may share a study,
+    each its own ``worker`` number)."""
     import numba
     from optuna.study import MaxTrialsCallback
     from optuna.trial import TrialState
 
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
-    study = _study(spec, name)
+    study = _study(spec, name, worker)
     if _finished(study) < trials:
         stop = MaxTrialsCallback(trials, states=(TrialState.COMPLETE, TrialState.PRUNED))
         study.optimize(lambda t: objective(t, spec, name, env, method, threads), callbacks=[stop],
@@ -312,8 +318,8 @@ def run_local(spec: dict, trials: int, workers: int) -> None:
     threads = max(1, (os.cpu_count() or 1) // workers)
     for name, env, method in studies(spec):
         with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-            done = [f.result() for f in [pool.submit(work, spec, name, env, method, trials, threads)
-                                         for _ in range(workers)]]
+            done = [f.result() for f in [pool.submit(work, spec, name, env, method, trials, threads, worker)
+                                         for worker in range(workers)]]
         print(f"{name}: {max(done)} trials finished", flush=True)
 
 
@@ -337,10 +343,10 @@ def run_ray(spec: dict, trials: int, workers: int, address: str | None) -> None:
     try:
         def trainable(config):
             os.chdir(config["cwd"])
-            name, env, method = config["study"]
-            tune.report({"finished": work(spec, name, env, method, trials, threads=1)})
+            (name, env, method), worker = config["study"]
+            tune.report({"finished": work(spec, name, env, method, trials, threads=1, worker=worker)})
 
-        space = {"study": tune.grid_search([list(s) for s in studies(spec) for _ in range(workers)]),
+        space = {"study": tune.grid_search([[list(s), w] for s in studies(spec) for w in range(workers)]),
                  "cwd": str(Path.cwd())}
         tuner = tune.Tuner(tune.with_resources(trainable, {"cpu": 1}), param_space=space,
                            run_config=tune.RunConfig(storage_path=str(root / "ray"), name="tune", verbose=0))
@@ -409,6 +415,13 @@ def write_report(directory: Path, summaries: list[dict]) -> None:
     (directory / "README.md").write_text("\n".join(lines) + "\n")
 
 
+def _stop_workers(signum, frame):
+    """SIGTERM: the local workers stop with the command (their trials are retried by the next one)."""
+    for child in multiprocessing.active_children():
+        child.terminate()
+    os._exit(128 + signum)
+
+
 def main(argv) -> int:
     p = argparse.ArgumentParser(prog="python -m train tune", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -430,6 +443,7 @@ def main(argv) -> int:
             p.error(f"{flag} must be >= 1, got {value}")
     if args.address and args.backend != "ray":
         p.error("--address needs --backend ray")
+    signal.signal(signal.SIGTERM, _stop_workers)
     try:
         spec = load_spec(args.spec)
         spec["imports"] = [*args.imports, *spec["imports"]]
