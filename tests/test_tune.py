@@ -189,3 +189,22 @@ def test_a_terminated_command_stops_its_workers(tmp_path):
     for pid in workers:  # gone, or a zombie left for whoever adopted it to reap
         stat = Path(f"/proc/{pid}/stat")
         assert not stat.exists() or stat.read_text().rsplit(")", 1)[1].split()[0] == "Z", f"worker {pid} still runs"
+
+
+def test_trials_past_the_budget_are_listed_but_never_chosen(tmp_path):
+    import optuna
+
+    spec = tune.load_spec(_spec(tmp_path))
+    name, env, method = tune.studies(spec)[0]
+    study = tune._study(spec, name)
+    dists = {"learning_rate": optuna.distributions.FloatDistribution(1e-5, 1e-3, log=True),
+             "net_arch": optuna.distributions.CategoricalDistribution(["[16]", "[32, 32]"]),
+             "max_tracking_error": optuna.distributions.CategoricalDistribution([None, 0.3])}
+    for score in (1.0, 2.0, 9.0):  # the third finished last: a worker's overshoot past --trials 2
+        study.add_trial(optuna.trial.create_trial(
+            params={"learning_rate": 1e-4 * score, "net_arch": "[16]", "max_tracking_error": None}, distributions=dists,
+            value=score, user_attrs={"steps": 256, "wall_time": 1.0}))
+    summary = tune.study_summary(spec, name, env, method, trials=2)
+    assert summary["finished"] == 2 and summary["steps"] == 512
+    assert summary["best"]["score"] == 2.0
+    assert [t["within_budget"] for t in summary["trials"]] == [True, True, False]

@@ -358,28 +358,36 @@ def run_ray(spec: dict, trials: int, workers: int, address: str | None) -> None:
 
 
 # ---- what a study found -------------------------------------------------------------------------------------
-def study_summary(spec: dict, name: str, env: str, method: dict) -> dict:
-    """Every trial of a study: state, knob values, score per report, per-seed scores, steps, wall-clock."""
+def study_summary(spec: dict, name: str, env: str, method: dict, trials: int | None = None) -> dict:
+    """Every trial of a study: state, knob values, score per report, per-seed scores, steps, wall-clock.
+    The budget is the first ``trials`` finished trials: the best is chosen among them, and any finished
+    after them (workers side by side can overshoot) are listed with ``"within_budget": false``."""
     from optuna.trial import TrialState
+
+    from dualarm_env.records import provenance
 
     study = _study(spec, name)
     space = {**spec["space"], **method.get("space", {})}
+    ended = sorted((t for t in study.get_trials(deepcopy=False) if t.state in (TrialState.COMPLETE, TrialState.PRUNED)),
+                   key=lambda t: t.datetime_complete)
+    budget = {t.number for t in (ended if trials is None else ended[:trials])}
     rows = []
     for t in study.get_trials(deepcopy=False):
         if t.state == TrialState.FAIL and not t.user_attrs.get("steps"):
             continue  # a trial cut off before its first report, retried under a new number
         rows.append({"number": t.number, "state": t.state.name.lower(), "values": decode(space, t.params),
                      "score": t.value, "reports": {str(k): v for k, v in sorted(t.intermediate_values.items())},
+                     "within_budget": t.number in budget or t.state not in (TrialState.COMPLETE, TrialState.PRUNED),
                      **{k: t.user_attrs.get(k) for k in ("seed_scores", "steps", "wall_time", "violations", "commit")}})
-    complete = [r for r in rows if r["state"] == "complete"]
+    counted = [r for r in rows if r["within_budget"]]
+    complete = [r for r in counted if r["state"] == "complete"]
     best = max(complete, key=lambda r: r["score"]) if complete else None
     algo = method.get("config", {}).get("algo", "ppo")
-    from dualarm_env.records import provenance
-
-    return {"study": name, "machine": provenance(), "env": env, "method": method["name"], "config": method.get("config", {}),
-            "space": space, "seeds": spec["seeds"], "steps_per_seed": spec["budget"].get(algo),
-            "reports": spec["reports"], "finished": sum(r["state"] in ("complete", "pruned") for r in rows),
-            "steps": sum(r["steps"] or 0 for r in rows), "wall_time": round(sum(r["wall_time"] or 0 for r in rows), 1),
+    return {"study": name, "machine": provenance(), "env": env, "method": method["name"],
+            "config": method.get("config", {}), "space": space, "seeds": spec["seeds"],
+            "steps_per_seed": spec["budget"].get(algo), "reports": spec["reports"],
+            "finished": sum(r["state"] in ("complete", "pruned") for r in counted),
+            "steps": sum(r["steps"] or 0 for r in counted), "wall_time": round(sum(r["wall_time"] or 0 for r in counted), 1),
             "best": best, "trials": rows}
 
 
@@ -460,7 +468,7 @@ def main(argv) -> int:
     except (ValueError, TypeError) as error:
         print(f"python -m train tune: error: {error}", file=sys.stderr)
         return 2
-    summaries = [study_summary(spec, *s) for s in studies(spec)]
+    summaries = [study_summary(spec, *s, trials=args.trials) for s in studies(spec)]
     for s in summaries:
         best = "-" if s["best"] is None else f"{s['best']['score']:.1f} {json.dumps(s['best']['values'])}"
         print(f"{s['study']:<40} {s['finished']:>3} trials {s['steps']:>10,} steps  best {best}")

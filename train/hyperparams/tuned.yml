@@ -12,3 +12,17 @@ dualarm/Modular-v1:
     max_tracking_error: null
     shield: none
     tuned_score: 237.46
+  ppo_lagrangian:
+    algo: ppo
+    constraint: lagrangian
+    cost_limit: 0.1076275135912758
+    hyperparams:
+      learning_rate: 0.000847251997453302
+      policy_kwargs:
+        log_std_init: -1.0
+        net_arch:
+        - 64
+        - 64
+    lambda_lr: 0.04880441634946438
+    max_tracking_error: null
+    tuned_score: 236.92
