@@ -208,3 +208,18 @@ def test_trials_past_the_budget_are_listed_but_never_chosen(tmp_path):
     assert summary["finished"] == 2 and summary["steps"] == 512
     assert summary["best"]["score"] == 2.0
     assert [t["within_budget"] for t in summary["trials"]] == [True, True, False]
+
+
+@pytest.mark.xdist_group("ray")  # one local Ray instance at a time (they share a temp dir)
+def test_ray_runs_the_same_study_as_trials_of_ray_tune(tmp_path):
+    import subprocess
+    import sys
+
+    pytest.importorskip("ray")
+    report = tmp_path / "report"
+    done = subprocess.run([sys.executable, "-m", "train", "tune", str(_spec(tmp_path)), "--trials", "2", "--backend",
+                           "ray", "--report-dir", str(report)], check=False, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    summary = json.loads((report / "Modular-v0-ppo.json").read_text())
+    assert summary["finished"] == 2 and all(t["steps"] == 2 * 128 for t in summary["trials"])
+    assert (tmp_path / "runs" / "ray" / "tune").is_dir()  # Ray Tune ran them
