@@ -26,7 +26,7 @@ dualarm/Modular-v0: *default
 dualarm/Baxter-v0: *default
 
 # The v1 ids: 8 sub-envs of the batched vector env (python -m train's default --vec-env batched), one
-# update round per vector step (8 samples) of 4 gradient steps: today's update-to-data ratio (0.5).
+# update round per vector step (8 samples) of 4 gradient steps: the default entry's update-to-data ratio (0.5).
 dualarm/Modular-v1: &many
   <<: *default
   n_envs: 8
