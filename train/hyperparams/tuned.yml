@@ -26,3 +26,16 @@ dualarm/Modular-v1:
     lambda_lr: 0.04880441634946438
     max_tracking_error: null
     tuned_score: 236.92
+  ppo_penalty:
+    algo: ppo
+    constraint: penalty
+    cost_weight: 0.39275679182761614
+    hyperparams:
+      learning_rate: 0.0005031967410461377
+      policy_kwargs:
+        log_std_init: -1.0
+        net_arch:
+        - 128
+        - 128
+    max_tracking_error: 0.3
+    tuned_score: 242.23
