@@ -42,20 +42,27 @@ BACKENDS = ("local", "ray")
 SPEC_KEYS = ("log_dir", "envs", "seeds", "methods", "budgets", "overrides", "imports")
 
 
-def load_spec(path) -> dict:
-    """The sweep file, checked: unknown keys and empty lists are errors naming what is allowed."""
+def read_spec(path, kind: str, keys: tuple) -> dict:
+    """A sweep or tuning file (``kind``) as a mapping: a missing file, unknown keys and empty ``envs``,
+    ``seeds`` or ``methods`` are errors naming what is allowed."""
     path = Path(path)
     if not path.is_file():
-        raise ValueError(f"sweep file {path} does not exist")
+        raise ValueError(f"{kind} file {path} does not exist")
     spec = yaml.safe_load(path.read_text()) or {}
     if not isinstance(spec, dict):
-        raise TypeError(f"{path}: a sweep file is a mapping with keys {SPEC_KEYS}")
-    unknown = set(spec) - set(SPEC_KEYS)
+        raise TypeError(f"{path}: a {kind} file is a mapping with keys {keys}")
+    unknown = set(spec) - set(keys)
     if unknown:
-        raise ValueError(f"{path}: unknown keys {sorted(unknown)}; allowed: {SPEC_KEYS}")
+        raise ValueError(f"{path}: unknown keys {sorted(unknown)}; allowed: {keys}")
     for key in ("envs", "seeds", "methods"):
         if not isinstance(spec.get(key), list) or not spec[key]:
             raise ValueError(f"{path}: {key!r} must be a non-empty list")
+    return spec
+
+
+def load_spec(path) -> dict:
+    """The sweep file, checked: unknown keys and empty lists are errors naming what is allowed."""
+    spec = read_spec(path, "sweep", SPEC_KEYS)
     if not all(isinstance(m, dict) for m in spec["methods"]):
         raise ValueError(f"{path}: every entry of 'methods' must be a mapping of train config keys")
     imports = spec.get("imports", [])

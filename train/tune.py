@@ -87,18 +87,9 @@ def _check_range(where: str, name: str, spec) -> None:
 
 def load_spec(path) -> dict:
     """The tuning file, checked: unknown keys, empty lists and bad ranges are errors naming what is allowed."""
-    path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"tuning file {path} does not exist")
-    spec = yaml.safe_load(path.read_text()) or {}
-    if not isinstance(spec, dict):
-        raise TypeError(f"{path}: a tuning file is a mapping with keys {SPEC_KEYS}")
-    unknown = set(spec) - set(SPEC_KEYS)
-    if unknown:
-        raise ValueError(f"{path}: unknown keys {sorted(unknown)}; allowed: {SPEC_KEYS}")
-    for key in ("envs", "seeds", "methods"):
-        if not isinstance(spec.get(key), list) or not spec[key]:
-            raise ValueError(f"{path}: {key!r} must be a non-empty list")
+    from train.sweep import read_spec
+
+    spec = read_spec(path, "tuning", SPEC_KEYS)
     spec = {"log_dir": "runs/tuning", "budget": {}, "reports": 4, "overrides": {}, "space": {}, "imports": [],
             "sampler_seed": 0, "startup_trials": 5, **spec}
     if not isinstance(spec["budget"], dict) or not all(
