@@ -39,3 +39,15 @@ dualarm/Modular-v1:
         - 128
     max_tracking_error: 0.3
     tuned_score: 242.23
+  ppo_shielded:
+    algo: ppo
+    hyperparams:
+      learning_rate: 0.000447663914338336
+      policy_kwargs:
+        log_std_init: -1.0
+        net_arch:
+        - 128
+        - 128
+    max_tracking_error: null
+    shield: rnn
+    tuned_score: 240.52
