@@ -22,18 +22,123 @@
   </link>
   <link name="torso">
     <visual>
-      <origin xyz="-0.009 0 0.26925" rpy="0 0 0" />
+      <origin xyz="0 0 0" rpy="0 0 0" />
       <geometry>
-        <box size="0.418 0.38 0.6615" />
+        <mesh filename="baxter/torso_0.obj" />
       </geometry>
       <material name="darkgray">
         <color rgba=".2 .2 .2 1" />
       </material>
     </visual>
     <collision>
-      <origin xyz="-0.009 0 0.26925" rpy="0 0 0" />
+      <origin xyz="0 0 0" rpy="0 0 0" />
       <geometry>
-        <box size="0.418 0.38 0.6615" />
+        <mesh filename="baxter/torso_0.obj" />
+      </geometry>
+    </collision>
+    <visual>
+      <origin xyz="0 0 0" rpy="0 0 0" />
+      <geometry>
+        <mesh filename="baxter/torso_1.obj" />
+      </geometry>
+      <material name="darkgray">
+        <color rgba=".2 .2 .2 1" />
+      </material>
+    </visual>
+    <collision>
+      <origin xyz="0 0 0" rpy="0 0 0" />
+      <geometry>
+        <mesh filename="baxter/torso_1.obj" />
+      </geometry>
+    </collision>
+    <visual>
+      <origin xyz="0 0 0" rpy="0 0 0" />
+      <geometry>
+        <mesh filename="baxter/torso_2.obj" />
+      </geometry>
+      <material name="darkgray">
+        <color rgba=".2 .2 .2 1" />
+      </material>
+    </visual>
+    <collision>
+      <origin xyz="0 0 0" rpy="0 0 0" />
+      <geometry>
+        <mesh filename="baxter/torso_2.obj" />
+      </geometry>
+    </collision>
+    <visual>
+      <origin xyz="0 0 0" rpy="0 0 0" />
+      <geometry>
+        <mesh filename="baxter/torso_3.obj" />
+      </geometry>
+      <material name="darkgray">
+        <color rgba=".2 .2 .2 1" />
+      </material>
+    </visual>
+    <collision>
+      <origin xyz="0 0 0" rpy="0 0 0" />
+      <geometry>
+        <mesh filename="baxter/torso_3.obj" />
+      </geometry>
+    </collision>
+    <visual>
+      <origin xyz="0 0 0" rpy="0 0 0" />
+      <geometry>
+        <mesh filename="baxter/torso_4.obj" />
+      </geometry>
+      <material name="darkgray">
+        <color rgba=".2 .2 .2 1" />
+      </material>
+    </visual>
+    <collision>
+      <origin xyz="0 0 0" rpy="0 0 0" />
+      <geometry>
+        <mesh filename="baxter/torso_4.obj" />
+      </geometry>
+    </collision>
+    <visual>
+      <origin xyz="0 0 0" rpy="0 0 0" />
+      <geometry>
+        <mesh filename="baxter/torso_5.obj" />
+      </geometry>
+      <material name="darkgray">
+        <color rgba=".2 .2 .2 1" />
+      </material>
+    </visual>
+    <collision>
+      <origin xyz="0 0 0" rpy="0 0 0" />
+      <geometry>
+        <mesh filename="baxter/torso_5.obj" />
+      </geometry>
+    </collision>
+    <visual>
+      <origin xyz="0 0 0" rpy="0 0 0" />
+      <geometry>
+        <mesh filename="baxter/torso_6.obj" />
+      </geometry>
+      <material name="darkgray">
+        <color rgba=".2 .2 .2 1" />
+      </material>
+    </visual>
+    <collision>
+      <origin xyz="0 0 0" rpy="0 0 0" />
+      <geometry>
+        <mesh filename="baxter/torso_6.obj" />
+      </geometry>
+    </collision>
+    <visual>
+      <origin xyz="0 0 0" rpy="0 0 0" />
+      <geometry>
+        <mesh filename="baxter/torso_7.obj" />
+      </geometry>
+      <material name="darkgray">
+        <color rgba=".2 .2 .2 1" />
+      </material>
+    </visual>
+    <collision>
+      <origin xyz="0 0 0" rpy="0 0 0" />
+      <geometry>
+        <mesh filename="baxter/torso_7.obj" />
       </geometry>
     </collision>
     <inertial>
@@ -50,33 +155,93 @@
   </joint>
   <link name="pedestal">
     <visual>
-      <origin xyz="-0.04245 0 -0.78539" rpy="0 0 0" />
+      <origin xyz="0 0 0" rpy="0 0 0" />
       <geometry>
-        <box size="0.919 0.8313 0.2776" />
+        <mesh filename="baxter/pedestal_0.obj" />
       </geometry>
       <material name="darkgray">
         <color rgba=".2 .2 .2 1" />
       </material>
     </visual>
     <collision>
-      <origin xyz="-0.04245 0 -0.78539" rpy="0 0 0" />
+      <origin xyz="0 0 0" rpy="0 0 0" />
       <geometry>
-        <box size="0.919 0.8313 0.2776" />
+        <mesh filename="baxter/pedestal_0.obj" />
       </geometry>
     </collision>
     <visual>
-      <origin xyz="0 0 -0.35406" rpy="0 0 0" />
+      <origin xyz="0 0 0" rpy="0 0 0" />
       <geometry>
-        <cylinder radius="0.1622" length="0.58508" />
+        <mesh filename="baxter/pedestal_1.obj" />
       </geometry>
       <material name="darkgray">
         <color rgba=".2 .2 .2 1" />
       </material>
     </visual>
     <collision>
-      <origin xyz="0 0 -0.35406" rpy="0 0 0" />
+      <origin xyz="0 0 0" rpy="0 0 0" />
       <geometry>
-        <cylinder radius="0.1622" length="0.58508" />
+        <mesh filename="baxter/pedestal_1.obj" />
+      </geometry>
+    </collision>
+    <visual>
+      <origin xyz="0 0 0" rpy="0 0 0" />
+      <geometry>
+        <mesh filename="baxter/pedestal_2.obj" />
+      </geometry>
+      <material name="darkgray">
+        <color rgba=".2 .2 .2 1" />
+      </material>
+    </visual>
+    <collision>
+      <origin xyz="0 0 0" rpy="0 0 0" />
+      <geometry>
+        <mesh filename="baxter/pedestal_2.obj" />
+      </geometry>
+    </collision>
+    <visual>
+      <origin xyz="0 0 0" rpy="0 0 0" />
+      <geometry>
+        <mesh filename="baxter/pedestal_3.obj" />
+      </geometry>
+      <material name="darkgray">
+        <color rgba=".2 .2 .2 1" />
+      </material>
+    </visual>
+    <collision>
+      <origin xyz="0 0 0" rpy="0 0 0" />
+      <geometry>
+        <mesh filename="baxter/pedestal_3.obj" />
+      </geometry>
+    </collision>
+    <visual>
+      <origin xyz="0 0 0" rpy="0 0 0" />
+      <geometry>
+        <mesh filename="baxter/pedestal_4.obj" />
+      </geometry>
+      <material name="darkgray">
+        <color rgba=".2 .2 .2 1" />
+      </material>
+    </visual>
+    <collision>
+      <origin xyz="0 0 0" rpy="0 0 0" />
+      <geometry>
+        <mesh filename="baxter/pedestal_4.obj" />
+      </geometry>
+    </collision>
+    <visual>
+      <origin xyz="0 0 0" rpy="0 0 0" />
+      <geometry>
+        <mesh filename="baxter/pedestal_5.obj" />
+      </geometry>
+      <material name="darkgray">
+        <color rgba=".2 .2 .2 1" />
+      </material>
+    </visual>
+    <collision>
+      <origin xyz="0 0 0" rpy="0 0 0" />
+      <geometry>
+        <mesh filename="baxter/pedestal_5.obj" />
       </geometry>
     </collision>
     <inertial>
