@@ -167,5 +167,5 @@ def test_each_run_reports_how_deep_an_arm_went_into_the_body():
     oracle.close()
     assert result.metrics["max_body_penetration_m"] == pytest.approx(max(depths), abs=1e-6)
     assert result.metrics["body_contact_steps"] == sum(d > 0 for d in depths) == 50
-    assert 0.03 < max(depths) < 0.1  # the start's forearm is 3.5 cm inside the torso box
+    assert 0.01 < max(depths) < 0.1  # the start's right lower forearm is 1.5 cm inside a torso piece
     assert "arm in the body: deepest (cm)" in paper.paper_table({"x": result.metrics})[0]

@@ -219,7 +219,7 @@ def test_the_detector_reports_every_checked_contact_at_the_substep_it_happens(ro
 
 
 def test_the_papers_circles_start_inside_the_torso_whole_body_and_not_arms_only():
-    """At ``circles``' start the right forearm is 3.5 cm inside the torso box: a whole-body env reports it at
+    """At ``circles``' start the right lower forearm is 1.5 cm inside a torso piece: a whole-body env reports it at
     substep 0, the arms-only env (v0) does not check it."""
     whole = DualArmEnv("baxter", task="circles", whole_body=True, terminate_on_violation=False)
     whole.reset(seed=0)
@@ -278,3 +278,43 @@ def test_obstacles_are_drawn():
         frames.append(env.render().astype(int))
         env.close()
     assert np.abs(frames[0] - frames[1]).sum(axis=2).astype(bool).mean() > 0.01
+
+
+def test_baxters_torso_and_pedestal_are_convex_pieces_of_the_meshes_not_boxes():
+    """The torso and pedestal collide as several convex pieces (scripts/build_baxter_urdf.py): points inside
+    the old torso box or inside the torso mesh's convex hull but outside the body are free, for the world's
+    pieces and for PyBullet alike; a point inside the body is not."""
+    import pybullet as p
+    from pybullet_utils import bullet_client
+
+    robot = get_robot("baxter")
+    world = CollisionWorld(robot)
+    labels = world.pieces.labels
+    assert labels.count("torso") >= 4 and labels.count("pedestal") >= 3
+    assert all(len(planes) <= 16 for planes in world.pieces.planes)
+    client = bullet_client.BulletClient(connection_mode=p.DIRECT)
+    body = client.loadURDF(str(robot.urdf), useFixedBase=True)
+    link = {client.getJointInfo(body, j)[12].decode(): j for j in range(client.getNumJoints(body))}
+    for name, least in (("torso", 4), ("pedestal", 3)):
+        shapes = client.getCollisionShapeData(body, link[name])
+        assert len(shapes) >= least and {s[2] for s in shapes} == {p.GEOM_MESH}, name
+    ball = client.createMultiBody(0, client.createCollisionShape(p.GEOM_SPHERE, radius=0.03))
+    base = np.array(client.getLinkState(body, link["torso"])[4])  # the torso frame is the base's, unturned
+    torso = [i for i, label in enumerate(labels) if label == "torso"]
+
+    def gap(point):  # (the world's distance bound to the torso's pieces, PyBullet's ball-torso distance)
+        x = base + point
+        bound = min(np.max(world.pieces.planes[i][:, :3] @ x - world.pieces.planes[i][:, 3]) for i in torso)
+        client.resetBasePositionAndOrientation(ball, x, (0, 0, 0, 1))
+        client.performCollisionDetection()
+        close = client.getClosestPoints(body, ball, 0.05, linkIndexA=link["torso"])
+        return bound, min([c[8] for c in close], default=np.inf)
+
+    # the old box's front corners (x <= 0.2, |y| <= 0.19, z <= 0.6) and the concavity above the shoulder
+    # housings, inside the mesh's hull (y +-0.336): outside the body
+    for point in ((0.15, 0.15, 0.5), (0.15, -0.15, 0.5), (0.05, 0.25, 0.4), (0.05, -0.25, 0.4)):
+        bound, distance = gap(np.array(point))
+        assert bound > 0.05 and distance > 0.01, (point, bound, distance)
+    bound, distance = gap(np.array((0.0, 0.0, 0.3)))  # inside the torso
+    assert bound < 0 and distance < 0
+    client.disconnect()
