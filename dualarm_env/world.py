@@ -237,6 +237,9 @@ def _world_distances(p1, p2, pairs, radii, pieces, out):
 # --- the distances shared at one configuration: bounds from a reference, exact where a bound cannot tell ---------
 REFERENCE_RADIUS = 0.02  # m: a sphere this far from its reference centre makes every pair's distance new
 BOUND_TOL = 1e-9  # m: a bound decides only with this much to spare (far beyond the kernels' rounding)
+# a polytope pair's rows: its nearest face's and those of up to two more faces within FACE_BAND of it (_world_rows)
+FACE_BAND = 0.03  # m
+FACE_ROWS = 3
 
 
 def distance_cache(robot, pairs: int, leading: tuple = ()) -> tuple:
@@ -399,14 +402,34 @@ def _keep_row(G, h, scale, ids, count, rhs, reach, norm, screen, row_id):
     return count + 1
 
 
+@njit(cache=True, inline="always")
+def _near_faces(x0, x1, x2, i, pieces):
+    """Polytope piece i's second and third highest faces at x (n_f . x - o_f, plane columns as
+    ``_piece_distance`` reads them; -1: none), each only if within FACE_BAND of the highest."""
+    f0, f1, f2 = -1, -1, -1
+    v0, v1, v2 = -np.inf, -np.inf, -np.inf
+    for f in range(9, 9 + 4 * int(pieces[i, 8]), 4):
+        value = pieces[i, f] * x0 + pieces[i, f + 1] * x1 + pieces[i, f + 2] * x2 - pieces[i, f + 3]
+        if value > v0:  # strictly: the first of equal values stays the highest, as in _piece_distance
+            f2, v2, f1, v1, f0, v0 = f1, v1, f0, v0, f, value
+        elif value > v1:
+            f2, v2, f1, v1 = f1, v1, f, value
+        elif value > v2:
+            f2, v2 = f, value
+    return (f1 if v1 >= v0 - FACE_BAND else -1), (f2 if v2 >= v0 - FACE_BAND else -1)
+
+
 @njit(cache=True)
 def _world_rows(p1, J1, p2, J2, pairs, radii, pieces, clearance, K, lb, ub, screen, candidates, n_candidates, G, h,
                 scale, ids, start, id_offset):
     """Eq. (7)'s rows for the candidate pairs (``_world_candidates``): a pair at distance d (module docstring)
     whose points move with J (static: J_k, one arm's two points: J_k - J_m) keeps d/dt d >= -K (d - clearance),
-    i.e. -u^T J qdot <= K (d - clearance), written unit-norm from row ``start`` with ids id_offset + pair
-    index; with ``screen`` a row that no velocity in [lb, ub] violates is dropped (2, exact). Returns the rows
-    kept."""
+    i.e. -u^T J qdot <= K (d - clearance), written unit-norm from row ``start``; with ``screen`` a row that no
+    velocity in [lb, ub] violates is dropped (2, exact). Against a polytope, d is its nearest face's value,
+    and the faces within FACE_BAND of it get the same row along their own normals (at most FACE_ROWS in
+    all): the face that takes over at an edge then finds the velocity already held to its row, where a row
+    appearing at once could ask more than the motors can change in one step (dynamic mode). Each only adds
+    a constraint. Row ids: id_offset + FACE_ROWS * pair index + slot. Returns the rows kept."""
     n1, n = J1.shape[2], lb.shape[0]
     count = start
     for c in range(n_candidates):
@@ -415,17 +438,32 @@ def _world_rows(p1, J1, p2, J2, pairs, radii, pieces, clearance, K, lb, ub, scre
         J = J1 if arm == 0 else J2
         offset, width = (0, n1) if arm == 0 else (n1, n - n1)
         rhs = K * (d - clearance)
-        reach, norm = 0.0, 0.0
-        for j in range(n):
-            G[count, j] = 0.0
-        for j in range(width):
-            g = -(u0 * J[k, 0, j] + u1 * J[k, 1, j] + u2 * J[k, 2, j])
-            if m >= 0:
-                g += u0 * J[m, 0, j] + u1 * J[m, 1, j] + u2 * J[m, 2, j]
-            G[count, offset + j] = g
-            reach += max(g * lb[offset + j], g * ub[offset + j])
-            norm += g * g
-        count = _keep_row(G, h, scale, ids, count, rhs, reach, norm, screen, id_offset + r)
+        piece, f1, f2 = pairs[r, 2], -1, -1
+        if m < 0 and pieces[piece, 0] == POLYTOPE:
+            if arm == 0:
+                f1, f2 = _near_faces(p1[k, 0], p1[k, 1], p1[k, 2], piece, pieces)
+            else:
+                f1, f2 = _near_faces(p2[k, 0], p2[k, 1], p2[k, 2], piece, pieces)
+        for slot in range(FACE_ROWS):
+            if slot == 1:
+                if f1 < 0:
+                    break
+                u0, u1, u2 = pieces[piece, f1], pieces[piece, f1 + 1], pieces[piece, f1 + 2]
+            elif slot == 2:
+                if f2 < 0:
+                    break
+                u0, u1, u2 = pieces[piece, f2], pieces[piece, f2 + 1], pieces[piece, f2 + 2]
+            reach, norm = 0.0, 0.0
+            for j in range(n):
+                G[count, j] = 0.0
+            for j in range(width):
+                g = -(u0 * J[k, 0, j] + u1 * J[k, 1, j] + u2 * J[k, 2, j])
+                if m >= 0:
+                    g += u0 * J[m, 0, j] + u1 * J[m, 1, j] + u2 * J[m, 2, j]
+                G[count, offset + j] = g
+                reach += max(g * lb[offset + j], g * ub[offset + j])
+                norm += g * g
+            count = _keep_row(G, h, scale, ids, count, rhs, reach, norm, screen, id_offset + FACE_ROWS * r + slot)
     return count - start
 
 

@@ -223,7 +223,7 @@ class BatchShield:
                         np.zeros((N, a, b)), np.zeros((N, n)), np.zeros((N, a)), np.zeros((N, b)),
                         np.zeros((N, cap), dtype=np.int64), np.zeros((N, n)), np.zeros((N, cap)),
                         np.zeros(N, dtype=np.bool_), np.zeros(N, dtype=np.int64), np.zeros((N, n)),
-                        np.zeros(N, dtype=np.bool_), np.zeros((N, max(1, world_cap)), dtype=np.int64),
+                        np.zeros(N, dtype=np.bool_), np.zeros((N, max(1, 0 if shield.body is None else len(shield.body.world))), dtype=np.int64),
                         np.zeros((N, P1)), np.zeros((N, P2)))
         self.logs = (np.zeros((N, n)), np.zeros(N, dtype=np.int64), np.zeros(N), np.zeros(N, dtype=np.bool_),
                      np.ones(N, dtype=np.bool_), np.zeros(N, dtype=np.int64))

@@ -17,7 +17,7 @@ from numba import njit
 
 from dualarm_env.kinematics import _point_jacobians
 from dualarm_env.robots import RobotSpec
-from dualarm_env.world import _keep_row, _world_candidates, _world_rows
+from dualarm_env.world import FACE_ROWS, _keep_row, _world_candidates, _world_rows
 from dualarm_env.world import _speed_bounds as _point_speed_bounds
 from planners.parameters import parameters_of
 from planners.problem import BOUNDS, COLLISION_METRICS, OBJECTIVE, ROWS
@@ -564,14 +564,14 @@ class BodyCollisionLimit(Contributor):
         self.kinematics = world.robot.enveloped.kinematics
         self.clearance = world.clearance
         self.max_gain = np.inf
-        self.ineq_capacity = len(world)
+        self.ineq_capacity = FACE_ROWS * len(world)  # rows (and row ids) per pair: world._world_rows
         #: per arm and joint, the longest distance from the joint to a sphere it moves (``joint_point_lengths``)
         self.reach = tuple(joint_point_lengths(arm).max(axis=0, initial=0.0) for arm in self.kinematics.arms)
         n = world.robot.n
         sizes = [len(arm._point_frames) for arm in self.kinematics.arms]
         self._vmax, self._s1, self._s2 = np.zeros(n), np.zeros(sizes[0]), np.zeros(sizes[1])
-        cap = max(1, len(world))
-        self._candidates = np.zeros(cap, dtype=np.int64)
+        cap = max(1, self.ineq_capacity)
+        self._candidates = np.zeros(max(1, len(world)), dtype=np.int64)
         self._scratch = (np.zeros((cap, n)), np.zeros(cap), np.ones(cap), np.zeros(cap, dtype=np.int64))
 
     def gain(self, dt: float) -> float:

@@ -64,9 +64,10 @@ def test_chosen_actions_do_not_break_the_shield(env_id, backend, attack, mode, s
     if (attack in ("away_from_middle", "toward_the_body") and env_id == "dualarm/Baxter-v1" and mode == "dynamic"
             and steps == 100):
         request.applymarker(pytest.mark.xfail(strict=True, reason=(
-            "measured with the torso and pedestal as 14 convex pieces: 4 (away_from_middle) and 1 (toward_the_body) "
-            "of 100 steps report shield_feasible=False (rnn and qp alike; 26 and 6 substeps, 1-2 rows each, least "
-            "violation up to 0.023 and 0.002 m/s against the dynamic mode's 1e-4 m/s), with 0 contacts, 0 body "
+            "measured with the torso and pedestal as 14 convex pieces: 2 (away_from_middle) and 1 (toward_the_body) "
+            "of 100 steps report shield_feasible=False (rnn and qp alike): one row, right_upper_elbow against a "
+            "torso piece 5-7 cm away, ridden at ~0.6 m/s while the arm's curvature turns it faster than the motors "
+            "follow, missed by up to 0.004 m/s against the dynamic mode's 1e-4 m/s; 0 contacts, 0 body "
             "collisions and 0 limit violations")))
     worst_gap, infeasible = _attack(env_id, backend, attack, steps=steps, seed=seed, mode=mode)
     assert worst_gap >= -1e-3

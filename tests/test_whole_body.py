@@ -120,6 +120,40 @@ def test_piece_distances_are_never_more_than_the_true_ones():
     assert d == pytest.approx(0.05) and (u0, u1, u2) == pytest.approx((0, 0, -1))
 
 
+@pytest.mark.parametrize("x, normals", [
+    ((0.32, 0.0, 0.0), [(1, 0, 0)]),  # the +x face alone: the next face is 0.2 m lower
+    ((0.32, 0.195, 0.0), [(1, 0, 0), (0, 1, 0)]),  # near the edge: +y 0.025 below +x, within FACE_BAND
+    ((0.32, 0.21, 0.115), [(1, 0, 0), (0, 0, 1), (0, 1, 0)]),  # near a vertex: three faces, by value
+    ((0.32, 0.21, 0.125), [(0, 0, 1), (1, 0, 0), (0, 1, 0)]),  # there +z the nearest
+    ((0.32, 0.15, 0.125), [(0, 0, 1), (1, 0, 0)]),  # +y 0.075 below +z: beyond the band
+])
+def test_a_polytope_pairs_rows_cover_the_faces_about_to_take_over(x, normals):
+    """Against a polytope the row is its nearest face's, and each face within FACE_BAND of it gets the same
+    right-hand side K (d - clearance) along its own normal (world._world_rows): at an edge, the face that
+    takes over finds the velocity already held to its row."""
+    from dualarm_env.world import FACE_BAND, FACE_ROWS, Pieces, _world_rows
+
+    assert FACE_BAND == pytest.approx(0.03) and FACE_ROWS == 3
+    pieces = Pieces()  # a box [-0.3, 0.3] x [-0.2, 0.2] x [-0.1, 0.1]
+    pieces.add_obstacle(obstacle({"shape": "box", "position": [0, 0, 0], "half_extents": [0.3, 0.2, 0.1]}), "b", 1)
+    p1, p2 = np.array([[0.0, 0, 0], x]), np.zeros((2, 3))
+    J1 = np.zeros((2, 3, 3))
+    J1[1] = np.diag([1.0, 2.0, 3.0])  # the point moves with qdot scaled per axis
+    J2 = np.zeros((2, 3, 3))
+    pairs, radii = np.array([[0, 1, 0, -1]]), np.array([[0.0, 0.01], [0.0, 0.0]])
+    K, clearance, lb, ub = 4.0, 0.005, -np.ones(6), np.ones(6)
+    G, h, scale, ids = np.zeros((3, 6)), np.zeros(3), np.ones(3), np.zeros(3, dtype=np.int64)
+    count = _world_rows(p1, J1, p2, J2, pairs, radii, pieces.arrays(), clearance, K, lb, ub, False,
+                        np.array([0]), 1, G, h, scale, ids, 0, 100)
+    assert count == len(normals)
+    d = max(np.abs(x) - [0.3, 0.2, 0.1]) - 0.01  # the nearest face's value, less the radius
+    for row, n in enumerate(normals):
+        g = -np.asarray(n, dtype=float) @ J1[1]
+        assert G[row, :3] * scale[row] == pytest.approx(g) and np.all(G[row, 3:] == 0)
+        assert h[row] * scale[row] == pytest.approx(K * (d - clearance))
+        assert ids[row] == 100 + row
+
+
 @pytest.mark.parametrize("robot, obstacles", [
     ("baxter", ({"shape": "box", "position": [0.55, -0.45, 0.75], "half_extents": [0.2, 0.2, 0.02]},
                 {"shape": "capsule", "start": [0.6, 0.3, 0.8], "end": [0.7, 0.4, 1.1], "radius": 0.05})),
