@@ -87,7 +87,7 @@ def measure_one(env_id: str, shield: str, num_envs: int, seconds: float, imports
     while time.perf_counter() - start < seconds:
         steps += step()
     rate = steps / (time.perf_counter() - start)
-    clients = sum(sim is not None for sim in getattr(env, "_sims", [])) if num_envs else 1
+    clients = sum(sim is not None for sim in getattr(getattr(env, "engine", None), "sims", ())) if num_envs else 1
     out = {"steps_per_s": rate, "first_step_s": first, "rss_mb": _rss_mb(), "pybullet_clients": clients,
            "compiled": bool(getattr(env, "compiled", False))}
     env.close()

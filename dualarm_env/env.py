@@ -2,7 +2,8 @@
 
 One class serves every registered robot; it is composed of parts, each with one job (panda-gym's
 Robot/Task/Env):
-- the robot (``RobotSpec``, numba kinematics) and the simulator (``BulletSim``, one PyBullet client),
+- the robot (``RobotSpec``, numba kinematics) and the physics engine (physics.py: ``physics="pybullet"``, one
+  PyBullet client, the default; ``physics="mujoco"``, one MuJoCo ``MjData``), behind one seam,
 - the task (``tasks.py``: start state, reference x_d(t), reward, success), its random draws from the
   stream of ``task_split`` (``"train"``: ``np_random`` itself; ``"eval"``: a child stream keyed by the split,
   ``tasks.task_generator``), so that no training seed draws an evaluation task,
@@ -14,7 +15,7 @@ Robot/Task/Env):
 
 The action is a joint-velocity command for both arms in [-1, 1], scaled to the velocity limits and held
 over the physics substeps of one control step. In ``mode="kinematic"`` the commanded velocities are
-integrated exactly (q += qdot dt, as in the paper's simulations); in ``mode="dynamic"`` PyBullet's
+integrated exactly (q += qdot dt, as in the paper's simulations); in ``mode="dynamic"`` the engine's
 velocity motors drive the joints, with the URDF's effort limits, on top of gravity compensation (as
 Baxter's own joint controllers do; ``gravity_compensation=False`` lets gravity act, which the URDF's
 efforts cannot always hold: an outstretched Baxter arm falls through its s1 motor).
@@ -35,9 +36,9 @@ import numpy as np
 from dualarm_env.body import CollisionWorld
 from dualarm_env.filters import MODES, FilterState, resolve_filter
 from dualarm_env.observations import tracking_observation
+from dualarm_env.physics import ENGINES, make_engine
 from dualarm_env.robots import get_robot
 from dualarm_env.safety import KINDS, SafetyMonitor
-from dualarm_env.sim import BulletSim
 from dualarm_env.tasks import TASK_SPLITS, TaskStream, make_task
 from dualarm_env.validation import boolean, choice, integer, real
 from dualarm_env.world import obstacles_of
@@ -45,6 +46,7 @@ from dualarm_env.world import obstacles_of
 TERMINATION_REASONS = (None, *KINDS)  # values of info["termination_reason"]
 MAX_SUBSTEPS = 10_000  # physics steps per control step
 MAX_IMAGE_SIZE = 4096  # pixels per side
+_SUB_ENV = np.zeros(1, dtype=np.int64)  # this env's one sub-env of its engine
 CAMERA_KEYS = ("target", "distance", "yaw", "pitch", "fov")
 
 
@@ -72,7 +74,7 @@ class DualArmEnv(gym.Env):
                  width: int = 480, height: int = 360, camera: dict | None = None, reward_scale: float = 0.1,
                  action_rate_weight: float = 0.01, terminate_on_violation: bool = True,
                  gravity_compensation: bool = True, task_split: str = "train", whole_body: bool = False,
-                 obstacles=None):
+                 obstacles=None, physics: str = "pybullet"):
         self._closed = True  # until the simulator exists
         self.robot = get_robot(robot)
         #: the whole robot kept safe (body.py): each arm against the fixed links and its own links too
@@ -117,10 +119,12 @@ class DualArmEnv(gym.Env):
         self.observation_layout = self.observation_spec.layout
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(self.robot.n,), dtype=np.float32)
 
-        self.sim = BulletSim(self.robot, self.physics_dt, gui=render_mode == "human", dynamic=self.mode == "dynamic",
-                             gravity=not self.gravity_compensation, world=self.world)
+        #: the engine's name (physics.ENGINES) and the engine (physics.Engine), this env its one sub-env
+        self.physics = choice("physics", physics, ENGINES)
+        self.engine = make_engine(self.physics, self.robot, self.physics_dt, dynamic=self.mode == "dynamic",
+                                  gravity=not self.gravity_compensation, world=self.world, gui=render_mode == "human")
         self._closed = False
-        self.monitor = SafetyMonitor(self.robot, self.sim, self.world)
+        self.monitor = SafetyMonitor(self.robot, self._contacts, self.world)
         self.q = np.array(self.robot.nominal_q, dtype=float)
         self.qdot = np.zeros(self.robot.n)
         self.sim_time = 0.0
@@ -129,6 +133,16 @@ class DualArmEnv(gym.Env):
         self._last_action = np.zeros(self.robot.n)
 
     # ----------------------------------------------------------------------------------------------
+    @property
+    def sim(self):
+        """The PyBullet client of this env (``PyBulletEngine.sim``), for what needs PyBullet itself."""
+        if self.physics != "pybullet":
+            raise AttributeError(f"env.sim is PyBullet's client; this env runs physics={self.physics!r}: use env.engine")
+        return self.engine.sim(0)
+
+    def _contacts(self, q):
+        return self.engine.contact_kinds(0, q, self.qdot)
+
     @property
     def shield(self):
         """The action filter called at every physics substep (None: unshielded)."""
@@ -162,7 +176,7 @@ class DualArmEnv(gym.Env):
         q0, self.reference = self.task.start(self._task_stream.generator(self.np_random, seed is not None))
         self.q, self.qdot, self.sim_time = q0.copy(), np.zeros_like(q0), 0.0
         self._last_action = np.zeros_like(q0)
-        self.sim.set_state(self.q, self.qdot)
+        self.engine.reset(0, self.q, self.qdot)
         if self.shield is not None:
             self.shield.reset(self._filter_state())
         self.state = self.kinematics.state(self.q)
@@ -196,7 +210,7 @@ class DualArmEnv(gym.Env):
             self._physics_step(qdot_cmd)
             if self.monitor.check(self.q, *self._substep_geometry()) and self.terminate_on_violation:
                 break
-        self.sim.flush()  # PyBullet shows the step's final state to anyone who looks
+        self.engine.show(0, self.q, self.qdot)  # the engine holds the step's final state for anyone who looks
         self.state = self.kinematics.state(self.q)
         errors = self._errors()
         reward = self.task.reward(errors, action, self._last_action)
@@ -211,13 +225,14 @@ class DualArmEnv(gym.Env):
         return self._observation(), reward, terminated, False, info
 
     def _physics_step(self, qdot):
+        """One physics period: the exact integration (kinematic mode; the engine is asked about contacts at
+        the new state only when one is possible), or the engine's motors (``Engine.advance``)."""
         if self.mode == "kinematic":
             self.q = self.q + qdot * self.physics_dt
             self.qdot = qdot.copy()
-            self.sim.set_state(self.q, self.qdot, lazy=True)  # PyBullet gets it when a contact is possible
         else:
-            self.sim.command_velocity(qdot)
-            self.q, self.qdot = self.sim.step()
+            q, qdot = self.engine.advance(_SUB_ENV, qdot[None])
+            self.q, self.qdot = q[0], qdot[0]
         self.sim_time += self.physics_dt
 
     def _substep_geometry(self):
@@ -245,13 +260,13 @@ class DualArmEnv(gym.Env):
         self._check_open()
         if self.render_mode == "rgb_array":
             targets = None if self.reference is None else self.target()[0]
-            return self.sim.render(self.width, self.height, self.camera, targets)
+            return self.engine.render(0, self.q, self.qdot, self.width, self.height, self.camera, targets)
         return None
 
     def close(self):
         if not self._closed:
             self._closed = True
-            self.sim.close()
+            self.engine.close()
 
     def _check_open(self):
         if self._closed:

@@ -32,12 +32,13 @@ WORLD_KINDS = ("body_collision", "obstacle_collision")  # by the group of the pa
 
 
 class SafetyMonitor:
-    """``begin()`` each control step, ``check(q, min_distance)`` each substep, ``report()`` at the end."""
+    """``begin()`` each control step, ``check(q, min_distance)`` each substep, ``report()`` at the end.
+    ``contacts(q)``: the engine's violation kinds in contact at the substep's state (physics.Engine)."""
 
-    def __init__(self, robot, sim, world=None):
+    def __init__(self, robot, contacts, world=None):
         self.q_lower, self.q_upper, _ = robot.limits
         self.touch = 2 * robot.envelope_radius
-        self.sim = sim
+        self.contacts = contacts
         self.gate = ContactGate(robot)  # PyBullet is asked only when a contact is geometrically possible
         self.world = None if world is None or world.empty else world
         if self.world is not None:
@@ -62,13 +63,13 @@ class SafetyMonitor:
         if min_distance < self.touch:
             violated = self._record("collision", index)
         elif self._contact_possible(q, spheres):
-            kinds = self.sim.contact_kinds()
+            kinds = self.contacts(q)
             if "collision" in kinds:
                 violated = self._record("collision", index)
         if _outside(q, self.q_lower, self.q_upper):
             violated = self._record("joint_limit", index)
         if self.world is not None and self._world_contact_possible(q):
-            kinds = self.sim.contact_kinds() if kinds is None else kinds
+            kinds = self.contacts(q) if kinds is None else kinds
             for kind in WORLD_KINDS:
                 if kind in kinds:
                     violated = self._record(kind, index)

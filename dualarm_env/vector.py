@@ -6,10 +6,11 @@
 - ``DualArmVectorEnv`` unshielded or with a filter that offers a compiled batch (``filters.py``:
   ``batched``; planners' shields do for their built-in recipe with the RNN or an exact backend), in
   either mode: compiled calls (batch.py) advance every sub-env through the substeps of its control step,
-  in parallel over sub-envs, with the shield in the loop. PyBullet is asked only where DualArmEnv asks it:
-  in kinematic mode when a sub-env's covering spheres overlap (its own client, made on first need), in
-  dynamic mode for each substep's physics (each sub-env's own client, which also answers its contacts);
-  exact QP solves run in Python; everything else stays compiled. For the same seeds and actions each
+  in parallel over sub-envs, with the shield in the loop. The engine (physics.py: one PyBullet client per
+  sub-env) is asked only where DualArmEnv asks it: in kinematic mode when a sub-env's covering spheres
+  overlap (its client made on first need), in dynamic mode for each substep's physics (every waiting
+  sub-env in one call of ``Engine.advance``; its client also answers its contacts); exact QP solves run in
+  Python; everything else stays compiled. For the same seeds and actions each
   sub-env gives what a DualArmEnv gives (observations, rewards, costs, terminations, infos:
   tests/test_vector.py).
 - ``SyncDualArmVectorEnv`` with a filter that has no compiled batch (or ``render_mode="human"``):
@@ -38,7 +39,6 @@ from dualarm_env.env import DualArmEnv
 from dualarm_env.filters import FilterState, is_filter
 from dualarm_env.references import ReferenceBatch
 from dualarm_env.safety import KINDS
-from dualarm_env.sim import BulletSim
 from dualarm_env.tasks import TaskStream
 from dualarm_env.validation import integer
 
@@ -131,9 +131,8 @@ class DualArmVectorEnv(VectorEnv):
         self._np_random = [None] * num_envs
         self._streams = [TaskStream(template.task_split) for _ in range(num_envs)]
         self.dynamic = template.mode == "dynamic"
-        self._sims: list[BulletSim | None] = [template.sim] + [None] * (num_envs - 1)
-        if self.dynamic:  # every sub-env's physics, from the start
-            self._sims = [template.sim] + [self._new_sim() for _ in range(num_envs - 1)]
+        #: every sub-env's physics (physics.Engine), sub-env 0 the template's
+        self.engine = template.engine.widened(num_envs)
         self.last_action = np.zeros((num_envs, n))
         self.elapsed = np.zeros(num_envs, dtype=np.int64)
         self._autoreset = np.zeros(num_envs, dtype=np.bool_)
@@ -181,8 +180,7 @@ class DualArmVectorEnv(VectorEnv):
             self.state.q[i], self.state.qdot[i], self.state.sim_time[i] = q0, 0.0, 0.0
             self.state.fk_valid[i] = False
             self.references.set(i, reference)
-            if self._sims[i] is not None:
-                self._sims[i].set_state(q0.copy(), np.zeros_like(q0))
+            self.engine.reset(i, q0, np.zeros_like(q0))
         self.last_action[mask] = 0.0
         self.elapsed[mask] = 0
         self._autoreset[mask] = False
@@ -266,33 +264,19 @@ class DualArmVectorEnv(VectorEnv):
             pending = np.flatnonzero(state.event)
             if not len(pending):
                 return
+            physics = pending[state.event[pending] == batch.EVENT_PHYSICS]
+            if len(physics):  # every waiting sub-env's physics period in one call of the engine
+                q, qdot = self.engine.advance(physics, state.cmd[physics])
+                for row, i in enumerate(physics):
+                    batch.physics_done(state, i, q[row], qdot[row], dt)
             for i in pending:
                 event = state.event[i]
-                if event == batch.EVENT_PHYSICS:
-                    sim = self._sims[i]
-                    sim.command_velocity(state.cmd[i])
-                    batch.physics_done(state, i, *sim.step(), dt)
-                elif event == batch.EVENT_CONTACT:
-                    sim = self._sim(i)
-                    if not self.dynamic:  # kinematic: PyBullet holds the state only when asked
-                        sim.set_state(state.q[i].copy(), state.qdot[i].copy(), lazy=True)
-                    state.contact[i] = batch.kind_bits(sim.contact_kinds())
+                if event == batch.EVENT_CONTACT:
+                    state.contact[i] = batch.kind_bits(self.engine.contact_kinds(i, state.q[i], state.qdot[i]))
                     self.contact_queries += 1
-                else:
+                elif event == batch.EVENT_SOLVE:
                     self.filter.resolve(i, state)
                 state.event[i] = batch.EVENT_NONE
-
-    def _sim(self, i) -> BulletSim:
-        """Sub-env i's PyBullet client (kinematic mode: made on first need, only a possible contact or a
-        frame needs one)."""
-        if self._sims[i] is None:
-            self._sims[i] = self._new_sim()
-        return self._sims[i]
-
-    def _new_sim(self) -> BulletSim:
-        t = self.template
-        return BulletSim(self.robot, t.physics_dt, dynamic=self.dynamic, gravity=not t.gravity_compensation,
-                         world=t.world)
 
     def _observe(self, mask, step: bool = False):
         """Observations (N, size), tracking errors (N, 2) and the info arrays of the sub-envs in ``mask``
@@ -333,18 +317,14 @@ class DualArmVectorEnv(VectorEnv):
         x_d, _ = self.references(self.state.sim_time)
         frames = []
         for i in range(self.num_envs):
-            sim = self._sim(i)
-            if not self.dynamic:  # dynamic mode: the client holds the state (teleporting would reset its motors)
-                sim.set_state(self.state.q[i].copy(), self.state.qdot[i].copy())
-            frames.append(sim.render(t.width, t.height, t.camera, x_d[i] if self._reset_done else None))
+            frames.append(self.engine.render(i, self.state.q[i], self.state.qdot[i], t.width, t.height, t.camera,
+                                             x_d[i] if self._reset_done else None))
         return tuple(frames)
 
     def close_extras(self, **kwargs):
         if not self._closed:
             self._closed = True
-            for sim in self._sims:
-                if sim is not None:
-                    sim.close()
+            self.engine.close()  # the template's client with it
             self.template.close()
 
     def _check_open(self):

@@ -54,10 +54,15 @@ def _record(env_id, attack, steps=150, seed=3, **kwargs):
     return np.array(recorder.errors), np.array(recorder.steps), acceleration, u.physics_dt, margins
 
 
+@pytest.mark.parametrize("physics", ["pybullet", "mujoco"])
 @pytest.mark.parametrize("env_id", V0_IDS)
 @pytest.mark.parametrize("attack", sorted(ATTACKS))
-def test_motors_follow_the_shields_commands(env_id, attack):
-    errors, steps, acceleration, dt, margins = _record(env_id, attack)
+def test_motors_follow_the_shields_commands(env_id, attack, physics):
+    """Both engines' motors (MuJoCo's, measured: p99 <= 0.0012, max <= 0.0012 rad/s: its servos reach their
+    command within a step where the effort allows)."""
+    if physics == "mujoco":
+        pytest.importorskip("mujoco")
+    errors, steps, acceleration, dt, margins = _record(env_id, attack, physics=physics)
     # the shield keeps every command within a_j dt of the previous one (MotorLimit)
     assert (steps <= acceleration * dt + 1e-9).all()
     # and the motors follow (measured: p99 <= 0.04, max <= 0.055 rad/s, Baxter's s0 under hands_together)

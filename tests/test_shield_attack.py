@@ -74,6 +74,22 @@ def test_chosen_actions_do_not_break_the_shield(env_id, backend, attack, mode, s
     assert infeasible == 0
 
 
+@pytest.mark.parametrize("env_id", V1_IDS)
+@pytest.mark.parametrize("attack", sorted(ATTACKS))
+def test_chosen_actions_do_not_break_the_shield_on_mujoco(env_id, attack, request):
+    """MuJoCo's motors in dynamic mode (physics="mujoco"), the RNN shield, 100 steps: 0 contacts by the
+    independent PyBullet client at the same q, 0 limit violations, every step feasible."""
+    pytest.importorskip("mujoco")
+    if attack in ("away_from_middle", "toward_the_body") and env_id == "dualarm/Baxter-v1":
+        request.applymarker(pytest.mark.xfail(strict=True, reason=(
+            "measured: 2 and 1 of 100 steps report shield_feasible=False, as on PyBullet (the curving "
+            "right_upper_elbow row of test_chosen_actions_do_not_break_the_shield), with 0 contacts, 0 body "
+            "collisions and 0 limit violations")))
+    worst_gap, infeasible = _attack(env_id, "rnn", attack, steps=100, seed=3, mode="dynamic", physics="mujoco")
+    assert worst_gap >= -1e-3
+    assert infeasible == 0
+
+
 @pytest.mark.parametrize("mode", ["kinematic", "dynamic"])
 @pytest.mark.parametrize("rates", [(0.002, 0.002), (0.005, 0.015), (0.001, 0.037)], ids=["every-step", "odd", "fine"])
 @pytest.mark.parametrize("attack", ["toward_other_arm", "hands_together", "away_from_middle"])

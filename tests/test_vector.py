@@ -169,11 +169,14 @@ def test_other_autoreset_modes_match_sync_vector_env(mode):
 
 
 # dynamic mode: PyBullet's motors between the compiled phases (each sub-env's own client, as each DualArmEnv's)
+@pytest.mark.parametrize("physics", ["pybullet", "mujoco"])
 @pytest.mark.parametrize("robot", ROBOTS)
 @pytest.mark.parametrize("shield", [None, "rnn"])
-def test_dynamic_mode_gives_what_dual_arm_envs_give(robot, shield):
+def test_dynamic_mode_gives_what_dual_arm_envs_give(robot, shield, physics):
+    if physics == "mujoco":
+        pytest.importorskip("mujoco")
     seen = rollout_against_envs(robot, shield, False, "alternating", steps=45, num_envs=4, max_episode_steps=30,
-                                mode="dynamic")
+                                mode="dynamic", physics=physics)
     assert seen["ends"] > 0
     if shield is None:
         assert seen["cost"] > 0 and (robot == "modular" or seen["contact_queries"] > 0)
@@ -181,6 +184,15 @@ def test_dynamic_mode_gives_what_dual_arm_envs_give(robot, shield):
         assert seen["active"] > 0 and seen["cost"] == 0
         if robot == "baxter":  # the RNN's fallbacks to the exact projection ran (and the reach after them)
             assert seen["fallbacks"] > 0
+
+
+@pytest.mark.parametrize("robot", ROBOTS)
+def test_mujoco_contact_queries_give_what_dual_arm_envs_give(robot):
+    """Kinematic mode on MuJoCo: the batched env asks each sub-env's MjData where DualArmEnv asks its own."""
+    pytest.importorskip("mujoco")
+    seen = rollout_against_envs(robot, None, True, "away_from_middle", steps=40, num_envs=4, max_episode_steps=30,
+                                physics="mujoco", whole_body=True)
+    assert seen["ends"] > 0 and seen["cost"] > 0 and (robot == "modular" or seen["contact_queries"] > 0)
 
 
 def test_dynamic_mode_ends_episodes_on_violation_as_dual_arm_envs_do():
@@ -230,7 +242,8 @@ def test_dynamic_mode_is_compiled_with_a_client_per_sub_env():
     env = gym.make_vec("dualarm/Modular-v1", num_envs=3, vectorization_mode="vector_entry_point", mode="dynamic",
                        shield="rnn")
     assert isinstance(env, DualArmVectorEnv) and env.compiled and env.dynamic and env.filter is not None
-    assert len({sim.client._client for sim in env._sims}) == 3 and all(sim.dynamic for sim in env._sims)
+    sims = env.engine.sims
+    assert len({sim.client._client for sim in sims}) == 3 and all(sim.dynamic for sim in sims)
     env.reset(seed=0)
     obs, *_, info = env.step(np.zeros((3, 8)))
     assert obs.shape == (3, env.single_observation_space.shape[0]) and "shield_active" in info

@@ -1,0 +1,111 @@
+"""MuJoCo as the env's physics (dualarm_env/mujoco_engine.py): the same robot as the project's kinematics, the
+same contacts as PyBullet's, checked pair by pair."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from dualarm_env import get_robot
+from dualarm_env.body import CollisionWorld
+from dualarm_env.physics import PyBulletEngine
+
+mujoco = pytest.importorskip("mujoco")
+from dualarm_env.mujoco_engine import MuJoCoEngine
+
+ROBOTS = ("modular", "baxter", "dual_iiwa")
+
+
+def _robot(name):
+    if name == "dual_iiwa":
+        pytest.importorskip("examples.dual_iiwa")
+    return get_robot(name)
+
+
+@pytest.mark.parametrize("name", ROBOTS)
+def test_every_key_point_and_hand_where_the_kinematics_puts_it(name):
+    """1,000 random q within the limits: MuJoCo's body frames carry each hand and each envelope point (the key
+    points and the covering spheres, ``robot.enveloped``) to where the project's kinematics puts them."""
+    robot = _robot(name)
+    engine = MuJoCoEngine(robot, 0.002)
+    model, data = engine.model, engine.data(0)
+    kinematics = robot.enveloped.kinematics
+    lower, upper, _ = robot.limits
+    rng = np.random.default_rng(0)
+    worst = 0.0
+    for _ in range(1000):
+        q = rng.uniform(lower, upper)
+        engine.show(0, q, np.zeros_like(q))
+        state = kinematics.state(q)
+        for arm, (points, frames) in enumerate(zip((s.points for s in state.arms), kinematics.arms)):
+            ee = data.xpos[model.body(robot.ee_links[arm]).id]
+            worst = max(worst, np.abs(ee - state.ee[arm]).max())
+            for k, point in enumerate(robot.enveloped.key_points[arm]):
+                body = model.body(point.link).id
+                x = data.xpos[body] + data.xmat[body].reshape(3, 3) @ np.asarray(point.offset)
+                worst = max(worst, np.abs(x - points[1 + k]).max())
+    assert worst < 1e-9
+
+
+@pytest.mark.parametrize("name", ("modular", "baxter"))
+def test_contacts_are_pybullets_pair_by_kind(name):
+    """10,000 random states (the whole body checked): MuJoCo and PyBullet name the same kinds in contact
+    wherever PyBullet's closest checked pair is more than 1 mm from contact, and agree on the depth within
+    1 mm where both report one (measured: 3e-16 m on the modular robot's capsules, 0.65 mm on Baxter's
+    cylinders and mesh pieces)."""
+    robot = _robot(name)
+    world = CollisionWorld(robot, True, ())
+    engine, bullet = MuJoCoEngine(robot, 0.002, world=world), PyBulletEngine(robot, 0.002, world=world)
+    sim = bullet.sim(0)
+    lower, upper, _ = robot.limits
+    rng = np.random.default_rng(1)
+    near, contacts, depths = 0, 0, []
+    for _ in range(10_000):
+        q = rng.uniform(lower, upper)
+        ours = engine.penetrations(0, q, np.zeros_like(q))
+        sim.set_state(q, np.zeros_like(q))
+        theirs = sim._contacts()
+        if set(ours) != set(theirs):  # allowed only within 1 mm of contact, where the two may round apart
+            assert _closest_checked_gap(sim) < 1e-3, (q.tolist(), ours, theirs)
+            near += 1
+            continue
+        contacts += bool(theirs)
+        depths += [(theirs[kind], ours[kind]) for kind in ours]
+    assert near < 20 and contacts > 500
+    theirs, ours = np.array(depths).T
+    # where two capsules cross, PyBullet's depth is not the penetration (13.7 cm reported where the axes
+    # meet and the radii overlap by 4 cm): compared below 2 cm, where both are the penetration
+    shallow = theirs < 0.02
+    assert shallow.sum() > 100 and np.abs(theirs - ours)[shallow].max() < 1e-3
+
+
+def _closest_checked_gap(sim) -> float:
+    """The smallest |signed distance| (m) of the pairs the client checks, at its current state."""
+    import pybullet as p
+
+    gaps = [abs(c[8]) for (a, b) in sim._kinds
+            for c in p.getClosestPoints(sim.body, sim.body, 0.01, a, b, physicsClientId=sim._id)]
+    return min(gaps, default=np.inf)
+
+
+def test_the_engine_is_chosen_by_name_and_a_bad_name_is_refused():
+    env = gym.make("dualarm/Modular-v1", physics="mujoco")
+    u = env.unwrapped
+    assert u.physics == "mujoco" and isinstance(u.engine, MuJoCoEngine)
+    with pytest.raises(AttributeError, match="physics='mujoco'"):
+        _ = u.sim
+    env.close()
+    with pytest.raises(ValueError, match="physics.*pybullet.*mujoco"):
+        gym.make("dualarm/Modular-v1", physics="bullet")
+
+
+def test_the_servos_reach_their_command_within_the_effort():
+    """A step of 0.5 rad/s from rest: each servo gets there at the rate its effort allows at its inertia (the
+    modular robot's light links within a step), and no joint runs away (the failure of a clamped servo)."""
+    robot = _robot("baxter")
+    engine = MuJoCoEngine(robot, 0.002, dynamic=True, gravity=False)
+    q0 = np.array(robot.nominal_q, dtype=float)
+    engine.reset(0, q0, np.zeros_like(q0))
+    for step in range(200):
+        _, qdot = engine.advance(np.array([0]), np.full((1, robot.n), 0.5))
+        assert np.all(np.abs(qdot) < 0.6), (step, qdot)
+    assert np.abs(qdot - 0.5).max() < 1e-3
