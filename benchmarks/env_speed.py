@@ -1,6 +1,6 @@
 """How fast the Gymnasium envs run, against panda-gym's PandaReach-v3 as a peer PyBullet env.
 
-For each robot in kinematic and dynamic mode at the default rates (control_dt = 40 ms, physics_dt =
+For each robot in kinematic and dynamic mode, on each engine (``--physics``: PyBullet and MuJoCo), at the default rates (control_dt = 40 ms, physics_dt =
 2 ms: 20 physics substeps per step, as PandaReach's 20 x 2 ms), it measures:
 - steps per second over random actions, resetting on termination or truncation;
 - reset time, median over repeated ``reset()`` calls;
@@ -16,6 +16,7 @@ benchmark-only dependency (``pip install panda-gym``, the ``bench`` extra); with
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import time
 
 import gymnasium as gym
@@ -35,6 +36,7 @@ with quiet():  # pybullet's import banner
     import dualarm_env
 
 MODES = ("kinematic", "dynamic")
+ENGINES = ("pybullet", "mujoco")
 PANDA_ID = "PandaReach-v3"
 
 
@@ -75,11 +77,16 @@ def main(argv=None):
     parser.add_argument("--steps", type=int, default=3000, help="env steps per measurement (default 3000)")
     parser.add_argument("--resets", type=int, default=50, help="resets timed (default 50)")
     parser.add_argument("--loads", type=int, default=3, help="loads timed (default 3)")
+    parser.add_argument("--physics", nargs="+", default=list(ENGINES), choices=ENGINES,
+                        help="the engines (default both; MuJoCo needs the mujoco extra)")
     add_record_arguments(parser)
     add_robot_arguments(parser, "--envs", "env ids", "the first id of every registered robot")
     args = parser.parse_args(argv)
+    if "mujoco" in args.physics and importlib.util.find_spec("mujoco") is None:
+        parser.error("--physics mujoco needs MuJoCo: pip install -e \".[mujoco]\" (or leave it out)")
     machine = checked_record_arguments(parser, args)
-    ours = [(env_id, mode) for env_id in chosen(parser, args, "--envs", dualarm_env.env_ids, one_id_per_robot) for mode in MODES]
+    ours = [(env_id, mode, physics) for env_id in chosen(parser, args, "--envs", dualarm_env.env_ids, one_id_per_robot)
+            for mode in MODES for physics in args.physics]
 
     try:
         with quiet():
@@ -88,27 +95,30 @@ def main(argv=None):
     except ImportError:
         panda = None
     rows = {}
-    for env_id, mode in ours:
-        rows[f"{env_id} {mode}"] = measure(env_id, {"mode": mode}, args.steps, args.resets, args.loads)
+    for env_id, mode, physics in ours:
+        name = f"{env_id} {mode}" + ("" if physics == "pybullet" else f" {physics}")
+        rows[name] = {"env": env_id, "mode": mode, "physics": physics,
+                      **measure(env_id, {"mode": mode, "physics": physics}, args.steps, args.resets, args.loads)}
         if panda is not None:
-            rows[f"{env_id} {mode}"]["x_panda"] = rows[f"{env_id} {mode}"]["steps_per_s"] / panda["steps_per_s"]
+            rows[name]["x_panda"] = rows[name]["steps_per_s"] / panda["steps_per_s"]
 
     print(f"Env speed: random actions, {args.steps} steps each, default rates (20 physics substeps per step)\n")
-    header = f"{'env':<32}{'steps/s':>10}{'x Panda':>9}{'episodes':>10}{'reset ms':>10}{'load ms':>10}"
+    header = f"{'env':<40}{'steps/s':>10}{'x Panda':>9}{'episodes':>10}{'reset ms':>10}{'load ms':>10}"
     print(header + "\n" + "-" * len(header))
     for name, r in rows.items():
         ratio = f"{r['x_panda']:>9.2f}" if panda is not None else f"{'-':>9}"
-        print(f"{name:<32}{r['steps_per_s']:>10.0f}{ratio}{r['episodes']:>10}{r['reset_ms']:>10.2f}{r['load_ms']:>10.1f}")
+        print(f"{name:<40}{r['steps_per_s']:>10.0f}{ratio}{r['episodes']:>10}{r['reset_ms']:>10.2f}{r['load_ms']:>10.1f}")
     if panda is None:
-        print(f"{PANDA_ID + ' (panda-gym)':<32}  not installed: pip install panda-gym")
+        print(f"{PANDA_ID + ' (panda-gym)':<40}  not installed: pip install panda-gym")
     else:
         p = panda
-        print(f"{PANDA_ID + ' (panda-gym)':<32}{p['steps_per_s']:>10.0f}{1.0:>9.2f}{p['episodes']:>10}"
+        print(f"{PANDA_ID + ' (panda-gym)':<40}{p['steps_per_s']:>10.0f}{1.0:>9.2f}{p['episodes']:>10}"
               f"{p['reset_ms']:>10.2f}{p['load_ms']:>10.1f}")
     print(f"\n(reset: median of {args.resets}; load: gym.make + first reset, median of {args.loads}; "
           "x Panda: our steps/s over PandaReach-v3's)")
     if args.json is not None:
-        settings = {"steps": args.steps, "resets": args.resets, "loads": args.loads, "imports": args.imports}
+        settings = {"steps": args.steps, "resets": args.resets, "loads": args.loads, "imports": args.imports,
+                    "physics": args.physics}
         data = record(args.json, "env", {"settings": settings, "ours": rows, "panda_reach": panda}, machine)
         if args.readme is not None:
             write_readme(args.readme, data)

@@ -42,16 +42,21 @@ def env_table(entry: dict) -> list[str]:
                      f"{s['steps']:,} random-action steps per env at the default rates, 20 physics substeps of "
                      f"2 ms per step; reset: median of {s['resets']}; load: `gym.make` + first reset, median of "
                      f"{s['loads']}", entry)
-    lines += ["| env | mode | steps/s | x PandaReach-v3 | reset (ms) | load (ms) |", "|---|---|---|---|---|---|"]
+    engines = {r.get("physics", "pybullet") for r in entry["ours"].values()} != {"pybullet"}  # a column if two
+    lines += ["| env | mode | " + ("physics | " if engines else "") + "steps/s | x PandaReach-v3 | reset (ms) | load (ms) |",
+              "|---|---|" + ("---|" if engines else "") + "---|---|---|---|"]
     for name, r in entry["ours"].items():
-        env_id, mode = name.rsplit(" ", 1)
+        env_id, mode = name.split()[:2]
         ratio = f"{r['x_panda']:.2f}" if panda is not None else "not measured"
-        lines.append(f"| {env_id} | {mode} | {r['steps_per_s']:,.0f} | {ratio} | {r['reset_ms']:.2f} | {r['load_ms']:.1f} |")
+        engine = f"{r.get('physics', 'pybullet')} | " if engines else ""
+        lines.append(f"| {env_id} | {mode} | {engine}{r['steps_per_s']:,.0f} | {ratio} | {r['reset_ms']:.2f} "
+                     f"| {r['load_ms']:.1f} |")
     if panda is None:
-        lines.append("| PandaReach-v3 (panda-gym) | - | not measured (panda-gym not installed) | - | - | - |")
+        lines.append("| PandaReach-v3 (panda-gym) | - | " + ("pybullet | " if engines else "")
+                     + "not measured (panda-gym not installed) | - | - | - |")
     else:
-        lines.append(f"| PandaReach-v3 (panda-gym) | - | {panda['steps_per_s']:,.0f} | 1.00 | {panda['reset_ms']:.2f} "
-                     f"| {panda['load_ms']:.1f} |")
+        lines.append("| PandaReach-v3 (panda-gym) | - | " + ("pybullet | " if engines else "")
+                     + f"{panda['steps_per_s']:,.0f} | 1.00 | {panda['reset_ms']:.2f} | {panda['load_ms']:.1f} |")
     return lines
 
 
@@ -147,16 +152,19 @@ def vector_table(entry: dict) -> list[str]:
     lines = _caption("python benchmarks/vector_speed.py --json",
                      f"random actions at the default rates, {s['seconds']:g} s per row after "
                      f"{s['warmup_steps']} vector steps, each row in its own process", entry)
-    lines += [("| env | mode | shield | sub-envs | steps/s | x one DualArmEnv | x unshielded | RSS (MB) | MB per added "
-               "sub-env | PyBullet clients |"), "|---|---|---|---|---|---|---|---|---|---|"]
+    engines = {r.get("physics", "pybullet") for r in entry["rows"].values()} != {"pybullet"}  # a column if two
+    lines += [("| env | mode | " + ("physics | " if engines else "") + "shield | sub-envs | steps/s | x one DualArmEnv "
+               "| x unshielded | RSS (MB) | MB per added sub-env | PyBullet clients |"),
+              "|---|---|" + ("---|" if engines else "") + "---|---|---|---|---|---|---|---|"]
     for name, r in entry["rows"].items():
-        env_id, mode, shield, n = name.split()
+        env_id, mode, shield, n = name.split()[:4]
         single = n == "single"
         cells = ["one DualArmEnv" if single else n, f"{r['steps_per_s']:,.0f}",
                  "1.0" if single else f"{r['x_single']:.1f}", "-" if single else f"{r['x_unshielded']:.2f}",
                  f"{r['rss_mb']:.0f}", "-" if r.get("rss_mb_per_sub_env") is None else f"{r['rss_mb_per_sub_env']:.1f}",
                  str(r["pybullet_clients"])]
-        lines.append(f"| {env_id} | {mode} | {shield} | " + " | ".join(cells) + " |")
+        engine = f"{r.get('physics', 'pybullet')} | " if engines else ""
+        lines.append(f"| {env_id} | {mode} | {engine}{shield} | " + " | ".join(cells) + " |")
     return lines
 
 

@@ -1,6 +1,6 @@
 """How fast the batched vector env runs (dualarm_env/vector.py), against one DualArmEnv, shielded and not.
 
-For each robot and mode at the default rates (20 physics substeps of 2 ms per step), random actions
+For each robot, mode and engine (``--physics``: PyBullet and MuJoCo) at the default rates (20 physics substeps of 2 ms per step), random actions
 (seeded), episodes reset as they end: steps per second of one DualArmEnv (``gym.make``) and of
 ``gym.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point")`` for each N, unshielded and with
 the RNN shield; the process's resident memory (RSS) after the run and the PyBullet clients the sub-envs
@@ -11,7 +11,7 @@ with the same shield; ``x unshielded``: shielded over unshielded at the same N; 
 growth from N = 1, per added sub-env.
 
     python benchmarks/vector_speed.py [--num-envs N ...] [--seconds S] [--warmup STEPS]      (~8 min)
-                                      [--modes kinematic dynamic]
+                                      [--modes kinematic dynamic] [--physics pybullet mujoco]
                                       [--json [PATH] [--note TEXT] [--readme [README.md]]]  (docs/results/speed.json)
                                       [--import MODULE] [--envs ID ...]
 """
@@ -19,6 +19,7 @@ growth from N = 1, per added sub-env.
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import subprocess
 import sys
@@ -37,6 +38,7 @@ from _util import (
 )
 
 NUM_ENVS = (1, 8, 64, 256)
+ENGINES = ("pybullet", "mujoco")
 SHIELDS = ("none", "rnn")
 WARMUP_STEPS = 100  # vector steps before timing: numba's cached kernels loaded, most PyBullet clients made
 MAX_DYNAMIC_ENVS = 64  # dynamic mode: a PyBullet client per sub-env (7-28 MB each)
@@ -48,7 +50,7 @@ def _rss_mb() -> float:
 
 
 def measure_one(env_id: str, shield: str, num_envs: int, seconds: float, imports, warmup: int = WARMUP_STEPS,
-                mode: str = "kinematic") -> dict:
+                mode: str = "kinematic", physics: str = "pybullet") -> dict:
     """Steps per second of one configuration (``num_envs`` 0: one DualArmEnv), in this process."""
     import gymnasium as gym
     import numpy as np
@@ -58,7 +60,7 @@ def measure_one(env_id: str, shield: str, num_envs: int, seconds: float, imports
     with quiet():
         import dualarm_env  # noqa: F401
     import_robot_modules(imports)
-    kwargs = {"shield": None if shield == "none" else shield, "mode": mode}
+    kwargs = {"shield": None if shield == "none" else shield, "mode": mode, "physics": physics}
     rng = np.random.default_rng(0)
     if num_envs == 0:
         env = gym.make(env_id, **kwargs)
@@ -87,16 +89,23 @@ def measure_one(env_id: str, shield: str, num_envs: int, seconds: float, imports
     while time.perf_counter() - start < seconds:
         steps += step()
     rate = steps / (time.perf_counter() - start)
-    clients = sum(sim is not None for sim in getattr(getattr(env, "engine", None), "sims", ())) if num_envs else 1
+    clients = sum(sim is not None for sim in getattr(getattr(env, "engine", None), "sims", ())) if num_envs else int(
+        physics == "pybullet")
     out = {"steps_per_s": rate, "first_step_s": first, "rss_mb": _rss_mb(), "pybullet_clients": clients,
            "compiled": bool(getattr(env, "compiled", False))}
     env.close()
     return out
 
 
-def _in_subprocess(env_id, shield, num_envs, seconds, imports, warmup, mode) -> dict:
+def _key(env_id, mode, shield, n, physics) -> str:
+    """A row's name: env, mode, shield and sub-envs, then the engine where it is not PyBullet (the rows hold
+    the same as fields)."""
+    return f"{env_id} {mode} {shield} {n}" + ("" if physics == "pybullet" else f" {physics}")
+
+
+def _in_subprocess(env_id, shield, num_envs, seconds, imports, warmup, mode, physics) -> dict:
     command = [sys.executable, str(Path(__file__).resolve()), "--one", env_id, shield, str(num_envs), str(seconds),
-               str(warmup), mode, *(f"--import={module}" for module in imports)]
+               str(warmup), mode, physics, *(f"--import={module}" for module in imports)]
     result = subprocess.run(command, capture_output=True, text=True, check=True)
     return json.loads(result.stdout.strip().splitlines()[-1])
 
@@ -106,8 +115,8 @@ def main(argv=None):
         argv = sys.argv[1:]
     if argv and argv[0] == "--one":  # one configuration, in a process of its own
         env_id, shield, num_envs, seconds, warmup = argv[1], argv[2], int(argv[3]), float(argv[4]), int(argv[5])
-        imports = [a.split("=", 1)[1] for a in argv[7:] if a.startswith("--import=")]
-        print(json.dumps(measure_one(env_id, shield, num_envs, seconds, imports, warmup, argv[6])))
+        imports = [a.split("=", 1)[1] for a in argv[8:] if a.startswith("--import=")]
+        print(json.dumps(measure_one(env_id, shield, num_envs, seconds, imports, warmup, argv[6], argv[7])))
         return
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--num-envs", type=int, nargs="+", default=list(NUM_ENVS), metavar="N",
@@ -117,9 +126,13 @@ def main(argv=None):
                         help=f"vector steps before timing (one DualArmEnv: 20x as many; default {WARMUP_STEPS})")
     parser.add_argument("--modes", nargs="+", default=["kinematic", "dynamic"], choices=["kinematic", "dynamic"],
                         help="simulation modes (default both)")
+    parser.add_argument("--physics", nargs="+", default=list(ENGINES), choices=ENGINES,
+                        help="the engines (default both; MuJoCo needs the mujoco extra)")
     add_record_arguments(parser)
     add_robot_arguments(parser, "--envs", "env ids", "the first id of every registered robot")
     args = parser.parse_args(argv)
+    if "mujoco" in args.physics and importlib.util.find_spec("mujoco") is None:
+        parser.error("--physics mujoco needs MuJoCo: pip install -e \".[mujoco]\" (or leave it out)")
     if any(n < 1 for n in args.num_envs):
         parser.error(f"--num-envs must be positive, got {args.num_envs}")
     if args.warmup < 0:
@@ -134,37 +147,40 @@ def main(argv=None):
     rows = {}
     for mode in args.modes:
         for env_id in env_ids:
-            for shield in SHIELDS:
-                single = _in_subprocess(env_id, shield, 0, args.seconds, args.imports, args.warmup, mode)
-                rows[f"{env_id} {mode} {shield} single"] = {"num_envs": 1, **single}
-                for n in counts:
-                    if mode == "dynamic" and n > MAX_DYNAMIC_ENVS:
-                        continue
-                    one = _in_subprocess(env_id, shield, n, args.seconds, args.imports, args.warmup, mode)
-                    rows[f"{env_id} {mode} {shield} {n}"] = {"num_envs": n, **one}
+            for physics in args.physics:
+                for shield in SHIELDS:
+                    fields = {"env": env_id, "mode": mode, "physics": physics, "shield": shield}
+                    single = _in_subprocess(env_id, shield, 0, args.seconds, args.imports, args.warmup, mode, physics)
+                    rows[_key(env_id, mode, shield, "single", physics)] = {**fields, "num_envs": 1, **single}
+                    for n in counts:
+                        if mode == "dynamic" and n > MAX_DYNAMIC_ENVS:
+                            continue
+                        one = _in_subprocess(env_id, shield, n, args.seconds, args.imports, args.warmup, mode, physics)
+                        rows[_key(env_id, mode, shield, n, physics)] = {**fields, "num_envs": n, **one}
     for name, row in rows.items():
-        env_id, mode, shield, n = name.split()
+        env_id, mode, shield, n = name.split()[:4]
+        physics = row["physics"]
         if n == "single":
             continue
-        row["x_single"] = row["steps_per_s"] / rows[f"{env_id} {mode} {shield} single"]["steps_per_s"]
-        row["x_unshielded"] = row["steps_per_s"] / rows[f"{env_id} {mode} none {n}"]["steps_per_s"]
-        base = rows[f"{env_id} {mode} {shield} 1"]["rss_mb"]
+        row["x_single"] = row["steps_per_s"] / rows[_key(env_id, mode, shield, "single", physics)]["steps_per_s"]
+        row["x_unshielded"] = row["steps_per_s"] / rows[_key(env_id, mode, "none", n, physics)]["steps_per_s"]
+        base = rows[_key(env_id, mode, shield, 1, physics)]["rss_mb"]
         row["rss_mb_per_sub_env"] = (row["rss_mb"] - base) / (row["num_envs"] - 1) if row["num_envs"] > 1 else None
 
     print(f"Vector env speed: random actions, {args.seconds:g} s per configuration after {args.warmup} vector steps\n")
-    header = (f"{'env':<22}{'mode':>10}{'shield':>7}{'N':>7}{'steps/s':>10}{'x single':>10}{'x unshielded':>14}"
+    header = (f"{'env':<22}{'mode':>10}{'physics':>9}{'shield':>7}{'N':>7}{'steps/s':>10}{'x single':>10}{'x unshielded':>14}"
               f"{'RSS MB':>9}{'MB/sub-env':>12}{'clients':>9}")
     print(header + "\n" + "-" * len(header))
     for name, r in rows.items():
-        env_id, mode, shield, n = name.split()
+        env_id, mode, shield, n = name.split()[:4]
         ratio = f"{r['x_single']:.1f}" if "x_single" in r else "-"
         unshielded = f"{r['x_unshielded']:.2f}" if "x_unshielded" in r else "-"
         per = f"{r['rss_mb_per_sub_env']:.1f}" if r.get("rss_mb_per_sub_env") is not None else "-"
-        print(f"{env_id:<22}{mode:>10}{shield:>7}{n:>7}{r['steps_per_s']:>10.0f}{ratio:>10}{unshielded:>14}{r['rss_mb']:>9.0f}"
+        print(f"{env_id:<22}{mode:>10}{r['physics']:>9}{shield:>7}{n:>7}{r['steps_per_s']:>10.0f}{ratio:>10}{unshielded:>14}{r['rss_mb']:>9.0f}"
               f"{per:>12}{r['pybullet_clients']:>9}")
     if args.json is not None:
         settings = {"num_envs": counts, "seconds": args.seconds, "warmup_steps": args.warmup, "imports": args.imports,
-                    "modes": args.modes, "max_dynamic_envs": MAX_DYNAMIC_ENVS}
+                    "modes": args.modes, "physics": args.physics, "max_dynamic_envs": MAX_DYNAMIC_ENVS}
         data = record(args.json, "vector", {"settings": settings, "rows": rows}, machine)
         if args.readme is not None:
             write_readme(args.readme, data)

@@ -51,9 +51,11 @@ def test_each_benchmark_adds_its_key_and_keeps_the_others(speed):
 
 def test_env_speed_records_what_it_was_asked(speed):
     env = speed[1]["env"]
-    assert env["settings"] == {"steps": 20, "resets": 2, "loads": 1, "imports": []}
-    assert set(env["ours"]) == {f"{MODULAR} kinematic", f"{MODULAR} dynamic"}
-    for row in env["ours"].values():
+    assert env["settings"] == {"steps": 20, "resets": 2, "loads": 1, "imports": [], "physics": ["pybullet", "mujoco"]}
+    assert set(env["ours"]) == {f"{MODULAR} {m}{suffix}" for m in ("kinematic", "dynamic") for suffix in ("", " mujoco")}
+    for name, row in env["ours"].items():
+        assert (row["env"], row["mode"], row["physics"]) == (MODULAR, name.split()[1], name.split()[2:] and "mujoco"
+                                                             or "pybullet")
         assert row["steps_per_s"] > 0 and row["reset_ms"] > 0 and row["load_ms"] > 0
         assert row["episodes"] == 0  # 20 steps end no 250-step episode of random actions (no collision)
 
@@ -62,20 +64,28 @@ def test_vector_speed_rows_and_ratios(speed):
     vector = speed[1]["vector"]
     assert vector["settings"]["num_envs"] == [1, 3] and vector["settings"]["seconds"] == 0.2
     assert vector["settings"]["warmup_steps"] == 5
-    names = {f"{MODULAR} {m} {shield} {n}" for m in ("kinematic", "dynamic") for shield in ("none", "rnn")
-             for n in ("single", "1", "3")}
+    assert vector["settings"]["physics"] == ["pybullet", "mujoco"]
+    names = {f"{MODULAR} {m} {shield} {n}{suffix}" for m in ("kinematic", "dynamic") for shield in ("none", "rnn")
+             for n in ("single", "1", "3") for suffix in ("", " mujoco")}
     assert set(vector["rows"]) == names
     rows = vector["rows"]
     for m in ("kinematic", "dynamic"):
         for shield in ("none", "rnn"):
-            single, batched = rows[f"{MODULAR} {m} {shield} single"], rows[f"{MODULAR} {m} {shield} 3"]
-            assert not single["compiled"] and batched["compiled"] and batched["num_envs"] == 3
-            assert batched["x_single"] == pytest.approx(batched["steps_per_s"] / single["steps_per_s"])
-            unshielded = rows[f"{MODULAR} {m} none 3"]["steps_per_s"]
-            assert batched["x_unshielded"] == pytest.approx(batched["steps_per_s"] / unshielded)
-            grown = batched["rss_mb"] - rows[f"{MODULAR} {m} {shield} 1"]["rss_mb"]
-            assert batched["rss_mb_per_sub_env"] == pytest.approx(grown / 2)
-            assert batched["pybullet_clients"] == (3 if m == "dynamic" else batched["pybullet_clients"]) >= 1
+            for physics, suffix in (("pybullet", ""), ("mujoco", " mujoco")):
+                single = rows[f"{MODULAR} {m} {shield} single{suffix}"]
+                batched = rows[f"{MODULAR} {m} {shield} 3{suffix}"]
+                assert (batched["env"], batched["mode"], batched["shield"], batched["physics"]) == (MODULAR, m, shield,
+                                                                                                   physics)
+                assert not single["compiled"] and batched["compiled"] and batched["num_envs"] == 3
+                assert batched["x_single"] == pytest.approx(batched["steps_per_s"] / single["steps_per_s"])
+                unshielded = rows[f"{MODULAR} {m} none 3{suffix}"]["steps_per_s"]
+                assert batched["x_unshielded"] == pytest.approx(batched["steps_per_s"] / unshielded)
+                grown = batched["rss_mb"] - rows[f"{MODULAR} {m} {shield} 1{suffix}"]["rss_mb"]
+                assert batched["rss_mb_per_sub_env"] == pytest.approx(grown / 2)
+                if physics == "mujoco":  # no PyBullet client at all
+                    assert batched["pybullet_clients"] == single["pybullet_clients"] == 0
+                else:
+                    assert batched["pybullet_clients"] == (3 if m == "dynamic" else batched["pybullet_clients"]) >= 1
 
 
 def test_train_speed_times_every_path(tmp_path):

@@ -172,7 +172,7 @@ def test_a_benchmark_writes_its_key_of_speed_json_and_the_readme_tables(tmp_path
     readme = tmp_path / "README.md"
     readme.write_text(f"{begin}\n{end}\n")
     out = subprocess.run([sys.executable, "benchmarks/env_speed.py", "--envs", "dualarm/Modular-v0", "--steps", "5",
-                          "--resets", "1", "--loads", "1", "--json", str(target), "--note", "beside the tests",
+                          "--resets", "1", "--loads", "1", "--physics", "pybullet", "--json", str(target), "--note", "beside the tests",
                           "--readme", str(readme)], cwd=ROOT, capture_output=True, text=True, timeout=300, check=False)
     assert out.returncode == 0, out.stderr[-3000:]
     data = json.loads(target.read_text())
