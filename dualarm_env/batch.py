@@ -25,6 +25,7 @@ from numba import njit, prange
 from dualarm_env.body import WORLD_MARGIN
 from dualarm_env.envelope import _apart
 from dualarm_env.kinematics import _chain_points, _min_pair_distance
+from dualarm_env.native import call_void_2, load_f64, store_f64
 from dualarm_env.safety import KINDS
 from dualarm_env.world import _world_bounds, _world_gate, distance_cache
 
@@ -90,12 +91,18 @@ class BatchState:
                 *self.world_cache)
 
 
+NO_ENGINE = (np.zeros((0, 6), dtype=np.uint64), np.zeros((4, 0), dtype=np.int64), np.zeros(0),
+             np.zeros(1, dtype=np.uint64))  # dynamic mode's physics stepped in Python (EVENT_PHYSICS)
+
+
 def robot_constants(robot, physics_dt: float, n_substeps: int, terminate: bool, gate, dynamic: bool = False,
-                    world=None) -> tuple:
+                    world=None, engine=None) -> tuple:
     """What the kernels need of the robot and the env, as two flat tuples: the step, the limits, the key
     points' count per arm, the contact gate's radii and margin (envelope.ContactGate, whose spheres
-    follow the key points in the envelope's chain), the mode and the whole-body world's arrays
-    (body.CollisionWorld; none: no pair); the envelope's chains (kinematics.py)."""
+    follow the key points in the envelope's chain), the mode, the whole-body world's arrays
+    (body.CollisionWorld; none: no pair) and an engine the kernels step themselves in dynamic mode
+    (``engine_step``: an engine's ``kernel_pack``; None: the engine is asked in Python); the envelope's
+    chains (kinematics.py)."""
     lower, upper, _ = robot.limits
     a, b = (len(points) for points in robot.key_points)
     if len(gate.r1) + a + 1 != len(robot.enveloped.kinematics.arms[0]._point_frames):
@@ -105,7 +112,8 @@ def robot_constants(robot, physics_dt: float, n_substeps: int, terminate: bool, 
 
         world = CollisionWorld(robot, whole_body=False)
     constants = (float(physics_dt), int(n_substeps), bool(terminate), float(2 * robot.envelope_radius), lower, upper,
-                 gate.r1, gate.r2, float(gate.margin), a, b, bool(dynamic), *world.arrays())  # flat: prange takes no nesting
+                 gate.r1, gate.r2, float(gate.margin), a, b, bool(dynamic), *world.arrays(),
+                 *(NO_ENGINE if engine is None else engine))  # flat: prange takes no nesting
     return constants, robot.enveloped.kinematics._chain_args
 
 
@@ -150,7 +158,13 @@ def env_phases(i, state, robot, chain, next_phase):
     dt, n_substeps, terminate, touch, lower, upper, r1, r2, margin, a, b, dynamic = robot[:12]
     world = robot[12:15]  # body.CollisionWorld.arrays()
     if phase[i] == PHASE_STEP and dynamic:
-        return EVENT_PHYSICS
+        if robot[15].shape[0] == 0:  # the engine answers in Python
+            return EVENT_PHYSICS
+        engine_step(i, cmd[i], q[i], qdot[i], robot[15], robot[16], robot[17], robot[18])
+        sim_time[i] += dt
+        phase[i] = PHASE_MONITOR
+        contact[i] = -1
+        valid[i] = False
     if phase[i] == PHASE_STEP:  # DualArmEnv._physics_step, kinematic mode
         for j in range(q.shape[1]):
             q[i, j] = q[i, j] + cmd[i, j] * dt
@@ -191,6 +205,23 @@ def env_phases(i, state, robot, chain, next_phase):
     if substep[i] >= n_substeps or (violated and terminate):
         running[i] = False
     return EVENT_NONE
+
+
+@njit(cache=True)
+def engine_step(i, command, q, qdot, addresses, joints, reach, step):
+    """Sub-env i's physics period in a C engine, from the kernel (mujoco_engine.MuJoCoEngine.advance's
+    arithmetic: each servo's command clipped to the change its effort can make at the joint's inertia, then
+    ``mj_step``); its q and qdot after it."""
+    data, qpos, qvel, ctrl, M, model = (addresses[i, 0], addresses[i, 1], addresses[i, 2], addresses[i, 3],
+                                        addresses[i, 4], addresses[i, 5])
+    for j in range(command.shape[0]):
+        v = load_f64(qvel + np.uint64(8 * joints[1, j]))
+        change = reach[j] / load_f64(M + np.uint64(8 * joints[3, j]))
+        store_f64(ctrl + np.uint64(8 * joints[2, j]), min(max(command[j], v - change), v + change))
+    call_void_2(step[0], model, data)
+    for j in range(command.shape[0]):
+        q[j] = load_f64(qpos + np.uint64(8 * joints[0, j]))
+        qdot[j] = load_f64(qvel + np.uint64(8 * joints[1, j]))
 
 
 def physics_done(state, i, q, qdot, dt):

@@ -179,6 +179,18 @@ def build_model(robot, physics_dt: float, gravity: bool = True, world=None):
     return model, qadr, vadr, actuators, geom_kinds, limits
 
 
+def _mj_step_address() -> int:
+    """The address of ``mj_step`` in the MuJoCo library the bindings loaded."""
+    import ctypes
+
+    mujoco = _mujoco()
+    library = sorted(Path(mujoco.__file__).parent.glob("libmujoco.so*")) or sorted(
+        Path(mujoco.__file__).parent.glob("libmujoco*.dylib")) or sorted(Path(mujoco.__file__).parent.glob("mujoco*.dll"))
+    if not library:
+        raise RuntimeError(f"MuJoCo's library is not beside its bindings in {Path(mujoco.__file__).parent}")
+    return ctypes.cast(ctypes.CDLL(str(library[0])).mj_step, ctypes.c_void_p).value
+
+
 class MuJoCoEngine:
     """One ``MjData`` per sub-env of one compiled model (physics.Engine's methods; module docstring)."""
 
@@ -285,6 +297,18 @@ class MuJoCoEngine:
                                     np.eye(3).ravel(), np.array(colour, dtype=np.float32))
                 scene.ngeom += 1
         return self._renderer.render()
+
+    @property
+    def kernel_pack(self) -> tuple:
+        """What batch.py needs to step these sub-envs inside its kernels (``batch.engine_step``, the same
+        arithmetic as ``advance``): per sub-env the addresses of its MjData, qpos, qvel, ctrl, M and the model,
+        (N, 6) uint64; per arm joint its qpos, dof, actuator and M-diagonal indices, (4, n); the change one
+        step's effort can make times the inertia, (n,); the address of ``mj_step``, (1,)."""
+        addresses = np.array([[d._address, d.qpos.ctypes.data, d.qvel.ctypes.data,
+                               d.ctrl.ctypes.data, d.M.ctypes.data, self.model._address] for d in self._data],
+                             dtype=np.uint64)
+        joints = np.array([self._qadr, self._vadr, self._actuators, self._diagonal], dtype=np.int64)
+        return addresses, joints, self._efforts * self.physics_dt, np.array([_mj_step_address()], dtype=np.uint64)
 
     def widened(self, num_envs):
         return MuJoCoEngine(self.robot, self.physics_dt, num_envs, dynamic=self.dynamic, gravity=self.gravity,

@@ -123,16 +123,18 @@ class DualArmVectorEnv(VectorEnv):
         n = self.robot.n
         self.qdot_max = template.qdot_max
         self.state = batch.BatchState(self.robot, num_envs, template.world)
+        #: every sub-env's physics (physics.Engine), sub-env 0 the template's
+        self.engine = template.engine.widened(num_envs)
+        # an engine the kernels can step themselves (MuJoCo's C library) is stepped inside them in dynamic mode
+        pack = getattr(self.engine, "kernel_pack", None) if template.mode == "dynamic" else None
         self._robot = batch.robot_constants(self.robot, template.physics_dt, template.n_substeps,
                                             template.terminate_on_violation, template.monitor.gate,
-                                            template.mode == "dynamic", template.world)
+                                            template.mode == "dynamic", template.world, pack)
         self._first_phase = batch.PHASE_STEP if filter_batch is None else batch.PHASE_FILTER
         self.references = ReferenceBatch(num_envs, self.robot.m)
         self._np_random = [None] * num_envs
         self._streams = [TaskStream(template.task_split) for _ in range(num_envs)]
         self.dynamic = template.mode == "dynamic"
-        #: every sub-env's physics (physics.Engine), sub-env 0 the template's
-        self.engine = template.engine.widened(num_envs)
         self.last_action = np.zeros((num_envs, n))
         self.elapsed = np.zeros(num_envs, dtype=np.int64)
         self._autoreset = np.zeros(num_envs, dtype=np.bool_)
