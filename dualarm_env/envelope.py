@@ -108,11 +108,9 @@ def hull_spheres(vertices, target_radius: float, spacing: float = 1.0):
     return spheres
 
 
-def _mesh_vertices(mesh, urdf: Path) -> np.ndarray:
-    """The vertices of a URDF ``<mesh>`` (file frame, scaled), read with trimesh."""
-    import trimesh
-
-    filename = mesh.get("filename")
+def _mesh_path(filename, urdf: Path) -> Path:
+    """The file of a URDF mesh ``filename`` (absolute, ``file://``, ``package://`` or relative to the URDF or a
+    folder above it)."""
     if not filename:
         raise ValueError("the mesh has no filename")
     relative = filename.removeprefix("file://").removeprefix("package://")
@@ -121,6 +119,14 @@ def _mesh_vertices(mesh, urdf: Path) -> np.ndarray:
     path = next((c for c in candidates if c.is_file()), None)
     if path is None:
         raise ValueError(f"mesh file {filename!r} not found (looked beside {urdf})")
+    return path
+
+
+def _mesh_vertices(mesh, urdf: Path) -> np.ndarray:
+    """The vertices of a URDF ``<mesh>`` (file frame, scaled), read with trimesh."""
+    import trimesh
+
+    path = _mesh_path(mesh.get("filename"), urdf)
     try:
         loaded = trimesh.load(path, force="mesh", process=False)
     except Exception as error:  # trimesh raises many kinds for files it cannot read

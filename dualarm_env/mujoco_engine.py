@@ -44,10 +44,40 @@ def _mujoco():
     return mujoco
 
 
+def _readable_meshes(text: str, urdf: Path) -> str:
+    """The URDF's text with each collision mesh MuJoCo cannot read (COLLADA, .dae) replaced by an .obj of it,
+    written once by trimesh into the cache folder (MuJoCo reads .obj, .stl and .msh; visuals are dropped)."""
+    import hashlib
+    import re
+
+    from dualarm_env.envelope import _mesh_path
+
+    def convert(match):
+        filename = match.group(2)
+        if not filename.lower().endswith(".dae"):
+            return match.group(0)
+        import trimesh
+
+        from dualarm_env.robots.baxter_official import CACHE_DIR
+
+        source = _mesh_path(filename, urdf)
+        digest = hashlib.sha1(str(source.resolve()).encode()).hexdigest()[:10]
+        target = Path(CACHE_DIR) / "mujoco_meshes" / f"{source.stem}_{digest}.obj"
+        if not target.exists():
+            target.parent.mkdir(parents=True, exist_ok=True)
+            trimesh.load(source, force="mesh").export(target)
+        return f"{match.group(1)}{target}{match.group(3)}"
+
+    def collision(block):
+        return re.sub(r'(<mesh[^>]*filename=")([^"]+)(")', convert, block.group(0))
+
+    return re.sub(r"<collision\b.*?</collision>", collision, text, flags=re.DOTALL)
+
+
 def _urdf_for_mujoco(urdf: Path) -> str:
     """The URDF's text with MuJoCo's compiler settings: no visuals, fixed links kept as bodies, meshes found
-    beside the URDF."""
-    text = urdf.read_text()
+    beside the URDF, COLLADA meshes as .obj (``_readable_meshes``)."""
+    text = _readable_meshes(urdf.read_text(), urdf)
     head = text.index(">", text.index("<robot")) + 1
     compiler = (f'<mujoco><compiler discardvisual="true" fusestatic="false" balanceinertia="true" '
                 f'strippath="false" meshdir="{urdf.parent}"/></mujoco>')
@@ -212,7 +242,8 @@ class MuJoCoEngine:
         if first is not None:
             self._data[0] = first.data(0)
         self._renderer = None
-        self.physics_steps, self.physics_seconds = 0, 0.0
+        self.physics_steps = 0
+        self._pack = self.kernel_pack
 
     def data(self, i: int):
         """Sub-env i's ``MjData``."""
@@ -229,15 +260,12 @@ class MuJoCoEngine:
         self.mujoco.mj_forward(self.model, d)
 
     def advance(self, indices, commands):
-        n, reach = self.robot.n, self._efforts * self.physics_dt  # effort dt / inertia: the change one step can make
-        q, qdot = np.empty((len(indices), n)), np.empty((len(indices), n))
-        step = self.mujoco.mj_step
+        from dualarm_env.batch import engine_step  # the batched kernels' own step: one arithmetic for both
+
+        q, qdot = np.empty((len(indices), self.robot.n)), np.empty((len(indices), self.robot.n))
+        pack = self._pack
         for row, i in enumerate(indices):
-            d = self._data[i]
-            v, change = d.qvel[self._vadr], reach / d.M[self._diagonal]
-            d.ctrl[self._actuators] = np.clip(commands[row], v - change, v + change)
-            step(self.model, d)
-            q[row], qdot[row] = d.qpos[self._qadr], d.qvel[self._vadr]
+            engine_step(i, commands[row], q[row], qdot[row], *pack)
         self.physics_steps += len(indices)
         return q, qdot
 

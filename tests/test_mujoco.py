@@ -109,3 +109,46 @@ def test_the_servos_reach_their_command_within_the_effort():
         _, qdot = engine.advance(np.array([0]), np.full((1, robot.n), 0.5))
         assert np.all(np.abs(qdot) < 0.6), (step, qdot)
     assert np.abs(qdot - 0.5).max() < 1e-3
+
+
+def test_collada_collision_meshes_are_converted_for_mujoco(tmp_path):
+    """MuJoCo cannot read COLLADA (.dae): a collision mesh in it becomes an .obj of the same vertices (written
+    by trimesh); other meshes and visuals are left as they are."""
+    import trimesh
+
+    from dualarm_env.mujoco_engine import _readable_meshes
+
+    box = trimesh.creation.box((0.1, 0.2, 0.3))
+    box.export(tmp_path / "part.dae")
+    box.export(tmp_path / "part.stl")
+    urdf = tmp_path / "robot.urdf"
+    text = ('<robot name="r"><link name="a"><visual><geometry><mesh filename="part.dae"/></geometry></visual>'
+            '<collision><geometry><mesh filename="part.dae"/></geometry></collision>'
+            '<collision><geometry><mesh filename="part.stl"/></geometry></collision></link></robot>')
+    out = _readable_meshes(text, urdf)
+    visual, first, second = (part.split('"')[0] for part in out.split('filename="')[1:])
+    assert visual == "part.dae" and second == "part.stl" and first.endswith(".obj")
+    converted = trimesh.load(first, force="mesh")
+    assert np.allclose(np.sort(converted.vertices, axis=0), np.sort(box.vertices, axis=0))
+
+
+def test_the_official_baxter_urdf_loads_in_mujoco():
+    """The official Baxter URDF (primitives for collision, COLLADA visuals): the hands where the kinematics
+    puts them."""
+    from dataclasses import replace
+
+    from dualarm_env.robots import baxter_official
+
+    if not baxter_official.is_available():
+        pytest.skip("the official URDF needs example-robot-data (the meshes extra)")
+    robot = replace(get_robot("baxter"), name="baxter_official_mujoco", urdf=baxter_official.official_urdf_path())
+    engine = MuJoCoEngine(robot, 0.002)
+    model, data = engine.model, engine.data(0)
+    lower, upper, _ = robot.limits
+    rng = np.random.default_rng(2)
+    for _ in range(100):
+        q = rng.uniform(lower, upper)
+        engine.show(0, q, np.zeros_like(q))
+        state = robot.kinematics.state(q)
+        for arm, link in enumerate(robot.ee_links):
+            assert np.abs(data.xpos[model.body(link).id] - state.ee[arm]).max() < 1e-9
