@@ -39,6 +39,20 @@ dualarm/Modular-v1:
         - 128
     max_tracking_error: 0.3
     tuned_score: 242.23
+  ppo_residual:
+    algo: ppo
+    hyperparams:
+      learning_rate: 0.0005244546749719992
+      policy_kwargs:
+        log_std_init: -1.0
+        net_arch:
+        - 128
+        - 128
+    max_tracking_error: 0.3
+    residual: true
+    residual_scale: 0.02110834225092233
+    shield: rnn
+    tuned_score: 249.38
   ppo_shielded:
     algo: ppo
     hyperparams:
