@@ -46,19 +46,25 @@ def test_every_key_point_and_hand_where_the_kinematics_puts_it(name):
     assert worst < 1e-9
 
 
-@pytest.mark.parametrize("name", ("modular", "baxter"))
-def test_contacts_are_pybullets_pair_by_kind(name):
+OBSTACLES = ({"shape": "box", "position": [0.5, -0.3, 0.9], "half_extents": [0.15, 0.1, 0.05], "rpy": [0.2, 0.1, 0.5]},
+             {"shape": "sphere", "position": [0.6, 0.3, 1.1], "radius": 0.08},
+             {"shape": "capsule", "start": [0.4, 0.0, 0.6], "end": [0.7, 0.1, 0.8], "radius": 0.04})
+
+
+@pytest.mark.parametrize("name, obstacles", [("modular", ()), ("baxter", ()), ("baxter", OBSTACLES)],
+                         ids=["modular", "baxter", "baxter-obstacles"])
+def test_contacts_are_pybullets_pair_by_kind(name, obstacles):
     """10,000 random states (the whole body checked): MuJoCo and PyBullet name the same kinds in contact
     wherever PyBullet's closest checked pair is more than 1 mm from contact, and agree on the depth within
     1 mm where both report one (measured: 3e-16 m on the modular robot's capsules, 0.65 mm on Baxter's
     cylinders and mesh pieces)."""
     robot = _robot(name)
-    world = CollisionWorld(robot, True, ())
+    world = CollisionWorld(robot, True, obstacles)
     engine, bullet = MuJoCoEngine(robot, 0.002, world=world), PyBulletEngine(robot, 0.002, world=world)
     sim = bullet.sim(0)
     lower, upper, _ = robot.limits
     rng = np.random.default_rng(1)
-    near, contacts, depths = 0, 0, []
+    near, contacts, obstacle_contacts, depths = 0, 0, 0, []
     for _ in range(10_000):
         q = rng.uniform(lower, upper)
         ours = engine.penetrations(0, q, np.zeros_like(q))
@@ -69,8 +75,11 @@ def test_contacts_are_pybullets_pair_by_kind(name):
             near += 1
             continue
         contacts += bool(theirs)
+        obstacle_contacts += "obstacle_collision" in theirs
         depths += [(theirs[kind], ours[kind]) for kind in ours]
     assert near < 20 and contacts > 500
+    if obstacles:
+        assert obstacle_contacts > 100
     theirs, ours = np.array(depths).T
     # where two capsules cross, PyBullet's depth is not the penetration (13.7 cm reported where the axes
     # meet and the radii overlap by 4 cm): compared below 2 cm, where both are the penetration
@@ -79,11 +88,14 @@ def test_contacts_are_pybullets_pair_by_kind(name):
 
 
 def _closest_checked_gap(sim) -> float:
-    """The smallest |signed distance| (m) of the pairs the client checks, at its current state."""
+    """The smallest |signed distance| (m) of the pairs the client checks, at its current state (the robot's
+    pairs and every link against every obstacle)."""
     import pybullet as p
 
     gaps = [abs(c[8]) for (a, b) in sim._kinds
             for c in p.getClosestPoints(sim.body, sim.body, 0.01, a, b, physicsClientId=sim._id)]
+    gaps += [abs(c[8]) for obstacle in sim.obstacle_ids
+             for c in p.getClosestPoints(sim.body, obstacle, 0.01, physicsClientId=sim._id)]
     return min(gaps, default=np.inf)
 
 
@@ -152,3 +164,17 @@ def test_the_official_baxter_urdf_loads_in_mujoco():
         state = robot.kinematics.state(q)
         for arm, link in enumerate(robot.ee_links):
             assert np.abs(data.xpos[model.body(link).id] - state.ee[arm]).max() < 1e-9
+
+
+def test_frames_need_an_opengl_backend_and_say_so():
+    """A frame of the right size where MuJoCo finds an OpenGL backend (MUJOCO_GL), else a RuntimeError that
+    names the variable."""
+    env = gym.make("dualarm/Modular-v1", physics="mujoco", render_mode="rgb_array", width=64, height=48)
+    env.reset(seed=0)
+    try:
+        frame = env.render()
+    except RuntimeError as error:
+        assert "MUJOCO_GL" in str(error)
+    else:
+        assert frame.shape == (48, 64, 3) and frame.dtype == np.uint8 and frame.std() > 0
+    env.close()

@@ -268,7 +268,9 @@ def test_sweep_trials_carry_the_imports(tmp_path, forget):
 
 
 @pytest.mark.xdist_group("ray")  # one local Ray instance at a time (they share a temp dir)
-@pytest.mark.parametrize("backend", ["local", "ray"])
+# Ray in the slow set (86 s): a trial imports its config's modules whichever backend runs it, and Ray running
+# trial configs is in the default set (tests/test_sweep.py)
+@pytest.mark.parametrize("backend", ["local", pytest.param("ray", marks=pytest.mark.slow)])
 def test_sweep_cli_passes_the_imports_to_its_workers(backend, tmp_path):
     """Each trial runs in a fresh process (a spawned pool worker, a Ray worker) that imports the modules."""
     if backend == "ray":

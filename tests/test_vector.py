@@ -216,11 +216,17 @@ def test_batched_env_gives_what_dual_arm_envs_give_everywhere(robot, shield, ter
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("physics", ["pybullet", "mujoco"])
 @pytest.mark.parametrize("robot", ROBOTS)
 @pytest.mark.parametrize("shield", [None, "rnn", "qp"])
 @pytest.mark.parametrize("attack", sorted(ATTACKS))
-def test_dynamic_mode_gives_what_dual_arm_envs_give_everywhere(robot, shield, attack):
-    rollout_against_envs(robot, shield, False, attack, steps=200, num_envs=4, max_episode_steps=120, mode="dynamic")
+def test_dynamic_mode_gives_what_dual_arm_envs_give_everywhere(robot, shield, attack, physics):
+    """Every attack, both engines: the batched env's sub-envs get what DualArmEnvs get, so the single env's
+    attack tests (tests/test_shield_attack.py) hold for them."""
+    if physics == "mujoco":
+        pytest.importorskip("mujoco")
+    rollout_against_envs(robot, shield, False, attack, steps=200, num_envs=4, max_episode_steps=120, mode="dynamic",
+                         physics=physics)
 
 
 # --- made the standard way -----------------------------------------------------------------------
