@@ -10,6 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+# one worker runs this module, so that its module-scoped benchmark runs (~75 s) are made once, not per worker
+pytestmark = pytest.mark.xdist_group("benchmarks")
+
 REPO = Path(__file__).resolve().parents[1]
 MODULAR = "dualarm/Modular-v0"
 OTHER = {"other": {"kept": [1, 2, 3]}}  # a key some other benchmark wrote
