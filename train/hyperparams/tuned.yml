@@ -1,5 +1,20 @@
 # Chosen by python -m train tune (train/tuning/): per env id, the best trial's config of each method.
 dualarm/Modular-v1:
+  bc_ppo_shielded:
+    algo: ppo
+    bc_epochs: 16
+    bc_steps: 20000
+    hyperparams:
+      learning_rate: 0.00017553132923310116
+      policy_kwargs:
+        log_std_init: -1.0
+        net_arch:
+        - 256
+        - 256
+    max_tracking_error: 0.3
+    pretrain: bc
+    shield: rnn
+    tuned_score: 241.99
   ppo:
     algo: ppo
     hyperparams:
