@@ -127,8 +127,9 @@ def _add_obstacle(mujoco, body, item, name):
 
 
 def build_model(robot, physics_dt: float, gravity: bool = True, world=None):
-    """The MuJoCo model of ``robot`` (module docstring): (model, arm joint qpos addresses, dof addresses,
-    actuator ids in arm-joint order, geom id -> link name or obstacle label, obstacle geom ids)."""
+    """The MuJoCo model of ``robot`` (module docstring): (model, the arm joints' qpos addresses, dof addresses
+    and actuator ids in arm-joint order, (geom id, geom id) -> violation kind of each checked pair, the arm
+    joints' efforts)."""
     mujoco = _mujoco()
     spec = mujoco.MjSpec.from_string(_urdf_for_mujoco(Path(robot.urdf)))
     spec.option.timestep = float(physics_dt)
@@ -177,10 +178,10 @@ def build_model(robot, physics_dt: float, gravity: bool = True, world=None):
     light = spec.worldbody.add_light()
     light.pos, light.dir, light.diffuse = [0.0, 0.0, 4.0], [0.0, 0.0, -1.0], [0.7, 0.7, 0.7]
     model0 = spec.compile()
-    efforts = {}
+    efforts = {}  # the URDF's effort (the importer's actuator force range), 1 kN where it gives none
     for name in arm_joints:
         j = model0.joint(name)
-        efforts[name] = float(model0.jnt_actfrcrange[j.id][1]) if model0.jnt_actfrclimited[j.id] else None
+        efforts[name] = float(model0.jnt_actfrcrange[j.id][1]) if model0.jnt_actfrclimited[j.id] else 1e3
     for joint in spec.joints:
         if joint.name in arm_joints or joint.type == mujoco.mjtJoint.mjJNT_FREE:
             continue
@@ -192,7 +193,7 @@ def build_model(robot, physics_dt: float, gravity: bool = True, world=None):
         if joint.name in arm_joints:
             joint.actfrclimited = mujoco.mjtLimited.mjLIMITED_FALSE
     for name in arm_joints:
-        effort = efforts[name] if efforts[name] else 1e3
+        effort = efforts[name]
         actuator = spec.add_actuator()
         actuator.name = f"velocity/{name}"
         actuator.target = name
@@ -205,8 +206,7 @@ def build_model(robot, physics_dt: float, gravity: bool = True, world=None):
     geom_kinds = {}
     for (ga, gb), kind in kinds.items():
         geom_kinds[(model.geom(ga).id, model.geom(gb).id)] = kind
-    limits = np.array([efforts[name] if efforts[name] else 1e3 for name in arm_joints])
-    return model, qadr, vadr, actuators, geom_kinds, limits
+    return model, qadr, vadr, actuators, geom_kinds, np.array([efforts[name] for name in arm_joints])
 
 
 def _mj_step_address() -> int:
@@ -242,7 +242,6 @@ class MuJoCoEngine:
         if first is not None:
             self._data[0] = first.data(0)
         self._renderer = None
-        self.physics_steps = 0
         self._pack = self.kernel_pack
 
     def data(self, i: int):
@@ -266,7 +265,6 @@ class MuJoCoEngine:
         pack = self._pack
         for row, i in enumerate(indices):
             engine_step(i, commands[row], q[row], qdot[row], *pack)
-        self.physics_steps += len(indices)
         return q, qdot
 
     def _collide(self, i, q, qdot):
@@ -330,8 +328,8 @@ class MuJoCoEngine:
     def kernel_pack(self) -> tuple:
         """What batch.py needs to step these sub-envs inside its kernels (``batch.engine_step``, the same
         arithmetic as ``advance``): per sub-env the addresses of its MjData, qpos, qvel, ctrl, M and the model,
-        (N, 6) uint64; per arm joint its qpos, dof, actuator and M-diagonal indices, (4, n); the change one
-        step's effort can make times the inertia, (n,); the address of ``mj_step``, (1,)."""
+        (N, 6) uint64; per arm joint its qpos, dof, actuator and M-diagonal indices, (4, n); its effort times the
+        step (the velocity change one step makes at unit inertia), (n,); the address of ``mj_step``, (1,)."""
         addresses = np.array([[d._address, d.qpos.ctypes.data, d.qvel.ctypes.data,
                                d.ctrl.ctypes.data, d.M.ctypes.data, self.model._address] for d in self._data],
                              dtype=np.uint64)

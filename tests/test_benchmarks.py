@@ -57,8 +57,8 @@ def test_env_speed_records_what_it_was_asked(speed):
     assert env["settings"] == {"steps": 20, "resets": 2, "loads": 1, "imports": [], "physics": ["pybullet", "mujoco"]}
     assert set(env["ours"]) == {f"{MODULAR} {m}{suffix}" for m in ("kinematic", "dynamic") for suffix in ("", " mujoco")}
     for name, row in env["ours"].items():
-        assert (row["env"], row["mode"], row["physics"]) == (MODULAR, name.split()[1], name.split()[2:] and "mujoco"
-                                                             or "pybullet")
+        physics = "mujoco" if name.endswith(" mujoco") else "pybullet"
+        assert (row["env"], row["mode"], row["physics"]) == (MODULAR, name.split()[1], physics)
         assert row["steps_per_s"] > 0 and row["reset_ms"] > 0 and row["load_ms"] > 0
         assert row["episodes"] == 0  # 20 steps end no 250-step episode of random actions (no collision)
 
