@@ -14,7 +14,7 @@ servo's input rather than on its output: each step the command is clipped to the
 can make in one step at the joint's inertia (the mass matrix's diagonal; ``advance``). A clamped output
 would break the implicit step's linearisation of the servo as a damper and inject energy (a light joint
 then runs away at 100+ rad/s). Gravity is off when the env compensates it, as in PyBullet's
-dynamic mode. Joints that are not arm joints are held at zero by joint equalities. One ``MjData`` per sub-env;
+dynamic mode. Joints that are not arm joints are removed: their links are welded where q = 0 puts them. One ``MjData`` per sub-env;
 ``advance`` steps every waiting sub-env in one loop of C calls.
 """
 
@@ -182,13 +182,13 @@ def build_model(robot, physics_dt: float, gravity: bool = True, world=None):
     for name in arm_joints:
         j = model0.joint(name)
         efforts[name] = float(model0.jnt_actfrcrange[j.id][1]) if model0.jnt_actfrclimited[j.id] else 1e3
-    for joint in spec.joints:
-        if joint.name in arm_joints or joint.type == mujoco.mjtJoint.mjJNT_FREE:
-            continue
-        eq = spec.add_equality()  # held at zero, where the kinematics places its links
-        eq.type = mujoco.mjtEq.mjEQ_JOINT
-        eq.name1 = joint.name
-        eq.data[:5] = [0.0, 0.0, 0.0, 0.0, 0.0]
+    held = [joint for joint in spec.joints if joint.name not in arm_joints]
+    held_names = {joint.name for joint in held}
+    for eq in list(spec.equalities):  # the importer's mimic equalities between joints that go
+        if eq.name1 in held_names or eq.name2 in held_names:
+            spec.delete(eq)
+    for joint in held:  # welded at zero, where the kinematics places its links (an equality would be soft,
+        spec.delete(joint)  # and the stiff servos' implicit step overpowers it: fingers swing by decimetres)
     for joint in spec.joints:  # the importer clamps each joint's actuator force at its effort: bounded by input
         if joint.name in arm_joints:
             joint.actfrclimited = mujoco.mjtLimited.mjLIMITED_FALSE

@@ -164,6 +164,22 @@ def test_the_official_baxter_urdf_loads_in_mujoco():
         state = robot.kinematics.state(q)
         for arm, link in enumerate(robot.ee_links):
             assert np.abs(data.xpos[model.body(link).id] - state.ee[arm]).max() < 1e-9
+    # dynamic mode with gravity on: the links of the joints outside the arms (head pan, the grippers' fingers)
+    # stay where q = 0 puts them relative to their parents
+    assert model.njnt == robot.n
+    engine = MuJoCoEngine(robot, 0.002, dynamic=True, gravity=True)
+    data, q0 = engine.data(0), np.array(robot.nominal_q, dtype=float)
+    engine.reset(0, q0, np.zeros_like(q0))
+    held = [model.body(name).id for name in ("head", "r_gripper_l_finger", "l_gripper_r_finger")]
+
+    def relative():
+        return np.array([data.xmat[b].reshape(3, 3).T @ (data.xpos[b] - data.xpos[model.body_parentid[b]])
+                         for b in held])
+
+    start = relative()
+    for step in range(300):
+        engine.advance(np.array([0]), np.where((np.arange(robot.n) + step // 50) % 2, 0.5, -0.5)[None])
+    assert np.abs(relative() - start).max() < 1e-9
 
 
 def test_frames_need_an_opengl_backend_and_say_so():
