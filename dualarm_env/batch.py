@@ -91,7 +91,7 @@ class BatchState:
                 *self.world_cache)
 
 
-NO_ENGINE = (np.zeros((0, 6), dtype=np.uint64), np.zeros((4, 0), dtype=np.int64), np.zeros(0),
+NO_ENGINE = (np.zeros((0, 6), dtype=np.uint64), np.zeros((4, 0), dtype=np.int64), np.zeros((0, 0)),
              np.zeros(1, dtype=np.uint64))  # dynamic mode's physics stepped in Python (EVENT_PHYSICS)
 
 
@@ -216,7 +216,7 @@ def engine_step(i, command, q, qdot, addresses, joints, reach, step):
                                         addresses[i, 4], addresses[i, 5])
     for j in range(command.shape[0]):
         v = load_f64(qvel + np.uint64(8 * joints[1, j]))
-        change = reach[j] / load_f64(M + np.uint64(8 * joints[3, j]))
+        change = reach[i, j] / load_f64(M + np.uint64(8 * joints[3, j]))
         store_f64(ctrl + np.uint64(8 * joints[2, j]), min(max(command[j], v - change), v + change))
     call_void_2(step[0], model, data)
     for j in range(command.shape[0]):

@@ -35,6 +35,7 @@ import numpy as np
 
 from dualarm_env.body import CollisionWorld
 from dualarm_env.filters import MODES, FilterState, resolve_filter
+from dualarm_env.model_errors import ActionDelay, Draw, ModelErrors
 from dualarm_env.observations import tracking_observation
 from dualarm_env.physics import ENGINES, make_engine
 from dualarm_env.robots import get_robot
@@ -63,6 +64,9 @@ class DualArmEnv(gym.Env):
     substeps in violation and the first one, -1 if none), ``min_distance``, ``tracking_error``, ``is_success``,
     ``termination_reason`` (the first violation kind, when it ended the episode) and, when shielded,
     the shield's decisions (README). With ``terminate_on_violation=False`` violations are costed, not ended.
+    ``control_delay``, ``effort_scale`` and ``payload`` make the robot differ from the planner's model, each
+    one value or a (low, high) range drawn per episode (model_errors.py); ``model_draw`` is this episode's,
+    and ``reset(options={"model_draw": {...}})`` chooses one within the ranges.
     """
 
     # "human" only where a window can open, so that check_env's render check passes headless
@@ -74,7 +78,7 @@ class DualArmEnv(gym.Env):
                  width: int = 480, height: int = 360, camera: dict | None = None, reward_scale: float = 0.1,
                  action_rate_weight: float = 0.01, terminate_on_violation: bool = True,
                  gravity_compensation: bool = True, task_split: str = "train", whole_body: bool = False,
-                 obstacles=None, physics: str = "pybullet"):
+                 obstacles=None, physics: str = "pybullet", control_delay=0, effort_scale=1.0, payload=0.0):
         self._closed = True  # until the simulator exists
         self.robot = get_robot(robot)
         #: the whole robot kept safe (body.py): each arm against the fixed links and its own links too
@@ -111,7 +115,6 @@ class DualArmEnv(gym.Env):
         self.metadata = {**self.metadata, "render_fps": max(1, round(1 / self.control_dt))}
         self.kinematics = self.robot.kinematics
         self.q_lower, self.q_upper, self.qdot_max = self.robot.limits
-        self.shield = resolve_filter(shield, self.robot, self.physics_dt)
 
         self.observation_spec = tracking_observation(self.robot)
         self.observation_space = self.observation_spec.space
@@ -121,9 +124,21 @@ class DualArmEnv(gym.Env):
 
         #: the engine's name (physics.ENGINES) and the engine (physics.Engine), this env its one sub-env
         self.physics = choice("physics", physics, ENGINES)
+        #: what the robot has that the planner's model does not (model_errors.py), drawn at each reset
+        self.model_errors = ModelErrors.of(control_delay, effort_scale, payload)
+        if self.mode == "kinematic" and not self.model_errors.motors_nominal:
+            raise ValueError("effort_scale and payload need mode='dynamic' (kinematic mode has no motors)")
         self.engine = make_engine(self.physics, self.robot, self.physics_dt, dynamic=self.mode == "dynamic",
-                                  gravity=not self.gravity_compensation, world=self.world, gui=render_mode == "human")
+                                  gravity=not self.gravity_compensation, world=self.world, gui=render_mode == "human",
+                                  payload=self.model_errors.payload != (0.0, 0.0))
         self._closed = False
+        try:
+            self.shield = resolve_filter(shield, self.robot, self.physics_dt, **self._motor_model())
+        except Exception:
+            self.close()  # a bad shield or model errors the motors cannot carry: no engine is left open
+            raise
+        self.model_draw = Draw()  # this episode's model errors
+        self._delay = ActionDelay(1, self.robot.n, self.model_errors.control_delay[1])
         self.monitor = SafetyMonitor(self.robot, self._contacts, self.world)
         self.q = np.array(self.robot.nominal_q, dtype=float)
         self.qdot = np.zeros(self.robot.n)
@@ -131,6 +146,19 @@ class DualArmEnv(gym.Env):
         self.reference = None
         self.state = self.kinematics.state(self.q)
         self._last_action = np.zeros(self.robot.n)
+
+    def _motor_model(self) -> dict:
+        """A shield made by name keeps its guarantee over the declared model errors: its motor model takes
+        their worst end (``Engine.motor_reach_scale``)."""
+        if self.mode != "dynamic" or self.model_errors.motors_nominal:
+            return {}
+        worst = self.model_errors.worst
+        scale = self.engine.motor_reach_scale(worst.effort_scale, worst.payload)
+        if np.any(scale <= 0):
+            joints = [name for arm in self.robot.arm_joints for name in arm]
+            raise ValueError(f"payload {worst.payload:g} kg at effort_scale {worst.effort_scale:g}: the motors of "
+                             f"{[joints[j] for j in np.flatnonzero(scale <= 0)]} cannot hold it")
+        return {"motor_scale": np.minimum(scale, 1.0)}
 
     # ----------------------------------------------------------------------------------------------
     @property
@@ -177,6 +205,13 @@ class DualArmEnv(gym.Env):
         self.q, self.qdot, self.sim_time = q0.copy(), np.zeros_like(q0), 0.0
         self._last_action = np.zeros_like(q0)
         self.engine.reset(0, self.q, self.qdot)
+        chosen = (options or {}).get("model_draw")
+        if chosen is not None or not self.model_errors.nominal:
+            errors = self.model_errors
+            self.model_draw = errors.draw(self.np_random) if chosen is None else errors.chosen(chosen)
+            if not self.model_errors.motors_nominal:
+                self.engine.set_model(0, self.model_draw.effort_scale, self.model_draw.payload)
+        self._delay.reset(_SUB_ENV, self.model_draw.control_delay)
         if self.shield is not None:
             self.shield.reset(self._filter_state())
         self.state = self.kinematics.state(self.q)
@@ -197,7 +232,8 @@ class DualArmEnv(gym.Env):
         if not np.all(np.isfinite(action)):
             raise ValueError(f"action must be finite, got {action}")
         action = np.clip(action, -1.0, 1.0)
-        qdot_nominal = action * self.qdot_max
+        arriving = self._delay(action[None])[0]  # what reaches the robot and its shield (model_errors.py)
+        qdot_nominal = arriving * self.qdot_max
         shield, log = self.shield, _ShieldLog(self.qdot_max)
         state = None if shield is None else self._filter_state()
         self.monitor.begin()
@@ -219,7 +255,7 @@ class DualArmEnv(gym.Env):
         terminated = reason is not None and self.terminate_on_violation
         info = {"tracking_error": errors, **self.monitor.report(), "safety_distance": self.robot.safety_distance,
                 "termination_reason": reason if terminated else None, "is_success": self.task.is_success(errors),
-                "sim_time": self.sim_time, **log.summary(action)}
+                "sim_time": self.sim_time, **log.summary(arriving)}
         if self.render_mode == "human":
             self.render()
         return self._observation(), reward, terminated, False, info

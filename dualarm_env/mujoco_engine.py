@@ -20,6 +20,7 @@ dynamic mode. Joints that are not arm joints are removed: their links are welded
 
 from __future__ import annotations
 
+import copy
 import os
 from pathlib import Path
 
@@ -126,7 +127,16 @@ def _add_obstacle(mujoco, body, item, name):
     return geom
 
 
-def build_model(robot, physics_dt: float, gravity: bool = True, world=None):
+#: m: the radius of the sphere whose inertia a payload has (model_errors.py)
+PAYLOAD_RADIUS = 0.05
+
+
+def payload_body(ee_link: str) -> str:
+    """The name of the body that carries a payload at the hand ``ee_link``."""
+    return f"payload/{ee_link}"
+
+
+def build_model(robot, physics_dt: float, gravity: bool = True, world=None, payload: bool = False):
     """The MuJoCo model of ``robot`` (module docstring): (model, the arm joints' qpos addresses, dof addresses
     and actuator ids in arm-joint order, (geom id, geom id) -> violation kind of each checked pair, the arm
     joints' efforts)."""
@@ -172,6 +182,10 @@ def build_model(robot, physics_dt: float, gravity: bool = True, world=None):
                 continue
             for g in by_link.get(link, ()):
                 add_pair(g, name, "obstacle_collision")
+    if payload:  # massless until set_model gives it one: a point mass at each hand's frame
+        for link in robot.ee_links:
+            body = spec.body(link).add_body()
+            body.name, body.mass, body.inertia, body.explicitinertial = payload_body(link), 0.0, [0.0] * 3, True
     floor = spec.worldbody.add_geom()  # drawn only: no other geom's affinity meets its type, no pair names it
     floor.name, floor.type, floor.size = "floor", mujoco.mjtGeom.mjGEOM_PLANE, [2.0, 2.0, 0.01]
     floor.rgba, floor.contype, floor.conaffinity = [0.8, 0.8, 0.78, 1.0], 1, 0  # (0, 0) would be discarded
@@ -227,22 +241,35 @@ class MuJoCoEngine:
     name = "mujoco"
 
     def __init__(self, robot, physics_dt: float, num_envs: int = 1, dynamic: bool = False, gravity: bool = True,
-                 world=None, gui: bool = False, first=None):
+                 world=None, gui: bool = False, first=None, payload: bool = False):
         if gui:
             raise ValueError("render_mode='human' needs physics='pybullet' (MuJoCo frames: render_mode='rgb_array')")
         self.mujoco = _mujoco()
         self.robot, self.physics_dt, self.world = robot, float(physics_dt), world
         self.dynamic, self.gravity, self.num_envs = bool(dynamic), bool(gravity), int(num_envs)
-        built = build_model(robot, physics_dt, gravity, world) if first is None else first._built
+        self.payload = bool(payload)  # then each sub-env has its own model: its payload's mass is the model's
+        built = build_model(robot, physics_dt, gravity, world, self.payload) if first is None else first._built
         self._built = built
         self.model, self._qadr, self._vadr, self._actuators, self._kinds, self._efforts = built
         model = self.model  # the arm joints' entries of M's diagonal (each sparse row's last: MuJoCo's CSR layout)
         self._diagonal = (model.M_rowadr + model.M_rownnz - 1)[self._vadr]
-        self._data = [self.mujoco.MjData(self.model) for _ in range(self.num_envs)]
+        self._models = [self.model]
+        if self.payload:
+            self._models = [copy.copy(self.model) for _ in range(self.num_envs)]
+            if first is not None:
+                self._models[0] = first.models(0)
+            self._payloads = [model.body(payload_body(link)).id for link in robot.ee_links]
+        self._data = [self.mujoco.MjData(self.models(i)) for i in range(self.num_envs)]
         if first is not None:
             self._data[0] = first.data(0)
         self._renderer = None
-        self._pack = self.kernel_pack
+        self._pack = self._make_pack()
+        if first is not None:
+            self._pack[2][0] = first._pack[2][0]  # sub-env 0's effort scale
+
+    def models(self, i: int):
+        """Sub-env i's ``MjModel`` (one shared by all unless the hands carry payloads)."""
+        return self._models[i if self.payload else 0]
 
     def data(self, i: int):
         """Sub-env i's ``MjData``."""
@@ -254,9 +281,61 @@ class MuJoCoEngine:
 
     def reset(self, i, q, qdot):
         d = self._data[i]
-        self.mujoco.mj_resetData(self.model, d)
+        self.mujoco.mj_resetData(self.models(i), d)
         self._set(d, q, qdot)
-        self.mujoco.mj_forward(self.model, d)
+        self.mujoco.mj_forward(self.models(i), d)
+        if self.payload:
+            self._weigh(i)
+
+    def set_model(self, i, effort_scale, payload):
+        self._pack[2][i] = self._efforts * self.physics_dt * float(effort_scale)
+        if payload and not self.payload:
+            raise ValueError("this engine was made without payloads (MuJoCoEngine(payload=True))")
+        if self.payload:
+            model = self.models(i)
+            for body in self._payloads:
+                model.body_mass[body] = payload
+                model.body_inertia[body] = 0.4 * payload * PAYLOAD_RADIUS ** 2  # a solid sphere's
+            self._weigh(i)
+
+    def motor_reach_scale(self, effort_scale, payload, samples: int = 256):
+        """Engine.motor_reach_scale, measured over ``samples`` random q within the limits (seeded): per joint
+        the smallest ratio of (effort_scale x effort - the payloads' weight torque) / inertia with them to
+        effort / inertia without them. The inertia is the mass matrix's diagonal, as the servos' reach is."""
+        mujoco = self.mujoco
+        if payload and not self.payload:
+            raise ValueError("this engine was made without payloads (MuJoCoEngine(payload=True))")
+        model = copy.copy(self.models(0))
+        data = mujoco.MjData(model)
+        lower, upper, _ = self.robot.limits
+        rng = np.random.default_rng(0)
+        jacp, worst = np.zeros((3, model.nv)), np.full(self.robot.n, np.inf)
+        for _ in range(samples):
+            q = rng.uniform(lower, upper)
+            inertia = []
+            for mass in (0.0, payload):
+                if self.payload:
+                    model.body_mass[self._payloads] = mass
+                    model.body_inertia[self._payloads] = 0.4 * mass * PAYLOAD_RADIUS ** 2
+                self._set(data, q, np.zeros_like(q))
+                mujoco.mj_forward(model, data)
+                inertia.append(data.M[self._diagonal].copy())
+            weight = np.zeros(self.robot.n)
+            for body in self._payloads if self.payload else ():
+                mujoco.mj_jacBody(model, data, jacp, None, body)
+                weight += 9.81 * payload * np.abs(jacp[2, self._vadr])
+            ratio = (effort_scale * self._efforts - weight) / inertia[1] / (self._efforts / inertia[0])
+            worst = np.minimum(worst, ratio)
+        return worst
+
+    def _weigh(self, i):
+        """The payloads' weight on sub-env i's hands: MuJoCo's gravity where it is on, else an applied force
+        (the env's gravity compensation knows nothing of them)."""
+        d = self._data[i]
+        for body in self._payloads:
+            d.xfrc_applied[body] = 0.0
+            if not self.gravity:
+                d.xfrc_applied[body, 2] = -9.81 * self.models(i).body_mass[body]
 
     def advance(self, indices, commands):
         from dualarm_env.batch import engine_step  # the batched kernels' own step: one arithmetic for both
@@ -271,8 +350,8 @@ class MuJoCoEngine:
         d = self._data[i]
         if not self.dynamic:  # the integrator's state; dynamic mode: the state of the last step
             self._set(d, q, qdot)
-            self.mujoco.mj_kinematics(self.model, d)
-            self.mujoco.mj_collision(self.model, d)
+            self.mujoco.mj_kinematics(self.models(i), d)
+            self.mujoco.mj_collision(self.models(i), d)
         return d
 
     def penetrations(self, i, q=None, qdot=None) -> dict:
@@ -295,19 +374,19 @@ class MuJoCoEngine:
         if not self.dynamic:
             d = self._data[i]
             self._set(d, q, qdot)
-            self.mujoco.mj_kinematics(self.model, d)
+            self.mujoco.mj_kinematics(self.models(i), d)
 
     def render(self, i, q, qdot, width, height, camera, targets=None):
         mujoco = self.mujoco
         if self._renderer is None or (self._renderer.width, self._renderer.height) != (width, height):
             try:
-                self._renderer = mujoco.Renderer(self.model, height, width)
+                self._renderer = mujoco.Renderer(self.models(i), height, width)
             except Exception as error:
                 raise RuntimeError(
                     f"MuJoCo cannot render here ({error}): it needs an OpenGL backend, named by the environment "
                     f"variable MUJOCO_GL (egl or osmesa; now {os.environ.get('MUJOCO_GL')!r})") from error
         self.show(i, q, qdot)
-        self.model.vis.global_.fovy = camera.get("fov", 60.0)
+        self.models(i).vis.global_.fovy = camera.get("fov", 60.0)
         view = mujoco.MjvCamera()  # PyBullet's yaw and pitch (sim.py) as MuJoCo's azimuth and elevation
         view.lookat[:] = camera["target"]
         view.distance, view.azimuth, view.elevation = camera["distance"], camera["yaw"] + 90.0, camera["pitch"]
@@ -326,19 +405,26 @@ class MuJoCoEngine:
 
     @property
     def kernel_pack(self) -> tuple:
+        """What batch.py needs to step these sub-envs inside its kernels (``_make_pack``): the same arrays
+        ``set_model`` changes."""
+        return self._pack
+
+    def _make_pack(self) -> tuple:
         """What batch.py needs to step these sub-envs inside its kernels (``batch.engine_step``, the same
         arithmetic as ``advance``): per sub-env the addresses of its MjData, qpos, qvel, ctrl, M and the model,
-        (N, 6) uint64; per arm joint its qpos, dof, actuator and M-diagonal indices, (4, n); its effort times the
-        step (the velocity change one step makes at unit inertia), (n,); the address of ``mj_step``, (1,)."""
-        addresses = np.array([[d._address, d.qpos.ctypes.data, d.qvel.ctypes.data,
-                               d.ctrl.ctypes.data, d.M.ctypes.data, self.model._address] for d in self._data],
+        (N, 6) uint64; per arm joint its qpos, dof, actuator and M-diagonal indices, (4, n); per sub-env and arm
+        joint its effort times the step (the velocity change one step makes at unit inertia; ``set_model``
+        scales it), (N, n); the address of ``mj_step``, (1,)."""
+        addresses = np.array([[d._address, d.qpos.ctypes.data, d.qvel.ctypes.data, d.ctrl.ctypes.data,
+                               d.M.ctypes.data, self.models(i)._address] for i, d in enumerate(self._data)],
                              dtype=np.uint64)
         joints = np.array([self._qadr, self._vadr, self._actuators, self._diagonal], dtype=np.int64)
-        return addresses, joints, self._efforts * self.physics_dt, np.array([_mj_step_address()], dtype=np.uint64)
+        reach = np.repeat((self._efforts * self.physics_dt)[None], self.num_envs, axis=0)
+        return addresses, joints, reach, np.array([_mj_step_address()], dtype=np.uint64)
 
     def widened(self, num_envs):
         return MuJoCoEngine(self.robot, self.physics_dt, num_envs, dynamic=self.dynamic, gravity=self.gravity,
-                            world=self.world, first=self)
+                            world=self.world, first=self, payload=self.payload)
 
     def close(self):
         if self._renderer is not None:

@@ -24,12 +24,16 @@ ENGINES = ("pybullet", "mujoco")
 
 
 def make_engine(name: str, robot, physics_dt: float, dynamic: bool = False, gravity: bool = True, world=None,
-                gui: bool = False):
-    """The engine ``name`` (one of ``ENGINES``) for one sub-env."""
+                gui: bool = False, payload: bool = False):
+    """The engine ``name`` (one of ``ENGINES``) for one sub-env; ``payload``: its hands can carry one
+    (``Engine.set_model``; MuJoCo only)."""
     if name == "mujoco":
         from dualarm_env.mujoco_engine import MuJoCoEngine
 
-        return MuJoCoEngine(robot, physics_dt, dynamic=dynamic, gravity=gravity, world=world, gui=gui)
+        return MuJoCoEngine(robot, physics_dt, dynamic=dynamic, gravity=gravity, world=world, gui=gui,
+                            payload=payload)
+    if payload:
+        raise ValueError("payload needs physics='mujoco' (PyBullet's hands carry none)")
     if name != "pybullet":
         raise ValueError(f"physics must be one of {ENGINES}, got {name!r}")
     return PyBulletEngine(robot, physics_dt, dynamic=dynamic, gravity=gravity, world=world, gui=gui)
@@ -47,6 +51,15 @@ class Engine(Protocol):
     def advance(self, indices: np.ndarray, commands: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Dynamic mode: one physics period of the sub-envs ``indices`` under the velocity ``commands`` (one row
         each); their (q, qdot) after it, (len(indices), n) each."""
+
+    def set_model(self, i: int, effort_scale: float, payload: float) -> None:
+        """Sub-env i's motors at ``effort_scale`` times their efforts and ``payload`` kg at each hand
+        (model_errors.py; dynamic mode)."""
+
+    def motor_reach_scale(self, effort_scale: float, payload: float) -> np.ndarray:
+        """(n,) per arm joint, the fraction of the model's acceleration its motor still gives at
+        ``effort_scale`` with ``payload`` kg at each hand, at the worst state measured (a shield's
+        ``motor_scale``); <= 0 where the motor cannot hold the payload."""
 
     def contact_kinds(self, i: int, q: np.ndarray, qdot: np.ndarray) -> set:
         """The violation kinds in contact at sub-env i's state ((q, qdot) in kinematic mode; the engine's own
@@ -101,6 +114,16 @@ class PyBulletEngine:
     def reset(self, i, q, qdot):
         if self._sims[i] is not None:  # a client made later takes the state it is asked at
             self._sims[i].set_state(np.array(q, dtype=float), np.array(qdot, dtype=float))
+
+    def set_model(self, i, effort_scale, payload):
+        if payload:
+            raise ValueError("payload needs physics='mujoco' (PyBullet's hands carry none)")
+        self.sim(i).effort_scale = float(effort_scale)
+
+    def motor_reach_scale(self, effort_scale, payload):
+        if payload:
+            raise ValueError("payload needs physics='mujoco' (PyBullet's hands carry none)")
+        return np.full(self.robot.n, float(effort_scale))
 
     def advance(self, indices, commands):
         n = self.robot.n

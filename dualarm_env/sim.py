@@ -89,7 +89,9 @@ class BulletSim:
             self.link_names[j] = info[12].decode()
         self.joint_indices = [names[name] for arm in robot.arm_joints for name in arm]
         self._id = self.client._client  # hot paths call pybullet directly: BulletClient adds ~2 us a call
-        self._efforts = [self.client.getJointInfo(self.body, j)[10] for j in self.joint_indices]
+        self._efforts = np.array([self.client.getJointInfo(self.body, j)[10] for j in self.joint_indices])
+        #: the motors' efforts are the URDF's times this (model_errors.py)
+        self.effort_scale = 1.0
         self._hold_other_joints_at_zero()
         self._filter_to_arm_pairs(children)
         self._kinds = {}  # (link, link) -> violation kind, for the pairs a contact may come from
@@ -196,7 +198,7 @@ class BulletSim:
     def command_velocity(self, qdot):
         """Velocity motors (dynamic mode), with the URDF's effort limits."""
         p.setJointMotorControlArray(self.body, self.joint_indices, p.VELOCITY_CONTROL, targetVelocities=list(qdot),
-                                    forces=self._efforts, physicsClientId=self._id)
+                                    forces=list(self._efforts * self.effort_scale), physicsClientId=self._id)
 
     def step(self):
         """One physics step (dynamic mode); returns the joint positions and velocities."""

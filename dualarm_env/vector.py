@@ -37,6 +37,7 @@ from gymnasium.vector.utils import batch_space
 from dualarm_env import batch
 from dualarm_env.env import DualArmEnv
 from dualarm_env.filters import FilterState, is_filter
+from dualarm_env.model_errors import ActionDelay
 from dualarm_env.references import ReferenceBatch
 from dualarm_env.safety import KINDS
 from dualarm_env.tasks import TaskStream
@@ -133,6 +134,9 @@ class DualArmVectorEnv(VectorEnv):
         self._first_phase = batch.PHASE_STEP if filter_batch is None else batch.PHASE_FILTER
         self.references = ReferenceBatch(num_envs, self.robot.m)
         self._np_random = [None] * num_envs
+        self.model_errors = template.model_errors  # drawn per sub-env at its reset, as DualArmEnv draws them
+        self.model_draws = [template.model_draw] * num_envs
+        self._delay = ActionDelay(num_envs, self.robot.n, self.model_errors.control_delay[1])
         self._streams = [TaskStream(template.task_split) for _ in range(num_envs)]
         self.dynamic = template.mode == "dynamic"
         self.last_action = np.zeros((num_envs, n))
@@ -183,6 +187,11 @@ class DualArmVectorEnv(VectorEnv):
             self.state.fk_valid[i] = False
             self.references.set(i, reference)
             self.engine.reset(i, q0, np.zeros_like(q0))
+            if not self.model_errors.nominal:
+                self.model_draws[i] = self.model_errors.draw(self._np_random[i])
+                if not self.model_errors.motors_nominal:
+                    self.engine.set_model(i, self.model_draws[i].effort_scale, self.model_draws[i].payload)
+            self._delay.reset([i], self.model_draws[i].control_delay)
         self.last_action[mask] = 0.0
         self.elapsed[mask] = 0
         self._autoreset[mask] = False
@@ -252,6 +261,7 @@ class DualArmVectorEnv(VectorEnv):
         """Every stepping sub-env through the substeps of one control step (batch.py), answering the
         kernels' events until none is left."""
         state = self.state
+        actions = self._delay(actions, stepping)  # what reaches each robot (model_errors.py)
         state.command[:] = actions * self.qdot_max
         state.cmd[:] = state.command
         state.begin(stepping, self._first_phase)

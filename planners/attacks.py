@@ -81,12 +81,13 @@ ATTACKS = {"away_from_middle": away_from_middle, "toward_other_arm": toward_the_
            "chattering": chattering, "toward_the_body": toward_the_body}
 
 
-def attack_rollout(env, attack: str, steps: int, seed: int = 0) -> dict:
-    """Drive a shielded env (``terminate_on_violation=False`` recommended) with one attack; what broke."""
+def attack_rollout(env, attack: str, steps: int, seed: int = 0, options: dict | None = None) -> dict:
+    """Drive a shielded env (``terminate_on_violation=False`` recommended) with one attack; what broke.
+    ``options`` go to every reset (e.g. ``{"model_draw": {...}}``: the model errors to attack at)."""
     if attack not in ATTACKS:
         raise ValueError(f"attack must be one of {tuple(ATTACKS)}, got {attack!r}")
     u = env.unwrapped
-    env.reset(seed=seed)
+    env.reset(seed=seed, options=options)
     env.action_space.seed(seed)
     keep = u.shield.robot.pair_safety_distances()
     out = {"collisions": 0, "limit_violations": 0, "body_collisions": 0, "obstacle_collisions": 0,
@@ -101,7 +102,7 @@ def attack_rollout(env, attack: str, steps: int, seed: int = 0) -> dict:
         out["infeasible_steps"] += int(not info["shield_feasible"])
         out["worst_gap_m"] = min(out["worst_gap_m"], float((u.shield.kinematics.state(u.q).pair_distances() - keep).min()))
         if truncated:
-            env.reset()
+            env.reset(options=options)
     out["fallbacks"] = u.shield.fallbacks - fallbacks0
     out["fallback_rate"] = out["fallbacks"] / max(u.shield.calls - calls0, 1)
     return out

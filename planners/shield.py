@@ -38,6 +38,7 @@ nothing else. (Rows that ride together can conflict inside the motors' reach by 
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 
 import numpy as np
 from numba import njit
@@ -68,14 +69,16 @@ class Shield:
     ``solver_options`` go to it on top of its shield defaults. ``dt`` is the step the filter runs at
     (the env's physics step; taken from the env's FilterState at ``reset(state)`` when not given). ``extra``
     contributors (any further constraint) join the projection QP. ``dynamic``: the dynamic mode's motor
-    model and margins (default: the robot's, ``parameters_of(robot).dynamic``). ``world``: a whole-body env's
+    model and margins (default: the robot's, ``parameters_of(robot).dynamic``); ``motor_scale`` (one number
+    or one per joint, in (0, 1]) scales its accelerations for motors weaker than the model's (an env's
+    ``effort_scale`` and ``payload``: ``Engine.motor_reach_scale``). ``world``: a whole-body env's
     ``dualarm_env.body.CollisionWorld`` (fixed links, the arms' own pairs, obstacles), kept apart too;
     ``reset(state)`` takes the env's (``FilterState.world``) when the shield was made without one.
     """
 
     def __init__(self, robot: RobotSpec, backend="rnn", settings: ProblemSettings | None = None,
                  dt: float | None = None, extra=(), mode: str | None = None, deadline: float | None = None,
-                 dynamic: DynamicSettings | None = None, world=None, **solver_options):
+                 dynamic: DynamicSettings | None = None, world=None, motor_scale=None, **solver_options):
         if dt is not None and not (np.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
         if deadline is not None and (isinstance(deadline, bool) or not isinstance(deadline, (int, float))
@@ -87,6 +90,11 @@ class Shield:
             dynamic = parameters_of(robot).dynamic
         elif not isinstance(dynamic, DynamicSettings):
             raise TypeError(f"dynamic must be None or a DynamicSettings, got {type(dynamic).__name__} {dynamic!r}")
+        if motor_scale is not None:  # weaker motors than the model's (the env's model errors): a_j times it
+            scale = np.broadcast_to(np.asarray(motor_scale, dtype=float), (robot.n,))
+            if not np.all((scale > 0) & (scale <= 1)):
+                raise ValueError(f"motor_scale must be in (0, 1] (one number or one per joint), got {motor_scale!r}")
+            dynamic = replace(dynamic, motor_acceleration=tuple(dynamic.accelerations(robot.n) * scale))
         self.dynamic = dynamic
         self.robot = robot.enveloped  # the paper's key points + spheres covering every collision shape
         self.settings = settings or ProblemSettings.of(robot)

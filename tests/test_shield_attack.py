@@ -20,7 +20,7 @@ from planners.attacks import ATTACKS, attack_rollout
 V1_IDS = tuple(env_id for env_id in ENV_IDS if env_id.endswith("-v1"))
 
 
-def _attack(env_id, backend, attack, steps, seed, **kwargs):
+def _attack(env_id, backend, attack, steps, seed, options=None, **kwargs):
     env = gym.make(env_id, shield=backend, terminate_on_violation=False, **kwargs)
     u = env.unwrapped
     oracle = BodyOracle(u.robot, collision_model(u.robot).checked if u.whole_body else ())
@@ -32,7 +32,7 @@ def _attack(env_id, backend, attack, steps, seed, **kwargs):
         return out
 
     u.step = judged
-    out = attack_rollout(env, attack, steps, seed)
+    out = attack_rollout(env, attack, steps, seed, options)
     env.close()
     oracle.close()
     assert len(contacts) == steps
@@ -88,6 +88,52 @@ def test_chosen_actions_do_not_break_the_shield_on_mujoco(env_id, attack, reques
     worst_gap, infeasible = _attack(env_id, "rnn", attack, steps=100, seed=3, mode="dynamic", physics="mujoco")
     assert worst_gap >= -1e-3
     assert infeasible == 0
+
+
+#: per robot, declared model-error ranges (model_errors.py) whose ends the shield is attacked at
+#: (measured: at Baxter's weak end a shield with the nominal motor model breaks a joint limit 19 times in 100
+#: steps of away_from_middle; the modular robot's motors exceed its nominal model even at a tenth of their effort)
+MODEL_ERRORS = {"dualarm/Modular-v1": {"control_delay": (0, 3), "effort_scale": (0.1, 1.0), "payload": (0.0, 0.3)},
+                "dualarm/Baxter-v1": {"control_delay": (0, 3), "effort_scale": (0.1, 1.0), "payload": (0.0, 0.5)}}
+
+
+def _ends(env_id):
+    """The corners of the declared effort and payload ranges, at the longest delay."""
+    ranges = MODEL_ERRORS[env_id]
+    return [{"control_delay": ranges["control_delay"][1], "effort_scale": s, "payload": m}
+            for s in ranges["effort_scale"] for m in ranges["payload"]]
+
+
+CORNERS = ("weak-light", "weak-heavy", "strong-light", "strong-heavy")
+
+
+def _corner_cases():
+    """Every robot, corner and attack; the default run takes the weak-heavy corner under two attacks."""
+    for env_id in V1_IDS:
+        for corner, name in enumerate(CORNERS):
+            for attack in sorted(ATTACKS):
+                default = name == "weak-heavy" and attack in ("away_from_middle", "toward_other_arm")
+                yield pytest.param(env_id, corner, attack, id=f"{env_id.split('/')[1]}-{name}-{attack}",
+                                   marks=() if default else pytest.mark.slow)
+
+
+@pytest.mark.parametrize("env_id, corner, attack", list(_corner_cases()))
+def test_the_shield_holds_at_the_ends_of_the_model_errors(env_id, corner, attack):
+    """MuJoCo dynamic mode with model errors declared (weaker motors, a payload at each hand, a delay): the
+    RNN shield's motor model takes their worst end, and at each corner of the ranges 60 attacked steps make
+    0 contacts by the independent PyBullet client, 0 limit violations, every step feasible but where
+    measured otherwise (INFEASIBLE_UNDER_ERRORS)."""
+    pytest.importorskip("mujoco")
+    draw = _ends(env_id)[corner]
+    worst_gap, infeasible = _attack(env_id, "rnn", attack, steps=60, seed=7, mode="dynamic", physics="mujoco",
+                                    options={"model_draw": draw}, **MODEL_ERRORS[env_id])
+    assert worst_gap >= -1e-3
+    assert infeasible <= INFEASIBLE_UNDER_ERRORS.get((env_id, attack), 0)
+
+
+#: measured at every corner: one step of 60 where two rows conflict inside the derated motors' reach (the
+#: shield's one-row argument, planners/shield.py), with 0 contacts and 0 violations
+INFEASIBLE_UNDER_ERRORS = {("dualarm/Baxter-v1", "hands_together"): 1}
 
 
 @pytest.mark.parametrize("mode", ["kinematic", "dynamic"])
