@@ -152,3 +152,48 @@ def test_a_file_without_per_run_values_keeps_the_pooled_value_and_marks_the_unme
     assert cells[tables.SUMMARY_HEADER.index("shield: active steps / rel. correction")] == f"0.40* / {metrics.NOT_MEASURED}"
     again = restat(rl_benchmark.loose(rl_benchmark.strict(restated)))  # remaking the rows from the remade file
     assert next(r for r in again["rows"] if r["group"] == "ppo / shield rnn")["collisions"] == 0.25
+
+
+def methods_record(method, seed: int, returns) -> dict:
+    """A run's record as a new evaluation writes it: its method's fields beside its label."""
+    from evaluate.agents.records import method_fields
+
+    return {**record(method.label, seed, returns), "method": method_fields(method)}
+
+
+def test_every_comparison_is_made_whatever_the_methods_labels_say(monkeypatch):
+    """Groups and comparisons are keyed by the methods' fields: with every label renamed, each of
+    COMPARISONS is still made, named by the new labels, with the same numbers; the shielded test reads the
+    shield field."""
+    from evaluate.agents.rows import COMPARISONS
+    from train.methods import Method
+
+    planner = planner_returns()
+    methods = list(dict.fromkeys(m for pair in COMPARISONS for m in (pair.x, pair.y)))
+    runs = [methods_record(m, s, planner - 10.0 * i + 3.0 * s) for i, m in enumerate(methods) for s in range(3)]
+    before = restat(data_of(runs, planner))
+    label = Method.label.fget
+    monkeypatch.setattr(Method, "label", property(lambda self: f"renamed <{label(self).upper()}>"))
+    after = restat(data_of(runs, planner))
+    assert len(after["comparisons"]) == len(COMPARISONS) == len(before["comparisons"])
+    assert [(c["x"], c["y"]) for c in after["comparisons"]] == [(p.x.label, p.y.label) for p in COMPARISONS]
+    for old, new in zip(before["comparisons"], after["comparisons"]):
+        assert new["difference"] == old["difference"] and new["question"] == old["question"]
+    rows = {r["group"]: r for r in after["rows"] if r["kind"] == "agent"}
+    assert {g: r["shielded"] for g, r in rows.items()} == {m.label: m.shield != "none" for m in methods}
+
+
+def test_a_daqp_run_and_a_qp_run_are_one_group():
+    """"daqp" is an alias of the solver "qp": an old file's ``shield daqp`` record (label only) and a new
+    ``shield qp`` record (fields) land in one row of both runs, whose runs' records name the group too."""
+    from train.methods import Method
+
+    planner = planner_returns()
+    runs = [record("ppo / shield daqp", 0, planner - 5.0), methods_record(Method("ppo", "qp"), 1, planner + 5.0),
+            methods_record(Method("ppo", "daqp"), 2, planner)]
+    restated = restat(data_of(runs, planner))
+    agents = [r for r in restated["rows"] if r["kind"] == "agent"]
+    assert [(r["group"], r["runs"], r["seeds"], r["shielded"]) for r in agents] == [("ppo / shield qp", 3, [0, 1, 2], True)]
+    assert {r["group"] for r in restated["runs"]} == {"ppo / shield qp"}
+    again = restat(rl_benchmark.loose(rl_benchmark.strict(restated)))  # the file read back: its nulls as NaN
+    assert [(r["group"], r["runs"]) for r in again["rows"] if r["kind"] == "agent"] == [("ppo / shield qp", 3)]

@@ -62,6 +62,34 @@ def test_method_of_a_resolved_config_ignores_the_other_keys_and_is_a_frozen_valu
         method.shield = "qp"
 
 
+@pytest.mark.parametrize("algo", ["ppo", "sac", "bc"])
+@pytest.mark.parametrize("shield", ["none", "rnn", "qp"])
+@pytest.mark.parametrize("rest", [{}, {"constraint": "lagrangian", "max_tracking_error": 0.3},
+                                  {"residual": True, "residual_scale": 0.1, "action_penalty": 0.01},
+                                  {"residual": True, "pretrain": "bc", "constraint": "penalty"}])
+def test_a_label_reads_back_as_its_method_and_other_text_is_refused(algo, shield, rest):
+    """``Method.from_label`` inverts ``label`` (how a file whose records name their method by label only is
+    read); a text no method labels is a ValueError, not a guess."""
+    method = Method(algo, shield, **rest)
+    assert Method.from_label(method.label) == method
+    for text in ("planner rnn", f"{method.label} / variant 2", method.label.replace(" / shield ", " / ")):
+        with pytest.raises(ValueError, match="not a method's label"):
+            Method.from_label(text)
+
+
+def test_a_shield_alias_is_its_solvers_method():
+    """``canonical``: "daqp" is the registered solver "qp" (one entry of the solver registry), so both
+    runs are one method; what does not act (a residual scale without the residual) takes its default; the
+    run folder's tag keeps the name the run was trained with."""
+    from planners.solver_registry import SOLVER_ALIASES
+
+    assert SOLVER_ALIASES["daqp"] == "qp"
+    old, new = Method("ppo", "daqp"), Method("ppo", "qp")
+    assert old != new and old.canonical() == new.canonical() == new and old.tag == "daqp"
+    assert Method(residual_scale=0.1).canonical() == Method() and Method(shield="rnn").shielded
+    assert not Method().shielded
+
+
 def test_penalty_changes_the_reward_by_exactly_cost_weight_times_cost():
     import gymnasium as gym
 

@@ -17,7 +17,7 @@ the env a policy acts in (the same for training and evaluation).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 
 import gymnasium as gym
 import numpy as np
@@ -140,6 +140,49 @@ class Method:
         if self.pretrain:
             parts.append(self.pretrain)
         return "-".join(parts)
+
+    @property
+    def shielded(self) -> bool:
+        """Whether the policy acts through a shield."""
+        return self.shield != "none"
+
+    def canonical(self) -> Method:
+        """The evaluation group's method: the shield by its registered name, not an alias (``"daqp"`` is
+        ``"qp"``), and what does not act set to its default (a residual scale without the residual, a zero
+        action penalty or episode end), so one method is one group whichever way its config spelled it (the
+        run folder keeps its ``tag``)."""
+        from planners.solver_registry import canonical_solver
+
+        return replace(self, shield=canonical_solver(self.shield), action_penalty=self.action_penalty or 0.0,
+                       residual_scale=self.residual_scale if self.residual else 1.0,
+                       max_tracking_error=self.max_tracking_error or None, pretrain=self.pretrain or None)
+
+    @classmethod
+    def from_label(cls, label: str) -> Method:
+        """The method whose ``label`` is ``label``: how an rl_benchmark.json whose records name their method by
+        its label alone is read back; a ValueError for a text no method has as its label."""
+        head, _, rest = label.partition(" / shield ")
+        shield, *parts = rest.split(" / ")
+        values = {"algo": head.removesuffix("+bc"), "shield": shield, "pretrain": "bc" if head.endswith("+bc") else None}
+        for part in parts:
+            word, _, number = part.partition(" x") if part.startswith("residual") else (part, "", "")
+            if part in CONSTRAINTS[1:]:
+                values["constraint"] = part
+            elif word == "residual":
+                values.update(residual=True, residual_scale=float(number or 1.0))
+            elif part.startswith("action penalty "):
+                values["action_penalty"] = float(part.removeprefix("action penalty "))
+            elif part.startswith("ends at error > ") and part.endswith(" m"):
+                values["max_tracking_error"] = float(part.removeprefix("ends at error > ").removesuffix(" m"))
+            else:
+                raise ValueError(f"not a method's label: {label!r} (its part {part!r})")
+        try:
+            method = cls(**values)
+        except (TypeError, ValueError) as error:
+            raise ValueError(f"not a method's label: {label!r}") from error
+        if not shield or method.label != label:
+            raise ValueError(f"not a method's label: {label!r}")
+        return method
 
     @property
     def label(self) -> str:

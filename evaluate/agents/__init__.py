@@ -2,7 +2,8 @@
 
 One module per job (the command's full description: ``evaluate.agents.cli``):
 
-    metrics         what is measured: the metric columns, the per-task lists, the reference planner
+    metrics         what is measured: the metric columns (``Metric``), the per-task lists, the reference planner
+    records         the typed data: episodes, run and planner records, rows, comparisons, keyed by ``Method``
     rollouts        episodes of a policy on the held-out evaluation tasks; the tasks' reach excess
     statistics      IQMs, means and rliable's bootstrap intervals over runs; paired differences
     run_data        everything read from a run folder (config, model, training logs, the evaluation cache)
@@ -13,159 +14,61 @@ One module per job (the command's full description: ``evaluate.agents.cli``):
     evaluation      the job: rollouts -> records -> rows -> tables and figures
     cli             the command line
 
-The public names of these modules are importable from ``evaluate.agents`` too.
+What a user calls is importable from ``evaluate.agents`` (the job, the typed data, reading run folders,
+rollouts and tables); the rest from its module.
 """
-from evaluate.agents.cli import (
-    main,
-)
-from evaluate.agents.evaluation import (
-    checked_envs,
-    evaluate_all,
-    per_task,
-    planner_records,
-    render,
-    run_records,
-    summarise,
-)
-from evaluate.agents.figures import (
-    AGGREGATES,
-    aggregates,
-    group_colours,
-    learning_curves,
-    normalised_scores,
-    per_task_figure,
-    return_vs_violations,
-)
-from evaluate.agents.metrics import (
-    INF,
-    METRICS,
-    NOT_MEASURED,
-    PER_TASK,
-    RECORD_OF,
-    REFERENCE,
-    TRAINING,
-)
-from evaluate.agents.rl_benchmark import (
-    PER_ENV,
-    benchmark_data,
-    merge_kept,
-    write_data,
-)
-from evaluate.agents.rollouts import (
-    FINAL_STEPS,
-    SEED_BASE,
-    SUCCESS_ERROR,
-    TASK_SPLIT,
-    evaluate_one,
-    reach_excess,
-    relative_correction,
-    rollout,
-)
-from evaluate.agents.rows import (
-    COMPARISONS,
-    agent_row,
-    comparisons_of,
-    planner_row,
-    restat,
-)
+from evaluate.agents.cli import main
+from evaluate.agents.evaluation import evaluate_all, render
+from evaluate.agents.metrics import METRICS, NOT_MEASURED, REFERENCE, TRAINING, Metric
+from evaluate.agents.records import Comparison, Episode, PlannerRecord, Row, RunRecord, method_of
+from evaluate.agents.rl_benchmark import read_data, write_data
+from evaluate.agents.rollouts import SEED_BASE, TASK_SPLIT, evaluate_one, reach_excess, rollout
+from evaluate.agents.rows import COMPARISONS, restat
 from evaluate.agents.run_data import (
     CURVE_POINTS,
     AgentPolicy,
-    evaluate_run,
     find_runs,
     group_of,
-    late_curve,
     reproduction,
     return_curve,
-    thinned,
     training_stats,
     violating_episodes,
     violation_curve,
 )
-from evaluate.agents.statistics import (
-    ci95,
-    cost_rate,
-    interval_table,
-    iqm,
-    iqm_ci,
-    over_runs,
-    paired_difference,
-    paired_per_seed,
-    seeded_intervals,
-    two_groups,
-)
-from evaluate.agents.tables import (
-    README_TABLE,
-    STATISTICS_NOTE,
-    SUMMARY_HEADER,
-    summary_table,
-    update_readme,
-    write_tables,
-)
+from evaluate.agents.tables import README_TABLE, summary_table, update_readme, write_tables
 
 __all__ = [
-    "AGGREGATES",
     "COMPARISONS",
     "CURVE_POINTS",
-    "FINAL_STEPS",
-    "INF",
     "METRICS",
     "NOT_MEASURED",
-    "PER_ENV",
-    "PER_TASK",
     "README_TABLE",
-    "RECORD_OF",
     "REFERENCE",
     "SEED_BASE",
-    "STATISTICS_NOTE",
-    "SUCCESS_ERROR",
-    "SUMMARY_HEADER",
     "TASK_SPLIT",
     "TRAINING",
     "AgentPolicy",
-    "agent_row",
-    "aggregates",
-    "benchmark_data",
-    "checked_envs",
-    "ci95",
-    "comparisons_of",
-    "cost_rate",
+    "Comparison",
+    "Episode",
+    "Metric",
+    "PlannerRecord",
+    "Row",
+    "RunRecord",
     "evaluate_all",
     "evaluate_one",
-    "evaluate_run",
     "find_runs",
-    "group_colours",
     "group_of",
-    "interval_table",
-    "iqm",
-    "iqm_ci",
-    "late_curve",
-    "learning_curves",
     "main",
-    "merge_kept",
-    "normalised_scores",
-    "over_runs",
-    "paired_difference",
-    "paired_per_seed",
-    "per_task",
-    "per_task_figure",
-    "planner_records",
-    "planner_row",
+    "method_of",
     "reach_excess",
-    "relative_correction",
+    "read_data",
     "render",
     "reproduction",
     "restat",
     "return_curve",
-    "return_vs_violations",
     "rollout",
-    "run_records",
-    "seeded_intervals",
-    "summarise",
     "summary_table",
-    "thinned",
     "training_stats",
-    "two_groups",
     "update_readme",
     "violating_episodes",
     "violation_curve",

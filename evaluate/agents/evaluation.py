@@ -12,13 +12,14 @@ import dualarm_env  # registers the env ids
 from dualarm_env.plugins import import_robot_modules
 from evaluate.agents.figures import aggregates, learning_curves, per_task_figure, return_vs_violations
 from evaluate.agents.metrics import PER_TASK
+from evaluate.agents.records import Episode, method_fields
 from evaluate.agents.rl_benchmark import benchmark_data, merge_kept, write_data
 from evaluate.agents.rollouts import default_planners, evaluate_one, reach_excess, task_of
 from evaluate.agents.rows import restat
 from evaluate.agents.run_data import (
     evaluate_run,
     find_runs,
-    group_of,
+    method_of_run,
     reproduction,
     return_curve,
     training_stats,
@@ -45,32 +46,33 @@ def checked_envs(runs: list[dict], envs=None) -> list[str]:
     return envs
 
 
-def per_task(episodes: list[dict], run: str) -> dict:
+def per_task(episodes: list[Episode], run: str) -> dict:
     """One value per evaluation task (in seed order) of one run or planner, for each of PER_TASK the
     episodes hold."""
-    mine = [e for e in episodes if e["run"] == run]
+    mine = [e.values for e in episodes if e.run == run]
     return {key: [float(e[metric]) for e in mine] for key, metric in PER_TASK.items()
             if all(metric in e for e in mine)}
 
 
-def planner_records(episodes: list[dict]) -> list[dict]:
+def planner_records(episodes: list[Episode]) -> list[dict]:
     """Per env and planner its per-task results (the aggregate and per-task figures compare against them)."""
-    keys = sorted({(e["env"], e["group"], e["run"]) for e in episodes if e["kind"] == "planner"})
-    return [{"env": env_id, "group": group, **per_task([e for e in episodes if e["env"] == env_id], run)}
+    keys = sorted({(e.env, e.group, e.run) for e in episodes if e.kind == "planner"})
+    return [{"env": env_id, "group": group, **per_task([e for e in episodes if e.env == env_id], run)}
             for env_id, group, run in keys]
 
 
-def run_records(runs: list[dict], episodes: list[dict]) -> list[dict]:
-    """What the rows and figures need of each trained run (and rl_benchmark.json keeps): its seed, the
-    command that trains it (SEED for the seed), its curves, its training violations, its mean evaluation
-    return and its per-task results."""
+def run_records(runs: list[dict], episodes: list[Episode]) -> list[dict]:
+    """What the rows and figures need of each trained run (and rl_benchmark.json keeps): its method (its
+    label and fields), seed, the command that trains it (SEED for the seed), its curves, its training
+    violations, its mean evaluation return and its per-task results."""
     records = []
     for cfg in runs:
         steps, ret = return_curve(cfg["run_dir"])
         vsteps, total = violation_curve(cfg["run_dir"])
-        evals = [e["return"] for e in episodes if e["run"] == str(cfg["run_dir"])]
-        records.append({"env": cfg["env"], "group": group_of(cfg), "run": str(cfg["run_dir"]),
-                        "seed": cfg.get("seed"), "command": reproduction([cfg["run_dir"]])["command"],
+        evals = [e.values["return"] for e in episodes if e.run == str(cfg["run_dir"])]
+        method = method_of_run(cfg)
+        records.append({"env": cfg["env"], "group": method.label, "method": method_fields(method),
+                        "run": str(cfg["run_dir"]), "seed": cfg.get("seed"), "command": reproduction([cfg["run_dir"]])["command"],
                         **training_stats(cfg["run_dir"]),
                         "eval_return": float(np.mean(evals)) if evals else float("nan"),
                         **per_task(episodes, str(cfg["run_dir"])),
@@ -80,9 +82,10 @@ def run_records(runs: list[dict], episodes: list[dict]) -> list[dict]:
 
 
 def summarise(episodes: list[dict]) -> list[dict]:
-    """The rows (``restat``) of evaluated episodes, each with its env, kind (agent or planner), group and run
-    (an agent's: its run folder, whose config and training logs are read)."""
-    agents = sorted({e["run"] for e in episodes if e["kind"] == "agent"})
+    """The rows (``restat``) of evaluated episodes (``Episode.as_dict``'s layout), each with its env, kind
+    (agent or planner), group and run (an agent's: its run folder, whose config and training logs are read)."""
+    episodes = [Episode.of(e) for e in episodes]
+    agents = sorted({e.run for e in episodes if e.kind == "agent"})
     runs = [{**RunFolder(run).config(), "run_dir": Path(run)} for run in agents]
     data = {"rows": [], "runs": run_records(runs, episodes), "planners": planner_records(episodes)}
     return restat(data)["rows"]
@@ -104,14 +107,14 @@ def evaluate_all(runs_root: Path, out: Path, seeds, planners=None, json_path=Non
     env_ids = sorted({r["env"] for r in runs}) or sorted(envs)[:1]
     episodes = []
     for cfg in runs:
-        episodes += [{"env": cfg["env"], "kind": "agent", "group": group_of(cfg), "run": str(cfg["run_dir"]), **e}
+        method = method_of_run(cfg)
+        episodes += [Episode(cfg["env"], "agent", method.label, str(cfg["run_dir"]), e, method)
                      for e in evaluate_run(cfg, seeds, fresh)]
     for env_id in env_ids:
         for solver in planners:
             print(f"evaluating planner {solver} on {env_id} ({len(seeds)} episodes)", flush=True)
             eps = evaluate_one(env_id, "none", lambda env, s=solver: ExpertPolicy(env, planner=s), seeds)
-            episodes += [{"env": env_id, "kind": "planner", "group": f"planner {solver}", "run": solver, **e}
-                         for e in eps]
+            episodes += [Episode(env_id, "planner", f"planner {solver}", solver, e) for e in eps]
     if not episodes:
         raise ValueError(f"nothing to evaluate: no runs under {runs_root} and no planners")
     out.mkdir(parents=True, exist_ok=True)
@@ -120,7 +123,7 @@ def evaluate_all(runs_root: Path, out: Path, seeds, planners=None, json_path=Non
     data = merge_kept(benchmark_data([], run_records(runs, episodes), seeds, planner_records(episodes), tasks),
                       json_path, env_ids)
     data = restat(data)  # every env's rows from the per-task records (the kept envs' too)
-    write_tables(data["rows"], episodes, out, data["comparisons"], data)
+    write_tables(data["rows"], [e.as_dict() for e in episodes], out, data["comparisons"], data)
     write_data(data, [out / "rl_benchmark.json", json_path])
     render(data, out, figures)
     return data

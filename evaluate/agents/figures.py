@@ -65,8 +65,9 @@ def learning_curves(records: list[dict], out: Path, rows=()):
         entries = len(groups) + sum(r["env"] == env_id and r["kind"] == "planner" for r in rows)
         fig, axes = plt.subplots(1, 2, figsize=(12, 4.5 + 0.17 * -(-entries // 3)), layout="constrained")
         colours = group_colours(groups)
+        shielded = {r["group"] for r in rows if r["env"] == env_id and r.get("shielded")}  # from the rows' methods
         for group, members in sorted(groups.items()):
-            style = {"color": colours[group], "ls": "-" if "shield none" in group else "--"}
+            style = {"color": colours[group], "ls": "--" if group in shielded else "-"}
             for ax, (key, y) in zip(axes, (("return_curve", "return"), ("violation_curve", "total"))):
                 curves = [(np.array(m[key]["timesteps"]), np.array(m[key][y])) for m in members]
                 curves = [c for c in curves if len(c[0])]

@@ -4,35 +4,55 @@ module of evaluate.agents names its columns from here."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 INF = np.inf
+
+
+@dataclass(frozen=True)
+class Metric:
+    """A column of the tables: its markdown header, the factor and decimals its cells are shown with, and the
+    range its interval is clipped to (a rate's: [0, 1])."""
+
+    header: str
+    decimals: int = 1
+    scale: float = 1.0
+    clip: tuple[float, float] = (-INF, INF)
+
+    @property
+    def format(self) -> str:
+        """The cells' format spec, e.g. ``.2f``."""
+        return f".{self.decimals}f"
+
+
 REFERENCE = "planner rnn"  # scores are normalised by this planner's mean return on the same tasks
-METRICS = {  # column -> (markdown header, scale for markdown, decimals, (low, high) to clip the CI to); per
-    # run the mean over its episodes, per group the mean over its runs (the return: also their IQM)
-    "return": ("return (IQM of the runs)", 1.0, 1, (-INF, INF)),
-    "tracking_error_arm1": ("track. err. arm 1 (mm)", 1e3, 1, (0, INF)),
-    "tracking_error_arm2": ("track. err. arm 2 (mm)", 1e3, 1, (0, INF)),
-    "success": ("success rate", 1.0, 2, (0, 1)),
-    "collisions": ("collisions / ep", 1.0, 2, (0, 1)),
-    "joint_limit_violations": ("limit viol. / ep", 1.0, 2, (0, 1)),
-    "shield_interventions": ("shield active (frac. steps)", 1.0, 3, (0, 1)),
-    "length": ("length", 1.0, 0, (0, INF)),
-    "cost": ("eval. cost / ep", 1.0, 2, (0, INF)),
-    "shield_relative_correction": ("shield rel. correction", 1.0, 3, (0, INF)),
+METRICS = {  # column -> its Metric; per run the mean over its episodes, per group the mean over its runs
+    # (the return: also their IQM)
+    "return": Metric("return (IQM of the runs)", decimals=1),
+    "tracking_error_arm1": Metric("track. err. arm 1 (mm)", decimals=1, scale=1e3, clip=(0, INF)),
+    "tracking_error_arm2": Metric("track. err. arm 2 (mm)", decimals=1, scale=1e3, clip=(0, INF)),
+    "success": Metric("success rate", decimals=2, clip=(0, 1)),
+    "collisions": Metric("collisions / ep", decimals=2, clip=(0, 1)),
+    "joint_limit_violations": Metric("limit viol. / ep", decimals=2, clip=(0, 1)),
+    "shield_interventions": Metric("shield active (frac. steps)", decimals=3, clip=(0, 1)),
+    "length": Metric("length", decimals=0, clip=(0, INF)),
+    "cost": Metric("eval. cost / ep", decimals=2, clip=(0, INF)),
+    "shield_relative_correction": Metric("shield rel. correction", decimals=3, clip=(0, INF)),
 }
 
 
 NOT_MEASURED = "\u2014"  # a metric the evaluation that made the file did not record (the table's cell)
-TRAINING = {  # column -> (markdown header, decimals, scale for markdown): training-time numbers of a run
+TRAINING = {  # column -> its Metric (no clip): training-time numbers of a run
     # (results.json, safety.csv, the Monitor CSVs), per group the mean over its runs (a cost is not trimmed)
-    "train_violations": ("training violations / run", 1, 1.0),
-    "train_violations_per_1k_episodes": ("per 1k episodes", 1, 1.0),
-    "train_cost_rate": ("training cost rate (per 1k steps)", 2, 1e3),
-    "train_violating_episode_fraction": ("training episodes with a violation (frac.)", 3, 1.0),
-    "wall_time": ("wall-clock / run (s)", 0, 1.0),
-    "late_eval_return": ("training-time eval return, last 20% of steps", 1, 1.0),
-    "late_eval_rise": ("its rise over the 20% before (flat: ~0)", 1, 1.0),
+    "train_violations": Metric("training violations / run", decimals=1),
+    "train_violations_per_1k_episodes": Metric("per 1k episodes", decimals=1),
+    "train_cost_rate": Metric("training cost rate (per 1k steps)", decimals=2, scale=1e3),
+    "train_violating_episode_fraction": Metric("training episodes with a violation (frac.)", decimals=3),
+    "wall_time": Metric("wall-clock / run (s)", decimals=0),
+    "late_eval_return": Metric("training-time eval return, last 20% of steps", decimals=1),
+    "late_eval_rise": Metric("its rise over the 20% before (flat: ~0)", decimals=1),
 }
 
 

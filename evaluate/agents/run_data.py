@@ -26,9 +26,15 @@ def find_runs(root) -> list[dict]:
     return [{**folder.config(), "run_dir": folder.path} for folder in RunFolder.find(root)]
 
 
+def method_of_run(cfg: dict) -> Method:
+    """The canonical method a run's config trains (``Method.canonical``: a ``daqp`` run is a ``qp`` run)."""
+    return Method.of(cfg).canonical()
+
+
 def group_of(cfg: dict) -> str:
-    """One group per method (``Method.label``): algorithm (+ BC pretraining), shield, constraint, residual."""
-    return Method.of(cfg).label
+    """One group per method (the label of ``method_of_run``): algorithm (+ BC pretraining), shield,
+    constraint, residual."""
+    return method_of_run(cfg).label
 
 
 class AgentPolicy:

@@ -161,15 +161,15 @@ def write_tables(rows: list[dict], episodes: list[dict], out: Path, comparisons=
               "trained with; planners unshielded. Training: violations (collisions + joint-limit violations, "
               "violating steps) per run; cost rate: cumulative cost / cumulative steps (Safety Gym's); -: "
               "none (imitation only takes no env step and has no curve)."), ""]
-    header = ["env", "group", "runs", "episodes", "CI over", "return (mean)", *(m[0] for m in METRICS.values()),
-              *(t[0] for t in TRAINING.values())]
+    header = ["env", "group", "runs", "episodes", "CI over", "return (mean)",
+              *(m.header for m in (*METRICS.values(), *TRAINING.values()))]
     lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for r in rows:
         cells = [r["env"], r["group"], str(r["runs"]), str(r["episodes"]), r["ci_over"], _cell(r, "return_mean", ".1f")]
-        for metric, (_, scale, dec, _) in METRICS.items():
-            cells.append(_cell(r, metric, f".{dec}f", scale=scale))
-        for key, (_, dec, scale) in TRAINING.items():
-            cells.append(_cell(r, key, f".{dec}f", scale=scale, missing="-") if key in r else "")
+        for name, metric in METRICS.items():
+            cells.append(_cell(r, name, metric.format, scale=metric.scale))
+        for name, metric in TRAINING.items():
+            cells.append(_cell(r, name, metric.format, scale=metric.scale, missing="-") if name in r else "")
         lines.append("| " + " | ".join(cells) + " |")
     reproducible = [r for r in rows if r.get("command")]
     if reproducible:
