@@ -59,11 +59,6 @@ def chosen(parser, args, flag: str, registered, default=None) -> list[str]:
     return list(names)
 
 
-def cell(stat: dict, width: int, digits: int = 0) -> str:
-    """A "median / p95" table cell, right-aligned in ``width`` characters."""
-    return f"{stat['median']:.{digits}f} /{stat['p95']:>5.0f}".rjust(width)
-
-
 def add_record_arguments(parser):
     """``--json [PATH]`` (this benchmark's key of a speed.json, default the committed one), ``--note`` (stored
     with the machine) and ``--readme [PATH]`` (the tables that file makes, into a README's marked blocks)."""
@@ -112,6 +107,14 @@ def record(path: Path, key: str, result: dict, machine: dict) -> dict:
     path.write_text(json.dumps(data, indent=1, allow_nan=False) + "\n")
     print(f"\nwrote {key!r} into {path}")
     return data
+
+
+def print_tables(key: str, result: dict, machine: dict):
+    """Print the markdown tables of ``result`` (what the benchmark writes under ``key`` of speed.json):
+    the console shows the tables the README's blocks get, made by the one renderer (speed_tables.py)."""
+    from speed_tables import tables_of  # a sibling script: benchmarks/ is sys.path[0]
+
+    print(tables_of(key, result, machine))
 
 
 def write_readme(readme, data: dict):

@@ -27,6 +27,7 @@ from _util import (
     checked_record_arguments,
     chosen,
     one_id_per_robot,
+    print_tables,
     quiet,
     record,
     write_readme,
@@ -102,24 +103,14 @@ def main(argv=None):
         if panda is not None:
             rows[name]["x_panda"] = rows[name]["steps_per_s"] / panda["steps_per_s"]
 
-    print(f"Env speed: random actions, {args.steps} steps each, default rates (20 physics substeps per step)\n")
-    header = f"{'env':<40}{'steps/s':>10}{'x Panda':>9}{'episodes':>10}{'reset ms':>10}{'load ms':>10}"
-    print(header + "\n" + "-" * len(header))
-    for name, r in rows.items():
-        ratio = f"{r['x_panda']:>9.2f}" if panda is not None else f"{'-':>9}"
-        print(f"{name:<40}{r['steps_per_s']:>10.0f}{ratio}{r['episodes']:>10}{r['reset_ms']:>10.2f}{r['load_ms']:>10.1f}")
+    settings = {"steps": args.steps, "resets": args.resets, "loads": args.loads, "imports": args.imports,
+                "physics": args.physics}
+    result = {"settings": settings, "ours": rows, "panda_reach": panda}
+    print_tables("env", result, machine)
     if panda is None:
-        print(f"{PANDA_ID + ' (panda-gym)':<40}  not installed: pip install panda-gym")
-    else:
-        p = panda
-        print(f"{PANDA_ID + ' (panda-gym)':<40}{p['steps_per_s']:>10.0f}{1.0:>9.2f}{p['episodes']:>10}"
-              f"{p['reset_ms']:>10.2f}{p['load_ms']:>10.1f}")
-    print(f"\n(reset: median of {args.resets}; load: gym.make + first reset, median of {args.loads}; "
-          "x Panda: our steps/s over PandaReach-v3's)")
+        print(f"\n({PANDA_ID} not measured: pip install panda-gym)")
     if args.json is not None:
-        settings = {"steps": args.steps, "resets": args.resets, "loads": args.loads, "imports": args.imports,
-                    "physics": args.physics}
-        data = record(args.json, "env", {"settings": settings, "ours": rows, "panda_reach": panda}, machine)
+        data = record(args.json, "env", result, machine)
         if args.readme is not None:
             write_readme(args.readme, data)
 

@@ -25,9 +25,9 @@ import numpy as np
 from _util import (
     add_record_arguments,
     add_robot_arguments,
-    cell,
     checked_record_arguments,
     chosen,
+    print_tables,
     quiet,
     record,
     stats,
@@ -121,20 +121,9 @@ def main(argv=None):
                 r["x_bare_daqp"] = r["tick"]["median"] / bare[key]["median"]
             results += group
 
-    print(f"Planner tick at 1 kHz over {args.duration:g} s of each paper scenario (us; median / p95)\n")
-    header = (f"{'robot/scenario':<20}{'planner':<10}{'tick':>14}{'kinematics':>13}{'problem':>13}{'solver':>15}"
-              f"{'x daqp tick':>12}{'x bare daqp':>12}{'rows':>6}{'iters':>7}")
-    print(header + "\n" + "-" * len(header))
-    for r in results:
-        parts = "".join(cell(r[k], w, 1) for k, w in (("tick", 14), ("kinematics", 13), ("problem", 13), ("solver", 15)))
-        print(f"{r['robot'] + '/' + r['scenario']:<20}{r['planner']:<10}{parts}{r['x_daqp_planner']:>12.2f}"
-              f"{r['x_bare_daqp']:>12.2f}{r['collision_rows_mean']:>6.1f}{r['iterations_mean']:>7.1f}")
-    print("\n(problem: composing the QP from its contributors; rows: mean collision rows kept after screening;"
-          "\n iters: RNN substeps per tick; x daqp tick: median tick / the daqp planner's; x bare daqp: median"
-          "\n tick / a bare daqp.solve of the RNN's own QPs)")
-    print("\nBare daqp.solve of the RNN's QPs (us; median / p95)")
-    for key, s in bare.items():
-        print(f"  {key:<20}{cell(s, 14, 1)}")
+    settings = {"duration_s": args.duration, "imports": args.imports}
+    result = {"settings": settings, "ticks": results, "bare_daqp": bare}
+    print_tables("planner", result, machine)
 
     rnn = next((r for r in results if r["robot"] == "baxter" and r["planner"] == "rnn"), None)
     if rnn is not None:  # Baxter measured
@@ -142,8 +131,7 @@ def main(argv=None):
         print(f"\nAim: Baxter RNN tick <= 2x the bare daqp solve of its QP and <= 0.5x the daqp planner tick: "
               f"{rnn['x_bare_daqp']:.2f}x and {rnn['x_daqp_planner']:.2f}x -> {'met' if ok else 'NOT met'}")
     if args.json is not None:
-        settings = {"duration_s": args.duration, "imports": args.imports}
-        data = record(args.json, "planner", {"settings": settings, "ticks": results, "bare_daqp": bare}, machine)
+        data = record(args.json, "planner", result, machine)
         if args.readme is not None:
             write_readme(args.readme, data)
 

@@ -26,10 +26,10 @@ import numpy as np
 from _util import (
     add_record_arguments,
     add_robot_arguments,
-    cell,
     checked_record_arguments,
     chosen,
     one_id_per_robot,
+    print_tables,
     quiet,
     record,
     stats,
@@ -191,37 +191,13 @@ def main(argv=None):
     for mode in args.modes:
         for env_id in env_ids:
             for shield in SHIELDS:
-                results[f"{env_id} {mode} {shield}"] = r = rollout(env_id, shield, args.steps, mode)
+                results[f"{env_id} {mode} {shield}"] = r = {"env": env_id, "mode": mode, "shield": str(shield),
+                                                            **rollout(env_id, shield, args.steps, mode)}
                 r["x_none"] = r["steps_per_s"] / results[f"{env_id} {mode} None"]["steps_per_s"]
 
-    print(f"Shield cost per physics step in random-action rollouts ({args.steps} RL steps; us, median / p95)\n")
-    header = (f"{'env':<20}{'mode':<10}{'shield':<7}{'call':>14}{'crows':>7}{'iters':>7}"
-              f"{'it p95':>7}{'w/ rows':>9}{'fallback':>10}{'fb|rows':>9}{'active':>8}")
-    print(header + "\n" + "-" * len(header))
-    for key, r in results.items():
-        env_id, mode, shield = key.split()
-        if shield == "None":
-            continue
-        parts = cell(r["call"], 14, 1)
-        print(f"{env_id:<20}{mode:<10}{shield:<7}{parts}"
-              f"{r['collision_rows_mean']:>7.1f}{r['iterations_mean']:>7.1f}{r['iterations_p95']:>7.0f}"
-              f"{r['with_rows_rate']:>9.1%}{r['fallback_rate']:>10.2%}{r['fallback_rate_with_rows']:>9.1%}"
-              f"{r['active_rate']:>8.1%}")
-    print("\n(call: one filter call, kinematics shared with the env's own check; crows: mean collision rows kept;"
-          "\n iters: RNN iterations per call, mean and p95; w/ rows: calls with >= 1 collision row; fallback:"
-          "\n RNN outputs replaced by the exact projection, over all calls and over calls w/ rows;"
-          "\n active: calls that changed the action)")
-
-    print("\nRL steps per second (random actions, 20 physics steps each)\n")
-    header = f"{'env':<20}{'mode':<10}{'shield':<7}{'steps/s':>9}{'x none':>8}{'violations':>12}"
-    print(header + "\n" + "-" * len(header))
-    for key, r in results.items():
-        env_id, mode, shield = key.split()
-        print(f"{env_id:<20}{mode:<10}{shield:<7}{r['steps_per_s']:>9.0f}{r['x_none']:>8.2f}{r['violations']:>12}")
-    print("\n(violations: episodes terminated by a collision or a joint limit)")
-    worst = min(r["x_none"] for key, r in results.items() if not key.endswith("None"))
-    print(f"Aim: shielded / unshielded steps per second >= 0.7 everywhere: worst {worst:.2f} -> "
-          f"{'met' if worst >= 0.7 else 'NOT met'}")
+    worst = min(r["x_none"] for r in results.values() if r["shield"] != "None")
+    aim = (f"Aim: shielded / unshielded steps per second >= 0.7 everywhere: worst {worst:.2f} -> "
+           f"{'met' if worst >= 0.7 else 'NOT met'}")
 
     attacks = {}
     for mode in args.modes:
@@ -229,36 +205,23 @@ def main(argv=None):
             for name in ATTACKS:
                 with quiet():
                     env = gym.make(env_id, shield="rnn", mode=mode, terminate_on_violation=False)
-                attacks[f"{env_id} {mode} {name}"] = attack_rollout(env, name, max(100, args.steps // 4), seed=0)
+                attacks[f"{env_id} {mode} {name}"] = {"env": env_id, "mode": mode, "attack": name,
+                                                      **attack_rollout(env, name, max(100, args.steps // 4), seed=0)}
                 env.close()
-    print(f"\nThe RNN shield under chosen actions ({max(100, args.steps // 4)} RL steps each, no termination)\n")
-    header = (f"{'env':<20}{'mode':<10}{'attack':<18}{'fallback':>10}{'infeasible':>11}{'collisions':>11}"
-              f"{'limit':>7}{'worst gap (m)':>15}")
-    print(header + "\n" + "-" * len(header))
-    for key, r in attacks.items():
-        env_id, mode, name = key.split()
-        print(f"{env_id:<20}{mode:<10}{name:<18}{r['fallback_rate']:>10.2%}{r['infeasible_steps']:>11}"
-              f"{r['collisions']:>11}{r['limit_violations']:>7}{r['worst_gap_m']:>15.4f}")
-    print("\n(fallback: RNN outputs replaced by the exact projection; infeasible: steps with shield_feasible False;"
-          "\n collisions, limit: steps costed; worst gap: smallest distance - required distance of any shield pair)")
     latencies, vector_steps = {}, min(100, max(10, args.steps // 10))
     for mode in args.modes:
         for env_id in env_ids:
             for backend in SHIELDS[1:]:
                 for name in ATTACKS:
-                    row = latencies[f"{env_id} {mode} {backend} {name}"] = latency(env_id, backend, mode, name, 250)
+                    row = latencies[f"{env_id} {mode} {backend} {name}"] = {
+                        "env": env_id, "mode": mode, "shield": backend, "attack": name,
+                        **latency(env_id, backend, mode, name, 250)}
                     row.update(vector_ratio(env_id, backend, mode, name, vector_steps))
-    print("\nShield call latency under every attack (250 RL steps = 5,000 calls each, the first 200 dropped; ms)\n")
-    header = (f"{'env':<20}{'mode':<10}{'shield':<7}{'attack':<18}{'p50':>7}{'p99':>7}{'p99.9':>7}{'max':>7}"
-              f"{'>period':>8}{'cpu max':>8}{'fallback':>10}{'viol.':>6}{'x none':>7}{'vector':>7}")
-    print(header + "\n" + "-" * len(header))
-    for key, r in latencies.items():
-        env_id, mode, backend, name = key.split()
-        print(f"{env_id:<20}{mode:<10}{backend:<7}{name:<18}{r['p50_ms']:>7.3f}{r['p99_ms']:>7.3f}{r['p999_ms']:>7.3f}"
-              f"{r['max_ms']:>7.2f}{r['over_period_calls']:>8}{r['max_cpu_ms']:>8.2f}{r['fallback_rate']:>10.2%}{r['violating_steps']:>6}{r['x_unshielded']:>7.2f}"
-              f"{r['x_unshielded_vector']:>7.2f}")
-    print(f"\n(x none: shielded / unshielded speed of one env on the same actions; vector: the same for the batched "
-          f"vector env of {VECTOR_ENVS} sub-envs, {vector_steps} steps)")
+    settings = {"steps": args.steps, "modes": args.modes, "imports": args.imports, "vector_envs": VECTOR_ENVS,
+                "vector_steps": vector_steps}
+    result = {"settings": settings, "results": results, "attacks": attacks, "latency": latencies}
+    print_tables("shield", result, machine)
+    print(f"\n{aim}")
     worst = max(latencies.values(), key=lambda r: r["max_ms"])
     print(f"\nworst: p99 {max(r['p99_ms'] for r in latencies.values()):.3f} ms, max {worst['max_ms']:.2f} ms "
           f"(CPU time: {max(r['max_cpu_ms'] for r in latencies.values()):.2f} ms), "
@@ -267,10 +230,7 @@ def main(argv=None):
           f"shielded / unshielded speed on the same actions >= {min(r['x_unshielded'] for r in latencies.values()):.2f} "
           f"(one env), >= {min(r['x_unshielded_vector'] for r in latencies.values()):.2f} (vector env)")
     if args.json is not None:
-        settings = {"steps": args.steps, "modes": args.modes, "imports": args.imports, "vector_envs": VECTOR_ENVS,
-                    "vector_steps": vector_steps}
-        data = record(args.json, "shield", {"settings": settings, "results": results, "attacks": attacks,
-                                            "latency": latencies}, machine)
+        data = record(args.json, "shield", result, machine)
         if args.readme is not None:
             write_readme(args.readme, data)
 

@@ -29,6 +29,35 @@ def _caption(command: str, what: str, entry: dict) -> list[str]:
     return [f"`{command}` ({what}). Measured on {machine_line(entry['machine'])}.", ""]
 
 
+FIELDS = {  # (speed.json key, section) -> the fields that name each of its rows
+    ("env", "ours"): ("env", "mode", "physics"),
+    ("vector", "rows"): ("env", "mode", "shield", "sub_envs", "physics"),
+    ("train", "rows"): ("algo", "path"),
+    ("shield", "results"): ("env", "mode", "shield"),
+    ("shield", "attacks"): ("env", "mode", "attack"),
+    ("shield", "latency"): ("env", "mode", "shield", "attack"),
+}
+MANY = "batched, many envs"  # train_speed.py's many-env path
+
+
+def rows_of(entry: dict, key: str, section: str) -> list[dict]:
+    """A section's rows (a dict of rows by name, in order), each with the fields FIELDS names. A speed.json
+    written before the rows held them names them only in the row's name, the fields joined by spaces (the
+    engine last, left out for PyBullet; train: ``algo path``, with ``, K side by side`` after the path):
+    they are read from it here, the row's own fields first."""
+    fields = FIELDS[key, section]
+    rows = []
+    for name, row in entry[section].items():
+        named = dict(zip(fields, name.split(" ", len(fields) - 1)))
+        if key == "vector" and named.get("sub_envs", "single") != "single":
+            named["sub_envs"] = int(named["sub_envs"])
+        if key == "train" and named["path"].endswith(" side by side"):
+            path, together = named["path"].rsplit(", ", 1)
+            named.update(path=path, side_by_side=int(together.split()[0]))
+        rows.append({**named, **row})
+    return rows
+
+
 def _stat(stat: dict, digits: int = 0) -> str:
     return f"{stat['median']:.{digits}f} / {stat['p95']:.{digits}f}"
 
@@ -42,14 +71,14 @@ def env_table(entry: dict) -> list[str]:
                      f"{s['steps']:,} random-action steps per env at the default rates, 20 physics substeps of "
                      f"2 ms per step; reset: median of {s['resets']}; load: `gym.make` + first reset, median of "
                      f"{s['loads']}", entry)
-    engines = {r.get("physics", "pybullet") for r in entry["ours"].values()} != {"pybullet"}  # a column if two
+    rows = rows_of(entry, "env", "ours")
+    engines = {r.get("physics") or "pybullet" for r in rows} != {"pybullet"}  # a column if two
     lines += ["| env | mode | " + ("physics | " if engines else "") + "steps/s | x PandaReach-v3 | reset (ms) | load (ms) |",
               "|---|---|" + ("---|" if engines else "") + "---|---|---|---|"]
-    for name, r in entry["ours"].items():
-        env_id, mode = name.split()[:2]
+    for r in rows:
         ratio = f"{r['x_panda']:.2f}" if panda is not None else "not measured"
-        engine = f"{r.get('physics', 'pybullet')} | " if engines else ""
-        lines.append(f"| {env_id} | {mode} | {engine}{r['steps_per_s']:,.0f} | {ratio} | {r['reset_ms']:.2f} "
+        engine = f"{r.get('physics') or 'pybullet'} | " if engines else ""
+        lines.append(f"| {r['env']} | {r['mode']} | {engine}{r['steps_per_s']:,.0f} | {ratio} | {r['reset_ms']:.2f} "
                      f"| {r['load_ms']:.1f} |")
     if panda is None:
         lines.append("| PandaReach-v3 (panda-gym) | - | " + ("pybullet | " if engines else "")
@@ -93,8 +122,8 @@ def shield_table(entry: dict) -> list[str]:
     lines += [("| env | mode | shield | RL steps/s | x unshielded | filter call (us) | calls with a collision row "
               "| RNN iterations (mean / p95) | RNN fallbacks | action changed | episodes ended by a violation |"),
               "|---|---|---|---|---|---|---|---|---|---|---|"]
-    for name, r in entry["results"].items():
-        env_id, mode, shield = name.split()
+    for r in rows_of(entry, "shield", "results"):
+        env_id, mode, shield = r["env"], r["mode"], r["shield"]
         if shield == "None":
             cells = ["none", f"{r['steps_per_s']:,.0f}", "1.00", *["-"] * 5]
         else:
@@ -114,9 +143,8 @@ def attacks_table(entry: dict) -> list[str]:
                      f"the RNN shield under chosen actions, {steps} RL steps each, no termination", entry)
     lines += [("| env | mode | attack | RNN fallbacks | infeasible steps | collisions | limit violations "
               "| worst gap (m) |"), "|---|---|---|---|---|---|---|---|"]
-    for name, r in entry["attacks"].items():
-        env_id, mode, attack = name.split()
-        lines.append(f"| {env_id} | {mode} | {attack} | {r['fallback_rate']:.2%} | {r['infeasible_steps']} | "
+    for r in rows_of(entry, "shield", "attacks"):
+        lines.append(f"| {r['env']} | {r['mode']} | {r['attack']} | {r['fallback_rate']:.2%} | {r['infeasible_steps']} | "
                      f"{r['collisions']} | {r['limit_violations']} | {r['worst_gap_m']:.1e} |")
     return lines
 
@@ -136,10 +164,9 @@ def latency_table(entry: dict) -> list[str]:
     lines += [("| env | mode | shield | attack | p50 (ms) | p99 (ms) | p99.9 (ms) | max (ms) | over the period | max CPU time (ms) "
                f"| RNN fallbacks | violating steps | x unshielded (one env) | x unshielded ({vector_envs} sub-envs) |"),
               "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    for name, r in rows.items():
-        env_id, mode, backend, attack = name.split()
-        fallbacks = f"{r['fallback_rate']:.1%}" if backend == "rnn" else "-"
-        lines.append(f"| {env_id} | {mode} | {backend} | {attack} | {r['p50_ms']:.3f} | {r['p99_ms']:.3f} | "
+    for r in rows_of(entry, "shield", "latency"):
+        fallbacks = f"{r['fallback_rate']:.1%}" if r["shield"] == "rnn" else "-"
+        lines.append(f"| {r['env']} | {r['mode']} | {r['shield']} | {r['attack']} | {r['p50_ms']:.3f} | {r['p99_ms']:.3f} | "
                      f"{r['p999_ms']:.3f} | {r['max_ms']:.2f} | {r['over_period_calls']} | {r['max_cpu_ms']:.2f} | {fallbacks} | "
                      f"{r['violating_steps']} | {r['x_unshielded']:.2f} | {r['x_unshielded_vector']:.2f} |")
     return lines
@@ -152,19 +179,19 @@ def vector_table(entry: dict) -> list[str]:
     lines = _caption("python benchmarks/vector_speed.py --json",
                      f"random actions at the default rates, {s['seconds']:g} s per row after "
                      f"{s['warmup_steps']} vector steps, each row in its own process", entry)
-    engines = {r.get("physics", "pybullet") for r in entry["rows"].values()} != {"pybullet"}  # a column if two
+    rows = rows_of(entry, "vector", "rows")
+    engines = {r.get("physics") or "pybullet" for r in rows} != {"pybullet"}  # a column if two
     lines += [("| env | mode | " + ("physics | " if engines else "") + "shield | sub-envs | steps/s | x one DualArmEnv "
                "| x unshielded | RSS (MB) | MB per added sub-env | PyBullet clients |"),
               "|---|---|" + ("---|" if engines else "") + "---|---|---|---|---|---|---|---|"]
-    for name, r in entry["rows"].items():
-        env_id, mode, shield, n = name.split()[:4]
-        single = n == "single"
-        cells = ["one DualArmEnv" if single else n, f"{r['steps_per_s']:,.0f}",
+    for r in rows:
+        single = r["sub_envs"] == "single"
+        cells = ["one DualArmEnv" if single else str(r["sub_envs"]), f"{r['steps_per_s']:,.0f}",
                  "1.0" if single else f"{r['x_single']:.1f}", "-" if single else f"{r['x_unshielded']:.2f}",
                  f"{r['rss_mb']:.0f}", "-" if r.get("rss_mb_per_sub_env") is None else f"{r['rss_mb_per_sub_env']:.1f}",
                  str(r["pybullet_clients"])]
-        engine = f"{r.get('physics', 'pybullet')} | " if engines else ""
-        lines.append(f"| {env_id} | {mode} | {engine}{shield} | " + " | ".join(cells) + " |")
+        engine = f"{r.get('physics') or 'pybullet'} | " if engines else ""
+        lines.append(f"| {r['env']} | {r['mode']} | {engine}{r['shield']} | " + " | ".join(cells) + " |")
     return lines
 
 
@@ -177,15 +204,13 @@ def train_table(entry: dict) -> list[str]:
                      f"learning_starts); many envs: the hyperparameters of {s['many_from']}", entry)
     lines += ["| algorithm | envs stepped by | sub-envs | steps/s | x DummyVecEnv | time stepping envs |",
               "|---|---|---|---|---|---|"]
-    for name, r in entry["rows"].items():
-        algo, path = name.split(" ", 1)
+    for r in rows_of(entry, "train", "rows"):
         how = {"dummy": "DummyVecEnv", "batched": "batched vector env",
-               "batched, many envs": "batched vector env, many-env hyperparameters"}.get(path)
-        if how is None:  # K runs side by side, one thread each: their summed steps/s
-            k = path.rsplit(", ", 1)[1].split()[0]
-            how = (f"{k} many-env runs side by side, 1 thread each ({r['x_alone']:.2f}x one alone at "
+               MANY: "batched vector env, many-env hyperparameters"}[r["path"]]
+        if r.get("side_by_side"):  # K runs side by side, one thread each: their summed steps/s
+            how = (f"{r['side_by_side']} many-env runs side by side, 1 thread each ({r['x_alone']:.2f}x one alone at "
                    f"{r['alone_steps_per_s']:,.0f})")
-        lines.append(f"| {algo.upper()} | {how} | {r['n_envs']} | {r['steps_per_s']:,.0f} | {r['x_dummy']:.2f} | "
+        lines.append(f"| {r['algo'].upper()} | {how} | {r['n_envs']} | {r['steps_per_s']:,.0f} | {r['x_dummy']:.2f} | "
                      f"{r['env_share']:.0%} |")
     return lines
 
@@ -193,6 +218,13 @@ def train_table(entry: dict) -> list[str]:
 TABLES = {"env": ("env", env_table), "vector": ("vector", vector_table), "train": ("train", train_table),
           "planner": ("planner", planner_table), "shield": ("shield", shield_table), "attacks": ("shield", attacks_table),
           "latency": ("shield", latency_table)}  # marker name -> (speed.json key, table function)
+
+
+def tables_of(key: str, result: dict, machine: dict) -> str:
+    """The markdown tables of one benchmark's ``result`` (what it writes under ``key`` of speed.json, measured
+    on ``machine``): what the script prints, the same text its README blocks get."""
+    entry = {"machine": machine, **result}
+    return "\n\n".join("\n".join(function(entry)) for name, (of, function) in TABLES.items() if of == key)
 
 
 def readme_blocks(data: dict) -> dict:

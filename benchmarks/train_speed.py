@@ -24,7 +24,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from _util import add_record_arguments, checked_record_arguments, quiet, record, write_readme
+from _util import add_record_arguments, checked_record_arguments, print_tables, quiet, record, write_readme
 
 PATHS = ("dummy", "batched", "batched, many envs")
 MANY = "batched, many envs"
@@ -141,7 +141,7 @@ def main(argv=None):
     for algo in args.algos:
         steps = budgets[algo]
         for path in PATHS:
-            rows[f"{algo} {path}"] = _measured([_one(algo, path, args, steps)])[0]
+            rows[f"{algo} {path}"] = {"algo": algo, "path": path, **_measured([_one(algo, path, args, steps)])[0]}
         base = rows[f"{algo} dummy"]["steps_per_s"]
         for path in PATHS:
             rows[f"{algo} {path}"]["x_dummy"] = rows[f"{algo} {path}"]["steps_per_s"] / base
@@ -151,18 +151,15 @@ def main(argv=None):
             runs = _measured([_one(algo, MANY, args, steps, threads) for _ in range(args.side_by_side)])
             total = sum(r["steps_per_s"] for r in runs)
             rows[f"{algo} {MANY}, {args.side_by_side} side by side"] = {
-                **runs[0], "steps_per_s": total, "per_run_steps_per_s": [r["steps_per_s"] for r in runs],
+                "algo": algo, "path": MANY, "side_by_side": args.side_by_side, **runs[0], "steps_per_s": total, "per_run_steps_per_s": [r["steps_per_s"] for r in runs],
                 "alone_steps_per_s": alone["steps_per_s"], "x_alone": total / alone["steps_per_s"],
                 "x_dummy": total / base, "env_share": sum(r["env_share"] for r in runs) / len(runs)}
-    print(f"Training speed, shielded (rnn) on {args.env}; timed from a third of the budget (SAC: from learning_starts)\n")
-    header = f"{'run':<26}{'envs':>6}{'steps/s':>10}{'x dummy':>9}{'env share':>11}"
-    print(header + "\n" + "-" * len(header))
-    for name, r in rows.items():
-        print(f"{name:<26}{r['n_envs'] or '':>6}{r['steps_per_s']:>10.0f}{r['x_dummy']:>9.2f}{r['env_share']:>11.0%}")
+    settings = {"env": args.env, "many_from": args.many_from, "algos": args.algos, "ppo_steps": args.ppo_steps,
+                "sac_steps": args.sac_steps, "side_by_side": args.side_by_side}
+    result = {"settings": settings, "rows": rows}
+    print_tables("train", result, machine)
     if args.json is not None:
-        settings = {"env": args.env, "many_from": args.many_from, "algos": args.algos, "ppo_steps": args.ppo_steps,
-                    "sac_steps": args.sac_steps, "side_by_side": args.side_by_side}
-        data = record(args.json, "train", {"settings": settings, "rows": rows}, machine)
+        data = record(args.json, "train", result, machine)
         if args.readme is not None:
             write_readme(args.readme, data)
 

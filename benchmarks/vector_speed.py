@@ -32,6 +32,7 @@ from _util import (
     checked_record_arguments,
     chosen,
     one_id_per_robot,
+    print_tables,
     quiet,
     record,
     write_readme,
@@ -151,15 +152,15 @@ def main(argv=None):
                 for shield in SHIELDS:
                     fields = {"env": env_id, "mode": mode, "physics": physics, "shield": shield}
                     single = _in_subprocess(env_id, shield, 0, args.seconds, args.imports, args.warmup, mode, physics)
-                    rows[_key(env_id, mode, shield, "single", physics)] = {**fields, "num_envs": 1, **single}
+                    rows[_key(env_id, mode, shield, "single", physics)] = {**fields, "sub_envs": "single",
+                                                                           "num_envs": 1, **single}
                     for n in counts:
                         if mode == "dynamic" and n > MAX_DYNAMIC_ENVS:
                             continue
                         one = _in_subprocess(env_id, shield, n, args.seconds, args.imports, args.warmup, mode, physics)
-                        rows[_key(env_id, mode, shield, n, physics)] = {**fields, "num_envs": n, **one}
-    for name, row in rows.items():
-        env_id, mode, shield, n = name.split()[:4]
-        physics = row["physics"]
+                        rows[_key(env_id, mode, shield, n, physics)] = {**fields, "sub_envs": n, "num_envs": n, **one}
+    for row in rows.values():
+        env_id, mode, shield, n, physics = (row[k] for k in ("env", "mode", "shield", "sub_envs", "physics"))
         if n == "single":
             continue
         row["x_single"] = row["steps_per_s"] / rows[_key(env_id, mode, shield, "single", physics)]["steps_per_s"]
@@ -167,21 +168,12 @@ def main(argv=None):
         base = rows[_key(env_id, mode, shield, 1, physics)]["rss_mb"]
         row["rss_mb_per_sub_env"] = (row["rss_mb"] - base) / (row["num_envs"] - 1) if row["num_envs"] > 1 else None
 
-    print(f"Vector env speed: random actions, {args.seconds:g} s per configuration after {args.warmup} vector steps\n")
-    header = (f"{'env':<22}{'mode':>10}{'physics':>9}{'shield':>7}{'N':>7}{'steps/s':>10}{'x single':>10}{'x unshielded':>14}"
-              f"{'RSS MB':>9}{'MB/sub-env':>12}{'clients':>9}")
-    print(header + "\n" + "-" * len(header))
-    for name, r in rows.items():
-        env_id, mode, shield, n = name.split()[:4]
-        ratio = f"{r['x_single']:.1f}" if "x_single" in r else "-"
-        unshielded = f"{r['x_unshielded']:.2f}" if "x_unshielded" in r else "-"
-        per = f"{r['rss_mb_per_sub_env']:.1f}" if r.get("rss_mb_per_sub_env") is not None else "-"
-        print(f"{env_id:<22}{mode:>10}{r['physics']:>9}{shield:>7}{n:>7}{r['steps_per_s']:>10.0f}{ratio:>10}{unshielded:>14}{r['rss_mb']:>9.0f}"
-              f"{per:>12}{r['pybullet_clients']:>9}")
+    settings = {"num_envs": counts, "seconds": args.seconds, "warmup_steps": args.warmup, "imports": args.imports,
+                "modes": args.modes, "physics": args.physics, "max_dynamic_envs": MAX_DYNAMIC_ENVS}
+    result = {"settings": settings, "rows": rows}
+    print_tables("vector", result, machine)
     if args.json is not None:
-        settings = {"num_envs": counts, "seconds": args.seconds, "warmup_steps": args.warmup, "imports": args.imports,
-                    "modes": args.modes, "physics": args.physics, "max_dynamic_envs": MAX_DYNAMIC_ENVS}
-        data = record(args.json, "vector", {"settings": settings, "rows": rows}, machine)
+        data = record(args.json, "vector", result, machine)
         if args.readme is not None:
             write_readme(args.readme, data)
 

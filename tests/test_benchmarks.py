@@ -30,18 +30,47 @@ def bench(script, *args, json_path=None, check=True):
 
 @pytest.fixture(scope="module")
 def speed(tmp_path_factory):
-    """One speed.json that the three speed benchmarks write into, in turn, at tiny settings."""
+    """One speed.json that the speed benchmarks write into, in turn, at tiny settings; and what each printed."""
     path = tmp_path_factory.mktemp("speed") / "speed.json"
     path.write_text(json.dumps(OTHER))
-    bench("env_speed.py", "--steps", 20, "--resets", 2, "--loads", 1, "--envs", MODULAR, json_path=path)
-    bench("planner_speed.py", "--duration", 0.05, "--robots", "modular", json_path=path)
-    bench("shield_speed.py", "--steps", 5, "--modes", "kinematic", "--envs", MODULAR, json_path=path)
-    bench("vector_speed.py", "--num-envs", 3, "--seconds", 0.2, "--warmup", 5, "--envs", MODULAR, json_path=path)
-    return path, json.loads(path.read_text())
+    printed = {
+        "env": bench("env_speed.py", "--steps", 20, "--resets", 2, "--loads", 1, "--envs", MODULAR, json_path=path),
+        "planner": bench("planner_speed.py", "--duration", 0.05, "--robots", "modular", json_path=path),
+        "shield": bench("shield_speed.py", "--steps", 5, "--modes", "kinematic", "--envs", MODULAR, json_path=path),
+        "vector": bench("vector_speed.py", "--num-envs", 3, "--seconds", 0.2, "--warmup", 5, "--envs", MODULAR,
+                        json_path=path)}
+    return path, json.loads(path.read_text()), {key: done.stdout for key, done in printed.items()}
+
+
+def table_lines(text: str) -> list[str]:
+    return [line for line in text.splitlines() if line.startswith("|")]
+
+
+def speed_tables():
+    """benchmarks/speed_tables.py as a module (a script beside the benchmarks, not a package's)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("speed_tables", REPO / "benchmarks" / "speed_tables.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_each_benchmark_prints_the_tables_its_file_makes_and_names_rows_by_fields(speed):
+    """The console shows the markdown tables speed_tables.py makes from what was written (one renderer), and
+    every row holds the fields that name it."""
+    _, data, printed = speed
+    tables = speed_tables()
+    for key, out in printed.items():
+        made = [line for name, (of, table) in tables.TABLES.items() if of == key for line in table(data[key])]
+        assert table_lines(out) == table_lines("\n".join(made)) != [], key
+        for (of, section), fields in tables.FIELDS.items():
+            if of == key:
+                assert all(set(fields) <= set(row) for row in data[key][section].values()), (key, section)
 
 
 def test_each_benchmark_adds_its_key_and_keeps_the_others(speed):
-    _, data = speed
+    _, data, _ = speed
     assert set(data) == {"other", "env", "planner", "shield", "vector"}
     assert data["other"] == OTHER["other"]
     for key in ("env", "planner", "shield", "vector"):
@@ -93,10 +122,14 @@ def test_vector_speed_rows_and_ratios(speed):
 
 def test_train_speed_times_every_path(tmp_path):
     path = tmp_path / "speed.json"
-    bench("train_speed.py", "--env", MODULAR, "--many-from", "dualarm/Modular-v1", "--algos", "ppo", "--ppo-steps", 600,
-          "--side-by-side", 2, json_path=path)
-    rows = json.loads(path.read_text())["train"]["rows"]
+    done = bench("train_speed.py", "--env", MODULAR, "--many-from", "dualarm/Modular-v1", "--algos", "ppo",
+                 "--ppo-steps", 600, "--side-by-side", 2, json_path=path)
+    entry = json.loads(path.read_text())["train"]
+    assert table_lines(done.stdout) == table_lines("\n".join(speed_tables().train_table(entry)))
+    rows = entry["rows"]
     pair = rows.pop("ppo batched, many envs, 2 side by side")
+    assert (pair["algo"], pair["path"], pair["side_by_side"]) == ("ppo", "batched, many envs", 2)
+    assert all((row["algo"], row["path"]) == tuple(name.split(" ", 1)) for name, row in rows.items())
     assert pair["steps_per_s"] == pytest.approx(sum(pair["per_run_steps_per_s"])) and len(pair["per_run_steps_per_s"]) == 2
     assert pair["x_alone"] == pytest.approx(pair["steps_per_s"] / pair["alone_steps_per_s"])
     assert set(rows) == {"ppo dummy", "ppo batched", "ppo batched, many envs"}
@@ -148,7 +181,7 @@ def test_shield_speed_ratios_are_the_ratios_of_its_speeds(speed):
 
 
 def test_the_tables_are_made_from_the_file_the_benchmarks_wrote(speed, tmp_path):
-    path, data = speed
+    path, data, _ = speed
     readme = tmp_path / "README.md"
     readme.write_text((REPO / "README.md").read_text())
     bench("speed_tables.py", "--json", path, "--readme", readme)

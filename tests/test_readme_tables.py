@@ -163,6 +163,21 @@ def test_evaluate_refuses_bad_json_and_readme_requests_before_any_run(argv, matc
     assert not (tmp_path / "out" / "summary.md").exists() and not (tmp_path / "m.json").exists()
 
 
+def test_the_speed_tables_read_each_rows_fields_not_its_name():
+    """speed.json's rows name themselves by fields (env, mode, shield, ...): the committed file, whose older
+    rows hold some fields only in their space-joined names, makes the same tables as the same rows with
+    every field stored and names that say nothing."""
+    data = json.loads((RESULTS / "speed.json").read_text())
+    fielded = {key: dict(entry) for key, entry in data.items()}
+    for key, section in speed_tables.FIELDS:
+        if key in data:
+            rows = speed_tables.rows_of(data[key], key, section)
+            assert all(set(speed_tables.FIELDS[key, section]) <= set(row) for row in rows)
+            fielded[key][section] = {f"row {i}": row for i, row in enumerate(rows)}
+    assert speed_tables.readme_blocks(fielded) == speed_tables.readme_blocks(data)
+    assert len(speed_tables.readme_blocks(data)) == len(speed_tables.TABLES)
+
+
 def test_a_benchmark_writes_its_key_of_speed_json_and_the_readme_tables(tmp_path):
     """The env benchmark (as a script) adds its key to the file, keeping the others, with the machine."""
     target = tmp_path / "speed.json"
