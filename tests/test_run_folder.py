@@ -101,7 +101,7 @@ def test_what_evaluate_agents_reads_is_the_files_numbers(tiny):
     """python -m evaluate agents reads run folders through RunFolder only: what it takes from them (the runs,
     violating episodes, curves, training statistics, the command) is the files' numbers, parsed here."""
     from evaluate import agents
-    from train.core import DEFAULTS, command_of
+    from train.config import DEFAULTS, command_of
 
     root, _, results = tiny
     folder = RunFolder(results["run_dir"])

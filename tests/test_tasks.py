@@ -152,7 +152,8 @@ def test_evaluate_agents_rolls_out_and_measures_the_evaluation_tasks():
 
 
 def test_training_refuses_the_evaluation_split_and_records_its_own(tmp_path):
-    from train.core import command_of, resolve_config
+    from train.config import command_of
+    from train.core import resolve_config
 
     cfg = resolve_config({"log_dir": str(tmp_path)})
     assert cfg["env_kwargs"]["task_split"] == "train"

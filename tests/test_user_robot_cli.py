@@ -182,7 +182,8 @@ def test_run_sees_a_robot_registered_after_train_was_imported(tmp_path, monkeypa
 
 def test_config_imports_are_imported_from_the_current_folder_and_recorded(tmp_path, monkeypatch, forget):
     """``imports`` in a train.run config: a my_robot.py in the current folder, not on sys.path."""
-    from train.core import command_of, resolve_config
+    from train.config import command_of
+    from train.core import resolve_config
 
     write_robot_module(tmp_path, "my_robot", "my_tiny", "dualarm/MyTiny-v0")
     monkeypatch.chdir(tmp_path)
@@ -194,7 +195,8 @@ def test_config_imports_are_imported_from_the_current_folder_and_recorded(tmp_pa
 
 def test_recorded_command_with_imports_parses_back_to_the_same_config(tmp_path, forget):
     from train.__main__ import parse_args
-    from train.core import command_of, resolve_config
+    from train.config import command_of
+    from train.core import resolve_config
 
     cfg = resolve_config({"imports": ["examples.dual_iiwa", "json"], "env": "dualarm/DualIiwa-v0", "shield": "rnn",
                           "log_dir": str(tmp_path)})
