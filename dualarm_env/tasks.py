@@ -4,7 +4,8 @@ In the style of panda-gym's Task: ``start(rng) -> (q0, reference)``, ``reward(er
 last_action)`` and ``is_success(errors)``. The paper's scenarios (registered by each robot module) and
 the random circles are tasks; ``make_task(name, robot)`` resolves a name: ``"random"`` (the v0 ids'
 default), ``"random_within_reach"`` (the v1 ids' default: the same circles, drawn until both stay
-``REACH_MARGIN`` inside their arm's reach) or a scenario's name.
+``REACH_MARGIN`` inside their arm's reach), ``"crossing"`` (a robot with three task axes: one circle through
+both hands that makes them swap sides, crossing.py) or a scenario's name.
 
 Train and evaluation tasks come from two streams (``task_generator``): the env's ``task_split``
 (``"train"``, the default, or ``"eval"``) picks the generator a random task is drawn from, so that no
@@ -15,12 +16,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from dualarm_env.crossing import crossing_reference
 from dualarm_env.references import DualReference, Ellipse
 from dualarm_env.robots.spec import RobotSpec
 from dualarm_env.validation import boolean, choice, real
 
 RANDOM = "random"
 RANDOM_WITHIN_REACH = "random_within_reach"
+CROSSING = "crossing"
 START_MARGIN = 0.005  # m beyond every shield pair's distance at a random start
 REACH_MARGIN = 0.05  # m: a "random_within_reach" circle keeps at least this far inside its arm's reach
 TASK_SPLITS = ("train", "eval")
@@ -115,6 +118,28 @@ class RandomCircles(Task):
         return random_task(self.robot, rng, reach_margin=self.reach_margin, world=self.world)
 
 
+class Crossing(Task):
+    """A random start and one circle through both hands that makes them swap sides (crossing.py)."""
+
+    name = CROSSING
+
+    def __init__(self, robot: RobotSpec, max_tries: int = 1000, **kwargs):
+        if robot.m != 3:
+            raise ValueError(f"task {CROSSING!r} needs a robot whose task space has three axes (robot "
+                             f"{robot.name!r} has {robot.m}: its arms cannot pass each other in their plane)")
+        super().__init__(robot, **kwargs)
+        self.max_tries = max_tries
+
+    def start(self, rng):
+        for _ in range(self.max_tries):
+            q0 = random_start(self.robot, rng, self.max_tries, self.world)
+            ee0 = self.robot.kinematics.state(q0).ee[:, list(self.robot.task_axes)]
+            reference = crossing_reference(self.robot, ee0, rng)
+            if reference is not None:
+                return q0, reference
+        raise RuntimeError(f"no crossing task found in {self.max_tries} draws for robot {self.robot.name!r}")
+
+
 class PaperScenario(Task):
     """One of the robot's named scenarios: its start state and reference (``RobotSpec.scenarios``)."""
 
@@ -129,13 +154,16 @@ class PaperScenario(Task):
 
 
 def task_names(robot: RobotSpec) -> tuple[str, ...]:
-    return (RANDOM, RANDOM_WITHIN_REACH, *robot.scenarios)
+    return (RANDOM, RANDOM_WITHIN_REACH, *((CROSSING,) if robot.m == 3 else ()), *robot.scenarios)
 
 
 def make_task(name, robot: RobotSpec, **kwargs) -> Task:
-    """``"random"``, ``"random_within_reach"`` or one of the robot's scenario names; kwargs are the reward's."""
+    """``"random"``, ``"random_within_reach"``, ``"crossing"`` or one of the robot's scenario names; kwargs are
+    the reward's."""
     if isinstance(name, Task):
         return name
+    if name == CROSSING:
+        return Crossing(robot, **kwargs)
     if not isinstance(name, str) or name not in task_names(robot):
         raise ValueError(f"task must be one of {task_names(robot)} for robot {robot.name!r}, got {name!r}")
     if name in (RANDOM, RANDOM_WITHIN_REACH):
@@ -183,8 +211,8 @@ def reach_slack(robot: RobotSpec, centres, radii, planes) -> np.ndarray:
     return out
 
 
-def _random_circles(robot: RobotSpec, rng: np.random.Generator, max_tries: int, world=None):
-    """One draw of ``random_task`` without the reach condition: (q0, reference, reach_slack per arm)."""
+def random_start(robot: RobotSpec, rng: np.random.Generator, max_tries: int = 1000, world=None) -> np.ndarray:
+    """A random start state as ``random_task`` draws it (its docstring)."""
     q_lower, q_upper, _ = robot.limits
     nominal = np.array(robot.nominal_q)
     lo = np.maximum(nominal - robot.random_spread, q_lower + 0.1)
@@ -195,11 +223,16 @@ def _random_circles(robot: RobotSpec, rng: np.random.Generator, max_tries: int, 
         q0 = rng.uniform(lo, hi)
         if np.all(shield.kinematics.state(q0).pair_distances() >= keep) and (
                 world is None or world.clear_at(q0)):
-            state = robot.kinematics.state(q0)
             break
     else:
         raise RuntimeError(f"no collision-free start found in {max_tries} draws for robot {robot.name!r}")
-    ee0 = state.ee[:, robot.task_axes]
+    return q0
+
+
+def _random_circles(robot: RobotSpec, rng: np.random.Generator, max_tries: int, world=None):
+    """One draw of ``random_task`` without the reach condition: (q0, reference, reach_slack per arm)."""
+    q0 = random_start(robot, rng, max_tries, world)
+    ee0 = robot.kinematics.state(q0).ee[:, robot.task_axes]
     arms, centres, radii, planes = [], [], [], []
     for i in range(2):
         radius = rng.uniform(0.02, 0.10)

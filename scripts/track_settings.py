@@ -1,0 +1,78 @@
+"""What model errors cost the RNN planner: its return, as a policy behind the motor-aware shield and alone,
+at candidate settings of the dynamic track (``mode="dynamic"``, ``physics="mujoco"``).
+
+    python scripts/track_settings.py [--episodes 16] [--robots Modular Baxter] [--json PATH]
+
+Each setting is one fixed draw of the model errors (dualarm_env/model_errors.py), declared as its own
+range so that the shield's motor model is the setting's. Episodes run on the v1 ids' held-out evaluation
+tasks (``task_split="eval"``, reset seeds 100000 + i), as ``python -m evaluate agents`` rolls planners out.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import gymnasium as gym
+import numpy as np
+
+import dualarm_env  # noqa: F401  (registers the ids)
+from dualarm_env.records import provenance
+from planners.policy import ExpertPolicy
+
+SETTINGS = {  # name -> model errors
+    "nominal": {},
+    "delay 2": {"control_delay": 2},
+    "delay 4": {"control_delay": 4},
+    "effort 0.3": {"effort_scale": 0.3},
+    "payload": {"payload": "robot"},
+    "delay 2, effort 0.5, payload": {"control_delay": 2, "effort_scale": 0.5, "payload": "robot"},
+}
+PAYLOAD = {"Modular": 0.2, "Baxter": 1.0}  # kg per hand: a tenth-ish of what each arm's motors can hold
+
+
+def episodes(robot: str, errors: dict, shield, seeds) -> dict:
+    errors = {k: PAYLOAD[robot] if v == "robot" else v for k, v in errors.items()}
+    env = gym.make(f"dualarm/{robot}-v1", mode="dynamic", physics="mujoco", task_split="eval", shield=shield,
+                   **errors)
+    policy = ExpertPolicy(env, "rnn")
+    returns, ended, start = [], [], time.perf_counter()
+    for seed in seeds:
+        obs, _ = env.reset(seed=seed)
+        first, done, total = True, False, 0.0
+        while not done:
+            action, _ = policy.predict(obs, episode_start=np.array([first]))
+            first = False
+            obs, reward, terminated, truncated, info = env.step(action)
+            total += reward
+            done = terminated or truncated
+        returns.append(total)
+        ended.append(info["termination_reason"])
+    env.close()
+    return {"errors": errors, "shield": shield or "none", "returns": returns, "mean_return": float(np.mean(returns)),
+            "violations": [r for r in ended if r], "seconds": time.perf_counter() - start}
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--episodes", type=int, default=16)
+    parser.add_argument("--robots", nargs="+", default=["Modular", "Baxter"], choices=sorted(PAYLOAD))
+    parser.add_argument("--json", default=None, help="write the results here")
+    args = parser.parse_args(argv)
+    seeds = [100000 + i for i in range(args.episodes)]
+    out = {"provenance": provenance(), "episodes": args.episodes, "rows": []}
+    for robot in args.robots:
+        for name, errors in SETTINGS.items():
+            for shield in ("rnn", None):
+                row = {"robot": robot, "setting": name, **episodes(robot, errors, shield, seeds)}
+                out["rows"].append(row)
+                print(f"{robot:8s} {name:32s} shield {row['shield']:4s} return {row['mean_return']:6.1f} "
+                      f"violations {len(row['violations'])}/{args.episodes} ({row['seconds']:.0f} s)", flush=True)
+                if args.json:
+                    with open(args.json, "w") as handle:
+                        json.dump(out, handle, indent=1)
+
+
+if __name__ == "__main__":
+    main()
