@@ -21,6 +21,7 @@ from dualarm_env.robots import (
 )
 
 ENV_IDS = env_ids()  # the built-in robots' ids (env_ids() also lists robots registered later)
+from dualarm_env.tracks import TRACK_IDS
 
 _ENV_LAYER = {"DualArmEnv": "dualarm_env.env", "SafetyShield": "dualarm_env.wrappers",
               "SafetyGymnasiumStep": "dualarm_env.wrappers", "PlannerParameters": "dualarm_env.robots.spec"}
@@ -32,7 +33,7 @@ def __getattr__(name):
     raise AttributeError(f"module 'dualarm_env' has no attribute {name!r}")
 
 
-__all__ = ["ENV_IDS", "ENV_ROBOTS", "ROBOTS", "DualArmEnv", "RobotSpec", "SafetyGymnasiumStep",
+__all__ = ["ENV_IDS", "ENV_ROBOTS", "ROBOTS", "TRACK_IDS", "DualArmEnv", "RobotSpec", "SafetyGymnasiumStep",
            "SafetyShield", "Scenario", "env_ids", "get_robot", "register_robot", "robot_of"]
 
 try:

@@ -76,6 +76,20 @@ def register_robot(spec: RobotSpec, env_id: str | None = None, max_episode_steps
     return spec
 
 
+def register_variant(env_id: str, base_id: str, env_kwargs: dict) -> EnvEntry:
+    """Register ``env_id``: ``base_id``'s robot, episode length and defaults with ``env_kwargs`` on top
+    (a track of the benchmark, dualarm_env/tracks.py)."""
+    text("env_id", env_id)
+    if base_id not in ENV_ENTRIES:
+        raise ValueError(f"base_id must be one of {env_ids()}, got {base_id!r}")
+    base = ENV_ENTRIES[base_id]
+    ENV_ROBOTS[env_id] = base.robot
+    ENV_ENTRIES[env_id] = entry = EnvEntry(base.robot, base.max_episode_steps, {**base.env_kwargs, **env_kwargs})
+    for listener in _LISTENERS:
+        listener(env_id, entry)
+    return entry
+
+
 def get_robot(name: str) -> RobotSpec:
     if name not in ROBOTS:
         raise ValueError(f"robot must be one of {tuple(ROBOTS)}, got {name!r}")

@@ -13,6 +13,7 @@ SEED_BASE = 100_000  # evaluation seeds: far from the training and EvalCallback 
 TASK_SPLIT = "eval"  # evaluation tasks come from the env's held-out stream (dualarm_env.tasks.task_generator)
 SUCCESS_ERROR = 0.02  # m: success = no termination and a mean final-second error per arm below this
 FINAL_STEPS = 25  # the final second at the 25 Hz control rate
+STALL_ERROR = 0.05  # m: an episode stalls where a hand first falls this far behind its target
 
 
 def default_planners() -> tuple[str, ...]:
@@ -55,6 +56,7 @@ def rollout(env, policy, seed: int) -> dict:
         done = terminated or truncated
     errors = np.array(errors)
     reason = info["termination_reason"]
+    behind = np.flatnonzero(errors.max(axis=1) > STALL_ERROR)
     final = errors[-FINAL_STEPS:].mean(axis=0)
     return {
         "seed": seed,
@@ -69,6 +71,10 @@ def rollout(env, policy, seed: int) -> dict:
         "cost": cost,
         "shield_relative_correction": nanmean(corrections),
         "final_error": float(final.max()),
+        # the crossing track's measure: whether and when (s) a hand first fell STALL_ERROR behind (never:
+        # the episode's duration)
+        "stalled": float(len(behind) > 0),
+        "stall_time": float((behind[0] + 1 if len(behind) else len(errors)) * base.control_dt),
         # over the final second: the least key-point distance beyond D (m) and joint margin (rad); a planner
         # that stalls with both near 0 is held by its constraints, not by its tracking
         "final_clearance": float(np.mean(clearance[-FINAL_STEPS:])),
