@@ -8,7 +8,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from dualarm_env import ENV_IDS, ENV_ROBOTS, get_robot, register_robot, robot_of
+from dualarm_env import ENV_IDS, ENV_ROBOTS, TRACK_IDS, get_robot, register_robot, robot_of
 from dualarm_env.tasks import REACH_MARGIN
 from planners import ExpertPolicy
 
@@ -133,12 +133,25 @@ def test_register_robot_checks_the_ids_env_kwargs():
 def test_the_readme_lists_every_id():
     readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
     section = readme.split("## Environments", 1)[1].split("\n## ", 1)[0]
-    assert set(re.findall(r"^\| `(dualarm/[^`]+)` \|", section, flags=re.MULTILINE)) == set(ENV_IDS)
+    assert set(re.findall(r"^\| `(dualarm/[^`]+)` \|", section, flags=re.MULTILINE)) == set(ENV_IDS + TRACK_IDS)
 
 
 def test_env_ids_are_registered():
-    assert set(ENV_IDS) <= set(gym.registry)
-    assert set(ENV_IDS) <= ENV_ROBOTS.keys()
+    assert set(ENV_IDS + TRACK_IDS) <= set(gym.registry)
+    assert set(ENV_IDS + TRACK_IDS) <= ENV_ROBOTS.keys()
+    assert not set(ENV_IDS) & set(TRACK_IDS)
+
+
+def test_a_track_is_its_base_id_with_its_own_defaults():
+    from dualarm_env.robots.registry import register_variant
+    from dualarm_env.tracks import TRACKS
+
+    for track, (base, kwargs) in TRACKS.items():
+        assert gym.spec(track).kwargs == {**gym.spec(base).kwargs, **kwargs}
+        assert gym.spec(track).max_episode_steps == gym.spec(base).max_episode_steps
+        assert robot_of(track) is robot_of(base)
+    with pytest.raises(ValueError, match="base_id must be one of"):
+        register_variant("dualarm/Nothing-v1", "dualarm/Nothing-v0", {})
 
 
 def test_make_without_explicit_import():
