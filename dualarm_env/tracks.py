@@ -6,6 +6,12 @@ it there. A track changes what the planner's model or horizon gets wrong:
 - ``dualarm/BaxterCrossing-v1``: Baxter-v1 on the crossing tasks (``task="crossing"``, crossing.py): one
   circle through both hands makes them swap sides, where a local velocity-level QP stalls and a policy that
   sees the whole episode could reconfigure early.
+- ``dualarm/ModularDynamic-v1``, ``dualarm/BaxterDynamic-v1``: the v1 ids in dynamic mode on MuJoCo with
+  model errors the planner does not know (model_errors.py): actions reach the motors 4 control steps
+  (160 ms) late, the motors have half their efforts and each hand carries a payload (0.2 kg on the modular
+  robot, 1 kg on Baxter). Of the three, the delay costs the RNN planner behind the shield the most
+  (scripts/track_settings.py: -6.5 and -8.9 of ~249 and ~246 mean return at a delay of 4, 16 tasks each);
+  the weaker motors and the payloads cost it < 1.5 alone.
 
 Each track is its base id with its own defaults (``TRACKS``); ``TRACK_IDS`` lists them (``ENV_IDS`` holds
 the robots' own ids).
@@ -18,6 +24,10 @@ from dualarm_env.robots.registry import register_variant
 #: track id -> (its base id, the defaults it sets on top of the base's)
 TRACKS = {
     "dualarm/BaxterCrossing-v1": ("dualarm/Baxter-v1", {"task": "crossing"}),
+    "dualarm/ModularDynamic-v1": ("dualarm/Modular-v1", {"mode": "dynamic", "physics": "mujoco", "control_delay": 4,
+                                                        "effort_scale": 0.5, "payload": 0.2}),
+    "dualarm/BaxterDynamic-v1": ("dualarm/Baxter-v1", {"mode": "dynamic", "physics": "mujoco", "control_delay": 4,
+                                                      "effort_scale": 0.5, "payload": 1.0}),
 }
 for _env_id, (_base, _kwargs) in TRACKS.items():
     register_variant(_env_id, _base, _kwargs)

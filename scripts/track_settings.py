@@ -28,6 +28,7 @@ SETTINGS = {  # name -> model errors
     "effort 0.3": {"effort_scale": 0.3},
     "payload": {"payload": "robot"},
     "delay 2, effort 0.5, payload": {"control_delay": 2, "effort_scale": 0.5, "payload": "robot"},
+    "track: delay 4, effort 0.5, payload": {"control_delay": 4, "effort_scale": 0.5, "payload": "robot"},
 }
 PAYLOAD = {"Modular": 0.2, "Baxter": 1.0}  # kg per hand: a tenth-ish of what each arm's motors can hold
 
@@ -58,14 +59,17 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--episodes", type=int, default=16)
     parser.add_argument("--robots", nargs="+", default=["Modular", "Baxter"], choices=sorted(PAYLOAD))
+    parser.add_argument("--settings", nargs="+", default=list(SETTINGS), choices=list(SETTINGS), metavar="NAME",
+                        help=f"the settings to run (default all: {', '.join(SETTINGS)})")
     parser.add_argument("--json", default=None, help="write the results here")
     args = parser.parse_args(argv)
     seeds = [100000 + i for i in range(args.episodes)]
     out = {"provenance": provenance(), "episodes": args.episodes, "rows": []}
     for robot in args.robots:
-        for name, errors in SETTINGS.items():
+        for name in args.settings:
+            errors = SETTINGS[name]
             for shield in ("rnn", None):
-                row = {"robot": robot, "setting": name, **episodes(robot, errors, shield, seeds)}
+                row = {"robot": robot, "setting": name, "seeds": seeds, **episodes(robot, errors, shield, seeds)}
                 out["rows"].append(row)
                 print(f"{robot:8s} {name:32s} shield {row['shield']:4s} return {row['mean_return']:6.1f} "
                       f"violations {len(row['violations'])}/{args.episodes} ({row['seconds']:.0f} s)", flush=True)
