@@ -25,6 +25,7 @@ nav:
       - Benchmark: benchmark.md
       - "Benchmark: every metric": results/agents.md
       - "Tuning: every trial": results/tuning/README.md
+      - "Tracks: where the planner is not the optimum": tracks.md
       - Performance: performance.md
       - Known limitations: limitations.md
   - API reference:

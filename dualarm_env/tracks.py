@@ -9,9 +9,9 @@ it there. A track changes what the planner's model or horizon gets wrong:
 - ``dualarm/ModularDynamic-v1``, ``dualarm/BaxterDynamic-v1``: the v1 ids in dynamic mode on MuJoCo with
   model errors the planner does not know (model_errors.py): actions reach the motors 4 control steps
   (160 ms) late, the motors have half their efforts and each hand carries a payload (0.2 kg on the modular
-  robot, 1 kg on Baxter). Of the three, the delay costs the RNN planner behind the shield the most
-  (scripts/track_settings.py: -6.5 and -8.9 of ~249 and ~246 mean return at a delay of 4, 16 tasks each);
-  the weaker motors and the payloads cost it < 1.5 alone.
+  robot, 1 kg on Baxter). There the RNN planner behind the shield returns 7.8 and 11.9 less than at the
+  nominal model (scripts/track_settings.py, 16 held-out tasks each, docs/tracks.md); the delay costs it
+  the most, the weaker motors and the payloads < 1.5 each alone.
 
 Each track is its base id with its own defaults (``TRACKS``); ``TRACK_IDS`` lists them (``ENV_IDS`` holds
 the robots' own ids).

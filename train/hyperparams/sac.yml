@@ -34,3 +34,8 @@ dualarm/Modular-v1: &many
   gradient_steps: 4
 
 dualarm/Baxter-v1: *many
+
+# The tracks (dualarm_env/tracks.py): their v1 base ids' entries
+dualarm/BaxterCrossing-v1: *many
+dualarm/ModularDynamic-v1: *many
+dualarm/BaxterDynamic-v1: *many
