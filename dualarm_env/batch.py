@@ -19,12 +19,14 @@ A sub-env's substep goes through phases: ``PHASE_FILTER`` (a filter's turn, skip
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit, prange
 
 from dualarm_env.body import WORLD_MARGIN
 from dualarm_env.envelope import _apart
-from dualarm_env.kinematics import _chain_points, _min_pair_distance
+from dualarm_env.kinematics import ChainArrays, _chain_points, _min_pair_distance
 from dualarm_env.native import call_void_2, load_f64, store_f64
 from dualarm_env.safety import KINDS
 from dualarm_env.world import _world_bounds, _world_gate, distance_cache
@@ -37,6 +39,65 @@ COLLISION, JOINT_LIMIT, BODY_COLLISION, OBSTACLE_COLLISION = 0, 1, 2, 3  # colum
 def kind_bits(kinds) -> int:
     """PyBullet's answer (``BulletSim.contact_kinds``) as the kernels read it: bit k for KINDS[k]."""
     return sum(1 << k for k, kind in enumerate(KINDS) if kind in kinds)
+
+
+class StateArrays(NamedTuple):
+    """``BatchState``'s arrays as the kernels read them, by name (flat: numba's parallel loops take no
+    nested tuples); ``world_*`` are ``world.distance_cache``'s four arrays."""
+
+    q: np.ndarray
+    qdot: np.ndarray
+    command: np.ndarray
+    cmd: np.ndarray
+    sim_time: np.ndarray
+    running: np.ndarray
+    substep: np.ndarray
+    phase: np.ndarray
+    event: np.ndarray
+    contact: np.ndarray
+    counts: np.ndarray
+    first: np.ndarray
+    first_kind: np.ndarray
+    min_distance: np.ndarray
+    points1: np.ndarray
+    points2: np.ndarray
+    origins1: np.ndarray
+    axes1: np.ndarray
+    origins2: np.ndarray
+    axes2: np.ndarray
+    fk_valid: np.ndarray
+    world_valid: np.ndarray
+    world_ref1: np.ndarray
+    world_ref2: np.ndarray
+    world_dist: np.ndarray
+    world_exact: np.ndarray
+
+
+class RobotConstants(NamedTuple):
+    """What the kernels need of the robot and the env (``robot_constants``), by name, flat: the physics step,
+    the substeps per control step, whether a violation ends it, the key points' touching distance, the joint
+    limits, the contact gate's radii and margin, the key points per arm, the mode, the whole-body world's
+    arrays (``CollisionWorld.arrays``) and a C engine's pack (``Engine.kernel_pack``; ``NO_ENGINE``: none)."""
+
+    dt: float
+    n_substeps: int
+    terminate: bool
+    touch: float
+    lower: np.ndarray
+    upper: np.ndarray
+    r1: np.ndarray
+    r2: np.ndarray
+    margin: float
+    a: int
+    b: int
+    dynamic: bool
+    world_pairs: np.ndarray
+    world_radii: np.ndarray
+    world_pieces: np.ndarray
+    engine_addresses: np.ndarray
+    engine_joints: np.ndarray
+    engine_reach: np.ndarray
+    engine_step: np.ndarray
 
 
 class BatchState:
@@ -83,12 +144,12 @@ class BatchState:
         self.first_kind[mask] = -1
         self.min_distance[mask] = np.inf
 
-    def arrays(self):
-        """The flat tuple the kernels take (numba's parallel loops take no nested tuples)."""
-        return (self.q, self.qdot, self.command, self.cmd, self.sim_time, self.running, self.substep, self.phase,
-                self.event, self.contact, self.counts, self.first, self.first_kind, self.min_distance, self.points1,
-                self.points2, self.origins1, self.axes1, self.origins2, self.axes2, self.fk_valid, self.world_valid,
-                *self.world_cache)
+    def arrays(self) -> StateArrays:
+        """The named pack the kernels take."""
+        return StateArrays(self.q, self.qdot, self.command, self.cmd, self.sim_time, self.running, self.substep,
+                           self.phase, self.event, self.contact, self.counts, self.first, self.first_kind,
+                           self.min_distance, self.points1, self.points2, self.origins1, self.axes1, self.origins2,
+                           self.axes2, self.fk_valid, self.world_valid, *self.world_cache)
 
 
 NO_ENGINE = (np.zeros((0, 6), dtype=np.uint64), np.zeros((4, 0), dtype=np.int64), np.zeros((0, 0)),
@@ -96,13 +157,11 @@ NO_ENGINE = (np.zeros((0, 6), dtype=np.uint64), np.zeros((4, 0), dtype=np.int64)
 
 
 def robot_constants(robot, physics_dt: float, n_substeps: int, terminate: bool, gate, dynamic: bool = False,
-                    world=None, engine=None) -> tuple:
-    """What the kernels need of the robot and the env, as two flat tuples: the step, the limits, the key
-    points' count per arm, the contact gate's radii and margin (envelope.ContactGate, whose spheres
-    follow the key points in the envelope's chain), the mode, the whole-body world's arrays
-    (body.CollisionWorld; none: no pair) and an engine the kernels step themselves in dynamic mode
-    (``engine_step``: an engine's ``kernel_pack``; None: the engine is asked in Python); the envelope's
-    chains (kinematics.py)."""
+                    world=None, engine=None) -> tuple[RobotConstants, ChainArrays]:
+    """What the kernels need of the robot and the env (``RobotConstants``: the contact gate is
+    envelope.ContactGate, whose spheres follow the key points in the envelope's chain; ``world`` a
+    body.CollisionWorld, none: no pair; ``engine`` an engine's ``kernel_pack``, stepped by the kernels in
+    dynamic mode, None: the engine is asked in Python) and the envelope's chains (kinematics.py)."""
     lower, upper, _ = robot.limits
     a, b = (len(points) for points in robot.key_points)
     if len(gate.r1) + a + 1 != len(robot.enveloped.kinematics.arms[0]._point_frames):
@@ -111,31 +170,34 @@ def robot_constants(robot, physics_dt: float, n_substeps: int, terminate: bool, 
         from dualarm_env.body import CollisionWorld
 
         world = CollisionWorld(robot, whole_body=False)
-    constants = (float(physics_dt), int(n_substeps), bool(terminate), float(2 * robot.envelope_radius), lower, upper,
-                 gate.r1, gate.r2, float(gate.margin), a, b, bool(dynamic), *world.arrays(),
-                 *(NO_ENGINE if engine is None else engine))  # flat: prange takes no nesting
-    return constants, robot.enveloped.kinematics._chain_args
+    constants = RobotConstants(float(physics_dt), int(n_substeps), bool(terminate), float(2 * robot.envelope_radius),
+                               lower, upper, gate.r1, gate.r2, float(gate.margin), a, b, bool(dynamic),
+                               *world.arrays(), *(NO_ENGINE if engine is None else engine))
+    return constants, robot.enveloped.kinematics.chain_arrays
 
 
 @njit(cache=True)
 def forward(i, state, chain):
     """Sub-env i's forward pass of the envelope at its q, into the state's buffers."""
-    q, p1, p2, o1, z1, o2, z2, valid = state[0], state[14], state[15], state[16], state[17], state[18], state[19], state[20]
-    n1, fR1, fp1, ax1, pf1, pl1, fR2, fp2, ax2, pf2, pl2 = chain
-    _chain_points(q[i, :n1], fR1, fp1, ax1, pf1, pl1, p1[i], o1[i], z1[i])
-    _chain_points(q[i, n1:], fR2, fp2, ax2, pf2, pl2, p2[i], o2[i], z2[i])
-    valid[i] = True
-    state[21][i] = False  # the world's distances are of the last q
+    q, n1 = state.q, chain.n1
+    _chain_points(q[i, :n1], chain.fixed_R1, chain.fixed_p1, chain.axes1, chain.point_frames1, chain.point_local1,
+                  state.points1[i], state.origins1[i], state.axes1[i])
+    _chain_points(q[i, n1:], chain.fixed_R2, chain.fixed_p2, chain.axes2, chain.point_frames2, chain.point_local2,
+                  state.points2[i], state.origins2[i], state.axes2[i])
+    state.fk_valid[i] = True
+    state.world_valid[i] = False  # the world's distances are of the last q
 
 
 @njit(cache=True)
 def world_distances(i, state, world):
-    """Sub-env i's distances of the world's pairs (``world._world_bounds``) at its q (after ``forward``),
-    evaluated once per q; returns (dist, exact) for ``_world_gate`` and ``_world_candidates``."""
-    valid, ref1, ref2, dist, exact = state[21], state[22][i], state[23][i], state[24][i], state[25][i]
-    if not valid[i]:
-        _world_bounds(state[14][i], state[15][i], *world, ref1, ref2, dist, exact)
-        valid[i] = True
+    """Sub-env i's distances of the world's pairs (``world._world_bounds``; ``world``: (pairs, radii,
+    pieces)) at its q (after ``forward``), evaluated once per q; returns (dist, exact) for ``_world_gate``
+    and ``_world_candidates``."""
+    dist, exact = state.world_dist[i], state.world_exact[i]
+    if not state.world_valid[i]:
+        _world_bounds(state.points1[i], state.points2[i], *world, state.world_ref1[i], state.world_ref2[i], dist,
+                      exact)
+        state.world_valid[i] = True
     return dist, exact
 
 
@@ -153,14 +215,15 @@ def env_phases(i, state, robot, chain, next_phase):
     """Sub-env i's ``PHASE_STEP`` and ``PHASE_MONITOR`` of its current substep; then its next substep starts
     at ``next_phase`` (or its control step ends). Returns ``EVENT_CONTACT`` or ``EVENT_PHYSICS`` when
     PyBullet must answer (``physics_done`` then moves the sub-env on to its monitor)."""
-    q, qdot, _, cmd, sim_time, running, substep, phase, _, contact, counts, first, first_kind, min_distance = state[:14]
-    p1, p2, valid = state[14][i], state[15][i], state[20]
-    dt, n_substeps, terminate, touch, lower, upper, r1, r2, margin, a, b, dynamic = robot[:12]
-    world = robot[12:15]  # body.CollisionWorld.arrays()
-    if phase[i] == PHASE_STEP and dynamic:
-        if robot[15].shape[0] == 0:  # the engine answers in Python
+    q, qdot, cmd, sim_time, running, substep = state.q, state.qdot, state.cmd, state.sim_time, state.running, state.substep
+    phase, contact, counts, first, first_kind = state.phase, state.contact, state.counts, state.first, state.first_kind
+    p1, p2, valid, dt, a, b = state.points1[i], state.points2[i], state.fk_valid, robot.dt, robot.a, robot.b
+    world = (robot.world_pairs, robot.world_radii, robot.world_pieces)  # body.CollisionWorld.arrays()
+    if phase[i] == PHASE_STEP and robot.dynamic:
+        if robot.engine_addresses.shape[0] == 0:  # the engine answers in Python
             return EVENT_PHYSICS
-        engine_step(i, cmd[i], q[i], qdot[i], robot[15], robot[16], robot[17], robot[18])
+        engine_step(i, cmd[i], q[i], qdot[i], robot.engine_addresses, robot.engine_joints, robot.engine_reach,
+                    robot.engine_step)
         sim_time[i] += dt
         phase[i] = PHASE_MONITOR
         contact[i] = -1
@@ -176,9 +239,9 @@ def env_phases(i, state, robot, chain, next_phase):
     if not valid[i]:
         forward(i, state, chain)
     d = _min_pair_distance(p1, p2, 1, 1 + a, 1, 1 + b)  # SafetyMonitor.check: the key points
-    min_distance[i] = min(min_distance[i], d)
-    collided = d < touch
-    arms_possible = not collided and not _apart(p1[a:], r1, p2[b:], r2, margin)  # the covering spheres
+    state.min_distance[i] = min(state.min_distance[i], d)
+    collided = d < robot.touch
+    arms_possible = not collided and not _apart(p1[a:], robot.r1, p2[b:], robot.r2, robot.margin)  # the covering spheres
     world_possible = False
     if world[0].shape[0] > 0:  # the world's pairs: SafetyMonitor._world_contact_possible
         world_possible = _world_gate(p1, p2, *world, *world_distances(i, state, world), WORLD_MARGIN)
@@ -191,7 +254,7 @@ def env_phases(i, state, robot, chain, next_phase):
         _record(i, COLLISION, counts, first, first_kind, substep[i])
         violated = True
     for j in range(q.shape[1]):
-        if q[i, j] < lower[j] or q[i, j] > upper[j]:
+        if q[i, j] < robot.lower[j] or q[i, j] > robot.upper[j]:
             _record(i, JOINT_LIMIT, counts, first, first_kind, substep[i])
             violated = True
             break
@@ -202,7 +265,7 @@ def env_phases(i, state, robot, chain, next_phase):
                 violated = True
     substep[i] += 1
     phase[i] = next_phase
-    if substep[i] >= n_substeps or (violated and terminate):
+    if substep[i] >= robot.n_substeps or (violated and robot.terminate):
         running[i] = False
     return EVENT_NONE
 
@@ -236,11 +299,10 @@ def physics_done(state, i, q, qdot, dt):
 
 @njit(cache=True)
 def _run(i, state, robot, chain):
-    running, event = state[5], state[8]
-    while running[i]:
+    while state.running[i]:
         e = env_phases(i, state, robot, chain, PHASE_STEP)
         if e != EVENT_NONE:
-            event[i] = e
+            state.event[i] = e
             return
 
 
@@ -248,7 +310,7 @@ def _run(i, state, robot, chain):
 def advance(state, robot, chain):
     """Unshielded: every running sub-env's remaining substeps (the command is the nominal velocity), in
     parallel over sub-envs."""
-    for i in prange(state[0].shape[0]):
+    for i in prange(state.q.shape[0]):
         _run(i, state, robot, chain)
 
 
@@ -256,11 +318,14 @@ def advance(state, robot, chain):
 def observe(q, chain, ee, distances):
     """End effectors (N, 2, 3) and key-point pair distances (N, a, b) after a control step (``chain``: the
     robot's own key points)."""
-    n1, fR1, fp1, ax1, pf1, pl1, fR2, fp2, ax2, pf2, pl2 = chain
+    n1 = chain.n1
     for i in prange(q.shape[0]):
-        p1, p2, none = np.empty((pf1.shape[0], 3)), np.empty((pf2.shape[0], 3)), np.empty((0, 3))
-        _chain_points(q[i, :n1], fR1, fp1, ax1, pf1, pl1, p1, none, none)
-        _chain_points(q[i, n1:], fR2, fp2, ax2, pf2, pl2, p2, none, none)
+        p1, p2 = np.empty((chain.point_frames1.shape[0], 3)), np.empty((chain.point_frames2.shape[0], 3))
+        none = np.empty((0, 3))
+        _chain_points(q[i, :n1], chain.fixed_R1, chain.fixed_p1, chain.axes1, chain.point_frames1, chain.point_local1,
+                      p1, none, none)
+        _chain_points(q[i, n1:], chain.fixed_R2, chain.fixed_p2, chain.axes2, chain.point_frames2, chain.point_local2,
+                      p2, none, none)
         for c in range(3):
             ee[i, 0, c] = p1[0, c]
             ee[i, 1, c] = p2[0, c]

@@ -12,6 +12,7 @@ import warnings
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -348,6 +349,28 @@ class ArmChain:
         return ArmState(pts, origins, axes, self._point_frames)
 
 
+class ChainArrays(NamedTuple):
+    """Both arms' chains as the compiled kernels read them (``_chain_points``; batch.py, planners'
+    batched shield): arm 1's joint count, then per arm its fixed rotations and translations, joint axes,
+    point frames and point offsets (``ArmChain``). Flat, because numba's parallel loops take no nesting."""
+
+    n1: int
+    fixed_R1: np.ndarray
+    fixed_p1: np.ndarray
+    axes1: np.ndarray
+    point_frames1: np.ndarray
+    point_local1: np.ndarray
+    fixed_R2: np.ndarray
+    fixed_p2: np.ndarray
+    axes2: np.ndarray
+    point_frames2: np.ndarray
+    point_local2: np.ndarray
+
+    def same(self, other: ChainArrays) -> bool:
+        """Whether ``other`` is the same chain, array for array."""
+        return self is other or all(np.array_equal(x, y) for x, y in zip(self, other))
+
+
 @dataclass
 class DualArmState:
     """Both arms at one configuration q = [q1; q2]."""
@@ -390,7 +413,12 @@ class DualArmKinematics:
         self.dofs = tuple(arm.n for arm in self.arms)
         self.n = sum(self.dofs)
         self._last: tuple[bytes, DualArmState] | None = None
-        self._chain_args = (self.dofs[0], *self.arms[0]._args(), *self.arms[1]._args())
+        #: both chains as the compiled kernels take them
+        self.chain_arrays = ChainArrays(self.dofs[0], *self.arms[0]._args(), *self.arms[1]._args())
+
+    @property
+    def _chain_args(self) -> ChainArrays:  # the name before ChainArrays
+        return self.chain_arrays
 
     def points(self, q):
         """End effectors (B, 2, 3) and key points (B, 2, a, 3) for configurations q of shape (B, n)."""
@@ -413,7 +441,7 @@ class DualArmKinematics:
         if self._last is not None and self._last[0] == key:
             return self._last[1]
         arm1, arm2 = self.arms
-        p1, o1, z1, p2, o2, z2 = _two_chains(q, *self._chain_args)
+        p1, o1, z1, p2, o2, z2 = _two_chains(q, *self.chain_arrays)
         state = DualArmState(q.copy(), (ArmState(p1, o1, z1, arm1._point_frames),
                                         ArmState(p2, o2, z2, arm2._point_frames)))
         self._last = (key, state)

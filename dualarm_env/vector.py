@@ -294,7 +294,7 @@ class DualArmVectorEnv(VectorEnv):
         """Observations (N, size), tracking errors (N, 2) and the info arrays of the sub-envs in ``mask``
         (rows outside it hold values of no meaning)."""
         state = self.state
-        batch.observe(state.q, self.kinematics._chain_args, self._ee, self._distances)
+        batch.observe(state.q, self.kinematics.chain_arrays, self._ee, self._distances)
         x_d, xdot_d = self.references(state.sim_time)
         ee = self._ee[:, :, self._axes]
         frame = {"q": state.q, "qdot": state.qdot, "ee": ee, "x_d": x_d, "xdot_d": xdot_d, "d": self._distances}

@@ -16,6 +16,8 @@ the RNN in converged mode or an exact backend and no deadline, is compiled (eith
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit, prange
 
@@ -47,59 +49,144 @@ from planners.solvers import FEASIBILITY_TOL, SAFE_WITHIN
 SOLVE_EXACT, SOLVE_FALLBACK = 1, 2  # why a sub-env waits for Python: an exact backend, or the RNN missed a row
 
 
+class ShieldConstants(NamedTuple):
+    """What the compiled shield reads of a ``Shield`` in its mode, by name (flat: numba's parallel loops take
+    no nesting): each arm's point frames; eq. (10)'s limits and gains; eq. (7)'s clearance, radii, gain,
+    metric and screen; the objective's weight; whether the backend is exact; the RNN's settings (``_tick``);
+    the points' reach per joint (``joint_point_lengths``); the motors' one-step reach (dynamic mode); what
+    counts as feasible; the whole-body rows' world arrays, clearance, gain, first row id and reach."""
+
+    f1: np.ndarray
+    f2: np.ndarray
+    q_lower: np.ndarray
+    q_upper: np.ndarray
+    qdot_max: np.ndarray
+    alpha: np.ndarray
+    clearance: float
+    rho1: np.ndarray
+    rho2: np.ndarray
+    K: float
+    squared: bool
+    screen: bool
+    weight: float
+    exact: bool
+    priority: float
+    margin: float
+    tracking_penalty: float
+    epsilon: float
+    r_scale: float
+    max_steps: int
+    tol: float
+    check_every: int
+    lengths1: np.ndarray
+    lengths2: np.ndarray
+    dynamic: bool
+    reach: np.ndarray
+    safe_within: float
+    world_pairs: np.ndarray
+    world_radii: np.ndarray
+    world_pieces: np.ndarray
+    body_clearance: float
+    body_K: float
+    body_offset: int
+    body_reach1: np.ndarray
+    body_reach2: np.ndarray
+
+
+class ShieldBuffers(NamedTuple):
+    """Each sub-env's projection problem and what it keeps between calls, one row per sub-env: the box, the
+    rows (``rows`` of them) with their scales and ids, the pre-screen's scratch, the RNN's warm start, why it
+    waits for Python (``kind``), the last command (dynamic mode's reach is centred on it) and the whole-body
+    pre-screen's scratch."""
+
+    lb: np.ndarray
+    ub: np.ndarray
+    G: np.ndarray
+    h: np.ndarray
+    scale: np.ndarray
+    ids: np.ndarray
+    rows: np.ndarray
+    dist: np.ndarray
+    vmax: np.ndarray
+    s1: np.ndarray
+    s2: np.ndarray
+    candidates: np.ndarray
+    warm_qdot: np.ndarray
+    warm_by_id: np.ndarray
+    has_warm: np.ndarray
+    kind: np.ndarray
+    last: np.ndarray
+    has_last: np.ndarray
+    world_candidates: np.ndarray
+    world_s1: np.ndarray
+    world_s2: np.ndarray
+
+
+class ShieldLogs(NamedTuple):
+    """Each sub-env's decisions over the current control step (``_ShieldLog``): the sum of its commands, how
+    many, the largest correction, whether any was active, whether all were feasible, the fallbacks."""
+
+    total: np.ndarray
+    count: np.ndarray
+    correction: np.ndarray
+    active: np.ndarray
+    feasible: np.ndarray
+    fallbacks: np.ndarray
+
+
 @njit(cache=True)
 def _log(i, qdot, a, qdot_max, feasible, fallback, logs):
     """``_ShieldLog.add`` for sub-env i (dualarm_env/env.py): the correction is ``Shield.project``'s."""
-    total, count, correction, active, all_feasible, fallbacks = logs
     c = 0.0
     for j in range(qdot.shape[0]):
-        total[i, j] += qdot[j]
+        logs.total[i, j] += qdot[j]
         d = (qdot[j] - a[j]) / qdot_max[j]
         c += d * d
     c = np.sqrt(c)
-    count[i] += 1
-    correction[i] = max(correction[i], c)
-    active[i] |= c > 1e-6
-    all_feasible[i] &= feasible
-    fallbacks[i] += fallback
+    logs.count[i] += 1
+    logs.correction[i] = max(logs.correction[i], c)
+    logs.active[i] |= c > 1e-6
+    logs.feasible[i] &= feasible
+    logs.fallbacks[i] += fallback
 
 
 @njit(cache=True)
 def _filter(i, state, chain, consts, buffers, logs):
     """Sub-env i's ``Shield.project`` at its q for its nominal command; its output goes to ``cmd[i]``.
     Returns ``EVENT_SOLVE`` when an exact solve must run in Python (the problem waits in the buffers)."""
-    q, command, cmd = state[0][i], state[2][i], state[3]
-    (f1, f2, lower, upper, qdot_max, alpha, clearance, rho1, rho2, K, squared, screen, weight, exact,
-     prio, margin, L, epsilon, r_scale, max_steps, tol, check_every, lengths1, lengths2, dynamic, reach,
-     safe_within) = consts[:27]
-    world, (body_clearance, body_K, body_offset, reach1, reach2) = consts[27:30], consts[30:35]  # flat: no nesting
-    (lbs, ubs, Gs, hs, scales, idss, rows, dists, vmaxs, s1s, s2s, cands, warm_qdot, warm_by_id, has_warm, kind,
-     last, has_last, world_cands, world_s1, world_s2) = buffers
+    q, command, cmd, c_ = state.q[i], state.command[i], state.cmd, consts
+    f1, f2, clearance, rho1, rho2, K, squared, screen = (c_.f1, c_.f2, c_.clearance, c_.rho1, c_.rho2, c_.K,
+                                                         c_.squared, c_.screen)
+    world = (c_.world_pairs, c_.world_radii, c_.world_pieces)
+    b_ = buffers
+    Gs, hs, scales, idss, vmaxs, s1s, s2s, cands = b_.G, b_.h, b_.scale, b_.ids, b_.vmax, b_.s1, b_.s2, b_.candidates
+    last, has_last, world_cands = b_.last, b_.has_last, b_.world_candidates
     n = q.shape[0]
-    lb, ub = lbs[i], ubs[i]
+    lb, ub = b_.lb[i], b_.ub[i]
     for j in range(n):
         lb[j], ub[j] = -np.inf, np.inf
-    _escape_bounds(q, lower, upper, qdot_max, alpha, lb, ub)
-    if dynamic:  # MotorLimit: the reach is centred on the last command (the measured velocity after a reset)
+    _escape_bounds(q, c_.q_lower, c_.q_upper, c_.qdot_max, c_.alpha, lb, ub)
+    if c_.dynamic:  # MotorLimit: the reach is centred on the last command (the measured velocity after a reset)
         if not has_last[i]:
-            last[i] = state[1][i]
+            last[i] = state.qdot[i]
             has_last[i] = True
-        _reachable_bounds(last[i], reach, lb, ub)
-    if not state[20][i]:  # the envelope's forward pass at q (shared with the env's monitor)
+        _reachable_bounds(last[i], c_.reach, lb, ub)
+    if not state.fk_valid[i]:  # the envelope's forward pass at q (shared with the env's monitor)
         forward(i, state, chain)
-    p1, p2, o1, z1, o2, z2 = state[14][i], state[15][i], state[16][i], state[17][i], state[18][i], state[19][i]
+    p1, p2, o1, z1 = state.points1[i], state.points2[i], state.origins1[i], state.axes1[i]
+    o2, z2 = state.origins2[i], state.axes2[i]
     k1, k2 = p1[1:], p2[1:]  # row 0: the end effectors
     if screen and not squared:  # the same candidates, most pairs without a square root
         count = _screen_by_reach(k1, o1, f1[1:], k2, o2, f2[1:], lb, ub, clearance, rho1, rho2, K, vmaxs[i], s1s[i],
-                                 s2s[i], cands[i], lengths1, lengths2)
+                                 s2s[i], cands[i], c_.lengths1, c_.lengths2)
     else:
         count = _collision_candidates(k1, o1, f1[1:], k2, o2, f2[1:], lb, ub, clearance, rho1, rho2, K, squared,
-                                      screen, dists[i], vmaxs[i], s1s[i], s2s[i], cands[i])
+                                      screen, b_.dist[i], vmaxs[i], s1s[i], s2s[i], cands[i])
     body = 0  # the whole-body rows' candidates (BodyCollisionLimit), by the same pre-screen
     if world[0].shape[0] > 0:  # at the distances the env's monitor evaluated at this q (the same world)
-        body = _world_candidates(p1, o1, f1, p2, o2, f2, *world, *world_distances(i, state, world), reach1, reach2,
-                                 body_clearance, body_K, lb, ub, screen, vmaxs[i], world_s1[i], world_s2[i],
-                                 world_cands[i])
+        body = _world_candidates(p1, o1, f1, p2, o2, f2, *world, *world_distances(i, state, world), c_.body_reach1,
+                                 c_.body_reach2, c_.body_clearance, c_.body_K, lb, ub, screen, vmaxs[i], b_.world_s1[i],
+                                 b_.world_s2[i], world_cands[i])
     p = 0
     if not screen or count > 0 or body > 0:  # some row may bind: compose the rows (their Jacobians only now)
         J1, J2 = _point_jacobians(p1, o1, z1, f1), _point_jacobians(p2, o2, z2, f2)
@@ -107,49 +194,50 @@ def _filter(i, state, chain, consts, buffers, logs):
             p = _collision_rows(k1, J1[1:], k2, J2[1:], cands[i], count, lb, ub, clearance, rho1, rho2, K, squared,
                                 screen, Gs[i], hs[i], scales[i], idss[i], 0, 0)
         if body > 0:
-            p += _world_rows(p1, J1, p2, J2, *world, body_clearance, body_K, lb, ub, screen, world_cands[i], body,
-                             Gs[i], hs[i], scales[i], idss[i], p, body_offset)
-    rows[i] = p
+            p += _world_rows(p1, J1, p2, J2, *world, c_.body_clearance, c_.body_K, lb, ub, screen, world_cands[i], body,
+                             Gs[i], hs[i], scales[i], idss[i], p, c_.body_offset)
+    b_.rows[i] = p
     out = cmd[i]
     if p == 0:  # no row: the projection onto the box is a clip
         for j in range(n):
             out[j] = min(max(command[j], lb[j]), ub[j])
         last[i] = out
-        _log(i, out, command, qdot_max, True, 0, logs)
+        _log(i, out, command, c_.qdot_max, True, 0, logs)
         return EVENT_NONE
-    if exact:
-        kind[i] = SOLVE_EXACT
+    if c_.exact:
+        b_.kind[i] = SOLVE_EXACT
         return EVENT_SOLVE
     H, c = np.empty(n), np.empty(n)
     for j in range(n):
-        H[j] = weight
-        c[j] = 0.0 - weight * command[j]
+        H[j] = c_.weight
+        c[j] = 0.0 - c_.weight * command[j]
     G, h, scale, ids = Gs[i, :p], hs[i, :p], scales[i, :p], idss[i, :p]
+    warm_qdot, warm_by_id, has_warm = b_.warm_qdot, b_.warm_by_id, b_.has_warm
     size = warm_by_id.shape[1]
     empty = np.zeros(0)
     network = warm_qdot[i].copy() if has_warm[i] else np.zeros(n)
     warm = warm_by_id[i].copy() if has_warm[i] else empty
     qdot, _, _, _, _, by_id, _, _ = _tick(network, empty, warm, ids, empty, scale, size, H, c, np.zeros((0, n)),
-                                          empty, G, h, lb, ub, prio, margin, L, 0.0, epsilon, r_scale, max_steps, tol,
-                                          check_every, empty, True)
+                                          empty, G, h, lb, ub, c_.priority, c_.margin, c_.tracking_penalty, 0.0,
+                                          c_.epsilon, c_.r_scale, c_.max_steps, c_.tol, c_.check_every, empty, True)
     warm_qdot[i] = network
     warm_by_id[i] = by_id
     has_warm[i] = True
     violation = _violation(qdot, lb, ub, G, h)
     if violation > FEASIBILITY_TOL:
-        kind[i] = SOLVE_FALLBACK
+        b_.kind[i] = SOLVE_FALLBACK
         return EVENT_SOLVE
     out[:] = qdot
     last[i] = out
-    _log(i, out, command, qdot_max, violation <= safe_within, 0, logs)
+    _log(i, out, command, c_.qdot_max, violation <= c_.safe_within, 0, logs)
     return EVENT_NONE
 
 
 @njit(cache=True)
 def _run(i, state, robot, chain, consts, buffers, logs):
     """Sub-env i's remaining substeps, each filtered before it is integrated (or until an event)."""
-    running, phase, event = state[5], state[7], state[8]
-    while running[i]:
+    phase, event = state.phase, state.event
+    while state.running[i]:
         if phase[i] == PHASE_FILTER:
             e = _filter(i, state, chain, consts, buffers, logs)
             if e != EVENT_NONE:
@@ -165,7 +253,7 @@ def _run(i, state, robot, chain, consts, buffers, logs):
 @njit(parallel=True, cache=True)
 def _advance(state, robot, chain, consts, buffers, logs):
     """Every running sub-env's remaining substeps, in parallel over sub-envs."""
-    for i in prange(state[0].shape[0]):
+    for i in prange(state.q.shape[0]):
         _run(i, state, robot, chain, consts, buffers, logs)
 
 
@@ -186,8 +274,7 @@ def compilable(shield, kinematics=None, world=None) -> bool:
 
 
 def _same_chain(a, b) -> bool:
-    return a is b or (len(a._chain_args) == len(b._chain_args)
-                      and all(np.array_equal(x, y) for x, y in zip(a._chain_args, b._chain_args)))
+    return a is b or a.chain_arrays.same(b.chain_arrays)
 
 
 class BatchShield:
@@ -206,7 +293,7 @@ class BatchShield:
         self.weight = float(shield.objective.weight)
         self.dynamic = shield.mode == "dynamic"
         self.safe_within = float(shield.dynamic.safe_within) if self.dynamic else SAFE_WITHIN
-        self.consts = (kinematics.arms[0]._point_frames, kinematics.arms[1]._point_frames,
+        self.consts = ShieldConstants(kinematics.arms[0]._point_frames, kinematics.arms[1]._point_frames,
                        limit.q_lower, limit.q_upper, limit.qdot_max, limit.alpha, float(collision.clearance),
                        collision.rho1, collision.rho2, float(collision.gain(shield.dt)), collision.squared,
                        collision.screen, self.weight, exact, float(rnn[0]), float(rnn[1]), float(self.tracking_penalty),
@@ -218,14 +305,14 @@ class BatchShield:
         cap = collision.ineq_capacity + world_cap
         P1, P2 = (len(arm._point_frames) for arm in kinematics.arms)
         N = num_envs
-        self.buffers = (np.zeros((N, n)), np.zeros((N, n)), np.zeros((N, cap, n)), np.zeros((N, cap)),
+        self.buffers = ShieldBuffers(np.zeros((N, n)), np.zeros((N, n)), np.zeros((N, cap, n)), np.zeros((N, cap)),
                         np.ones((N, cap)), np.zeros((N, cap), dtype=np.int64), np.zeros(N, dtype=np.int64),
                         np.zeros((N, a, b)), np.zeros((N, n)), np.zeros((N, a)), np.zeros((N, b)),
                         np.zeros((N, cap), dtype=np.int64), np.zeros((N, n)), np.zeros((N, cap)),
                         np.zeros(N, dtype=np.bool_), np.zeros(N, dtype=np.int64), np.zeros((N, n)),
                         np.zeros(N, dtype=np.bool_), np.zeros((N, max(1, 0 if shield.body is None else len(shield.body.world))), dtype=np.int64),
                         np.zeros((N, P1)), np.zeros((N, P2)))
-        self.logs = (np.zeros((N, n)), np.zeros(N, dtype=np.int64), np.zeros(N), np.zeros(N, dtype=np.bool_),
+        self.logs = ShieldLogs(np.zeros((N, n)), np.zeros(N, dtype=np.int64), np.zeros(N), np.zeros(N, dtype=np.bool_),
                      np.ones(N, dtype=np.bool_), np.zeros(N, dtype=np.int64))
         self._actions = np.zeros((N, n))
         self.fallbacks = 0  # the RNN's exact fallbacks, over all sub-envs and calls
@@ -246,14 +333,14 @@ class BatchShield:
 
     def reset(self, mask, state=None):
         """Forget the warm start of the sub-envs in ``mask`` (``Shield.reset``)."""
-        self.buffers[14][mask] = False
-        self.buffers[17][mask] = False  # dynamic mode: the next reach is centred on the measured velocity
+        self.buffers.has_warm[mask] = False
+        self.buffers.has_last[mask] = False  # dynamic mode: the next reach is centred on the measured velocity
 
     def begin(self, mask, actions):
         """A new control step for the sub-envs in ``mask``: their decision logs start empty."""
-        total, count, correction, active, feasible, fallbacks = self.logs
-        total[mask], count[mask], correction[mask] = 0.0, 0, 0.0
-        active[mask], feasible[mask], fallbacks[mask] = False, True, 0
+        logs = self.logs
+        logs.total[mask], logs.count[mask], logs.correction[mask] = 0.0, 0, 0.0
+        logs.active[mask], logs.feasible[mask], logs.fallbacks[mask] = False, True, 0
         self._actions[mask] = actions[mask]
 
     def advance(self, arrays, robot, chain):
@@ -261,8 +348,9 @@ class BatchShield:
 
     def problem(self, i: int, command) -> QPProblem:
         """Sub-env i's waiting projection QP (as ``Shield.problem`` builds it)."""
-        lb, ub, G, h, scale, ids, rows = self.buffers[:7]
-        p, n = int(rows[i]), lb.shape[1]
+        b_ = self.buffers
+        lb, ub, G, h, scale, ids = b_.lb, b_.ub, b_.G, b_.h, b_.scale, b_.ids
+        p, n = int(b_.rows[i]), lb.shape[1]
         return QPProblem(np.full(n, self.weight), 0.0 - self.weight * command, lb[i].copy(), ub[i].copy(),
                          np.zeros((0, n)), np.zeros(0), np.ones(0), G[i, :p].copy(), h[i, :p].copy(),
                          scale[i, :p].copy(), ids[i, :p].copy(), G.shape[1], {}, {"collision": slice(0, p)},
@@ -270,7 +358,7 @@ class BatchShield:
 
     def resolve(self, i: int, state):
         """The exact solve sub-env i waits for (``EVENT_SOLVE``), written to its command; it then steps on."""
-        kind = self.buffers[15][i]
+        kind = self.buffers.kind[i]
         command = state.command[i]
         problem = self.problem(i, command)
         fallback = kind == SOLVE_FALLBACK
@@ -279,16 +367,16 @@ class BatchShield:
         self.fallbacks += fallback
         self.exact_solves += 1
         state.cmd[i] = qdot
-        self.buffers[16][i] = qdot
-        _log(i, state.cmd[i], command, self.consts[4], problem.violation(qdot) <= self.safe_within, int(fallback),
+        self.buffers.last[i] = qdot
+        _log(i, state.cmd[i], command, self.consts.qdot_max, problem.violation(qdot) <= self.safe_within, int(fallback),
              self.logs)
         state.phase[i] = PHASE_STEP
 
     def summary(self, qdot_max) -> dict:
         """The shield's entries of the step's info (``_ShieldLog.summary``), one row per sub-env."""
-        total, count, correction, active, feasible, fallbacks = self.logs
-        safe = total / np.maximum(count, 1)[:, None] / qdot_max
+        logs = self.logs
+        safe = logs.total / np.maximum(logs.count, 1)[:, None] / qdot_max
         return {"action_nominal": self._actions.astype(np.float32), "action_safe": safe.astype(np.float32),
-                "shield_correction": correction.copy(), "shield_active": active.copy(),
-                "shield_feasible": feasible.copy(), "shield_fallbacks": fallbacks.copy()}
+                "shield_correction": logs.correction.copy(), "shield_active": logs.active.copy(),
+                "shield_feasible": logs.feasible.copy(), "shield_fallbacks": logs.fallbacks.copy()}
 

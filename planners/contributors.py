@@ -11,6 +11,7 @@ buffers in numba, so a tick allocates nothing.
 from __future__ import annotations
 
 import warnings
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -395,18 +396,17 @@ def _shield_box_optimum(target, q, q_lower, q_upper, qdot_max, alpha, motor_acti
         _reachable_bounds(center, acceleration * dt, lb, ub)
     if not screen:
         return False
-    vmax, s1, s2, candidates, dist, G, h, scale, ids = scratch
-    k1, k2 = p1[1:], p2[1:]
+    k1, k2, sc = p1[1:], p2[1:], scratch
     if squared:
         count = _collision_candidates(k1, o1, f1[1:], k2, o2, f2[1:], lb, ub, clearance, rho1, rho2, K, True, True,
-                                      dist, vmax, s1, s2, candidates)
+                                      sc.distances, sc.vmax, sc.s1, sc.s2, sc.candidates)
     else:
-        count = _screen_by_reach(k1, o1, f1[1:], k2, o2, f2[1:], lb, ub, clearance, rho1, rho2, K, vmax, s1, s2,
-                                 candidates, lengths1, lengths2)
+        count = _screen_by_reach(k1, o1, f1[1:], k2, o2, f2[1:], lb, ub, clearance, rho1, rho2, K, sc.vmax, sc.s1,
+                                 sc.s2, sc.candidates, lengths1, lengths2)
     if count:
         J1, J2 = _point_jacobians(p1, o1, z1, f1), _point_jacobians(p2, o2, z2, f2)
-        if _collision_rows(k1, J1[1:], k2, J2[1:], candidates, count, lb, ub, clearance, rho1, rho2, K, squared,
-                           True, G, h, scale, ids, 0, 0):
+        if _collision_rows(k1, J1[1:], k2, J2[1:], sc.candidates, count, lb, ub, clearance, rho1, rho2, K, squared,
+                           True, sc.G, sc.h, sc.scale, sc.ids, 0, 0):
             return False
     _clip_into(target, lb, ub, out)
     return True
@@ -443,6 +443,31 @@ def _collision_rows(p1, J1, p2, J2, candidates, n_candidates, lb, ub, clearance,
     return count - start
 
 
+class RowScratch(NamedTuple):
+    """Rows a screen composes and then drops (the fast path's): G, h, their scales and ids."""
+
+    G: np.ndarray
+    h: np.ndarray
+    scale: np.ndarray
+    ids: np.ndarray
+
+
+class FastPathScratch(NamedTuple):
+    """``CollisionLimit``'s buffers for the fast path, as the compiled shield reads them: the screen's per
+    joint speed bound and per point bounds, the candidate pairs, the pair distances, then ``RowScratch``'s
+    fields (flat: one pack)."""
+
+    vmax: np.ndarray
+    s1: np.ndarray
+    s2: np.ndarray
+    candidates: np.ndarray
+    distances: np.ndarray
+    G: np.ndarray
+    h: np.ndarray
+    scale: np.ndarray
+    ids: np.ndarray
+
+
 class CollisionLimit(Contributor):
     """Eq. (7): d/dt d_kl >= -K (d_kl - D_kl) for every pair of key points of the two arms, where pair (k, l)
     keeps D_kl = ``clearance`` + rho_k + rho_l.
@@ -477,8 +502,9 @@ class CollisionLimit(Contributor):
         self._vmax, self._s1, self._s2 = np.zeros(robot.n), np.zeros(self.a), np.zeros(self.b)
         self._candidates = np.zeros(self.a * self.b, dtype=np.int64)
         cap = self.a * self.b  # the fast path's rows (narrow_box, the shield's _shield_box_optimum)
-        self._scratch = (np.zeros((cap, robot.n)), np.zeros(cap), np.ones(cap), np.zeros(cap, dtype=np.int64))
-        self.fast_path_buffers = (self._vmax, self._s1, self._s2, self._candidates, self.distances, *self._scratch)
+        self._scratch = RowScratch(np.zeros((cap, robot.n)), np.zeros(cap), np.ones(cap), np.zeros(cap, dtype=np.int64))
+        self.fast_path_buffers = FastPathScratch(self._vmax, self._s1, self._s2, self._candidates, self.distances,
+                                                 *self._scratch)
 
     @property
     def D(self) -> float:
@@ -572,7 +598,7 @@ class BodyCollisionLimit(Contributor):
         self._vmax, self._s1, self._s2 = np.zeros(n), np.zeros(sizes[0]), np.zeros(sizes[1])
         cap = max(1, self.ineq_capacity)
         self._candidates = np.zeros(max(1, len(world)), dtype=np.int64)
-        self._scratch = (np.zeros((cap, n)), np.zeros(cap), np.ones(cap), np.zeros(cap, dtype=np.int64))
+        self._scratch = RowScratch(np.zeros((cap, n)), np.zeros(cap), np.ones(cap), np.zeros(cap, dtype=np.int64))
 
     def gain(self, dt: float) -> float:
         return min(self.K, 1.0 / dt, self.max_gain)
