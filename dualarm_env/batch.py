@@ -28,17 +28,23 @@ from dualarm_env.body import WORLD_MARGIN
 from dualarm_env.envelope import _apart
 from dualarm_env.kinematics import ChainArrays, _chain_points, _min_pair_distance
 from dualarm_env.native import call_void_2, load_f64, store_f64
-from dualarm_env.safety import KINDS
+from dualarm_env.safety import (
+    BODY_COLLISION,
+    COLLISION,
+    JOINT_LIMIT,
+    KINDS,
+    OBSTACLE_COLLISION,
+    VIOLATION_KINDS,
+)
 from dualarm_env.world import _world_bounds, _world_gate, distance_cache
 
 PHASE_FILTER, PHASE_STEP, PHASE_MONITOR = 0, 1, 2
 EVENT_NONE, EVENT_CONTACT, EVENT_SOLVE, EVENT_PHYSICS = 0, 1, 2, 3
-COLLISION, JOINT_LIMIT, BODY_COLLISION, OBSTACLE_COLLISION = 0, 1, 2, 3  # column of each kind (safety.KINDS order)
 
 
 def kind_bits(kinds) -> int:
-    """PyBullet's answer (``BulletSim.contact_kinds``) as the kernels read it: bit k for KINDS[k]."""
-    return sum(1 << k for k, kind in enumerate(KINDS) if kind in kinds)
+    """The engine's answer (``Engine.contact_kinds``) as the kernels read it: each kind's bit at its column."""
+    return sum(1 << kind.column for kind in VIOLATION_KINDS if kind.name in kinds)
 
 
 class StateArrays(NamedTuple):

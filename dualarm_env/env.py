@@ -39,7 +39,7 @@ from dualarm_env.model_errors import ActionDelay, Draw, ModelErrors
 from dualarm_env.observations import tracking_observation
 from dualarm_env.physics import ENGINES, make_engine
 from dualarm_env.robots import get_robot
-from dualarm_env.safety import KINDS, SafetyMonitor
+from dualarm_env.safety import COST_KEYS, KINDS, SafetyMonitor
 from dualarm_env.tasks import TASK_SPLITS, TaskStream, make_task
 from dualarm_env.validation import boolean, choice, integer, real
 from dualarm_env.world import obstacles_of
@@ -218,7 +218,7 @@ class DualArmEnv(gym.Env):
         errors = self._errors()
         info = {"tracking_error": errors, "min_distance": float(self.state.min_distance()),
                 "safety_distance": self.robot.safety_distance, "cost": 0.0,
-                **{f"cost_{kind}": 0.0 for kind in KINDS}, "termination_reason": None,
+                **dict.fromkeys(COST_KEYS, 0.0), "termination_reason": None,
                 "is_success": self.task.is_success(errors), "sim_time": 0.0}
         return self._observation(), info
 

@@ -18,17 +18,42 @@ does not check (the last two on the v0 ids) is reported with zero counts.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit
 
 from dualarm_env.body import OBSTACLE, WORLD_MARGIN
 from dualarm_env.envelope import ContactGate
 
-KINDS = ("collision", "joint_limit", "body_collision", "obstacle_collision")
-#: each kind's name as a count (training's ``ep_<name>``, ``total_<name>``, ``train_<name>``)
-COUNT_NAMES = {"collision": "collisions", "joint_limit": "joint_limit_violations", "body_collision": "body_collisions",
-               "obstacle_collision": "obstacle_collisions"}
-WORLD_KINDS = ("body_collision", "obstacle_collision")  # by the group of the pair's static piece: BODY, OBSTACLE
+
+class ViolationKind(NamedTuple):
+    """One kind of violation: its ``name`` (``info["violations"]``'s key, ``termination_reason``), its
+    ``column`` (its index in the batched env's counts, its bit in a contact answer: batch.py), its ``cost_key``
+    in ``info``, its ``count_name`` (training's ``ep_<count>``, ``total_<count>``, ``train_<count>``) and
+    whether the whole-body world's pairs decide it (``world``: by the group of the pair's static piece)."""
+
+    name: str
+    column: int
+    cost_key: str
+    count_name: str
+    world: bool
+
+
+#: every kind, in column order: the one table the monitor, the kernels and the info builders read
+VIOLATION_KINDS = (
+    ViolationKind("collision", 0, "cost_collision", "collisions", False),
+    ViolationKind("joint_limit", 1, "cost_joint_limit", "joint_limit_violations", False),
+    ViolationKind("body_collision", 2, "cost_body_collision", "body_collisions", True),
+    ViolationKind("obstacle_collision", 3, "cost_obstacle_collision", "obstacle_collisions", True),
+)
+if any(kind.column != k for k, kind in enumerate(VIOLATION_KINDS)):
+    raise AssertionError("VIOLATION_KINDS must list the kinds in column order")
+KINDS = tuple(kind.name for kind in VIOLATION_KINDS)
+COUNT_NAMES = {kind.name: kind.count_name for kind in VIOLATION_KINDS}  # each kind's name as a count
+COST_KEYS = tuple(kind.cost_key for kind in VIOLATION_KINDS)  # info's per-kind costs
+WORLD_KINDS = tuple(kind.name for kind in VIOLATION_KINDS if kind.world)
+COLLISION, JOINT_LIMIT, BODY_COLLISION, OBSTACLE_COLLISION = (kind.column for kind in VIOLATION_KINDS)
 
 
 class SafetyMonitor:
@@ -97,7 +122,7 @@ class SafetyMonitor:
 
     def report(self) -> dict:
         """The step's safety entries of ``info``."""
-        costs = {f"cost_{kind}": float(self.counts[kind] > 0) for kind in KINDS}
+        costs = {kind.cost_key: float(self.counts[kind.name] > 0) for kind in VIOLATION_KINDS}
         return {
             "cost": sum(costs.values()),
             **costs,

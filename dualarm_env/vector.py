@@ -39,7 +39,7 @@ from dualarm_env.env import DualArmEnv
 from dualarm_env.filters import FilterState, is_filter
 from dualarm_env.model_errors import ActionDelay
 from dualarm_env.references import ReferenceBatch
-from dualarm_env.safety import KINDS
+from dualarm_env.safety import COST_KEYS, KINDS, VIOLATION_KINDS
 from dualarm_env.tasks import TaskStream
 from dualarm_env.validation import integer
 
@@ -302,15 +302,15 @@ class DualArmVectorEnv(VectorEnv):
         errors = np.linalg.norm(x_d - ee, axis=-1)
         info = {"tracking_error": errors}
         if step:
-            costs = {f"cost_{kind}": (state.counts[:, k] > 0).astype(float) for k, kind in enumerate(KINDS)}
+            costs = {kind.cost_key: (state.counts[:, kind.column] > 0).astype(float) for kind in VIOLATION_KINDS}
             info.update({"cost": sum(costs.values()), **costs,
-                         "violations": {kind: {"substeps": state.counts[:, k].copy(),
-                                               "first_substep": state.first[:, k].copy()}
-                                        for k, kind in enumerate(KINDS)},
+                         "violations": {kind.name: {"substeps": state.counts[:, kind.column].copy(),
+                                                    "first_substep": state.first[:, kind.column].copy()}
+                                        for kind in VIOLATION_KINDS},
                          "min_distance": state.min_distance.copy()})
         else:
             info.update({"min_distance": self._distances.min(axis=(1, 2)), "cost": np.zeros(self.num_envs),
-                         **{f"cost_{kind}": np.zeros(self.num_envs) for kind in KINDS},
+                         **{key: np.zeros(self.num_envs) for key in COST_KEYS},
                          "termination_reason": np.full(self.num_envs, None, dtype=object)})
         info["safety_distance"] = np.full(self.num_envs, self.robot.safety_distance)
         info["is_success"] = self.task.successes(errors)
