@@ -1,6 +1,6 @@
 """Action filters (the shield's interface) and the registry that names them, without gymnasium or pybullet.
 
-A filter is any object with
+A filter is any object with (``ActionFilter``)
 
     reset(state)                      at the start of an episode
     filter(state, qdot) -> (qdot_safe, info)     at every physics substep
@@ -11,12 +11,10 @@ superset of the robot's key points may expose ``kinematics`` and ``robot`` (the 
 it evaluates); the env then shares that evaluation instead of computing the key points twice.
 
 The batched vector env (vector.py) runs a filter inside its compiled substep loop when the filter offers
-``batched(num_envs, state, kinematics) -> batch | None``: ``state`` a FilterState (the step and the mode),
-``kinematics`` the chain whose forward pass the env shares (the robot's envelope). The batch holds every
-sub-env's filter state and provides ``reset(mask, batch_state)``, ``begin(mask, actions)``,
-``advance(arrays, robot, chain)`` (the compiled loop, batch.py), ``resolve(i, batch_state)`` (what the loop
-handed back to Python) and ``summary(qdot_max)`` (the info entries). planners' shields offer it; a filter
-without it (or answering None) makes the vector env step DualArmEnvs instead.
+``batched(num_envs, state, kinematics) -> BatchedFilter | None`` (``BatchableFilter``): ``state`` a
+FilterState (the step and the mode), ``kinematics`` the chain whose forward pass the env shares (the robot's
+envelope). The ``BatchedFilter`` holds every sub-env's filter state. planners' shields offer it; a filter
+without it (or answering None) makes the vector env step DualArmEnvs instead, with a warning.
 
 A name (``gym.make(id, shield="rnn")``) is resolved in ``FILTERS``, which the package that provides
 filters fills (``planners`` registers one per solver). A name not yet registered loads the installed
@@ -30,8 +28,13 @@ import importlib.metadata
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from dualarm_env.batch import BatchState, RobotConstants, StateArrays
+    from dualarm_env.kinematics import ChainArrays, DualArmKinematics
 
 MODES = ("kinematic", "dynamic")  # kinematic: q integrated from the command; dynamic: PyBullet's motors
 ENTRY_POINTS = "dualarm.filters"  # plugins that register filters when loaded
@@ -58,6 +61,47 @@ class FilterState:
     @property
     def physics_dt(self) -> float:  # the env's name for dt (filters written against the env read it)
         return self.dt
+
+
+class ActionFilter(Protocol):
+    """What an env's ``shield`` is: called with the env's ``FilterState`` at every physics substep."""
+
+    def reset(self, state: FilterState) -> None:
+        """An episode starts at ``state`` (forget what the last one left: warm starts, last commands)."""
+
+    def filter(self, state: FilterState, qdot: np.ndarray) -> tuple[np.ndarray, dict]:
+        """The velocity (n,) to apply this substep instead of the nominal ``qdot`` (n,), and the decision:
+        optional ``correction`` (scaled by the velocity limits), ``active``, ``feasible``, ``fallback``
+        (measured from the output where missing: env._ShieldLog)."""
+
+
+class BatchedFilter(Protocol):
+    """N sub-envs' filter inside the batched vector env's compiled loop (vector.py, batch.py); ``mask`` (N,)
+    bool selects sub-envs, ``state`` is the env's ``batch.BatchState``."""
+
+    def reset(self, mask: np.ndarray, state: BatchState) -> None:
+        """The sub-envs in ``mask`` start an episode (``ActionFilter.reset``)."""
+
+    def begin(self, mask: np.ndarray, actions: np.ndarray) -> None:
+        """A control step starts for the sub-envs in ``mask``, with ``actions`` (N, n) in [-1, 1]."""
+
+    def advance(self, arrays: StateArrays, robot: RobotConstants, chain: ChainArrays) -> None:
+        """Every running sub-env's remaining substeps, each filtered before it is integrated, until each
+        ends its control step or stops at an event (batch.py: ``EVENT_SOLVE`` is the filter's)."""
+
+    def resolve(self, i: int, state: BatchState) -> None:
+        """Answer sub-env i's ``EVENT_SOLVE`` in Python: write its command to ``state.cmd[i]``."""
+
+    def summary(self, qdot_max: np.ndarray) -> dict:
+        """The control step's filter entries of ``info``, one row per sub-env (``_ShieldLog.summary``)."""
+
+
+class BatchableFilter(ActionFilter, Protocol):
+    """An ``ActionFilter`` the batched vector env can run compiled (planners' shields)."""
+
+    def batched(self, num_envs: int, state: FilterState, kinematics: DualArmKinematics) -> BatchedFilter | None:
+        """This filter for ``num_envs`` sub-envs sharing the forward pass of ``kinematics`` (the robot's
+        envelope), or None when it cannot be compiled (the vector env then steps DualArmEnvs)."""
 
 
 def register_filter(name: str, factory: Callable, overwrite: bool = False):

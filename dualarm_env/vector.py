@@ -13,8 +13,8 @@
   Python; everything else stays compiled. For the same seeds and actions each
   sub-env gives what a DualArmEnv gives (observations, rewards, costs, terminations, infos:
   tests/test_vector.py).
-- ``SyncDualArmVectorEnv`` with a filter that has no compiled batch (or ``render_mode="human"``):
-  Gymnasium's SyncVectorEnv of DualArmEnvs with the same interface.
+- ``SyncDualArmVectorEnv`` with a filter that has no compiled batch (a ``UserWarning`` names its type) or
+  ``render_mode="human"``: Gymnasium's SyncVectorEnv of DualArmEnvs with the same interface.
 
 Autoreset follows Gymnasium 1.x (``autoreset_mode``, default ``AutoresetMode.NEXT_STEP``): the step after a
 sub-env ends resets it and ignores its action (reward 0, not terminated, its reset info);
@@ -26,6 +26,7 @@ Episodes are truncated after ``max_episode_steps`` (the id's, passed by ``make_v
 
 from __future__ import annotations
 
+import warnings
 from typing import ClassVar
 
 import gymnasium as gym
@@ -61,12 +62,24 @@ def make_vector_env(num_envs: int = 1, max_episode_steps: int | None = None,
         filter_batch = _filter_batch(template, num_envs)
         if template.shield is None or filter_batch is not None:
             return DualArmVectorEnv(template, num_envs, filter_batch, max_episode_steps, autoreset_mode, env_kwargs)
-    shield = env_kwargs.get("shield")
+    shield, uncompiled = env_kwargs.get("shield"), template.render_mode != "human"
+    why = _no_batch(template.shield) if uncompiled else ""
     template.close()
     if is_filter(shield) and num_envs > 1:
         raise ValueError("shield must be None or a registered name for a vector env of several sub-envs (each "
                          f"sub-env needs its own filter), got the object {shield!r}")
+    if uncompiled:  # a filter without a batched path: say so, the synchronous vector is far slower
+        warnings.warn(f"the filter {why}: make_vector_env falls back to SyncDualArmVectorEnv (DualArmEnvs stepped "
+                      "one by one)", UserWarning, stacklevel=2)
     return SyncDualArmVectorEnv(num_envs, max_episode_steps, autoreset_mode, env_kwargs)
+
+
+def _no_batch(shield) -> str:
+    """Why ``shield`` has no batched path (filters.BatchableFilter), naming its type."""
+    name = type(shield).__name__
+    if callable(getattr(shield, "batched", None)):
+        return f"{name} cannot be compiled in this configuration (its batched() returned None)"
+    return f"{name} has no batched() (filters.BatchableFilter)"
 
 
 def _autoreset_mode(mode) -> AutoresetMode:

@@ -8,6 +8,8 @@ steps where PyBullet decides a contact and where the RNN falls back to the exact
 
 from __future__ import annotations
 
+import warnings
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -260,11 +262,33 @@ def test_a_filter_without_a_compiled_batch_runs_dual_arm_envs():
     from planners import Shield
 
     robot = dualarm_env.get_robot("modular")
-    env = make_vector_env(1, robot="modular", shield=Shield(robot, deadline=1e-3))
+    with pytest.warns(UserWarning, match=r"Shield cannot be compiled .* falls back to SyncDualArmVectorEnv"):
+        env = make_vector_env(1, robot="modular", shield=Shield(robot, deadline=1e-3))
     assert isinstance(env, SyncDualArmVectorEnv)
     env.reset(seed=0)
     env.step(np.zeros((1, 8)))
     env.close()
+
+
+class HalfSpeed:
+    """An ActionFilter (filters.py) without ``batched``."""
+
+    def reset(self, state):
+        pass
+
+    def filter(self, state, qdot):
+        return qdot / 2, {}
+
+
+def test_a_filter_without_batched_warns_naming_its_type_and_the_compiled_env_does_not():
+    with pytest.warns(UserWarning, match=r"HalfSpeed has no batched\(\).* falls back"):
+        env = make_vector_env(1, robot="modular", shield=HalfSpeed())
+    assert isinstance(env, SyncDualArmVectorEnv)
+    env.close()
+    with warnings.catch_warnings():
+        warnings.filterwarnings("error", message=".*falls back", category=UserWarning)
+        for shield in (None, "rnn"):
+            make_vector_env(1, robot="modular", shield=shield).close()
 
 
 # --- bad input -------------------------------------------------------------------------------------
