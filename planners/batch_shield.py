@@ -1,6 +1,7 @@
 """The shield compiled for N sub-envs: ``Shield.batched(num_envs, state)`` (the batched vector env's filter).
 
-Each sub-env's substep runs ``Shield.project`` with the same compiled kernels: eq. (10)'s bounds
+Each sub-env's substep runs ``Shield.project`` with the same compiled kernels, its box and rows by the very
+function the single env's fast path calls (planners/projection.py's ``project_box``): eq. (10)'s bounds
 (``_escape_bounds``; in dynamic mode narrowed to the motors' one-step reach around the sub-env's last
 command, ``_reachable_bounds``, with the mode's gains and margins), the certified pre-screen of eq. (7)'s pairs
 (``_collision_candidates``'s, as ``_screen_by_reach`` decides it) and, when no pair can bind, the clip (the fast path); else the Jacobians, the
@@ -31,66 +32,13 @@ from dualarm_env.batch import (
     world_distances,
 )
 from dualarm_env.filters import MODES
-from dualarm_env.kinematics import _point_jacobians
-from dualarm_env.world import _world_candidates, _world_rows
-from planners.contributors import (
-    _collision_candidates,
-    _collision_rows,
-    _escape_bounds,
-    _reachable_bounds,
-    _screen_by_reach,
-    joint_point_lengths,
-)
 from planners.problem import QPProblem, _violation
+from planners.projection import RowBuffers, ShieldConstants, project_box, shield_constants
 from planners.recipes import is_shield_recipe
 from planners.rnn import RNNSolver, _tick
 from planners.solvers import FEASIBILITY_TOL, SAFE_WITHIN
 
 SOLVE_EXACT, SOLVE_FALLBACK = 1, 2  # why a sub-env waits for Python: an exact backend, or the RNN missed a row
-
-
-class ShieldConstants(NamedTuple):
-    """What the compiled shield reads of a ``Shield`` in its mode, by name (flat: numba's parallel loops take
-    no nesting): each arm's point frames; eq. (10)'s limits and gains; eq. (7)'s clearance, radii, gain,
-    metric and screen; the objective's weight; whether the backend is exact; the RNN's settings (``_tick``);
-    the points' reach per joint (``joint_point_lengths``); the motors' one-step reach (dynamic mode); what
-    counts as feasible; the whole-body rows' world arrays, clearance, gain, first row id and reach."""
-
-    f1: np.ndarray
-    f2: np.ndarray
-    q_lower: np.ndarray
-    q_upper: np.ndarray
-    qdot_max: np.ndarray
-    alpha: np.ndarray
-    clearance: float
-    rho1: np.ndarray
-    rho2: np.ndarray
-    K: float
-    squared: bool
-    screen: bool
-    weight: float
-    exact: bool
-    priority: float
-    margin: float
-    tracking_penalty: float
-    epsilon: float
-    r_scale: float
-    max_steps: int
-    tol: float
-    check_every: int
-    lengths1: np.ndarray
-    lengths2: np.ndarray
-    dynamic: bool
-    reach: np.ndarray
-    safe_within: float
-    world_pairs: np.ndarray
-    world_radii: np.ndarray
-    world_pieces: np.ndarray
-    body_clearance: float
-    body_K: float
-    body_offset: int
-    body_reach1: np.ndarray
-    body_reach2: np.ndarray
 
 
 class ShieldBuffers(NamedTuple):
@@ -154,53 +102,23 @@ def _log(i, qdot, a, qdot_max, feasible, fallback, logs):
 def _filter(i, state, chain, consts, buffers, logs):
     """Sub-env i's ``Shield.project`` at its q for its nominal command; its output goes to ``cmd[i]``.
     Returns ``EVENT_SOLVE`` when an exact solve must run in Python (the problem waits in the buffers)."""
-    q, command, cmd, c_ = state.q[i], state.command[i], state.cmd, consts
-    f1, f2, clearance, rho1, rho2, K, squared, screen = (c_.f1, c_.f2, c_.clearance, c_.rho1, c_.rho2, c_.K,
-                                                         c_.squared, c_.screen)
-    world = (c_.world_pairs, c_.world_radii, c_.world_pieces)
-    b_ = buffers
-    Gs, hs, scales, idss, vmaxs, s1s, s2s, cands = b_.G, b_.h, b_.scale, b_.ids, b_.vmax, b_.s1, b_.s2, b_.candidates
-    last, has_last, world_cands = b_.last, b_.has_last, b_.world_candidates
-    n = q.shape[0]
-    lb, ub = b_.lb[i], b_.ub[i]
-    for j in range(n):
-        lb[j], ub[j] = -np.inf, np.inf
-    _escape_bounds(q, c_.q_lower, c_.q_upper, c_.qdot_max, c_.alpha, lb, ub)
-    if c_.dynamic:  # MotorLimit: the reach is centred on the last command (the measured velocity after a reset)
-        if not has_last[i]:
-            last[i] = state.qdot[i]
-            has_last[i] = True
-        _reachable_bounds(last[i], c_.reach, lb, ub)
+    q, command, c_, b_ = state.q[i], state.command[i], consts, buffers
+    n, last = q.shape[0], b_.last
+    if c_.dynamic and not b_.has_last[i]:  # MotorLimit: the reach is centred on the last command (the measured
+        last[i] = state.qdot[i]  # velocity after a reset)
+        b_.has_last[i] = True
     if not state.fk_valid[i]:  # the envelope's forward pass at q (shared with the env's monitor)
         forward(i, state, chain)
-    p1, p2, o1, z1 = state.points1[i], state.points2[i], state.origins1[i], state.axes1[i]
-    o2, z2 = state.origins2[i], state.axes2[i]
-    k1, k2 = p1[1:], p2[1:]  # row 0: the end effectors
-    if screen and not squared:  # the same candidates, most pairs without a square root
-        count = _screen_by_reach(k1, o1, f1[1:], k2, o2, f2[1:], lb, ub, clearance, rho1, rho2, K, vmaxs[i], s1s[i],
-                                 s2s[i], cands[i], c_.lengths1, c_.lengths2)
-    else:
-        count = _collision_candidates(k1, o1, f1[1:], k2, o2, f2[1:], lb, ub, clearance, rho1, rho2, K, squared,
-                                      screen, b_.dist[i], vmaxs[i], s1s[i], s2s[i], cands[i])
-    body = 0  # the whole-body rows' candidates (BodyCollisionLimit), by the same pre-screen
-    if world[0].shape[0] > 0:  # at the distances the env's monitor evaluated at this q (the same world)
-        body = _world_candidates(p1, o1, f1, p2, o2, f2, *world, *world_distances(i, state, world), c_.body_reach1,
-                                 c_.body_reach2, c_.body_clearance, c_.body_K, lb, ub, screen, vmaxs[i], b_.world_s1[i],
-                                 b_.world_s2[i], world_cands[i])
-    p = 0
-    if not screen or count > 0 or body > 0:  # some row may bind: compose the rows (their Jacobians only now)
-        J1, J2 = _point_jacobians(p1, o1, z1, f1), _point_jacobians(p2, o2, z2, f2)
-        if not screen or count > 0:
-            p = _collision_rows(k1, J1[1:], k2, J2[1:], cands[i], count, lb, ub, clearance, rho1, rho2, K, squared,
-                                screen, Gs[i], hs[i], scales[i], idss[i], 0, 0)
-        if body > 0:
-            p += _world_rows(p1, J1, p2, J2, *world, c_.body_clearance, c_.body_K, lb, ub, screen, world_cands[i], body,
-                             Gs[i], hs[i], scales[i], idss[i], p, c_.body_offset)
+    dist, exact = state.world_dist[i], state.world_exact[i]
+    if c_.world_pairs.shape[0] > 0:  # at the distances the env's monitor evaluated at this q (the same world)
+        dist, exact = world_distances(i, state, (c_.world_pairs, c_.world_radii, c_.world_pieces))
+    rows = RowBuffers(b_.lb[i], b_.ub[i], b_.G[i], b_.h[i], b_.scale[i], b_.ids[i], b_.dist[i], b_.vmax[i], b_.s1[i],
+                      b_.s2[i], b_.candidates[i], b_.world_candidates[i], b_.world_s1[i], b_.world_s2[i])
+    out = state.cmd[i]
+    p = project_box(c_, q, command, c_.dynamic, last[i], state.points1[i], state.origins1[i], state.axes1[i],
+                    state.points2[i], state.origins2[i], state.axes2[i], dist, exact, rows, out)
     b_.rows[i] = p
-    out = cmd[i]
-    if p == 0:  # no row: the projection onto the box is a clip
-        for j in range(n):
-            out[j] = min(max(command[j], lb[j]), ub[j])
+    if p == 0:  # no row: the clip is in out
         last[i] = out
         _log(i, out, command, c_.qdot_max, True, 0, logs)
         return EVENT_NONE
@@ -211,7 +129,8 @@ def _filter(i, state, chain, consts, buffers, logs):
     for j in range(n):
         H[j] = c_.weight
         c[j] = 0.0 - c_.weight * command[j]
-    G, h, scale, ids = Gs[i, :p], hs[i, :p], scales[i, :p], idss[i, :p]
+    lb, ub = rows.lb, rows.ub
+    G, h, scale, ids = rows.G[:p], rows.h[:p], rows.scale[:p], rows.ids[:p]
     warm_qdot, warm_by_id, has_warm = b_.warm_qdot, b_.warm_by_id, b_.has_warm
     size = warm_by_id.shape[1]
     empty = np.zeros(0)
@@ -282,24 +201,13 @@ class BatchShield:
 
     def __init__(self, shield, num_envs: int):
         self.shield = shield
-        n, collision, limit = shield.robot.n, shield.collision, shield.limit
+        n, collision = shield.robot.n, shield.collision
         kinematics = shield.kinematics
-        solver = shield.solver
-        exact = bool(solver.exact)
-        rnn = (1.0, 0.0, 1e-3, 1.5, 1, 0.0, 1) if exact else (
-            solver.safety_priority, solver.margin, solver.epsilon, solver.r_scale, solver.max_steps, solver.tol,
-            solver.check_every)
         self.tracking_penalty = shield.settings.tracking_penalty
         self.weight = float(shield.objective.weight)
         self.dynamic = shield.mode == "dynamic"
         self.safe_within = float(shield.dynamic.safe_within) if self.dynamic else SAFE_WITHIN
-        self.consts = ShieldConstants(kinematics.arms[0]._point_frames, kinematics.arms[1]._point_frames,
-                       limit.q_lower, limit.q_upper, limit.qdot_max, limit.alpha, float(collision.clearance),
-                       collision.rho1, collision.rho2, float(collision.gain(shield.dt)), collision.squared,
-                       collision.screen, self.weight, exact, float(rnn[0]), float(rnn[1]), float(self.tracking_penalty),
-                       float(rnn[2]), float(rnn[3]), int(rnn[4]), float(rnn[5]), int(rnn[6]),
-                       joint_point_lengths(kinematics.arms[0]), joint_point_lengths(kinematics.arms[1]),
-                       self.dynamic, shield.motor.acceleration * shield.dt, self.safe_within, *self._world(shield))
+        self.consts: ShieldConstants = shield_constants(shield, self.safe_within, self.tracking_penalty)
         a, b = collision.a, collision.b
         world_cap = 0 if shield.body is None else shield.body.ineq_capacity
         cap = collision.ineq_capacity + world_cap
@@ -317,19 +225,6 @@ class BatchShield:
         self._actions = np.zeros((N, n))
         self.fallbacks = 0  # the RNN's exact fallbacks, over all sub-envs and calls
         self.exact_solves = 0  # exact solves run in Python (an exact backend's binding calls, and the fallbacks)
-
-    @staticmethod
-    def _world(shield):
-        """The whole-body rows' constants: the world's arrays (body.CollisionWorld; none: no pair), their
-        clearance and gain in the shield's mode, their first row id (after eq. 7's arm pairs) and each arm's
-        reach per joint (``BodyCollisionLimit.reach``)."""
-        body, offset = shield.body, shield.collision.ineq_capacity
-        if body is None:
-            from dualarm_env.body import CollisionWorld
-
-            none = np.zeros(shield.robot.n)
-            return *CollisionWorld(shield._spec, whole_body=False).arrays(), 0.0, 1.0, offset, none, none
-        return *body.world.arrays(), float(body.clearance), float(body.gain(shield.dt)), offset, *body.reach
 
     def reset(self, mask, state=None):
         """Forget the warm start of the sub-envs in ``mask`` (``Shield.reset``)."""

@@ -38,7 +38,7 @@ nothing else. (Rows that ride together can conflict inside the motors' reach by 
 from __future__ import annotations
 
 import time
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numba import njit
@@ -52,14 +52,30 @@ from planners.contributors import (
     EscapeVelocityLimit,
     MotorLimit,
     NearestVelocity,
-    _shield_box_optimum,
     joint_point_lengths,
 )
 from planners.parameters import DynamicSettings, parameters_of
 from planners.problem import ProblemSettings, QPProblem
+from planners.projection import project_box, row_buffers, shield_constants
 from planners.recipes import is_shield_recipe, shield_builder
 from planners.solver_registry import is_registered_solver, make_solver, on_solver_registered, solver_names
 from planners.solvers import FEASIBILITY_TOL, SAFE_WITHIN, DaqpSolver, Solution
+
+
+@dataclass(frozen=True, eq=False)  # eq: arrays do not compare to one bool
+class ShieldMode:
+    """One mode's values of the projection (``Shield.set_mode``), from which the recipe's contributors and the
+    compiled pack take theirs: eq. (10)'s joint limits (inside the dynamic mode's ``joint_margin``) and gains,
+    eq. (7)'s clearance and the whole-body rows' (``body_clearance``, None without them; both plus the
+    dynamic mode's ``clearance_margin``), and the cap on their gains (what the motors can follow)."""
+
+    name: str
+    q_lower: np.ndarray
+    q_upper: np.ndarray
+    alpha: np.ndarray
+    clearance: float
+    body_clearance: float | None
+    max_gain: float
 
 
 class Shield:
@@ -105,6 +121,8 @@ class Shield:
         self._motor_gains = np.minimum(self.settings.params.alpha, dynamic.accelerations(robot.n) / robot.limits[2])
         self._limits = robot.limits
         self.mode, self._mode_from_env = None, False
+        self.mode_values: ShieldMode | None = None
+        self._fast = None  # the compiled fast path's (key, pack, buffers): _fast_path
         self._compose(world)
         if mode is not None:
             self.set_mode(mode)
@@ -130,6 +148,7 @@ class Shield:
         recipe = is_shield_recipe(self.builder, body=True)
         self._lengths = tuple(map(joint_point_lengths, self.kinematics.arms)) if recipe else None
         self._clearance = self.collision.clearance
+        self._fast = None
         if self.mode is not None:
             self.set_mode(self.mode)
 
@@ -148,18 +167,25 @@ class Shield:
         motors in one step (MotorLimit), and alpha_j <= a_j / qdot_max_j, K <= min_j a_j / qdot_max_j."""
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
-        self.mode = mode
+        self.mode, self.mode_values = mode, self._mode_values(mode)
+        values, limit = self.mode_values, self.limit
+        # the recipe's contributors read the mode's values (the full QP), the fast path its pack (rebuilt)
+        limit.q_lower, limit.q_upper, limit.alpha[:] = values.q_lower, values.q_upper, values.alpha
+        self.collision.clearance, self.collision.max_gain = values.clearance, values.max_gain
+        if self.body is not None:
+            self.body.clearance, self.body.max_gain = values.body_clearance, values.max_gain
+        self.motor.active = False
+        self._fast = None
+
+    def _mode_values(self, mode: str) -> ShieldMode:
         dynamic = mode == "dynamic"
         lower, upper, _ = self._limits
         margin = self.dynamic.joint_margin if dynamic else 0.0
-        self.limit.q_lower, self.limit.q_upper = lower + margin, upper - margin
-        self.limit.alpha[:] = self._motor_gains if dynamic else self.settings.params.alpha
-        self.collision.clearance = self._clearance + (self.dynamic.clearance_margin if dynamic else 0.0)
-        self.collision.max_gain = float(self._motor_gains.min()) if dynamic else np.inf
-        if self.body is not None:
-            self.body.clearance = self.world.clearance + (self.dynamic.clearance_margin if dynamic else 0.0)
-            self.body.max_gain = self.collision.max_gain
-        self.motor.active = False
+        extra = self.dynamic.clearance_margin if dynamic else 0.0
+        alpha = np.broadcast_to(self._motor_gains if dynamic else self.settings.params.alpha, lower.shape).copy()
+        return ShieldMode(mode, lower + margin, upper - margin, alpha, self._clearance + extra,
+                          None if self.body is None else self.world.clearance + extra,
+                          float(self._motor_gains.min()) if dynamic else np.inf)
 
     def reset(self, state=None):
         """Forget the warm start; ``state`` (a ``dualarm_env.filters.FilterState``, what the env hands its
@@ -224,22 +250,33 @@ class Shield:
     def _box_if_free(self, q, a, out) -> bool:
         """The fast path (``ProblemBuilder.box_if_free``) for the problem ``problem(q, a)`` would build: True
         with its optimum, clip(a), in ``out`` when no row can bind at q (call ``_set_velocity`` first). The
-        built-in recipe's in one compiled call (``_shield_box_optimum``: the same answer, without a numba
-        dispatch per contributor), then the whole-body rows' (``BodyCollisionLimit.narrow_box``)."""
+        built-in recipe's in one compiled call, the batched shield's own (projection.project_box), with the
+        whole-body rows at the distances the env's monitor evaluated at q."""
         self.objective.target[:] = a
         state = self.kinematics.state(q)
         if self._lengths is None:
             return self.builder.box_if_free(state, self.dt, out)
-        (arm1, arm2), limit, motor, collision = state.arms, self.limit, self.motor, self.collision
-        free = _shield_box_optimum(
-            self.objective.target, state.q, limit.q_lower, limit.q_upper, limit.qdot_max, limit.alpha, motor.active,
-            motor.qdot, motor.acceleration, self.dt, arm1.points, arm1.joint_origins, arm1.joint_axes,
-            arm1.joint_counts, arm2.points, arm2.joint_origins, arm2.joint_axes, arm2.joint_counts, collision.clearance,
-            collision.rho1, collision.rho2, collision.gain(self.dt), collision.squared, collision.screen,
-            *self._lengths, collision.fast_path_buffers, self.builder._box_lb, self.builder._box_ub, out)
-        # the whole-body rows' two screens in the same box (at the distances the env's monitor evaluated at q)
-        return free and (self.body is None or self.body.narrow_box(state, self.dt, self.builder._box_lb,
-                                                                   self.builder._box_ub))
+        pack, buffers, no_world = self._fast_path()
+        body = self.body  # the whole-body rows at the distances the env's monitor evaluated at q
+        dist, exact = no_world if body is None else body.world.shared.at(body.kinematics.state(q))
+        (arm1, arm2), motor = state.arms, self.motor
+        return project_box(pack, state.q, self.objective.target, motor.active, motor.qdot, arm1.points,
+                           arm1.joint_origins, arm1.joint_axes, arm2.points, arm2.joint_origins, arm2.joint_axes, dist,
+                           exact, buffers, out) == 0
+
+    def _fast_path(self):
+        """The compiled fast path's pack (``projection.ShieldConstants``, in the current mode, step and screen)
+        and buffers (the collision limit's screen scratch and the builder's box, as the contributors' path)."""
+        key = (self.dt, self.collision.screen)
+        if self._fast is None or self._fast[0] != key:
+            dynamic = self.mode == "dynamic"
+            pack = shield_constants(self, self.dynamic.safe_within if dynamic else SAFE_WITHIN,
+                                    self.settings.tracking_penalty)
+            fresh, c = row_buffers(self), self.collision
+            buffers = fresh._replace(lb=self.builder._box_lb, ub=self.builder._box_ub, dist=c.distances, vmax=c._vmax,
+                                     s1=c._s1, s2=c._s2, candidates=c._candidates)
+            self._fast = key, pack, buffers, (np.zeros((2, 1)), np.zeros(1, dtype=np.bool_))
+        return self._fast[1:]
 
     def filter(self, state, qdot_nominal):
         """Safe velocity at the env's ``state`` (a FilterState: q, qdot, qdot_max, dt, mode); returns
