@@ -109,7 +109,7 @@ def shield_constants(shield, safe_within: float, tracking_penalty: float) -> Shi
         limit.qdot_max, limit.alpha, float(collision.clearance), collision.rho1, collision.rho2,
         float(collision.gain(shield.dt)), collision.squared, collision.screen, float(shield.objective.weight), exact,
         float(rnn[0]), float(rnn[1]), float(tracking_penalty), float(rnn[2]), float(rnn[3]), int(rnn[4]),
-        float(rnn[5]), int(rnn[6]), joint_point_lengths(kinematics.arms[0]), joint_point_lengths(kinematics.arms[1]),
+        float(rnn[5]), int(rnn[6]), *(shield._lengths or tuple(map(joint_point_lengths, kinematics.arms))),
         dynamic, shield.motor.acceleration * shield.dt, float(safe_within), *_world(shield))
 
 
@@ -119,11 +119,23 @@ def _world(shield):
     reach per joint (``BodyCollisionLimit.reach``)."""
     body, offset = shield.body, shield.collision.ineq_capacity
     if body is None:
+        none = np.zeros(shield.robot.n)
+        return *_no_pairs(shield._spec), 0.0, 1.0, offset, none, none
+    return *body.world.arrays(), float(body.clearance), float(body.gain(shield.dt)), offset, *body.reach
+
+
+_NO_PAIRS: dict[int, tuple] = {}  # id(spec) -> (spec, arrays): a world's arrays take ~10 ms to make
+
+
+def _no_pairs(spec) -> tuple:
+    """The arrays of ``spec``'s world without pairs (arm against arm only), made once per spec: the single
+    env's shield remakes its pack at every episode's ``set_mode``."""
+    entry = _NO_PAIRS.get(id(spec))
+    if entry is None or entry[0] is not spec:
         from dualarm_env.body import CollisionWorld
 
-        none = np.zeros(shield.robot.n)
-        return *CollisionWorld(shield._spec, whole_body=False).arrays(), 0.0, 1.0, offset, none, none
-    return *body.world.arrays(), float(body.clearance), float(body.gain(shield.dt)), offset, *body.reach
+        entry = _NO_PAIRS[id(spec)] = (spec, CollisionWorld(spec, whole_body=False).arrays())
+    return entry[1]
 
 
 def row_buffers(shield, leading: tuple = ()) -> RowBuffers:
