@@ -13,8 +13,8 @@
   Python; everything else stays compiled. For the same seeds and actions each
   sub-env gives what a DualArmEnv gives (observations, rewards, costs, terminations, infos:
   tests/test_vector.py).
-- ``SyncDualArmVectorEnv`` with a filter that has no compiled batch (or ``render_mode="human"``):
-  Gymnasium's SyncVectorEnv of DualArmEnvs with the same interface.
+- ``SyncDualArmVectorEnv`` with a filter that has no compiled batch (a ``UserWarning`` names its type) or
+  ``render_mode="human"``: Gymnasium's SyncVectorEnv of DualArmEnvs with the same interface.
 
 Autoreset follows Gymnasium 1.x (``autoreset_mode``, default ``AutoresetMode.NEXT_STEP``): the step after a
 sub-env ends resets it and ignores its action (reward 0, not terminated, its reset info);
@@ -26,6 +26,7 @@ Episodes are truncated after ``max_episode_steps`` (the id's, passed by ``make_v
 
 from __future__ import annotations
 
+import warnings
 from typing import ClassVar
 
 import gymnasium as gym
@@ -39,7 +40,7 @@ from dualarm_env.env import DualArmEnv
 from dualarm_env.filters import FilterState, is_filter
 from dualarm_env.model_errors import ActionDelay
 from dualarm_env.references import ReferenceBatch
-from dualarm_env.safety import KINDS
+from dualarm_env.safety import COST_KEYS, KINDS, VIOLATION_KINDS
 from dualarm_env.tasks import TaskStream
 from dualarm_env.validation import integer
 
@@ -61,12 +62,24 @@ def make_vector_env(num_envs: int = 1, max_episode_steps: int | None = None,
         filter_batch = _filter_batch(template, num_envs)
         if template.shield is None or filter_batch is not None:
             return DualArmVectorEnv(template, num_envs, filter_batch, max_episode_steps, autoreset_mode, env_kwargs)
-    shield = env_kwargs.get("shield")
+    shield, uncompiled = env_kwargs.get("shield"), template.render_mode != "human"
+    why = _no_batch(template.shield) if uncompiled else ""
     template.close()
     if is_filter(shield) and num_envs > 1:
         raise ValueError("shield must be None or a registered name for a vector env of several sub-envs (each "
                          f"sub-env needs its own filter), got the object {shield!r}")
+    if uncompiled:  # a filter without a batched path: say so, the synchronous vector is far slower
+        warnings.warn(f"the filter {why}: make_vector_env falls back to SyncDualArmVectorEnv (DualArmEnvs stepped "
+                      "one by one)", UserWarning, stacklevel=2)
     return SyncDualArmVectorEnv(num_envs, max_episode_steps, autoreset_mode, env_kwargs)
+
+
+def _no_batch(shield) -> str:
+    """Why ``shield`` has no batched path (filters.BatchableFilter), naming its type."""
+    name = type(shield).__name__
+    if callable(getattr(shield, "batched", None)):
+        return f"{name} cannot be compiled in this configuration (its batched() returned None)"
+    return f"{name} has no batched() (filters.BatchableFilter)"
 
 
 def _autoreset_mode(mode) -> AutoresetMode:
@@ -294,7 +307,7 @@ class DualArmVectorEnv(VectorEnv):
         """Observations (N, size), tracking errors (N, 2) and the info arrays of the sub-envs in ``mask``
         (rows outside it hold values of no meaning)."""
         state = self.state
-        batch.observe(state.q, self.kinematics._chain_args, self._ee, self._distances)
+        batch.observe(state.q, self.kinematics.chain_arrays, self._ee, self._distances)
         x_d, xdot_d = self.references(state.sim_time)
         ee = self._ee[:, :, self._axes]
         frame = {"q": state.q, "qdot": state.qdot, "ee": ee, "x_d": x_d, "xdot_d": xdot_d, "d": self._distances}
@@ -302,15 +315,15 @@ class DualArmVectorEnv(VectorEnv):
         errors = np.linalg.norm(x_d - ee, axis=-1)
         info = {"tracking_error": errors}
         if step:
-            costs = {f"cost_{kind}": (state.counts[:, k] > 0).astype(float) for k, kind in enumerate(KINDS)}
+            costs = {kind.cost_key: (state.counts[:, kind.column] > 0).astype(float) for kind in VIOLATION_KINDS}
             info.update({"cost": sum(costs.values()), **costs,
-                         "violations": {kind: {"substeps": state.counts[:, k].copy(),
-                                               "first_substep": state.first[:, k].copy()}
-                                        for k, kind in enumerate(KINDS)},
+                         "violations": {kind.name: {"substeps": state.counts[:, kind.column].copy(),
+                                                    "first_substep": state.first[:, kind.column].copy()}
+                                        for kind in VIOLATION_KINDS},
                          "min_distance": state.min_distance.copy()})
         else:
             info.update({"min_distance": self._distances.min(axis=(1, 2)), "cost": np.zeros(self.num_envs),
-                         **{f"cost_{kind}": np.zeros(self.num_envs) for kind in KINDS},
+                         **{key: np.zeros(self.num_envs) for key in COST_KEYS},
                          "termination_reason": np.full(self.num_envs, None, dtype=object)})
         info["safety_distance"] = np.full(self.num_envs, self.robot.safety_distance)
         info["is_success"] = self.task.successes(errors)
