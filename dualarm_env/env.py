@@ -138,7 +138,9 @@ class DualArmEnv(gym.Env):
             self.close()  # a bad shield or model errors the motors cannot carry: no engine is left open
             raise
         self.model_draw = Draw()  # this episode's model errors
-        self._delay = ActionDelay(1, self.robot.n, self.model_errors.control_delay[1])
+        #: the actions on their way to the robot (None: no delay is declared, an action arrives at once)
+        self._delay = ActionDelay(1, self.robot.n, self.model_errors.control_delay[1]) if (
+            self.model_errors.control_delay != (0, 0)) else None
         self.monitor = SafetyMonitor(self.robot, self._contacts, self.world)
         self.q = np.array(self.robot.nominal_q, dtype=float)
         self.qdot = np.zeros(self.robot.n)
@@ -211,7 +213,8 @@ class DualArmEnv(gym.Env):
             self.model_draw = errors.draw(self.np_random) if chosen is None else errors.chosen(chosen)
             if not self.model_errors.motors_nominal:
                 self.engine.set_model(0, self.model_draw.effort_scale, self.model_draw.payload)
-        self._delay.reset(_SUB_ENV, self.model_draw.control_delay)
+        if self._delay is not None:
+            self._delay.reset(_SUB_ENV, self.model_draw.control_delay)
         if self.shield is not None:
             self.shield.reset(self._filter_state())
         self.state = self.kinematics.state(self.q)
@@ -232,7 +235,7 @@ class DualArmEnv(gym.Env):
         if not np.all(np.isfinite(action)):
             raise ValueError(f"action must be finite, got {action}")
         action = np.clip(action, -1.0, 1.0)
-        arriving = self._delay(action[None])[0]  # what reaches the robot and its shield (model_errors.py)
+        arriving = action if self._delay is None else self._delay(action[None])[0]  # what reaches the robot
         qdot_nominal = arriving * self.qdot_max
         shield, log = self.shield, _ShieldLog(self.qdot_max)
         state = None if shield is None else self._filter_state()

@@ -171,7 +171,11 @@ class DualArmVectorEnv(VectorEnv):
             if mask.shape != (self.num_envs,) or mask.dtype != np.bool_:
                 raise ValueError(f"options['reset_mask'] must be a bool array of shape ({self.num_envs},), got "
                                  f"{mask!r}")
-        self._reset_envs(mask, seeds)
+        unknown = set(options or {}) - {"reset_mask", "model_draw"}
+        if unknown:
+            raise ValueError(f"options takes 'reset_mask' and 'model_draw', got {sorted(unknown)}")
+        chosen = (options or {}).get("model_draw")  # one setting for every reset sub-env (DualArmEnv.reset)
+        self._reset_envs(mask, seeds, None if chosen is None else self.model_errors.chosen(chosen))
         self._reset_done = True
         obs, _, info = self._observe(mask)
         if not mask.all():  # the others keep their current observation
@@ -190,7 +194,7 @@ class DualArmVectorEnv(VectorEnv):
             raise ValueError(f"seed must be None, an int or {self.num_envs} seeds (one per sub-env), got {seed!r}")
         return seeds
 
-    def _reset_envs(self, mask, seeds):
+    def _reset_envs(self, mask, seeds, chosen=None):
         for i in np.flatnonzero(mask):
             if seeds[i] is not None or self._np_random[i] is None:
                 self._np_random[i], _ = seeding.np_random(seeds[i])
@@ -200,8 +204,8 @@ class DualArmVectorEnv(VectorEnv):
             self.state.fk_valid[i] = False
             self.references.set(i, reference)
             self.engine.reset(i, q0, np.zeros_like(q0))
-            if not self.model_errors.nominal:
-                self.model_draws[i] = self.model_errors.draw(self._np_random[i])
+            if chosen is not None or not self.model_errors.nominal:
+                self.model_draws[i] = chosen or self.model_errors.draw(self._np_random[i])
                 if not self.model_errors.motors_nominal:
                     self.engine.set_model(i, self.model_draws[i].effort_scale, self.model_draws[i].payload)
             self._delay.reset([i], self.model_draws[i].control_delay)
