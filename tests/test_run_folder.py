@@ -105,9 +105,11 @@ def test_what_evaluate_agents_reads_is_the_files_numbers(tiny):
 
     root, _, results = tiny
     folder = RunFolder(results["run_dir"])
-    assert agents.find_runs(root) == [{**yaml.safe_load((path.parent / "config.yml").read_text()), "run_dir": path.parent}
-                                      for path in sorted(root.glob("*/*/config.yml"))
-                                      if (path.parent / "model.zip").exists()]
+    runs = agents.find_runs(root)
+    assert [run.path for run in runs] == [path.parent for path in sorted(root.glob("*/*/config.yml"))
+                                         if (path.parent / "model.zip").exists()]
+    assert [run.config.to_dict() for run in runs] == [  # config.yml, every key (a run of today has them all)
+        yaml.safe_load((run.path / "config.yml").read_text()) | {"command": None} for run in runs]
     rows = monitor_rows(folder.path)
     bad = sum(float(r["ep_collisions"]) + float(r["ep_joint_limit_violations"]) > 0 for r in rows)
     assert agents.violating_episodes(folder.path) == (bad, len(rows)) and 0 < len(rows) <= agents.CURVE_POINTS

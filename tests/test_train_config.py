@@ -157,3 +157,51 @@ def test_the_docs_options_table_is_the_declarations():
     assert read_block(page, *OPTIONS_TABLE) == options_table()
     rows = {line.split(" | ")[0].strip("| `"): line for line in options_table()[2:]}
     assert set(rows) == set(DEFAULTS) and "`--cost-weight`" in rows["cost_weight"] and "`-p`" in rows["hyperparams"]
+
+
+BAD_VALUES = {  # field -> values its declaration (``allowed``) refuses
+    "bc_steps": [0, -1, 1.5, True], "bc_epochs": [0, "3"], "eval_episodes": [0], "n_threads": [0],
+    "seed": [-1, 0.5], "eval_freq": [-1], "checkpoint_freq": [-5], "timesteps": [0, "100"], "n_envs": [0, True],
+    "residual": [1, "yes", None], "residual_scale": [0, 1.5, -0.1, "1"], "action_penalty": [-0.1, float("nan")],
+    "cost_weight": [-1, True, float("inf")], "cost_limit": [-1], "lambda_lr": [-0.1],
+    "max_tracking_error": [0, -0.3], "env_kwargs": [[], "a=1"], "hyperparams": [3],
+}
+
+
+@pytest.mark.parametrize("key, value", [(k, v) for k, values in BAD_VALUES.items() for v in values])
+def test_resolve_refuses_a_bad_value_naming_the_key_and_what_it_allows(key, value, tmp_path):
+    """TrainConfig.resolve() checks each field from its declaration: a ValueError naming the key and the
+    allowed values (``FIELDS[key].metadata["allowed"]``)."""
+    import re
+
+    allowed = FIELDS[key].metadata["allowed"]
+    with pytest.raises(ValueError, match=rf"^{key} must be {re.escape(str(allowed))}, got "):
+        TrainConfig.from_dict({key: value, "log_dir": str(tmp_path)}).resolve()
+
+
+def test_the_resolved_config_is_a_frozen_value_that_carries_its_method(tmp_path):
+    """resolve() fills in what the hyperparameter file gives, is read by attribute, cannot be changed and
+    names its Method (and so its run folder); its dict is resolve_config's (config.yml's keys, in order)."""
+    import dataclasses
+
+    from train.methods import Method
+    from train.resolved import ResolvedConfig
+    from train.run_folder import RunFolder
+
+    config = {"algo": "sac", "shield": "rnn", "max_tracking_error": 0.3, "log_dir": str(tmp_path)}
+    cfg = TrainConfig.from_dict(config).resolve()
+    assert isinstance(cfg, ResolvedConfig) and cfg.n_envs >= 1 and cfg.timesteps >= 1 and cfg.shield == "rnn"
+    assert cfg.env_kwargs["task_split"] == "train" and "n_envs" in cfg.hyperparams
+    assert cfg.method == Method(algo="sac", shield="rnn", max_tracking_error=0.3)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        cfg.seed = 1
+    assert list(cfg.to_dict()) == list(DEFAULTS) and cfg.to_dict() == resolve_config(config)
+    assert RunFolder.of(cfg) == RunFolder.of(resolve_config(config)) == RunFolder(tmp_path / "sac" / "Modular-v0_rnn-end0.3_s0")
+    assert ResolvedConfig.stored({k: v for k, v in cfg.to_dict().items() if k != "vec_env"}) == cfg  # an older run
+
+
+def test_allowed_values_are_described():
+    from train.config import Allowed
+
+    assert str(Allowed("int", 1)) == "a positive int" and str(Allowed("int", 0, none=True)) == "a non-negative int or None"
+    assert str(Allowed("number", 0, 1, low_open=True)) == "a number in (0, 1]" and str(Allowed("number", 0)) == "a number >= 0"

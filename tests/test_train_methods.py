@@ -126,8 +126,9 @@ def test_action_penalty_charges_the_policys_own_action_in_training_only():
     it, the evaluation env and the evaluation's group do not confuse it with the unpenalised residual."""
     import gymnasium as gym
 
-    from train.core import _vec_env, resolve_config
+    from train.core import _vec_env
     from train.methods import ActionPenalty, ResidualOnExpert, method_tag
+    from train.resolved import resolve
 
     plain = ResidualOnExpert(gym.make("dualarm/Modular-v0"), scale=0.1)
     charged = ActionPenalty(ResidualOnExpert(gym.make("dualarm/Modular-v0"), scale=0.1), 0.5)
@@ -142,11 +143,11 @@ def test_action_penalty_charges_the_policys_own_action_in_training_only():
     with pytest.raises(ValueError, match="action_penalty"):
         ActionPenalty(plain, -0.1)
 
-    cfg = resolve_config({"algo": "ppo", "shield": "rnn", "residual": True, "residual_scale": 0.1,
-                          "action_penalty": 0.1})
+    cfg = resolve({"algo": "ppo", "shield": "rnn", "residual": True, "residual_scale": 0.1,
+                   "action_penalty": 0.1})
     assert "ActionPenalty" in _wrapper_names(_vec_env(cfg, 1, training=True))
     assert "ActionPenalty" not in _wrapper_names(_vec_env(cfg, 1, training=False))
-    unpenalised = {**cfg, "action_penalty": 0.0}
+    unpenalised = cfg.replace(action_penalty=0.0)
     assert method_tag(cfg) != method_tag(unpenalised) and Method.of(cfg).label != Method.of(unpenalised).label
 
 
@@ -155,8 +156,9 @@ def test_end_on_divergence_ends_training_episodes_far_off_target_only():
     error exceeds the bound (reason "tracking", no cost), the plain env runs on; only training envs wrap."""
     import gymnasium as gym
 
-    from train.core import _vec_env, resolve_config
+    from train.core import _vec_env
     from train.methods import EndOnDivergence, method_tag
+    from train.resolved import resolve
 
     plain = gym.make("dualarm/Modular-v0", shield="rnn")
     ended = EndOnDivergence(gym.make("dualarm/Modular-v0", shield="rnn"), 0.15)
@@ -177,10 +179,10 @@ def test_end_on_divergence_ends_training_episodes_far_off_target_only():
     with pytest.raises(ValueError, match="max_tracking_error"):
         EndOnDivergence(plain, 0.0)
 
-    cfg = resolve_config({"algo": "ppo", "shield": "rnn", "max_tracking_error": 0.3})
+    cfg = resolve({"algo": "ppo", "shield": "rnn", "max_tracking_error": 0.3})
     assert "EndOnDivergence" in _wrapper_names(_vec_env(cfg, 1, training=True))
     assert "EndOnDivergence" not in _wrapper_names(_vec_env(cfg, 1, training=False))
-    assert method_tag(cfg) == "rnn-end0.3" and Method.of(cfg).label != Method.of({**cfg, "max_tracking_error": None}).label
+    assert method_tag(cfg) == "rnn-end0.3" and Method.of(cfg).label != cfg.replace(max_tracking_error=None).method.label
 
 
 def test_residual_at_zero_correction_reproduces_the_expert():

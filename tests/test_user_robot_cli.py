@@ -214,10 +214,11 @@ def test_subprocess_env_workers_import_the_modules_first(monkeypatch, forget):
 
     from stable_baselines3.common import vec_env
 
-    from train.core import _vec_env, resolve_config
+    from train.core import _vec_env
+    from train.resolved import resolve
 
-    cfg = resolve_config({"imports": ["examples.dual_iiwa"], "env": "dualarm/DualIiwa-v0", "shield": "rnn",
-                          "vec_env": "dummy"})
+    cfg = resolve({"imports": ["examples.dual_iiwa"], "env": "dualarm/DualIiwa-v0", "shield": "rnn",
+                   "vec_env": "dummy"})
     monkeypatch.setattr(vec_env, "DummyVecEnv", partial(vec_env.SubprocVecEnv, start_method="spawn"))
     venv = _vec_env(cfg, 1)
     try:

@@ -9,9 +9,10 @@
 from train.config import ALGOS, DEFAULTS, TrainConfig, load_hyperparams
 from train.core import make_env, resolve_config, run, run_dir_of
 from train.methods import Method
+from train.resolved import ResolvedConfig
 from train.run_folder import RunFolder
 
-__all__ = ["ALGOS", "DEFAULTS", "SHIELDS", "Method", "RunFolder", "TrainConfig", "load_hyperparams", "make_env",
+__all__ = ["ALGOS", "DEFAULTS", "SHIELDS", "Method", "ResolvedConfig", "RunFolder", "TrainConfig", "load_hyperparams", "make_env",
            "resolve_config", "run", "run_dir_of"]
 
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import copy
 import json
+import math
 import shlex
 import typing
 from dataclasses import MISSING, asdict, dataclass, field, fields
@@ -49,15 +50,58 @@ def shield_choices() -> tuple:
     return ("none", *solver_names(aliases=True))
 
 
+@dataclass(frozen=True)
+class Allowed:
+    """A field's allowed values beyond ``choices``, checked by ``TrainConfig.resolve()``: ``kind`` "int"
+    (bool refused), "number" (int or float, finite), "bool" or "mapping"; ``low``/``high`` bound a number
+    (``low_open``: low excluded); ``none``: None is allowed too."""
+
+    kind: str
+    low: float | None = None
+    high: float | None = None
+    low_open: bool = False
+    none: bool = False
+
+    def __str__(self) -> str:
+        what = {"int": "an int", "number": "a number", "bool": "True or False", "mapping": "a mapping"}[self.kind]
+        if self.kind == "int" and self.low in (0, 1) and self.high is None:
+            what = "a positive int" if self.low else "a non-negative int"
+        elif self.low is not None and self.high is not None:
+            what += f" in {'(' if self.low_open else '['}{self.low:g}, {self.high:g}]"
+        elif self.low is not None:
+            what += f" {'>' if self.low_open else '>='} {self.low:g}"
+        return what + (" or None" if self.none else "")
+
+    def check(self, name: str, value):
+        """``value`` if allowed, else a ValueError naming ``name`` and what it allows."""
+        if value is None and self.none:
+            return value
+        ok = {"int": lambda: isinstance(value, int) and not isinstance(value, bool),
+              "number": lambda: isinstance(value, (int, float)) and not isinstance(value, bool)
+              and math.isfinite(value),
+              "bool": lambda: isinstance(value, bool), "mapping": lambda: isinstance(value, dict)}[self.kind]()
+        if ok and self.low is not None:
+            ok = value > self.low if self.low_open else value >= self.low
+        if ok and self.high is not None:
+            ok = value <= self.high
+        if not ok:
+            raise ValueError(f"{name} must be {self}, got {value!r}")
+        return value
+
+
+POSITIVE, NON_NEGATIVE = Allowed("int", 1), Allowed("int", 0)
+
+
 def option(default, help: str, *, record: str | None = "differs", flag: str | None = "", short: str | None = None,
-           choices=None, cli_choices: bool = True, metavar: str | None = None):
+           choices=None, cli_choices: bool = True, metavar: str | None = None, allowed: Allowed | None = None):
     """A TrainConfig field. ``flag``: the CLI flag ("" derives ``--name-with-dashes``, None: no flag);
     ``choices``: the allowed values, or a function that reads them from a registry; ``cli_choices``: argparse
-    enforces them (False: ``resolve_config`` does, after the run's imports)."""
+    enforces them (False: ``TrainConfig.resolve`` does, after the run's imports); ``allowed``: the type and
+    range ``resolve`` checks."""
     if record not in (*RECORD_KINDS, None):
         raise ValueError(f"record must be one of {RECORD_KINDS} or None, got {record!r}")
     meta = {"help": help, "record": record, "flag": flag, "short": short, "choices": choices,
-            "cli_choices": cli_choices, "metavar": metavar}
+            "cli_choices": cli_choices, "metavar": metavar, "allowed": allowed}
     if isinstance(default, (list, dict)):
         return field(default_factory=lambda: copy.deepcopy(default), metadata=meta)
     return field(default=default, metadata=meta)
@@ -79,40 +123,48 @@ class TrainConfig:
     pretrain: str | None = option(None, "behaviour cloning from the RNN planner", choices=PRETRAIN)
     constraint: str = option("none", "how costs enter training: none, penalty (reward - cost_weight * cost) or "
                              "lagrangian (PPO-Lagrangian toward --cost-limit)", choices=CONSTRAINTS)
-    cost_weight: float = option(1.0, "penalty per unit cost")
+    cost_weight: float = option(1.0, "penalty per unit cost", allowed=Allowed("number", 0))
     cost_limit: float = option(1.0, "lagrangian: allowed expected cost per episode (cost: 1 per step and "
-                               "violation kind)")
-    lambda_lr: float = option(0.035, "lagrangian: the multiplier's Adam learning rate (OmniSafe's default)")
-    bc_steps: int = option(10_000, "expert transitions collected for behaviour cloning")
-    bc_epochs: int = option(20, "behaviour cloning epochs")
-    residual: bool = option(False, "the policy's action adds to the RNN planner's", record="switch")
-    residual_scale: float = option(1.0, "residual: the planner's action + this times the policy's, in (0, 1]")
+                               "violation kind)", allowed=Allowed("number", 0))
+    lambda_lr: float = option(0.035, "lagrangian: the multiplier's Adam learning rate (OmniSafe's default)",
+                               allowed=Allowed("number", 0))
+    bc_steps: int = option(10_000, "expert transitions collected for behaviour cloning",
+                           allowed=POSITIVE)
+    bc_epochs: int = option(20, "behaviour cloning epochs", allowed=POSITIVE)
+    residual: bool = option(False, "the policy's action adds to the RNN planner's", record="switch",
+                            allowed=Allowed("bool"))
+    residual_scale: float = option(1.0, "residual: the planner's action + this times the policy's, in (0, 1]",
+                                   allowed=Allowed("number", 0, 1, low_open=True))
     action_penalty: float = option(0.0, "training reward - this * mean(a^2) of the policy's action (with "
-                                   "--residual: the correction), e.g. 0.1")
+                                   "--residual: the correction), e.g. 0.1", allowed=Allowed("number", 0))
     max_tracking_error: float | None = option(None, "training episodes end once the summed tracking error "
-                                              "exceeds this (m), e.g. 0.3")
+                                              "exceeds this (m), e.g. 0.3",
+                                              allowed=Allowed("number", 0, low_open=True, none=True))
     env_kwargs: dict = option({}, "a DualArmEnv argument for training (repeatable) on top of the hyperparameter "  # noqa: RUF009
                               "file's, e.g. -e terminate_on_violation=false", record="mapping", short="-e",
-                              metavar="KEY=VALUE")
-    seed: int = option(0, "the run's seed", record="always")
+                              metavar="KEY=VALUE", allowed=Allowed("mapping"))
+    seed: int = option(0, "the run's seed", record="always", allowed=NON_NEGATIVE)
     timesteps: int | None = option(None, "target total timesteps (default: n_timesteps of the hyperparameter file)",
-                                   record="always")
-    n_envs: int | None = option(None, "parallel envs (default: from the hyperparameters)", record="always")
+                                   record="always", allowed=Allowed("int", 1, none=True))
+    n_envs: int | None = option(None, "parallel envs (default: from the hyperparameters)", record="always",
+                                 allowed=Allowed("int", 1, none=True))
     vec_env: str = option("batched", "how the envs are stepped: batched (one compiled call for all, "
                           "dualarm_env.vector) or dummy (SB3's DummyVecEnv of single "
                           "envs); both give the same transitions", choices=VEC_ENVS)
     log_dir: str = option("runs", "root of the run folders", record="always")
-    eval_freq: int = option(10_000, "timesteps between evaluations (0: only the final one)")
-    eval_episodes: int = option(5, "episodes per evaluation")
-    checkpoint_freq: int = option(25_000, "timesteps between checkpoints (the last one is always saved)")
+    eval_freq: int = option(10_000, "timesteps between evaluations (0: only the final one)",
+                             allowed=NON_NEGATIVE)
+    eval_episodes: int = option(5, "episodes per evaluation", allowed=POSITIVE)
+    checkpoint_freq: int = option(25_000, "timesteps between checkpoints (the last one is always saved)",
+                                 allowed=NON_NEGATIVE)
     resume: bool = option(False, "continue the run folder's checkpoint to --timesteps", record="last")
     overwrite: bool = option(False, "delete an existing run folder first", record=None)
     progress_bar: bool = option(True, "hide the progress bar", record=None, flag="--no-progress-bar")
     verbose: int = option(0, "SB3's verbosity", record=None)
     device: str = option("cpu", "torch device", record=None, flag=None)
-    n_threads: int = option(1, "torch threads", record=None, flag=None)
+    n_threads: int = option(1, "torch threads", record=None, flag=None, allowed=POSITIVE)
     hyperparams: dict = option({}, "override one hyperparameter of the YAML entry (repeatable)", record="mapping",  # noqa: RUF009
-                               short="-p", metavar="KEY=VALUE")
+                               short="-p", metavar="KEY=VALUE", allowed=Allowed("mapping"))
     command: str | None = option(None, "the command line, recorded in command.txt", record=None, flag=None)
 
     @classmethod
@@ -126,6 +178,12 @@ class TrainConfig:
 
     def to_dict(self) -> dict:
         return copy.deepcopy(asdict(self))
+
+    def resolve(self):
+        """The run this config asks for, validated and filled in (``train.resolved.ResolvedConfig``)."""
+        from train.resolved import resolve
+
+        return resolve(self)
 
 
 FIELDS = {f.name: f for f in fields(TrainConfig)}
@@ -225,26 +283,29 @@ def load_hyperparams(algo: str, env_id: str) -> dict:
 ZOO_KEYS = ("n_envs", "n_timesteps", "env_kwargs")  # hyperparameter file keys the command sets otherwise
 
 
-def _pairs(cfg: dict, name: str, base: dict) -> list[tuple[str, object]]:
-    """The KEY=VALUE pairs of a mapping field that the hyperparameter file ``base`` does not already give."""
+def _pairs(mapping: dict, name: str, base: dict) -> list[tuple[str, object]]:
+    """The KEY=VALUE pairs of mapping field ``name`` that the hyperparameter file ``base`` does not give."""
     if name == "env_kwargs":
         file_env = base.get("env_kwargs", {})
-        return [(k, v) for k, v in cfg[name].items()
+        return [(k, v) for k, v in mapping.items()
                 if (k not in file_env or file_env[k] != v) and (k, v) != ("task_split", "train")]  # the default
-    return [(k, v) for k, v in cfg[name].items() if k not in ZOO_KEYS and base.get(k) != v]
+    return [(k, v) for k, v in mapping.items() if k not in ZOO_KEYS and base.get(k) != v]
 
 
 def command_of(cfg) -> str:
-    """The command line that trains a resolved config (dict or TrainConfig) again (recorded when ``run`` is
-    called from Python, e.g. by a sweep): each field as its ``record`` kind says."""
-    cfg = cfg.to_dict() if isinstance(cfg, TrainConfig) else cfg
-    base = load_hyperparams("ppo" if cfg["algo"] == "bc" else cfg["algo"], cfg["env"])
+    """The command line that trains a resolved config (a ``ResolvedConfig``, or its dict) again (recorded
+    when ``run`` is called from Python, e.g. by a sweep): each field as its ``record`` kind says."""
+    if isinstance(cfg, dict):
+        from train.resolved import ResolvedConfig
+
+        cfg = ResolvedConfig.stored(cfg)
+    base = load_hyperparams("ppo" if cfg.algo == "bc" else cfg.algo, cfg.env)
     parts = ["python", "-m", "train"]
     for kind in RECORD_KINDS:
         for name, f in FIELDS.items():
             if f.metadata["record"] != kind:
                 continue
-            flag, value = f.metadata["short"] or flag_of(name), cfg[name]
+            flag, value = f.metadata["short"] or flag_of(name), getattr(cfg, name)
             if kind == "always":
                 parts += [x for item in value for x in (flag, item)] if isinstance(value, list) else [flag, str(value)]
             elif kind == "differs" and value != DEFAULTS[name]:
@@ -252,5 +313,5 @@ def command_of(cfg) -> str:
             elif kind in ("switch", "last") and value:
                 parts.append(flag)
             elif kind == "mapping":
-                parts += [x for k, v in _pairs(cfg, name, base) for x in (flag, f"{k}={json.dumps(v)}")]
+                parts += [x for k, v in _pairs(value, name, base) for x in (flag, f"{k}={json.dumps(v)}")]
     return shlex.join(parts)

@@ -15,9 +15,9 @@ a sweep.
 
 from __future__ import annotations
 
-import copy
 import shutil
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import gymnasium as gym
@@ -27,20 +27,17 @@ import yaml
 import dualarm_env  # noqa: F401  (importing it registers the env ids)
 from dualarm_env.plugins import import_robot_modules
 from dualarm_env.safety import COUNT_NAMES, KINDS
-from dualarm_env.validation import real, writable_folder
-from train.config import (  # noqa: F401  (ALGOS, HYPERPARAMS_DIR, PRETRAIN: importable from here too)
+from train.config import (  # noqa: F401  (ALGOS, HYPERPARAMS_DIR, PRETRAIN, load_hyperparams: importable here too)
     ALGOS,
-    DEFAULTS,
-    FIELDS,
     HYPERPARAMS_DIR,
     PRETRAIN,
     TrainConfig,
-    choices_of,
     command_of,
     load_hyperparams,
     shield_choices,
 )
 from train.methods import ActionPenalty, CostPenalty, EndOnDivergence, algo_class, policy_env
+from train.resolved import ResolvedConfig, resolve, training_split
 from train.run_folder import RunFolder
 
 
@@ -61,105 +58,15 @@ MONITOR_KEYS = ("cost", *(f"cost_{kind}" for kind in KINDS), "shield_correction"
                 *EPISODE_SUMS.values())
 
 
+
 def resolve_config(config: dict | TrainConfig) -> dict:
-    """Defaults + ``config`` + hyperparameters, validated. Unknown keys or values raise ValueError."""
-    cfg = config.to_dict() if isinstance(config, TrainConfig) else TrainConfig.from_dict(config).to_dict()
-    cfg["shield"] = "none" if cfg["shield"] is None else cfg["shield"]
-    cfg["imports"] = import_robot_modules(cfg["imports"])  # before the env is looked up: they register robots
-    for key in FIELDS:
-        allowed = choices_of(key)  # read now: the registries hold what the imports registered
-        if allowed is not None and cfg[key] not in allowed:
-            hint = " (a robot of your own: import its module, --import MODULE)" if key == "env" else ""
-            raise ValueError(f"{key} must be one of {list(allowed)}, got {cfg[key]!r}{hint}")
-    for key in ("bc_steps", "bc_epochs", "eval_episodes", "n_threads") + (("timesteps",) if cfg["timesteps"] is not None else ()):
-        if isinstance(cfg[key], bool) or not (isinstance(cfg[key], int) and cfg[key] > 0):
-            raise ValueError(f"{key} must be a positive int, got {cfg[key]!r}")
-    if not isinstance(cfg["residual"], bool):
-        raise TypeError(f"residual must be True or False, got {cfg['residual']!r}")
-    if cfg["algo"] == "bc" and (cfg["pretrain"] or cfg["constraint"] != "none" or cfg["residual"]):
-        raise ValueError("algo 'bc' is imitation only: it takes no pretrain, constraint or residual")
-    if cfg["residual"] and cfg["pretrain"]:
-        raise ValueError("residual starts at zero correction: pretrain bc would teach it the expert twice")
-    if isinstance(cfg["cost_weight"], bool) or not isinstance(cfg["cost_weight"], (int, float)) \
-            or not cfg["cost_weight"] >= 0:
-        raise ValueError(f"cost_weight must be a number >= 0, got {cfg['cost_weight']!r}")
-    real("residual_scale", cfg["residual_scale"], 0.0, high=1.0)
-    real("action_penalty", cfg["action_penalty"], 0.0, low_open=False)
-    if cfg["algo"] == "bc" and cfg["action_penalty"]:
-        raise ValueError("algo 'bc' is imitation only: it takes no action_penalty (a reward term)")
-    if cfg["max_tracking_error"] is not None:
-        real("max_tracking_error", cfg["max_tracking_error"], 0.0)
-    for key in ("cost_limit", "lambda_lr"):
-        if isinstance(cfg[key], bool) or not isinstance(cfg[key], (int, float)) or not cfg[key] >= 0:
-            raise ValueError(f"{key} must be a number >= 0, got {cfg[key]!r}")
-    algo_class(cfg["algo"], cfg["constraint"])  # an unsupported pair fails here, before any work
-    if not isinstance(cfg["env_kwargs"], dict):
-        raise TypeError(f"env_kwargs must be a mapping of DualArmEnv arguments, got {cfg['env_kwargs']!r}")
-    for key in ("eval_freq", "checkpoint_freq", "seed"):
-        if not (isinstance(cfg[key], int) and cfg[key] >= 0):
-            raise ValueError(f"{key} must be a non-negative int, got {cfg[key]!r}")
-    problem = writable_folder(cfg["log_dir"])
-    if problem:
-        raise ValueError(f"log_dir: {problem}")
-    hp_algo = "ppo" if cfg["algo"] == "bc" else cfg["algo"]  # BC trains a PPO policy network
-    base = load_hyperparams(hp_algo, cfg["env"])
-    _check_overrides(hp_algo, base, cfg["hyperparams"])
-    hp = {**base, **cfg["hyperparams"]}
-    n_envs = hp.get("n_envs", 1) if cfg["n_envs"] is None else cfg["n_envs"]
-    if isinstance(n_envs, bool) or not isinstance(n_envs, int) or n_envs < 1:
-        raise ValueError(f"n_envs must be a positive int, got {n_envs!r}")
-    cfg["n_envs"] = n_envs
-    hp["n_envs"] = cfg["n_envs"]
-    if cfg["timesteps"] is None:
-        cfg["timesteps"] = int(hp.get("n_timesteps", 100_000))
-    if not isinstance(hp.get("env_kwargs", {}), dict):
-        raise TypeError(f"env_kwargs must be a mapping of DualArmEnv arguments, got {hp['env_kwargs']!r}")
-    env_kwargs = {**hp.get("env_kwargs", {}), **cfg["env_kwargs"]}
-    if cfg["constraint"] != "none":  # cost-based methods learn from costs, not from episode endings
-        env_kwargs.setdefault("terminate_on_violation", False)
-    cfg["env_kwargs"] = training_split(env_kwargs)
-    hp.pop("env_kwargs", None)
-    cfg["hyperparams"] = hp
-    cfg["log_dir"] = str(cfg["log_dir"])
-    return cfg
+    """``TrainConfig.resolve()`` as a dict (config.yml's keys), for callers that read keys."""
+    return resolve(config).to_dict()
 
 
-def training_split(env_kwargs: dict) -> dict:
-    """``env_kwargs`` with ``task_split="train"`` recorded (the default): training, its evaluations and BC
-    draw the training tasks only; ``"eval"`` (the held-out tasks ``python -m evaluate agents`` scores on)
-    is refused."""
-    split = env_kwargs.setdefault("task_split", "train")
-    if split != "train":
-        raise ValueError(f"env_kwargs task_split must be 'train' for training (the 'eval' tasks are held out for "
-                         f"python -m evaluate agents), got {split!r}")
-    return env_kwargs
-
-
-EXTRA_KEYS = ("n_envs", "normalize", "policy", "n_timesteps", "env_kwargs")  # the zoo's keys, not the algorithm's
-
-
-def _check_overrides(algo: str, base: dict, overrides: dict):
-    """Each override must name a keyword of the SB3 algorithm (or one of ``EXTRA_KEYS``) and, where the
-    file sets the key to a number, be a number too: caught here, not deep inside SB3 after setup."""
-    import inspect
-
-    from stable_baselines3 import PPO, SAC
-
-    allowed = set(inspect.signature({"ppo": PPO, "sac": SAC}[algo].__init__).parameters) - {"self", "env"}
-    allowed |= set(EXTRA_KEYS)
-    for key, value in overrides.items():
-        if key not in allowed:
-            raise ValueError(f"hyperparameter {key!r} is not a {algo.upper()} argument; allowed: {sorted(allowed)}")
-        default = base.get(key)
-        numeric = isinstance(default, (int, float)) and not isinstance(default, bool)
-        if numeric and (isinstance(value, bool) or not isinstance(value, (int, float))):
-            raise ValueError(f"hyperparameter {key!r} must be a number like {default!r}, got {value!r}")
-
-
-def run_dir_of(cfg: dict) -> Path:
+def run_dir_of(cfg) -> Path:
     """The run folder's path, ``RunFolder.of(cfg).path``."""
     return RunFolder.of(cfg).path
-
 
 # ------------------------------------------------------------------------------------------------------
 class EpisodeSafety(gym.Wrapper):
@@ -221,24 +128,24 @@ class EnvFactory:
         return make_env(*self.args, **self.kwargs)
 
 
-def _vec_env(cfg, n_envs, folder: RunFolder | None = None, normalize=False, training=True):
+def _vec_env(cfg: ResolvedConfig, n_envs, folder: RunFolder | None = None, normalize=False, training=True):
     """``normalize``: False, True (observations only) or VecNormalize kwargs (the zoo's dict form)."""
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
     # evaluation (EvalCallback's, during training): the standard env, as every method's, on training tasks
-    env_kwargs = cfg["env_kwargs"] if training else {"task_split": "train"}
-    weight = cfg["cost_weight"] if training and cfg["constraint"] == "penalty" else None
-    action_penalty = cfg["action_penalty"] if training else 0.0  # evaluation scores the task's reward
-    max_error = cfg["max_tracking_error"] if training else None  # and its episodes run to the end
+    env_kwargs = cfg.env_kwargs if training else {"task_split": "train"}
+    weight = cfg.cost_weight if training and cfg.constraint == "penalty" else None
+    action_penalty = cfg.action_penalty if training else 0.0  # evaluation scores the task's reward
+    max_error = cfg.max_tracking_error if training else None  # and its episodes run to the end
 
     def monitor_file(rank):
         return None if folder is None else folder.monitor_file(rank)
 
-    if cfg["vec_env"] == "batched":
+    if cfg.vec_env == "batched":
         venv = _batched_vec_env(cfg, n_envs, env_kwargs, monitor_file, weight, action_penalty, max_error)
     else:
-        venv = DummyVecEnv([EnvFactory(cfg["imports"], (cfg["env"], cfg["shield"], monitor_file(i), cfg["residual"],
-                                                        weight, cfg["residual_scale"], action_penalty, max_error),
+        venv = DummyVecEnv([EnvFactory(cfg.imports, (cfg.env, cfg.shield, monitor_file(i), cfg.residual,
+                                                     weight, cfg.residual_scale, action_penalty, max_error),
                                        env_kwargs) for i in range(n_envs)])
     if normalize:
         options = {"norm_obs": True, "norm_reward": False, **(normalize if isinstance(normalize, dict) else {})}
@@ -253,29 +160,31 @@ def _batched_vec_env(cfg, n_envs, env_kwargs, monitor_file, weight, action_penal
 
     from train.vec_env import BatchedVecEnv
 
-    shield = None if cfg["shield"] == "none" else cfg["shield"]
-    vector = gym.make_vec(cfg["env"], num_envs=n_envs, vectorization_mode="vector_entry_point",
+    shield = None if cfg.shield == "none" else cfg.shield
+    vector = gym.make_vec(cfg.env, num_envs=n_envs, vectorization_mode="vector_entry_point",
                           autoreset_mode=AutoresetMode.DISABLED, shield=shield, **env_kwargs)
 
     def wrap(env, rank):
         return training_wrappers(env, monitor_file(rank), weight, action_penalty, max_error)
 
-    residual = {"scale": cfg["residual_scale"]} if cfg["residual"] else None
+    residual = {"scale": cfg.residual_scale} if cfg.residual else None
     return BatchedVecEnv(vector, wrap, residual)
 
 
+
 # ------------------------------------------------------------------------------------------------------
-def _callbacks(cfg, folder: RunFolder, eval_env, progress: dict | None, wall_offset: float, record: dict):
+def _callbacks(cfg: ResolvedConfig, folder: RunFolder, eval_env, progress: dict | None, wall_offset: float,
+               record: dict):
     """Safety counters, periodic evaluation and checkpoints, each resuming from what the folder holds
     (``progress``: the checkpoint's record, None for a fresh run; ``record``: kept in every new one)."""
     from train.callbacks import FixedSeedEval, LastCheckpoint, SafetyCallback
 
-    n = cfg["n_envs"]
+    n = cfg.n_envs
     safety = SafetyCallback(folder.safety_file)
-    evaluation = FixedSeedEval(eval_env, n_eval_episodes=cfg["eval_episodes"], seed=cfg["seed"] + 10_000,
-                              eval_freq=max(cfg["eval_freq"] // n, 1) if cfg["eval_freq"] else 10**12,
+    evaluation = FixedSeedEval(eval_env, n_eval_episodes=cfg.eval_episodes, seed=cfg.seed + 10_000,
+                              eval_freq=max(cfg.eval_freq // n, 1) if cfg.eval_freq else 10**12,
                               log_path=str(folder.path), best_model_save_path=str(folder.path), deterministic=True,
-                              verbose=cfg["verbose"])
+                              verbose=cfg.verbose)
     if progress is not None:  # keep the evaluations up to the checkpoint: EvalCallback rewrites the file
         data = folder.evaluations(up_to=progress["timesteps"])
         evaluation.evaluations_timesteps = list(data["timesteps"])
@@ -284,29 +193,31 @@ def _callbacks(cfg, folder: RunFolder, eval_env, progress: dict | None, wall_off
         if len(data["timesteps"]):
             evaluation.best_mean_reward = float(np.max(np.mean(data["results"], axis=1)))
     checkpoint = LastCheckpoint(
-        save_freq=max(cfg["checkpoint_freq"] // n, 1) if cfg["checkpoint_freq"] else 10**12,
+        save_freq=max(cfg.checkpoint_freq // n, 1) if cfg.checkpoint_freq else 10**12,
         save_path=str(folder.checkpoints), name_prefix=folder.CHECKPOINT_PREFIX, save_replay_buffer=True,
         save_vecnormalize=True, monitor_dir=folder.monitor_dir, wall_offset=wall_offset, record=record)
     return safety, evaluation, checkpoint
 
 
-def _prepare_folder(cfg, folder: RunFolder):
+RESUME_KEEPS = ("timesteps", "resume", "progress_bar", "verbose", "log_dir")  # a resume's own, not the run's
+
+
+def _prepare_folder(cfg: ResolvedConfig, folder: RunFolder) -> tuple[ResolvedConfig, bool]:
     """Resume: the stored config wins except for the budget and runtime flags (a key added to DEFAULTS
     after the run began takes its default: the run was trained without it). Refuse to clobber a run."""
     run_dir, checkpoint = folder.path, folder.checkpoint
-    if cfg["resume"] and checkpoint.exists():
+    if cfg.resume and checkpoint.exists():
         stored = folder.config()
-        keep = ("timesteps", "resume", "progress_bar", "verbose", "log_dir")
-        imports = import_robot_modules([*stored.get("imports", []), *cfg["imports"]])  # the run's, and any new
-        merged = {**copy.deepcopy(DEFAULTS), **stored, **{k: cfg[k] for k in keep}, "imports": imports,
-                  "command": cfg["command"]}
-        merged["env_kwargs"] = training_split(dict(merged["env_kwargs"]))  # a run from before the split drew these
-        return merged, True
-    if cfg["resume"] and not cfg["overwrite"]:
+        imports = import_robot_modules([*stored.get("imports", []), *cfg.imports])  # the run's, and any new
+        merged = ResolvedConfig.stored(stored).replace(**{k: getattr(cfg, k) for k in RESUME_KEEPS},
+                                                       imports=imports, command=cfg.command)
+        # a run from before the split drew these
+        return merged.replace(env_kwargs=training_split(dict(merged.env_kwargs))), True
+    if cfg.resume and not cfg.overwrite:
         raise ValueError(f"resume: no checkpoint at {checkpoint}; start the run without --resume (or pass "
                          "--overwrite to start it again)")
     if run_dir.exists() and any(run_dir.iterdir()):
-        if cfg["overwrite"]:
+        if cfg.overwrite:
             shutil.rmtree(run_dir)
         else:
             raise FileExistsError(f"{run_dir} already holds a run; pass resume=True (--resume) to continue "
@@ -320,84 +231,117 @@ def _recorded_imports(config: dict) -> list[str]:
     if not config.get("resume") or not isinstance(config.get("imports", []), list):
         return []
     try:
-        stored = RunFolder.of({**DEFAULTS, **config}).config()
+        stored = RunFolder.of(config).config()
         return [name for name in stored.get("imports", []) if isinstance(name, str)]
-    except (OSError, TypeError, KeyError, AttributeError, yaml.YAMLError):  # FileNotFoundError is an OSError
+    except (OSError, TypeError, KeyError, AttributeError, ValueError, yaml.YAMLError):  # FileNotFoundError: OSError
         return []
 
 
-def run(config: dict | TrainConfig) -> dict:
-    """Train one agent as ``config`` says (a dict of ``TrainConfig``'s keys, or one); return the run folder
-    and its metrics."""
+@dataclass
+class Training:
+    """One run between its stages (``run``): the config, the folder and what resuming found, then the envs,
+    the model, its BC record and the callbacks."""
+
+    cfg: ResolvedConfig
+    folder: RunFolder
+    resuming: bool
+    progress: dict | None = None  # the checkpoint's record (resuming)
+    earlier: dict = field(default_factory=dict)  # results.json of a finished run resumed to a larger budget
+    wall_offset: float = 0.0  # the run's earlier chunks (and its BC)
+    env: object = None
+    eval_env: object = None
+    normalize: object = False
+    model: object = None
+    bc: dict | None = None
+    callbacks: tuple = ()
+    learned: bool = False  # learn() ran (a checkpoint already at its budget has nothing new)
+
+
+def prepare(config: dict | TrainConfig) -> Training:
+    """Resolve the config, make (or check, or roll back) the run folder and record config and command."""
     import torch
-    from stable_baselines3.common.vec_env import VecNormalize
 
     config = config.to_dict() if isinstance(config, TrainConfig) else config
-
     recorded = _recorded_imports(config)
-    cfg = resolve_config({**config, "imports": [*recorded, *config.get("imports", [])]} if recorded else config)
+    cfg = resolve({**config, "imports": [*recorded, *config.get("imports", [])]} if recorded else config)
     folder = RunFolder.of(cfg)
     cfg, resuming = _prepare_folder(cfg, folder)
     folder.path.mkdir(parents=True, exist_ok=True)
-    progress, wall_offset, earlier = None, 0.0, {}  # wall_offset: the run's earlier chunks (and its BC)
+    training = Training(cfg, folder, resuming)
     if resuming:
-        progress = folder.checkpoint_progress()
-        clock = folder.roll_back_logs(progress, cfg["n_envs"])
+        training.progress = folder.checkpoint_progress()
+        clock = folder.roll_back_logs(training.progress, cfg.n_envs)
         if folder.has_results():  # a finished run resumed to a larger budget
-            earlier = folder.results()
-        wall_offset = progress.get("wall_time") or earlier.get("wall_time") or clock or 0.0
+            training.earlier = folder.results()
+        training.wall_offset = training.progress.get("wall_time") or training.earlier.get("wall_time") or clock or 0.0
     folder.write_config(cfg)
-    folder.append_command(cfg["command"] or command_of(cfg))
-    torch.set_num_threads(cfg["n_threads"])
-    algo_cls = algo_class(cfg["algo"], cfg["constraint"])
-    hp = dict(cfg["hyperparams"])
-    for key in ("n_envs", "n_timesteps", "env_kwargs"):
-        hp.pop(key, None)
-    normalize, policy = hp.pop("normalize", False), hp.pop("policy", "MlpPolicy")
+    folder.append_command(cfg.command or command_of(cfg))
+    torch.set_num_threads(cfg.n_threads)
+    return training
 
-    env = _vec_env(cfg, cfg["n_envs"], folder, normalize=normalize)
-    eval_env = _vec_env(cfg, 1, normalize=normalize, training=False)
+
+def build_or_resume(training: Training) -> Training:
+    """The envs and the model: loaded from the checkpoint, or new (and BC-pretrained if asked)."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    cfg, folder = training.cfg, training.folder
+    algo_cls = algo_class(cfg.algo, cfg.constraint)
+    hp = {k: v for k, v in cfg.hyperparams.items() if k not in ("n_envs", "n_timesteps", "env_kwargs")}
+    normalize, policy = hp.pop("normalize", False), hp.pop("policy", "MlpPolicy")
+    env = _vec_env(cfg, cfg.n_envs, folder, normalize=normalize)
+    training.eval_env = _vec_env(cfg, 1, normalize=normalize, training=False)
     tb = str(folder.tb)
-    bc = None
-    if resuming:
+    if training.resuming:
         if normalize:
             env = VecNormalize.load(str(folder.checkpoint_vecnormalize), env.venv)
-        model = algo_cls.load(folder.checkpoint, env=env, device=cfg["device"], tensorboard_log=tb)
+        model = algo_cls.load(folder.checkpoint, env=env, device=cfg.device, tensorboard_log=tb)
         if hasattr(model, "replay_buffer") and folder.checkpoint_replay_buffer.exists():
             model.load_replay_buffer(folder.checkpoint_replay_buffer)
-        env.seed(cfg["seed"] + model.num_timesteps)  # fresh tasks, not a replay of the first chunk
+        env.seed(cfg.seed + model.num_timesteps)  # fresh tasks, not a replay of the first chunk
     else:
-        if cfg["constraint"] == "lagrangian":
-            hp.update(cost_limit=cfg["cost_limit"], lambda_lr=cfg["lambda_lr"])
-        model = algo_cls(policy, env, seed=cfg["seed"], device=cfg["device"], tensorboard_log=tb,
-                         verbose=cfg["verbose"], **hp)
-        if cfg["pretrain"] == "bc" or cfg["algo"] == "bc":
+        if cfg.constraint == "lagrangian":
+            hp.update(cost_limit=cfg.cost_limit, lambda_lr=cfg.lambda_lr)
+        model = algo_cls(policy, env, seed=cfg.seed, device=cfg.device, tensorboard_log=tb, verbose=cfg.verbose, **hp)
+        if cfg.pretrain == "bc" or cfg.algo == "bc":
             from train.bc import collect_expert, pretrain
 
             bc_start = time.perf_counter()
-            obs, actions = collect_expert(cfg["env"], cfg["bc_steps"], seed=cfg["seed"] + 20_000,
-                                          task_split=cfg["env_kwargs"]["task_split"])
-            bc = pretrain(model, obs, actions, epochs=cfg["bc_epochs"], seed=cfg["seed"])
-            bc["wall_time"] = round(time.perf_counter() - bc_start, 2)  # expert rollouts + fitting
-            wall_offset = bc["wall_time"]
+            obs, actions = collect_expert(cfg.env, cfg.bc_steps, seed=cfg.seed + 20_000,
+                                          task_split=cfg.env_kwargs["task_split"])
+            training.bc = pretrain(model, obs, actions, epochs=cfg.bc_epochs, seed=cfg.seed)
+            training.bc["wall_time"] = round(time.perf_counter() - bc_start, 2)  # expert rollouts + fitting
+            training.wall_offset = training.bc["wall_time"]
+    # a resumed run keeps its first chunk's BC record
+    training.bc = training.bc or (training.progress or {}).get("bc") or training.earlier.get("bc")
+    training.env, training.normalize, training.model = env, normalize, model
+    training.callbacks = _callbacks(cfg, folder, training.eval_env, training.progress, training.wall_offset,
+                                    {"bc": training.bc} if training.bc else {})
+    return training
 
-    bc = bc or (progress or {}).get("bc") or earlier.get("bc")  # a resumed run keeps its first chunk's BC record
-    callbacks = _callbacks(cfg, folder, eval_env, progress, wall_offset, {"bc": bc} if bc else {})
-    safety, evaluation, saver = callbacks
-    remaining = 0 if cfg["algo"] == "bc" else max(cfg["timesteps"] - model.num_timesteps, 0)
+
+def learn(training: Training) -> tuple[int, float]:
+    """Train to the budget; (the timesteps the model started at, the wall-clock it took)."""
+    cfg, model = training.cfg, training.model
+    remaining = 0 if cfg.algo == "bc" else max(cfg.timesteps - model.num_timesteps, 0)
     if not remaining:  # no learn() (imitation only, or a checkpoint already at the target): the logger it sets up
         from stable_baselines3.common.logger import configure
 
-        model.set_logger(configure(tb, ["csv", "tensorboard"]))
+        model.set_logger(configure(str(training.folder.tb), ["csv", "tensorboard"]))
     start, steps0 = time.perf_counter(), model.num_timesteps
     if remaining:
-        model.learn(remaining, callback=list(callbacks), tb_log_name=cfg["algo"], progress_bar=cfg["progress_bar"],
-                    reset_num_timesteps=not resuming)
-    wall = time.perf_counter() - start
-    total_wall = wall_offset + wall
-    if remaining or not resuming or not folder.model.exists():  # a finished run resumed has nothing new to save
+        model.learn(remaining, callback=list(training.callbacks), tb_log_name=cfg.algo, progress_bar=cfg.progress_bar,
+                    reset_num_timesteps=not training.resuming)
+    training.learned = bool(remaining)
+    return steps0, time.perf_counter() - start
+
+
+def finish(training: Training, steps0: int, wall: float) -> dict:
+    """Save the model, evaluate the final policy, write results.json and close the envs; the results."""
+    cfg, folder, model = training.cfg, training.folder, training.model
+    safety, evaluation, saver = training.callbacks
+    if training.learned or not training.resuming or not folder.model.exists():  # a finished run resumed: nothing new
         model.save(folder.model)
-        if normalize:
+        if training.normalize:
             model.get_vec_normalize_env().save(str(folder.vecnormalize))
         saver.save_now(model)
     if not evaluation.evaluations_timesteps or evaluation.evaluations_timesteps[-1] != model.num_timesteps:
@@ -405,12 +349,12 @@ def run(config: dict | TrainConfig) -> dict:
     returns = evaluation.evaluations_results[-1]
     results = {
         "run_dir": str(folder.path),
-        "env": cfg["env"], "algo": cfg["algo"], "shield": cfg["shield"], "seed": cfg["seed"],
-        "pretrain": cfg["pretrain"], "constraint": cfg["constraint"], "residual": cfg["residual"],
-        "residual_scale": cfg["residual_scale"], "action_penalty": cfg["action_penalty"],
-        "max_tracking_error": cfg["max_tracking_error"],
+        "env": cfg.env, "algo": cfg.algo, "shield": cfg.shield, "seed": cfg.seed,
+        "pretrain": cfg.pretrain, "constraint": cfg.constraint, "residual": cfg.residual,
+        "residual_scale": cfg.residual_scale, "action_penalty": cfg.action_penalty,
+        "max_tracking_error": cfg.max_tracking_error,
         "timesteps": int(model.num_timesteps),
-        "wall_time": round(total_wall, 2),  # every chunk of the run (resumed ones added up) and its BC
+        "wall_time": round(training.wall_offset + wall, 2),  # every chunk of the run (resumed ones added up) and BC
         "fps": round((model.num_timesteps - steps0) / wall, 1) if model.num_timesteps > steps0 else None,
         **safety.totals(),
         "final_eval_return": float(np.mean(returns)),
@@ -420,9 +364,16 @@ def run(config: dict | TrainConfig) -> dict:
     }
     if hasattr(model, "multiplier"):
         results["lagrange_multiplier"] = model.multiplier.value
-    if bc is not None:
-        results["bc"] = bc
+    if training.bc is not None:
+        results["bc"] = training.bc
     folder.write_results(results)
-    env.close()
-    eval_env.close()
+    training.env.close()
+    training.eval_env.close()
     return results
+
+
+def run(config: dict | TrainConfig) -> dict:
+    """Train one agent as ``config`` says (a dict of ``TrainConfig``'s keys, or one); return the run folder
+    and its metrics: prepare, build or resume, learn, finish."""
+    training = build_or_resume(prepare(config))
+    return finish(training, *learn(training))

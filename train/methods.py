@@ -17,6 +17,7 @@ the env a policy acts in (the same for training and evaluation).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, fields, replace
 
 import gymnasium as gym
@@ -118,11 +119,11 @@ class Method:
     pretrain: str | None = None
 
     @classmethod
-    def of(cls, cfg: dict) -> Method:
-        """The method of a (resolved or partial) train config; missing keys take the defaults, a None
-        shield is ``"none"``."""
-        values = {f.name: cfg[f.name] for f in fields(cls) if cfg.get(f.name) is not None}
-        return cls(**values)
+    def of(cls, cfg) -> Method:
+        """The method of a train config: a ``ResolvedConfig`` (its fields) or a partial dict (missing keys
+        take the defaults); a None shield is ``"none"``."""
+        get = cfg.get if isinstance(cfg, Mapping) else lambda name: getattr(cfg, name, None)
+        return cls(**{f.name: get(f.name) for f in fields(cls) if get(f.name) is not None})
 
     @property
     def tag(self) -> str:

@@ -16,6 +16,7 @@ from __future__ import annotations
 import csv
 import json
 import zipfile
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -134,13 +135,14 @@ class RunFolder:
         return hash(self.path)
 
     @classmethod
-    def of(cls, cfg: dict) -> RunFolder:
-        """``{log_dir}/{algo}/{envname}_{method}_s{seed}``: envname without the ``dualarm/`` prefix, method
-        ``methods.Method.of(cfg).tag``."""
-        from train.methods import Method
+    def of(cls, cfg) -> RunFolder:
+        """``{log_dir}/{algo}/{envname}_{method}_s{seed}`` of a ``ResolvedConfig`` (or a config dict, its
+        missing keys at their defaults): envname without the ``dualarm/`` prefix, method ``cfg.method.tag``."""
+        from train.resolved import ResolvedConfig
 
-        envname = cfg["env"].split("/")[-1]
-        return cls(Path(cfg["log_dir"]) / cfg["algo"] / f"{envname}_{Method.of(cfg).tag}_s{cfg['seed']}")
+        cfg = ResolvedConfig.stored(cfg) if isinstance(cfg, Mapping) else cfg
+        envname = cfg.env.split("/")[-1]
+        return cls(Path(cfg.log_dir) / cfg.algo / f"{envname}_{cfg.method.tag}_s{cfg.seed}")
 
     @classmethod
     def find(cls, root) -> list[RunFolder]:
@@ -158,16 +160,18 @@ class RunFolder:
         """config.yml: the resolved config the run trained with."""
         return yaml.safe_load(self._need(self.config_file).read_text())
 
-    def full_config(self) -> dict:
-        """config.yml over the defaults: an older run's config lacks keys added since (it trained with
-        their defaults)."""
-        from train.config import DEFAULTS
+    def run_config(self):
+        """config.yml as a ``ResolvedConfig`` (``ResolvedConfig.stored``: an older run's missing keys at
+        their defaults, not validated again)."""
+        from train.resolved import ResolvedConfig
 
-        return {**DEFAULTS, **self.config()}
+        return ResolvedConfig.stored(self.config())
 
-    def write_config(self, cfg: dict):
-        """config.yml: ``cfg`` in its key order, without ``command`` (that goes to command.txt)."""
+    def write_config(self, cfg):
+        """config.yml: a ``ResolvedConfig`` (or dict) in its field order, without ``command`` (that goes
+        to command.txt)."""
         self.path.mkdir(parents=True, exist_ok=True)
+        cfg = cfg if isinstance(cfg, Mapping) else cfg.to_dict()
         stored = {k: v for k, v in cfg.items() if k != "command"}
         self.config_file.write_text(yaml.safe_dump(stored, sort_keys=False))
 
@@ -184,7 +188,7 @@ class RunFolder:
         its seed (default the placeholder ``SEED``: a group's command)."""
         from train.config import command_of
 
-        return command_of({**self.full_config(), "seed": seed, "resume": False})
+        return command_of(self.run_config().replace(seed=seed, resume=False))
 
     def has_results(self) -> bool:
         return self.results_file.is_file()

@@ -74,7 +74,7 @@ def load_spec(path) -> dict:
 def trials(spec: dict) -> list[dict]:
     """One train config per (env, method, seed), validated before anything runs (the spec's ``imports``
     first, then any a method or the overrides name, in each trial's ``imports``)."""
-    from train.core import resolve_config
+    from train.resolved import resolve
 
     out = []
     for env in spec["envs"]:
@@ -88,7 +88,7 @@ def trials(spec: dict) -> list[dict]:
                 algo = cfg.get("algo", "ppo")
                 if algo in spec["budgets"] and algo != "bc":  # bc takes no RL steps
                     cfg["timesteps"] = int(spec["budgets"][algo])
-                resolve_config(cfg)  # a bad trial fails the sweep at once, naming the key
+                resolve(cfg)  # a bad trial fails the sweep at once, naming the key
                 out.append(cfg)
     return out
 
@@ -111,13 +111,13 @@ def tuned_method(env: str, method: dict) -> dict:
 
 def state_of(cfg: dict) -> str:
     """"done" (results reach the budget), "partial" (a checkpoint to resume) or "new"."""
-    from train.core import resolve_config
+    from train.resolved import resolve
     from train.run_folder import RunFolder
 
-    resolved = resolve_config(cfg)
+    resolved = resolve(cfg)
     folder = RunFolder.of(resolved)
-    if folder.has_results() and (folder.results().get("timesteps", 0) >= resolved["timesteps"]
-                                 or resolved["algo"] == "bc"):
+    if folder.has_results() and (folder.results().get("timesteps", 0) >= resolved.timesteps
+                                 or resolved.algo == "bc"):
         return "done"
     if folder.has_checkpoint():
         return "partial"
@@ -132,12 +132,13 @@ def run_trial(cfg: dict, threads: int | None = None) -> dict:
         import numba
 
         numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
-    from train.core import resolve_config, run
+    from train.core import run
+    from train.resolved import resolve
     from train.run_folder import RunFolder
 
     state = state_of(cfg)
     if state == "done":
-        return {**RunFolder.of(resolve_config(cfg)).results(), "state": "skipped"}
+        return {**RunFolder.of(resolve(cfg)).results(), "state": "skipped"}
     start = time.perf_counter()
     results = run({**cfg, "resume": state == "partial", "overwrite": state == "new", "progress_bar": False})
     results.pop("eval_history", None)

@@ -155,8 +155,8 @@ def method_config(env: str, method: dict, values: dict) -> dict:
 
 
 def trial_configs(spec: dict, env: str, method: dict, values: dict, log_dir: str | None = None) -> list[dict]:
-    """The train config of each seed of a trial with knob ``values`` (validated with ``resolve_config``)."""
-    from train.core import resolve_config
+    """The train config of each seed of a trial with knob ``values`` (validated with ``TrainConfig.resolve``)."""
+    from train.resolved import resolve
 
     base = {**spec["overrides"], **method_config(env, method, values), "env": env}
     base["imports"] = list(dict.fromkeys([*spec["imports"], *base.get("imports", [])]))
@@ -166,7 +166,7 @@ def trial_configs(spec: dict, env: str, method: dict, values: dict, log_dir: str
     configs = []
     for seed in spec["seeds"]:
         cfg = {**copy.deepcopy(base), "seed": seed, "log_dir": log_dir or spec["log_dir"]}
-        resolve_config(cfg)  # a bad knob fails here, naming the key
+        resolve(cfg)  # a bad knob fails here, naming the key
         configs.append(cfg)
     return configs
 

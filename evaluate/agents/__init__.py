@@ -27,6 +27,7 @@ from evaluate.agents.rows import COMPARISONS, restat
 from evaluate.agents.run_data import (
     CURVE_POINTS,
     AgentPolicy,
+    TrainedRun,
     find_runs,
     group_of,
     reproduction,
@@ -54,6 +55,7 @@ __all__ = [
     "PlannerRecord",
     "Row",
     "RunRecord",
+    "TrainedRun",
     "evaluate_all",
     "evaluate_one",
     "find_runs",

@@ -17,27 +17,26 @@ from evaluate.agents.rl_benchmark import benchmark_data, merge_kept, write_data
 from evaluate.agents.rollouts import default_planners, evaluate_one, reach_excess, task_of
 from evaluate.agents.rows import restat
 from evaluate.agents.run_data import (
+    TrainedRun,
     evaluate_run,
     find_runs,
-    method_of_run,
     reproduction,
     return_curve,
     training_stats,
     violation_curve,
 )
 from evaluate.agents.tables import write_tables
-from train.run_folder import RunFolder
 
 
-def checked_envs(runs: list[dict], envs=None) -> list[str]:
+def checked_envs(runs: list[TrainedRun], envs=None) -> list[str]:
     """``envs`` (default: every registered id), each checked against the registry once the modules the
     runs of those envs recorded (their config's ``imports``: a robot of the user's) are imported."""
-    for cfg in runs:
-        if cfg.get("imports") and (envs is None or cfg["env"] in envs):
+    for run in runs:
+        if run.config.imports and (envs is None or run.config.env in envs):
             try:
-                import_robot_modules(cfg["imports"])
+                import_robot_modules(run.config.imports)
             except (ValueError, TypeError) as error:
-                raise ValueError(f"run {cfg['run_dir']}: {error}") from error
+                raise ValueError(f"run {run.path}: {error}") from error
     allowed = dualarm_env.env_ids()
     envs = list(envs or allowed)
     unknown = sorted(set(envs) - set(allowed))
@@ -61,21 +60,21 @@ def planner_records(episodes: list[Episode]) -> list[dict]:
             for env_id, group, run in keys]
 
 
-def run_records(runs: list[dict], episodes: list[Episode]) -> list[dict]:
+def run_records(runs: list[TrainedRun], episodes: list[Episode]) -> list[dict]:
     """What the rows and figures need of each trained run (and rl_benchmark.json keeps): its method (its
     label and fields), seed, the command that trains it (SEED for the seed), its curves, its training
     violations, its mean evaluation return and its per-task results."""
     records = []
-    for cfg in runs:
-        steps, ret = return_curve(cfg["run_dir"])
-        vsteps, total = violation_curve(cfg["run_dir"])
-        evals = [e.values["return"] for e in episodes if e.run == str(cfg["run_dir"])]
-        method = method_of_run(cfg)
-        records.append({"env": cfg["env"], "group": method.label, "method": method_fields(method),
-                        "run": str(cfg["run_dir"]), "seed": cfg.get("seed"), "command": reproduction([cfg["run_dir"]])["command"],
-                        **training_stats(cfg["run_dir"]),
+    for run in runs:
+        steps, ret = return_curve(run.folder)
+        vsteps, total = violation_curve(run.folder)
+        evals = [e.values["return"] for e in episodes if e.run == str(run.path)]
+        method = run.method
+        records.append({"env": run.config.env, "group": method.label, "method": method_fields(method),
+                        "run": str(run.path), "seed": run.config.seed, "command": reproduction([run.folder])["command"],
+                        **training_stats(run.folder),
                         "eval_return": float(np.mean(evals)) if evals else float("nan"),
-                        **per_task(episodes, str(cfg["run_dir"])),
+                        **per_task(episodes, str(run.path)),
                         "return_curve": {"timesteps": np.asarray(steps).tolist(), "return": np.asarray(ret).tolist()},
                         "violation_curve": {"timesteps": np.asarray(vsteps).tolist(), "total": np.asarray(total).tolist()}})
     return records
@@ -86,7 +85,7 @@ def summarise(episodes: list[dict]) -> list[dict]:
     (agent or planner), group and run (an agent's: its run folder, whose config and training logs are read)."""
     episodes = [Episode.of(e) for e in episodes]
     agents = sorted({e.run for e in episodes if e.kind == "agent"})
-    runs = [{**RunFolder(run).config(), "run_dir": Path(run)} for run in agents]
+    runs = [TrainedRun.of(Path(run)) for run in agents]
     data = {"rows": [], "runs": run_records(runs, episodes), "planners": planner_records(episodes)}
     return restat(data)["rows"]
 
@@ -103,13 +102,13 @@ def evaluate_all(runs_root: Path, out: Path, seeds, planners=None, json_path=Non
 
     found = find_runs(runs_root)
     envs = checked_envs(found, envs)
-    runs = [r for r in found if r["env"] in envs]
-    env_ids = sorted({r["env"] for r in runs}) or sorted(envs)[:1]
+    runs = [r for r in found if r.config.env in envs]
+    env_ids = sorted({r.config.env for r in runs}) or sorted(envs)[:1]
     episodes = []
-    for cfg in runs:
-        method = method_of_run(cfg)
-        episodes += [Episode(cfg["env"], "agent", method.label, str(cfg["run_dir"]), e, method)
-                     for e in evaluate_run(cfg, seeds, fresh)]
+    for run in runs:
+        method = run.method
+        episodes += [Episode(run.config.env, "agent", method.label, str(run.path), e, method)
+                     for e in evaluate_run(run, seeds, fresh)]
     for env_id in env_ids:
         for solver in planners:
             print(f"evaluating planner {solver} on {env_id} ({len(seeds)} episodes)", flush=True)

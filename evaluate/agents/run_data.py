@@ -5,6 +5,8 @@ rl_benchmark.json), the command that trains a run, and the evaluation cache kept
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from dualarm_env.safety import COUNT_NAMES
@@ -12,6 +14,7 @@ from evaluate.agents.metrics import METRICS, PER_TASK
 from evaluate.agents.rl_benchmark import json_default
 from evaluate.agents.rollouts import TASK_SPLIT, evaluate_one
 from train.methods import Method
+from train.resolved import ResolvedConfig
 from train.run_folder import RunFolder
 
 CURVE_POINTS = 200  # a curve keeps at most this many points in rl_benchmark.json (first and last kept)
@@ -21,17 +24,42 @@ def _folder(run) -> RunFolder:
     return run if isinstance(run, RunFolder) else RunFolder(run)
 
 
-def find_runs(root) -> list[dict]:
-    """The configs of every finished run under ``root`` (``RunFolder.find``), with ``run_dir`` added."""
-    return [{**folder.config(), "run_dir": folder.path} for folder in RunFolder.find(root)]
+@dataclass(frozen=True)
+class TrainedRun:
+    """A finished run as evaluation reads it: its folder and its config.yml as a ``ResolvedConfig``
+    (``RunFolder.run_config``: an older run's missing keys at their defaults)."""
+
+    folder: RunFolder
+    config: ResolvedConfig
+
+    @classmethod
+    def of(cls, run) -> TrainedRun:
+        """The run in folder ``run`` (a path or a RunFolder)."""
+        folder = _folder(run)
+        return cls(folder, folder.run_config())
+
+    @property
+    def path(self):
+        return self.folder.path
+
+    @property
+    def method(self) -> Method:
+        """The canonical method it trains (``method_of_run``)."""
+        return method_of_run(self.config)
 
 
-def method_of_run(cfg: dict) -> Method:
-    """The canonical method a run's config trains (``Method.canonical``: a ``daqp`` run is a ``qp`` run)."""
+def find_runs(root) -> list[TrainedRun]:
+    """Every finished run under ``root`` (``RunFolder.find``)."""
+    return [TrainedRun.of(folder) for folder in RunFolder.find(root)]
+
+
+def method_of_run(cfg) -> Method:
+    """The canonical method a run's config (a ``ResolvedConfig`` or config dict) trains
+    (``Method.canonical``: a ``daqp`` run is a ``qp`` run)."""
     return Method.of(cfg).canonical()
 
 
-def group_of(cfg: dict) -> str:
+def group_of(cfg) -> str:
     """One group per method (the label of ``method_of_run``): algorithm (+ BC pretraining), shield,
     constraint, residual."""
     return method_of_run(cfg).label
@@ -100,7 +128,7 @@ def reproduction(run_dirs) -> dict:
     """A group's training seeds and the command that trains one of its runs, with SEED for the seed (an
     older run's config lacks keys added since: it trained with their defaults)."""
     folders = [_folder(d) for d in run_dirs]
-    return {"seeds": sorted(int(folder.full_config()["seed"]) for folder in folders),
+    return {"seeds": sorted(int(folder.run_config().seed) for folder in folders),
             "command": folders[0].reproducing_command()}
 
 
@@ -126,10 +154,10 @@ def violation_curve(run_dir):
     return thinned(*_folder(run_dir).violation_curve())
 
 
-def evaluate_run(cfg: dict, seeds, fresh: bool = False) -> list[dict]:
+def evaluate_run(run: TrainedRun, seeds, fresh: bool = False) -> list[dict]:
     """A run's episodes on ``seeds``, from its folder's evaluation cache when that was made from the same
     model.zip (size and modification time) and seeds, else rolled out (and stored there)."""
-    folder = RunFolder(cfg["run_dir"])
+    folder, cfg = run.folder, run.config
     key = {"seeds": [int(x) for x in seeds], "task_split": TASK_SPLIT,
            **folder.model_stamp()}  # a cache of the unsplit tasks (no task_split) is rolled out again
     stored = None if fresh else folder.evaluation_cache()
@@ -138,8 +166,8 @@ def evaluate_run(cfg: dict, seeds, fresh: bool = False) -> list[dict]:
         if stored.get("key") == key and all(fields <= set(e) for e in stored["episodes"]):
             return stored["episodes"]
     print(f"evaluating {folder.path} ({len(seeds)} episodes)", flush=True)
-    agent = AgentPolicy(folder, cfg["algo"], cfg.get("constraint", "none"))
-    episodes = evaluate_one(cfg["env"], cfg["shield"], lambda env: agent, seeds, residual=bool(cfg.get("residual")),
-                            residual_scale=cfg.get("residual_scale", 1.0))
+    agent = AgentPolicy(folder, cfg.algo, cfg.constraint)
+    episodes = evaluate_one(cfg.env, cfg.shield, lambda env: agent, seeds, residual=bool(cfg.residual),
+                            residual_scale=cfg.residual_scale)
     folder.write_evaluation_cache({"key": key, "episodes": episodes}, default=json_default)
     return episodes
