@@ -40,22 +40,26 @@ def test_lagrange_multiplier_and_its_adam_state_survive_save_and_load(tmp_path):
     assert loaded.multiplier.update(0.2) == pytest.approx(model.multiplier.update(0.2), abs=1e-7)
 
 
+def _costly_env():
+    """One Modular-v0 env whose 32-step episodes go on through violations, with the episode safety sums and
+    the Monitor of training (train.vec_transforms)."""
+    from gymnasium.vector import AutoresetMode, SyncVectorEnv
+
+    from train.core import EnvFactory
+    from train.vec_env import TrainingVecEnv
+    from train.vec_transforms import EpisodeMonitor, EpisodeSafety
+
+    kwargs = {"terminate_on_violation": False, "max_episode_steps": 32}
+    vector = SyncVectorEnv([EnvFactory([], "dualarm/Modular-v0", kwargs)], autoreset_mode=AutoresetMode.DISABLED)
+    return TrainingVecEnv(vector, [EpisodeSafety(1), EpisodeMonitor(1)])
+
+
 def test_ppo_lagrangian_combines_advantages_with_the_multiplier():
     """On a rollout whose episodes cost more than the limit, lambda rises and the policy's advantage is
     (A_r - lambda A_c) / (1 + lambda), A_r standardized and A_c (from the cost critic) centred."""
-    import gymnasium as gym
-    from stable_baselines3.common.vec_env import DummyVecEnv
-
-    from train.core import EpisodeSafety
     from train.lagrangian import PPOLagrangian
 
-    def make():
-        from stable_baselines3.common.monitor import Monitor
-
-        env = gym.make("dualarm/Modular-v0", terminate_on_violation=False, max_episode_steps=32)
-        return Monitor(EpisodeSafety(env))
-
-    model = PPOLagrangian("MlpPolicy", DummyVecEnv([make]), cost_limit=0.0, lambda_lr=0.5, lambda_init=0.0,
+    model = PPOLagrangian("MlpPolicy", _costly_env(), cost_limit=0.0, lambda_lr=0.5, lambda_init=0.0,
                           n_steps=64, batch_size=64, n_epochs=1, seed=0)
     captured = {}
     original = type(model).__mro__[1].train  # PPO.train: see the advantages it is given
@@ -84,18 +88,9 @@ def test_ppo_lagrangian_combines_advantages_with_the_multiplier():
 
 
 def test_sac_lagrangian_learns_a_cost_critic_and_raises_lambda():
-    import gymnasium as gym
-    from stable_baselines3.common.monitor import Monitor
-    from stable_baselines3.common.vec_env import DummyVecEnv
-
-    from train.core import EpisodeSafety
     from train.lagrangian import SACLagrangian
 
-    def make():
-        env = gym.make("dualarm/Modular-v0", terminate_on_violation=False, max_episode_steps=32)
-        return Monitor(EpisodeSafety(env))
-
-    model = SACLagrangian("MlpPolicy", DummyVecEnv([make]), cost_limit=0.0, lambda_lr=0.5, lambda_init=0.0,
+    model = SACLagrangian("MlpPolicy", _costly_env(), cost_limit=0.0, lambda_lr=0.5, lambda_init=0.0,
                           learning_starts=64, buffer_size=1000, batch_size=32, train_freq=8, gradient_steps=2,
                           cost_net_arch=(32,), policy_kwargs={"net_arch": [32]}, seed=0)
     before = [p.detach().clone() for p in model.cost_critic.parameters()]

@@ -90,35 +90,46 @@ def test_a_shield_alias_is_its_solvers_method():
     assert not Method().shielded
 
 
+def _one_env(transforms, residual_scale=None, **env_kwargs):
+    """A TrainingVecEnv of one Modular-v0 env (a SyncVectorEnv) with ``transforms``."""
+    from gymnasium.vector import AutoresetMode, SyncVectorEnv
+
+    from train.core import EnvFactory
+    from train.vec_env import TrainingVecEnv
+    from train.vec_transforms import Residual
+
+    vector = SyncVectorEnv([EnvFactory([], "dualarm/Modular-v0", env_kwargs)], autoreset_mode=AutoresetMode.DISABLED)
+    residual = None if residual_scale is None else Residual(vector, residual_scale)
+    return TrainingVecEnv(vector, transforms, residual)
+
+
 def test_penalty_changes_the_reward_by_exactly_cost_weight_times_cost():
     import gymnasium as gym
 
-    from train.methods import CostPenalty
+    from train.vec_transforms import CostPenalty
 
     plain = gym.make("dualarm/Modular-v0", task="tracking", terminate_on_violation=False)
-    shaped = CostPenalty(gym.make("dualarm/Modular-v0", task="tracking", terminate_on_violation=False), 2.5)
+    shaped = _one_env([CostPenalty(2.5)], task="tracking", terminate_on_violation=False)
     plain.reset(seed=0)
-    shaped.reset(seed=0)
+    shaped.seed(0)
+    shaped.reset()
     action = np.zeros(plain.action_space.shape)
     action[3] = 1.0  # arm 1's last joint into its limit: costs come
     costly = 0
     for _ in range(40):
         _, r0, *_, info0 = plain.step(action)
-        _, r1, *_, info1 = shaped.step(action)
-        assert r1 == pytest.approx(r0 - 2.5 * info0["cost"], abs=1e-12) and info1["task_reward"] == r0
+        _, r1, _, (info1,) = shaped.step(action[None].astype(np.float32))
+        expected = np.float32(r0 - 2.5 * info0["cost"])
+        assert r1[0] == expected and info1["task_reward"] == r0
         costly += info0["cost"] > 0
     assert costly > 5
     with pytest.raises(ValueError, match="cost_weight"):
-        CostPenalty(plain, -1.0)
+        CostPenalty(-1.0)
 
 
-def _wrapper_names(venv) -> list[str]:
-    """The gym wrappers around a vec env's first env, outermost first."""
-    env, found = venv.envs[0], []
-    while hasattr(env, "env"):
-        found.append(type(env).__name__)
-        env = env.env
-    return found
+def _transform_names(venv) -> list[str]:
+    """The training transforms of a vec env (in VecNormalize or not), in the order they apply."""
+    return [type(t).__name__ for t in getattr(venv, "venv", venv).transforms]
 
 
 def test_action_penalty_charges_the_policys_own_action_in_training_only():
@@ -127,61 +138,67 @@ def test_action_penalty_charges_the_policys_own_action_in_training_only():
     import gymnasium as gym
 
     from train.core import _vec_env
-    from train.methods import ActionPenalty, ResidualOnExpert, method_tag
+    from train.methods import ResidualOnExpert, method_tag
     from train.resolved import resolve
+    from train.vec_transforms import ActionPenalty
 
     plain = ResidualOnExpert(gym.make("dualarm/Modular-v0"), scale=0.1)
-    charged = ActionPenalty(ResidualOnExpert(gym.make("dualarm/Modular-v0"), scale=0.1), 0.5)
+    charged = _one_env([ActionPenalty(0.5)], residual_scale=0.1)
     plain.reset(seed=5)
-    charged.reset(seed=5)
+    charged.seed(5)
+    charged.reset()
     action = np.linspace(-0.8, 0.6, plain.action_space.shape[0]).astype(np.float32)
     for _ in range(5):
         _, r0, *_ = plain.step(action)
-        _, r1, *_, info = charged.step(action)
-        assert r1 == pytest.approx(r0 - 0.5 * np.mean(action.astype(float) ** 2), abs=1e-7)
+        _, r1, _, (info,) = charged.step(action[None])
+        assert r1[0] == np.float32(r0 - 0.5 * float(np.mean(np.square(action))))
         assert info["task_reward"] == r0
     with pytest.raises(ValueError, match="action_penalty"):
-        ActionPenalty(plain, -0.1)
+        ActionPenalty(-0.1)
 
     cfg = resolve({"algo": "ppo", "shield": "rnn", "residual": True, "residual_scale": 0.1,
                    "action_penalty": 0.1})
-    assert "ActionPenalty" in _wrapper_names(_vec_env(cfg, 1, training=True))
-    assert "ActionPenalty" not in _wrapper_names(_vec_env(cfg, 1, training=False))
+    assert "ActionPenalty" in _transform_names(_vec_env(cfg, 1, training=True))
+    assert "ActionPenalty" not in _transform_names(_vec_env(cfg, 1, training=False))
     unpenalised = cfg.replace(action_penalty=0.0)
     assert method_tag(cfg) != method_tag(unpenalised) and Method.of(cfg).label != Method.of(unpenalised).label
 
 
 def test_end_on_divergence_ends_training_episodes_far_off_target_only():
-    """A policy that drives the hands away: the wrapped env ends the episode at the first step whose summed
-    error exceeds the bound (reason "tracking", no cost), the plain env runs on; only training envs wrap."""
+    """A policy that drives the hands away: the transformed env ends the episode at the first step whose
+    summed error exceeds the bound (reason "tracking", no cost), the plain env runs on; only training envs
+    have it."""
     import gymnasium as gym
 
     from train.core import _vec_env
-    from train.methods import EndOnDivergence, method_tag
+    from train.methods import method_tag
     from train.resolved import resolve
+    from train.vec_transforms import EndOnDivergence
 
     plain = gym.make("dualarm/Modular-v0", shield="rnn")
-    ended = EndOnDivergence(gym.make("dualarm/Modular-v0", shield="rnn"), 0.15)
+    ended = _one_env([EndOnDivergence(0.15)], shield="rnn")
     plain.reset(seed=1)
-    ended.reset(seed=1)
-    action = np.full(plain.action_space.shape, 0.6)
+    ended.seed(1)
+    ended.reset()
+    action = np.full(plain.action_space.shape, 0.6, dtype=np.float32)
     for step in range(250):
         _, r0, term0, _, info0 = plain.step(action)
-        _, r1, term1, _, info1 = ended.step(action)
-        assert r1 == r0 and not term0
+        _, r1, done, (info1,) = ended.step(action[None])
+        assert r1[0] == np.float32(r0) and not term0
         if np.sum(info0["tracking_error"]) > 0.15:
-            assert term1 and info1["termination_reason"] == "tracking" and info1["cost"] == 0.0
+            assert done[0] and info1["termination_reason"] == "tracking" and info1["cost"] == 0.0
+            assert not info1["TimeLimit.truncated"] and "terminal_observation" in info1
             break
-        assert not term1
+        assert not done[0]
     else:
         raise AssertionError("the hands never left their targets by 0.15 m")
     assert step > 0
     with pytest.raises(ValueError, match="max_tracking_error"):
-        EndOnDivergence(plain, 0.0)
+        EndOnDivergence(0.0)
 
     cfg = resolve({"algo": "ppo", "shield": "rnn", "max_tracking_error": 0.3})
-    assert "EndOnDivergence" in _wrapper_names(_vec_env(cfg, 1, training=True))
-    assert "EndOnDivergence" not in _wrapper_names(_vec_env(cfg, 1, training=False))
+    assert "EndOnDivergence" in _transform_names(_vec_env(cfg, 1, training=True))
+    assert "EndOnDivergence" not in _transform_names(_vec_env(cfg, 1, training=False))
     assert method_tag(cfg) == "rnn-end0.3" and Method.of(cfg).label != cfg.replace(max_tracking_error=None).method.label
 
 

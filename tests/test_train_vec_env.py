@@ -1,4 +1,5 @@
-"""train/vec_env.py: SB3 on the batched vector env gives the transitions of SB3 on a DummyVecEnv of envs."""
+"""train/vec_env.py: SB3 on the batched vector env gives the transitions of SB3 on a SyncVectorEnv of single
+envs (``--vec-env dummy``), the same training transforms on both."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ from stable_baselines3 import PPO, SAC
 from dualarm_env.vector import make_vector_env
 from train.core import run
 from train.run_folder import RunFolder
-from train.vec_env import BatchedVecEnv, sub_info
+from train.vec_env import TrainingVecEnv, sub_info
 
 
 def _train_both(tmp_path, **config):
@@ -65,5 +66,5 @@ def test_sub_info_gives_a_single_envs_types():
 def test_the_adapter_needs_autoreset_disabled():
     vec = make_vector_env(2, robot="modular")
     with pytest.raises(ValueError, match="DISABLED"):
-        BatchedVecEnv(vec, lambda env, rank: env)
+        TrainingVecEnv(vec)
     vec.close()

@@ -207,23 +207,21 @@ def test_recorded_command_with_imports_parses_back_to_the_same_config(tmp_path, 
     assert again == cfg
 
 
-def test_subprocess_env_workers_import_the_modules_first(monkeypatch, forget):
-    """A SubprocVecEnv worker is a fresh process: the env functions of a run's vec env import the run's
-    modules before gym.make (here the run's own vec env, built with SubprocVecEnv in place of DummyVecEnv)."""
-    from functools import partial
+def test_subprocess_env_workers_import_the_modules_first(forget):
+    """An AsyncVectorEnv worker is a fresh process: a run's env function (``EnvFactory``, what its vec env
+    is made of) imports the run's modules before gym.make."""
+    from gymnasium.vector import AsyncVectorEnv
 
-    from stable_baselines3.common import vec_env
-
-    from train.core import _vec_env
+    from train.core import EnvFactory
     from train.resolved import resolve
 
     cfg = resolve({"imports": ["examples.dual_iiwa"], "env": "dualarm/DualIiwa-v0", "shield": "rnn",
                    "vec_env": "dummy"})
-    monkeypatch.setattr(vec_env, "DummyVecEnv", partial(vec_env.SubprocVecEnv, start_method="spawn"))
-    venv = _vec_env(cfg, 1)
+    venv = AsyncVectorEnv([EnvFactory(cfg.imports, cfg.env, {"shield": cfg.shield, **cfg.env_kwargs})],
+                          context="spawn")
     try:
-        assert isinstance(venv, vec_env.SubprocVecEnv)
-        assert venv.reset().shape[0] == 1
+        obs, _ = venv.reset(seed=0)
+        assert obs.shape[0] == 1
         assert venv.get_attr("spec")[0].id == "dualarm/DualIiwa-v0"
     finally:
         venv.close()

@@ -7,12 +7,12 @@
 """
 
 from train.config import ALGOS, DEFAULTS, TrainConfig, load_hyperparams
-from train.core import make_env, resolve_config, run, run_dir_of
+from train.core import make_vec_env, resolve_config, run, run_dir_of
 from train.methods import Method
 from train.resolved import ResolvedConfig
 from train.run_folder import RunFolder
 
-__all__ = ["ALGOS", "DEFAULTS", "SHIELDS", "Method", "ResolvedConfig", "RunFolder", "TrainConfig", "load_hyperparams", "make_env",
+__all__ = ["ALGOS", "DEFAULTS", "SHIELDS", "Method", "ResolvedConfig", "RunFolder", "TrainConfig", "load_hyperparams", "make_vec_env",
            "resolve_config", "run", "run_dir_of"]
 
 

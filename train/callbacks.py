@@ -39,11 +39,11 @@ class SafetyCallback(BaseCallback):
 
     @property
     def collisions(self) -> int:
-        return self.counts["collisions"]
+        return self.counts[COUNT_NAMES["collision"]]
 
     @property
     def limits(self) -> int:
-        return self.counts["joint_limit_violations"]
+        return self.counts[COUNT_NAMES["joint_limit"]]
 
     def _row(self):
         return (self.num_timesteps, self.episodes, *self.counts.values(), self.interventions)

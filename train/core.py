@@ -9,8 +9,10 @@
         checkpoints/                            last checkpoint (+ replay buffer for SAC, progress record) for ``resume``
         tb/                                     TensorBoard logs (incl. safety/*)
 
-``train.run_folder.RunFolder`` owns this layout and reads and writes its files. No global state beyond ``torch.set_num_threads``: the same function runs under a CLI, a process pool or
-a sweep.
+``train.run_folder.RunFolder`` owns this layout and reads and writes its files. ``run`` is four stages:
+``prepare`` (resolve the config, ready the folder), ``build_or_resume`` (envs, model, BC), ``learn`` and
+``finish`` (save, evaluate, results). No global state beyond ``torch.set_num_threads``: the same function
+runs under a CLI, a process pool or a sweep.
 """
 
 from __future__ import annotations
@@ -26,7 +28,6 @@ import yaml
 
 import dualarm_env  # noqa: F401  (importing it registers the env ids)
 from dualarm_env.plugins import import_robot_modules
-from dualarm_env.safety import COUNT_NAMES, KINDS
 from train.config import (  # noqa: F401  (ALGOS, HYPERPARAMS_DIR, PRETRAIN, load_hyperparams: importable here too)
     ALGOS,
     HYPERPARAMS_DIR,
@@ -36,27 +37,24 @@ from train.config import (  # noqa: F401  (ALGOS, HYPERPARAMS_DIR, PRETRAIN, loa
     load_hyperparams,
     shield_choices,
 )
-from train.methods import ActionPenalty, CostPenalty, EndOnDivergence, algo_class, policy_env
+from train.methods import algo_class
 from train.resolved import ResolvedConfig, resolve, training_split
 from train.run_folder import RunFolder
+from train.vec_transforms import (  # noqa: F401  (EPISODE_SUMS: importable from here too)
+    EPISODE_SUMS,
+    MONITOR_KEYS,
+    ActionPenalty,
+    CostPenalty,
+    EndOnDivergence,
+    EpisodeMonitor,
+    EpisodeSafety,
+)
 
 
 def __getattr__(name):
     if name == "SHIELDS":  # read at use: a solver registered after import (an --import module's) is a shield
         return shield_choices()
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-# step info key -> per-episode sum written to the final info (and the Monitor CSV)
-EPISODE_SUMS = {
-    "cost": "ep_cost",
-    **{f"cost_{kind}": f"ep_{COUNT_NAMES[kind]}" for kind in KINDS},  # every violation kind (safety.KINDS)
-    "shield_correction": "ep_shield_correction",
-    "shield_active": "ep_shield_interventions",
-}
-MONITOR_KEYS = ("cost", *(f"cost_{kind}" for kind in KINDS), "shield_correction", "termination_reason",
-                *EPISODE_SUMS.values())
-
 
 
 def resolve_config(config: dict | TrainConfig) -> dict:
@@ -68,108 +66,73 @@ def run_dir_of(cfg) -> Path:
     """The run folder's path, ``RunFolder.of(cfg).path``."""
     return RunFolder.of(cfg).path
 
+
 # ------------------------------------------------------------------------------------------------------
-class EpisodeSafety(gym.Wrapper):
-    """Sums per-step safety signals over an episode into the final info (``EPISODE_SUMS``).
-
-    Monitor only copies info keys at the episode's last step; these sums make the whole episode visible.
-    Missing shield keys (unshielded env) count as 0 so every env logs the same columns.
-    """
-
-    def reset(self, **kwargs):
-        self._sums = dict.fromkeys(EPISODE_SUMS, 0.0)
-        return self.env.reset(**kwargs)
-
-    def step(self, action):
-        obs, reward, terminated, truncated, info = self.env.step(action)
-        info = {"shield_correction": 0.0, "shield_active": False, **info}
-        for key in EPISODE_SUMS:
-            self._sums[key] += float(info.get(key, 0.0))
-        if terminated or truncated:
-            info.update({EPISODE_SUMS[key]: value for key, value in self._sums.items()})
-        return obs, reward, terminated, truncated, info
-
-
-def make_env(env_id: str, shield: str, monitor_file: str | None = None, residual: bool = False,
-             cost_weight: float | None = None, residual_scale: float = 1.0, action_penalty: float = 0.0,
-             max_tracking_error: float | None = None, **env_kwargs):
-    """The policy's env (``methods.policy_env``) in its training wrappers (``training_wrappers``)."""
-    env = policy_env(env_id, shield, residual, residual_scale, **env_kwargs)
-    return training_wrappers(env, monitor_file, cost_weight, action_penalty, max_tracking_error)
-
-
-def training_wrappers(env, monitor_file: str | None = None, cost_weight: float | None = None,
-                      action_penalty: float = 0.0, max_tracking_error: float | None = None):
-    """env -> ActionPenalty (when ``action_penalty``) -> EndOnDivergence (when ``max_tracking_error``) ->
-    CostPenalty (with ``cost_weight``) -> EpisodeSafety -> Monitor (CSV with the cost columns when a file is
-    given): the same for a single env and for a sub-env of the batched one (train/vec_env.py)."""
-    from stable_baselines3.common.monitor import Monitor
-
-    if action_penalty:
-        env = ActionPenalty(env, action_penalty)
-    if max_tracking_error is not None:
-        env = EndOnDivergence(env, max_tracking_error)
-    if cost_weight is not None:
-        env = CostPenalty(env, cost_weight)
-    append = monitor_file is not None and Path(monitor_file + ".monitor.csv").exists()  # a resumed run
-    return Monitor(EpisodeSafety(env), filename=monitor_file, info_keywords=MONITOR_KEYS,
-                   override_existing=not append)
-
-
 class EnvFactory:
-    """``make_env(*args, **kwargs)`` after importing ``imports``: the env function of a vec env, whose
-    worker may be a fresh process (SubprocVecEnv) that has not imported the modules registering the robot."""
+    """``gym.make(env_id, **kwargs)`` after importing ``imports``: a vector env's env function, whose worker
+    may be a fresh process (an AsyncVectorEnv's) that has not imported the modules registering the robot."""
 
-    def __init__(self, imports, args, kwargs):
-        self.imports, self.args, self.kwargs = list(imports), tuple(args), dict(kwargs)
+    def __init__(self, imports, env_id: str, kwargs):
+        self.imports, self.env_id, self.kwargs = list(imports), env_id, dict(kwargs)
 
     def __call__(self):
         import_robot_modules(self.imports)
-        return make_env(*self.args, **self.kwargs)
+        return gym.make(self.env_id, **self.kwargs)
+
+
+def training_transforms(n_envs: int, monitor_files=None, cost_weight: float | None = None,
+                        action_penalty: float = 0.0, max_tracking_error: float | None = None,
+                        env_id: str | None = None) -> list:
+    """ActionPenalty (when ``action_penalty``) -> EndOnDivergence (when ``max_tracking_error``) ->
+    CostPenalty (with ``cost_weight``) -> EpisodeSafety -> EpisodeMonitor (a CSV per sub-env when
+    ``monitor_files`` are given), applied in this order to each vector step (``train.vec_transforms``)."""
+    transforms = []
+    if action_penalty:
+        transforms.append(ActionPenalty(action_penalty))
+    if max_tracking_error is not None:
+        transforms.append(EndOnDivergence(max_tracking_error))
+    if cost_weight is not None:
+        transforms.append(CostPenalty(cost_weight))
+    return [*transforms, EpisodeSafety(n_envs), EpisodeMonitor(n_envs, monitor_files, MONITOR_KEYS, env_id)]
+
+
+def make_vec_env(cfg: ResolvedConfig, n_envs: int, monitor_files=None, training: bool = True):
+    """The run's envs as SB3's VecEnv (``train.vec_env.TrainingVecEnv``): the batched vector env
+    (``--vec-env batched``) or a SyncVectorEnv of single envs (``dummy``), with the residual on the planner
+    if the method has it and, in training, its transforms. Evaluation (EvalCallback's, during training)
+    steps the standard env, as every method's, on training tasks, its episodes to their end."""
+    from gymnasium.vector import AutoresetMode, SyncVectorEnv
+
+    from train.vec_env import TrainingVecEnv
+    from train.vec_transforms import Residual
+
+    env_kwargs = cfg.env_kwargs if training else {"task_split": "train"}
+    shield = None if cfg.shield == "none" else cfg.shield
+    if cfg.vec_env == "batched":
+        vector = gym.make_vec(cfg.env, num_envs=n_envs, vectorization_mode="vector_entry_point",
+                              autoreset_mode=AutoresetMode.DISABLED, shield=shield, **env_kwargs)
+    else:
+        vector = SyncVectorEnv([EnvFactory(cfg.imports, cfg.env, {"shield": shield, **env_kwargs})
+                                for _ in range(n_envs)], autoreset_mode=AutoresetMode.DISABLED)
+    transforms = training_transforms(
+        n_envs, monitor_files, cost_weight=cfg.cost_weight if training and cfg.constraint == "penalty" else None,
+        action_penalty=cfg.action_penalty if training else 0.0,  # evaluation scores the task's reward
+        max_tracking_error=cfg.max_tracking_error if training else None, env_id=cfg.env)
+    residual = Residual(vector, cfg.residual_scale) if cfg.residual else None
+    return TrainingVecEnv(vector, transforms, residual)
 
 
 def _vec_env(cfg: ResolvedConfig, n_envs, folder: RunFolder | None = None, normalize=False, training=True):
-    """``normalize``: False, True (observations only) or VecNormalize kwargs (the zoo's dict form)."""
-    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+    """``make_vec_env`` with the folder's Monitor CSVs, in VecNormalize when ``normalize``: False, True
+    (observations only) or VecNormalize kwargs (the zoo's dict form)."""
+    from stable_baselines3.common.vec_env import VecNormalize
 
-    # evaluation (EvalCallback's, during training): the standard env, as every method's, on training tasks
-    env_kwargs = cfg.env_kwargs if training else {"task_split": "train"}
-    weight = cfg.cost_weight if training and cfg.constraint == "penalty" else None
-    action_penalty = cfg.action_penalty if training else 0.0  # evaluation scores the task's reward
-    max_error = cfg.max_tracking_error if training else None  # and its episodes run to the end
-
-    def monitor_file(rank):
-        return None if folder is None else folder.monitor_file(rank)
-
-    if cfg.vec_env == "batched":
-        venv = _batched_vec_env(cfg, n_envs, env_kwargs, monitor_file, weight, action_penalty, max_error)
-    else:
-        venv = DummyVecEnv([EnvFactory(cfg.imports, (cfg.env, cfg.shield, monitor_file(i), cfg.residual,
-                                                     weight, cfg.residual_scale, action_penalty, max_error),
-                                       env_kwargs) for i in range(n_envs)])
+    files = None if folder is None else [folder.monitor_file(rank) for rank in range(n_envs)]
+    venv = make_vec_env(cfg, n_envs, files, training=training)
     if normalize:
         options = {"norm_obs": True, "norm_reward": False, **(normalize if isinstance(normalize, dict) else {})}
         venv = VecNormalize(venv, training=training, **options)
     return venv
-
-
-def _batched_vec_env(cfg, n_envs, env_kwargs, monitor_file, weight, action_penalty, max_error):
-    """The batched vector env (dualarm_env/vector.py) behind SB3's VecEnv interface (train/vec_env.py), each
-    sub-env in the same training wrappers as a DummyVecEnv's env."""
-    from gymnasium.vector import AutoresetMode
-
-    from train.vec_env import BatchedVecEnv
-
-    shield = None if cfg.shield == "none" else cfg.shield
-    vector = gym.make_vec(cfg.env, num_envs=n_envs, vectorization_mode="vector_entry_point",
-                          autoreset_mode=AutoresetMode.DISABLED, shield=shield, **env_kwargs)
-
-    def wrap(env, rank):
-        return training_wrappers(env, monitor_file(rank), weight, action_penalty, max_error)
-
-    residual = {"scale": cfg.residual_scale} if cfg.residual else None
-    return BatchedVecEnv(vector, wrap, residual)
-
 
 
 # ------------------------------------------------------------------------------------------------------

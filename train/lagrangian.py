@@ -13,7 +13,7 @@ starved the reward's signal before anything was learnt); the policy is updated b
 on the combined advantage (A_r - lambda A_c) / (1 + lambda), with A_r standardized and A_c centred over
 the rollout as OmniSafe does (so lambda weighs the cost in its own units). Episodes cut by the time limit are treated
 as ending there for the costs (no bootstrap). Costs come from ``info["cost"]`` and episode costs from
-``info["ep_cost"]`` (train.core.EpisodeSafety); train it with ``terminate_on_violation=False``.
+``info["ep_cost"]`` (train.vec_transforms.EpisodeSafety); train it with ``terminate_on_violation=False``.
 """
 
 from __future__ import annotations

@@ -1,18 +1,21 @@
-"""The training methods beside the shield: cost shaping and residual RL on the planner, as wrappers, and
-the env a policy acts in (the same for training and evaluation).
+"""The training methods beside the shield: cost shaping and residual RL on the planner, and the env a
+policy acts in (the same for training and evaluation).
 
-- ``CostPenalty(env, cost_weight)``: reward - cost_weight * cost, the cost-shaping baseline of the safe-RL
-  libraries (OmniSafe, FSRL); it trains with ``terminate_on_violation=False`` so costs, not endings, teach.
+- cost penalty: reward - cost_weight * cost, the cost-shaping baseline of the safe-RL libraries (OmniSafe,
+  FSRL); it trains with ``terminate_on_violation=False`` so costs, not endings, teach.
 - ``ResidualOnExpert(env)``: the policy's action is added to the RNN planner's (then clipped and, if the
-  env is shielded, filtered): residual RL; a policy that outputs 0 is the planner.
-- ``ActionPenalty(env, weight)``: reward - weight * mean(a^2) of the policy's own action, in training only:
-  with the residual it pulls the correction to exactly zero where the planner needs none (residual policy
+  env is shielded, filtered): residual RL; a policy that outputs 0 is the planner (``residual_action``:
+  the rule, which the training envs apply to all sub-envs at once).
+- action penalty: reward - weight * mean(a^2) of the policy's own action, in training only: with the
+  residual it pulls the correction to exactly zero where the planner needs none (residual policy
   learning's action regularisation); evaluation scores the task's reward alone.
-- ``EndOnDivergence(env, max_error)``: in training only, the episode ends (terminated) once the summed
-  tracking error exceeds ``max_error`` m: the early termination of motion-tracking RL, so that a policy
-  far off its targets, where the saturating reward is flat, loses its survival bonus instead of drifting
-  (a shield removes the violations that would otherwise end such episodes).
+- early termination (``max_tracking_error``): in training only, the episode ends (terminated) once the
+  summed tracking error exceeds it: the early termination of motion-tracking RL, so that a policy far off
+  its targets, where the saturating reward is flat, loses its survival bonus instead of drifting (a shield
+  removes the violations that would otherwise end such episodes).
 - ``lagrangian``: PPO-Lagrangian (train/lagrangian.py), a cost critic and a multiplier toward a cost limit.
+
+The penalties and the early termination act on the arrays of a vector step (``train.vec_transforms``).
 """
 
 from __future__ import annotations
@@ -28,46 +31,9 @@ from dualarm_env.validation import real
 CONSTRAINTS = ("none", "penalty", "lagrangian")  # how costs enter training (the shield is a separate choice)
 
 
-class CostPenalty(gym.Wrapper):
-    """``reward - cost_weight * info["cost"]``; the task's own reward stays in ``info["task_reward"]``."""
-
-    def __init__(self, env: gym.Env, cost_weight: float = 1.0):
-        super().__init__(env)
-        self.cost_weight = real("cost_weight", cost_weight, 0.0, low_open=False)
-
-    def step(self, action):
-        obs, reward, terminated, truncated, info = self.env.step(action)
-        info["task_reward"] = reward
-        return obs, reward - self.cost_weight * float(info["cost"]), terminated, truncated, info
-
-
-class ActionPenalty(gym.Wrapper):
-    """``reward - weight * mean(action^2)`` on the action the policy gave (outside ``ResidualOnExpert``: the
-    correction, not the planner's part); the task's own reward stays in ``info["task_reward"]``."""
-
-    def __init__(self, env: gym.Env, weight: float):
-        super().__init__(env)
-        self.weight = real("action_penalty", weight, 0.0, low_open=False)
-
-    def step(self, action):
-        obs, reward, terminated, truncated, info = self.env.step(action)
-        info.setdefault("task_reward", reward)
-        return obs, reward - self.weight * float(np.mean(np.square(action))), terminated, truncated, info
-
-
-class EndOnDivergence(gym.Wrapper):
-    """``terminated`` once sum(info["tracking_error"]) > ``max_error`` (m), with
-    ``info["termination_reason"] = "tracking"``; not a violation (costs and violation counts untouched)."""
-
-    def __init__(self, env: gym.Env, max_error: float):
-        super().__init__(env)
-        self.max_error = real("max_tracking_error", max_error, 0.0)
-
-    def step(self, action):
-        obs, reward, terminated, truncated, info = self.env.step(action)
-        if not terminated and float(np.sum(info["tracking_error"])) > self.max_error:
-            terminated, info = True, {**info, "termination_reason": "tracking"}
-        return obs, reward, terminated, truncated, info
+def residual_action(expert, action, scale: float) -> np.ndarray:
+    """``clip(expert + scale * action, -1, 1)`` (float32): the residual's action, of one env or a batch."""
+    return np.clip(expert + scale * np.asarray(action, dtype=np.float32), -1.0, 1.0)
 
 
 class ResidualOnExpert(gym.Wrapper):
@@ -91,7 +57,7 @@ class ResidualOnExpert(gym.Wrapper):
 
     def step(self, action):
         expert, _ = self.expert.predict(self._obs)
-        combined = np.clip(expert + self.scale * np.asarray(action, dtype=np.float32), -1.0, 1.0)
+        combined = residual_action(expert, action, self.scale)
         self._obs, reward, terminated, truncated, info = self.env.step(combined)
         info["action_expert"] = expert
         return self._obs, reward, terminated, truncated, info

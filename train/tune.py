@@ -231,6 +231,7 @@ def objective(trial, spec: dict, study: str, env: str, method: dict, threads: in
     import optuna
 
     from dualarm_env.records import provenance
+    from dualarm_env.safety import COUNT_NAMES, KINDS
     from train.sweep import run_trial
 
     space = {**spec["space"], **method.get("space", {})}
@@ -248,9 +249,7 @@ def objective(trial, spec: dict, study: str, env: str, method: dict, threads: in
         trial.set_user_attr("seed_scores", [r["final_eval_return"] for r in results])
         trial.set_user_attr("steps", sum(r["timesteps"] for r in results))
         trial.set_user_attr("wall_time", round(sum(r["wall_time"] for r in results), 1))
-        trial.set_user_attr("violations", sum(r.get("train_collisions", 0) + r.get("train_joint_limit_violations", 0)
-                                              + r.get("train_body_collisions", 0) + r.get("train_obstacle_collisions", 0)
-                                              for r in results))
+        trial.set_user_attr("violations", sum(r.get(f"train_{COUNT_NAMES[kind]}", 0) for r in results for kind in KINDS))
         trial.report(score, chunk)
         if chunk < chunks and trial.should_prune():
             _drop_checkpoints(folder)

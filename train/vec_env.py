@@ -1,133 +1,147 @@
-"""SB3's VecEnv over a Gymnasium vector env of DualArmEnvs (the batched, compiled one of dualarm_env.vector).
+"""SB3's VecEnv over a Gymnasium vector env of DualArmEnvs, with the training transforms on its arrays.
 
-``BatchedVecEnv(vector_env, wrap)`` steps all sub-envs in one call (dualarm_env/vector.py) and gives SB3
-what its DummyVecEnv of single envs gives: each sub-env's training wrappers (Monitor with its CSV,
-EpisodeSafety, CostPenalty, ...; ``wrap(env, rank)``) run unchanged on a ``SubEnvResult``, a stand-in env
-that returns that sub-env's part of the vector step; SB3's conventions follow (a done sub-env resets in
-the same step, ``infos[i]["terminal_observation"]``, ``"TimeLimit.truncated"``; rewards float32). The
-vector env runs with autoreset disabled, so an episode a wrapper ends (``EndOnDivergence``) resets too.
-With ``residual``, one ``ExpertPolicy`` plans for every sub-env and the policy's action adds to it
-(``ResidualOnExpert``'s rule, its ``info["action_expert"]``). For the same seeds and actions the
-observations, rewards, dones and infos equal those of the DummyVecEnv path (tests/test_train_vec_env.py).
+``TrainingVecEnv(vector_env, transforms, residual)`` steps every sub-env in one call of ``vector_env`` (the
+batched, compiled one of dualarm_env.vector, or a ``SyncVectorEnv`` of single envs for ``--vec-env dummy``,
+both made with autoreset disabled) and applies the training transforms of ``train/vec_transforms.py``
+(action penalty, early termination, cost penalty, episode safety sums, the Monitor and its CSVs) to the
+step's arrays: no per-sub-env Python wrapper, no stand-in env. With ``residual``, one ``ExpertPolicy`` plans
+for every sub-env and the policy's action adds to it (``methods.residual_action``, ``ResidualOnExpert``'s
+rule). SB3's conventions follow (a done sub-env resets in the same step, ``infos[i]["terminal_observation"]``,
+``"TimeLimit.truncated"``; rewards float32); each ``infos[i]`` is a ``SubInfo``, sub-env i's view of the
+step's info arrays in a single env's types, read when a key is read.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from copy import deepcopy
+from collections.abc import MutableMapping
 
-import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
+from train.vec_transforms import Residual, VectorStep
 
-class SubEnvResult(gym.Env):
-    """One sub-env as its wrappers see it: ``reset`` and ``step`` return what the vector env gave it; the
-    planning interface (``robot``, ``control_dt``, ``observation_layout``) is the vector env's."""
 
-    def __init__(self, vector_env, index: int):
-        self.index = index
-        self.observation_space, self.action_space = vector_env.single_observation_space, vector_env.single_action_space
-        self.render_mode = None
-        template = getattr(vector_env, "template", None) or vector_env.envs[0].unwrapped
-        self.robot, self.control_dt = template.robot, template.control_dt
-        self.observation_layout = template.observation_layout
-        self.reset_result = self.step_result = None
+class SubInfo(MutableMapping):
+    """Sub-env ``i``'s info out of a vector env's (one dict of arrays with ``"_key"`` masks), in a single
+    env's types (Python numbers, a copy for an array entry, nested dicts), each key converted when first
+    read; what is set on it stays on it."""
 
-    def reset(self, *, seed=None, options=None):
-        return self.reset_result
+    __slots__ = ("_gone", "_i", "_info", "_own")
 
-    def step(self, action):
-        return self.step_result
+    def __init__(self, info: dict, i: int):
+        self._info, self._i, self._own, self._gone = info, i, {}, set()
+
+    def _has(self, key) -> bool:
+        if key in self._gone or not isinstance(key, str) or key.startswith("_") or key not in self._info:
+            return False
+        mask = self._info.get(f"_{key}")
+        return mask is None or bool(mask[self._i])
+
+    def __getitem__(self, key):
+        if key in self._own:
+            return self._own[key]
+        if not self._has(key):
+            raise KeyError(key)
+        value = self._info[key]
+        if isinstance(value, dict):
+            item = sub_info(value, self._i)
+        else:
+            item = value[self._i]
+            item = item.item() if isinstance(item, np.generic) else np.array(item) if isinstance(item, np.ndarray) else item
+        self._own[key] = item
+        return item
+
+    def __setitem__(self, key, value):
+        self._own[key] = value
+        self._gone.discard(key)
+
+    def __delitem__(self, key):
+        if key not in self._own and not self._has(key):
+            raise KeyError(key)
+        self._own.pop(key, None)
+        self._gone.add(key)
+
+    def __iter__(self):
+        shared = [key for key in self._info if self._has(key)]
+        yield from shared
+        yield from (key for key in self._own if key not in shared)
+
+    def __len__(self) -> int:
+        return sum(1 for _ in self)
+
+    def __repr__(self) -> str:
+        return f"SubInfo({dict(self)!r})"
 
 
 def sub_info(info: dict, i: int) -> dict:
-    """Sub-env i's info out of a vector env's (one dict of arrays with ``"_key"`` masks), in a single env's
-    types (Python numbers, arrays for array entries, nested dicts)."""
-    out = {}
-    for key, value in info.items():
-        if key.startswith("_") or not info.get(f"_{key}", np.ones(i + 1, dtype=bool))[i]:
-            continue
-        if isinstance(value, dict):
-            out[key] = sub_info(value, i)
-            continue
-        item = value[i]
-        out[key] = item.item() if isinstance(item, np.generic) else item
-    return out
+    """Sub-env i's info as a plain dict (``SubInfo``'s types)."""
+    return dict(SubInfo(info, i))
 
 
-class BatchedVecEnv(VecEnv):
-    """SB3's VecEnv of the sub-envs of ``vector_env`` (a Gymnasium VectorEnv made with
-    ``autoreset_mode=DISABLED``), each with its wrappers ``wrap(SubEnvResult, rank)`` (module docstring)."""
+class TrainingVecEnv(VecEnv):
+    """SB3's VecEnv of the sub-envs of ``vector_env`` (autoreset disabled) with ``transforms`` applied in
+    order to each step (``train.vec_transforms``) and, with ``residual``, the policy's action added to the
+    expert's (module docstring)."""
 
-    def __init__(self, vector_env, wrap: Callable[[gym.Env, int], gym.Env], residual: dict | None = None):
+    def __init__(self, vector_env, transforms=(), residual: Residual | None = None):
         from gymnasium.vector import AutoresetMode
 
         if vector_env.metadata.get("autoreset_mode") != AutoresetMode.DISABLED:
             raise ValueError("vector_env must be made with autoreset_mode=AutoresetMode.DISABLED (this adapter resets "
                              "sub-envs itself)")
-        self.vector_env = vector_env
-        n = vector_env.num_envs
-        self.stand_ins = [SubEnvResult(vector_env, i) for i in range(n)]
-        self.envs = [wrap(env, i) for i, env in enumerate(self.stand_ins)]
-        super().__init__(n, self.envs[0].observation_space, self.envs[0].action_space)
-        self.expert, self.residual_scale = None, 1.0
-        if residual is not None:
-            from planners.policy import ExpertPolicy
-
-            self.expert = ExpertPolicy(self.stand_ins[0], planner=residual.get("planner", "rnn"))
-            self.residual_scale = float(residual.get("scale", 1.0))
-        self._obs = None  # the vector env's last observations (the expert reads them)
-        self._starts = np.ones(n, dtype=bool)  # sub-envs reset since the expert's last plan
+        self.vector_env, self.transforms, self.residual = vector_env, list(transforms), residual
+        super().__init__(vector_env.num_envs, vector_env.single_observation_space, vector_env.single_action_space)
         self._actions = None
 
     def reset(self):
         seeds = self._seeds if any(s is not None for s in self._seeds) else None
         obs, info = self.vector_env.reset(seed=seeds)
-        self._obs, self._starts[:] = obs, True
-        out = np.zeros((self.num_envs, *self.observation_space.shape), dtype=self.observation_space.dtype)
-        for i, env in enumerate(self.envs):
-            self.stand_ins[i].reset_result = (obs[i], sub_info(info, i))
-            out[i], self.reset_infos[i] = env.reset(seed=self._seeds[i])
+        everyone = np.ones(self.num_envs, dtype=bool)
+        self._started(obs, everyone)
+        self.reset_infos = [SubInfo(info, i) for i in range(self.num_envs)]
         self._reset_seeds()
         self._reset_options()
-        return out
+        return self._observations(obs)
+
+    def _started(self, obs, mask):
+        if self.residual is not None:
+            self.residual.reset(obs, mask)
+        for transform in self.transforms:
+            transform.reset(mask)
+
+    def _observations(self, obs) -> np.ndarray:
+        return np.asarray(obs, dtype=self.observation_space.dtype).reshape(self.num_envs, *self.observation_space.shape)
 
     def step_async(self, actions):
         self._actions = np.asarray(actions)
 
     def step_wait(self):
         actions = self._actions
-        applied, expert = actions, None
-        if self.expert is not None:  # ResidualOnExpert: clip(expert(obs) + scale a, -1, 1)
-            expert, _ = self.expert.predict(self._obs, episode_start=self._starts)
-            self._starts[:] = False
-            applied = np.clip(expert + self.residual_scale * np.asarray(actions, dtype=np.float32), -1.0, 1.0)
+        applied = actions if self.residual is None else self.residual.action(actions)
         obs, rewards, terminated, truncated, info = self.vector_env.step(applied)
-        n = self.num_envs
-        out = np.zeros((n, *self.observation_space.shape), dtype=self.observation_space.dtype)
-        out_rewards, dones, infos = np.zeros(n, dtype=np.float32), np.zeros(n, dtype=bool), [None] * n
-        for i, env in enumerate(self.envs):
-            step_info = sub_info(info, i)
-            if expert is not None:
-                step_info["action_expert"] = expert[i]
-            self.stand_ins[i].step_result = (obs[i], float(rewards[i]), bool(terminated[i]), bool(truncated[i]),
-                                             step_info)
-            out[i], out_rewards[i], ended, cut, infos[i] = env.step(actions[i])
-            dones[i] = ended or cut
-            infos[i]["TimeLimit.truncated"] = cut and not ended
+        step = VectorStep(self._observations(obs), np.asarray(rewards, dtype=np.float64),
+                          np.array(terminated, dtype=bool), np.array(truncated, dtype=bool), dict(info))
+        if self.residual is not None:
+            self.residual.record(step, obs)
+        for transform in self.transforms:
+            transform.step(actions, step)
+        dones = step.terminated | step.truncated
+        step.put("TimeLimit.truncated", step.truncated & ~step.terminated)
+        infos = [SubInfo(step.info, i) for i in range(self.num_envs)]
+        out = step.obs
         if dones.any():  # SB3's convention: reset now, the last observation in the info
             reset_obs, reset_info = self.vector_env.reset(options={"reset_mask": dones})
-            self._starts |= dones
             for i in np.flatnonzero(dones):
                 infos[i]["terminal_observation"] = out[i].copy()
-                self.stand_ins[i].reset_result = (reset_obs[i], sub_info(reset_info, i))
-                out[i], self.reset_infos[i] = self.envs[i].reset()
-            obs = reset_obs
-        self._obs = obs
-        return out, out_rewards, dones, deepcopy(infos)
+                self.reset_infos[i] = SubInfo(reset_info, i)
+            out = out.copy()
+            out[dones] = self._observations(reset_obs)[dones]
+            self._started(reset_obs, dones)
+        return out, step.rewards.astype(np.float32), dones, infos
 
     def close(self):
+        for transform in self.transforms:
+            transform.close()
         self.vector_env.close()
 
     def _indices(self, indices):
@@ -135,17 +149,27 @@ class BatchedVecEnv(VecEnv):
             return range(self.num_envs)
         return [indices] if isinstance(indices, int) else indices
 
+    def _sub_env(self, i):
+        envs = getattr(self.vector_env, "envs", None)  # a SyncVectorEnv's; the batched env has none
+        return envs[i] if envs is not None else self.vector_env
+
     def get_attr(self, attr_name, indices=None):
-        return [getattr(self.envs[i], attr_name) for i in self._indices(indices)]
+        return [getattr(self._sub_env(i), attr_name) for i in self._indices(indices)]
 
     def set_attr(self, attr_name, value, indices=None):
         for i in self._indices(indices):
-            setattr(self.envs[i], attr_name, value)
+            setattr(self._sub_env(i), attr_name, value)
 
     def env_method(self, method_name, *method_args, indices=None, **method_kwargs):
-        return [getattr(self.envs[i], method_name)(*method_args, **method_kwargs) for i in self._indices(indices)]
+        return [getattr(self._sub_env(i), method_name)(*method_args, **method_kwargs) for i in self._indices(indices)]
 
     def env_is_wrapped(self, wrapper_class, indices=None):
-        from stable_baselines3.common import env_util
+        """True for SB3's ``Monitor`` when the array Monitor runs (``evaluate_policy`` then reads its
+        ``info["episode"]``, as it does a Monitor's), and for a transform's class that runs."""
+        from stable_baselines3.common.monitor import Monitor
 
-        return [env_util.is_wrapped(self.envs[i], wrapper_class) for i in self._indices(indices)]
+        from train.vec_transforms import EpisodeMonitor
+
+        classes = {type(t) for t in self.transforms} | ({Monitor} if any(isinstance(t, EpisodeMonitor)
+                                                                        for t in self.transforms) else set())
+        return [wrapper_class in classes for _ in self._indices(indices)]

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from dualarm_env.safety import KINDS
 from evaluate.agents.statistics import nanmean
 from planners import PLANNERS
 
@@ -14,6 +15,7 @@ TASK_SPLIT = "eval"  # evaluation tasks come from the env's held-out stream (dua
 SUCCESS_ERROR = 0.02  # m: success = no termination and a mean final-second error per arm below this
 FINAL_STEPS = 25  # the final second at the 25 Hz control rate
 STALL_ERROR = 0.05  # m: an episode stalls where a hand first falls this far behind its target
+CONTACT_KINDS = tuple(kind for kind in KINDS if kind != "joint_limit")  # the "collisions" metric: any contact
 
 
 def default_planners() -> tuple[str, ...]:
@@ -64,7 +66,7 @@ def rollout(env, policy, seed: int) -> dict:
         "tracking_error_arm1": errors[:, 0].mean(),
         "tracking_error_arm2": errors[:, 1].mean(),
         "success": float(not terminated and truncated and bool(np.all(final < SUCCESS_ERROR))),
-        "collisions": float(reason in ("collision", "body_collision", "obstacle_collision")),  # any contact
+        "collisions": float(reason in CONTACT_KINDS),  # any contact
         "joint_limit_violations": float(reason == "joint_limit"),
         "shield_interventions": active / len(errors),
         "length": len(errors),
