@@ -155,8 +155,8 @@ def method_config(env: str, method: dict, values: dict) -> dict:
 
 
 def trial_configs(spec: dict, env: str, method: dict, values: dict, log_dir: str | None = None) -> list[dict]:
-    """The train config of each seed of a trial with knob ``values`` (validated with ``resolve_config``)."""
-    from train.core import resolve_config
+    """The train config of each seed of a trial with knob ``values`` (validated with ``TrainConfig.resolve``)."""
+    from train.resolved import resolve
 
     base = {**spec["overrides"], **method_config(env, method, values), "env": env}
     base["imports"] = list(dict.fromkeys([*spec["imports"], *base.get("imports", [])]))
@@ -166,7 +166,7 @@ def trial_configs(spec: dict, env: str, method: dict, values: dict, log_dir: str
     configs = []
     for seed in spec["seeds"]:
         cfg = {**copy.deepcopy(base), "seed": seed, "log_dir": log_dir or spec["log_dir"]}
-        resolve_config(cfg)  # a bad knob fails here, naming the key
+        resolve(cfg)  # a bad knob fails here, naming the key
         configs.append(cfg)
     return configs
 
@@ -231,6 +231,7 @@ def objective(trial, spec: dict, study: str, env: str, method: dict, threads: in
     import optuna
 
     from dualarm_env.records import provenance
+    from dualarm_env.safety import COUNT_NAMES, KINDS
     from train.sweep import run_trial
 
     space = {**spec["space"], **method.get("space", {})}
@@ -248,9 +249,7 @@ def objective(trial, spec: dict, study: str, env: str, method: dict, threads: in
         trial.set_user_attr("seed_scores", [r["final_eval_return"] for r in results])
         trial.set_user_attr("steps", sum(r["timesteps"] for r in results))
         trial.set_user_attr("wall_time", round(sum(r["wall_time"] for r in results), 1))
-        trial.set_user_attr("violations", sum(r.get("train_collisions", 0) + r.get("train_joint_limit_violations", 0)
-                                              + r.get("train_body_collisions", 0) + r.get("train_obstacle_collisions", 0)
-                                              for r in results))
+        trial.set_user_attr("violations", sum(r.get(f"train_{COUNT_NAMES[kind]}", 0) for r in results for kind in KINDS))
         trial.report(score, chunk)
         if chunk < chunks and trial.should_prune():
             _drop_checkpoints(folder)
