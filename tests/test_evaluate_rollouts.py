@@ -22,8 +22,10 @@ class _Scripted:
     """An env whose steps return scripted infos (a shield halving the action on every other step, a cost
     on step 3), and a policy acting 1 on every joint."""
 
-    def __init__(self, steps: int = 4):
-        self.steps, self.t = steps, 0
+    control_dt = 0.04
+
+    def __init__(self, steps: int = 4, errors=(0.001, 0.002)):
+        self.steps, self.t, self.errors = steps, 0, errors
         self.q, self.q_lower, self.q_upper = np.zeros(2), -np.ones(2), np.ones(2)
 
     @property
@@ -37,7 +39,7 @@ class _Scripted:
     def step(self, action):
         self.t += 1
         active = self.t % 2 == 0
-        info = {"tracking_error": np.array([0.001, 0.002]), "min_distance": 0.5, "safety_distance": 0.1,
+        info = {"tracking_error": np.array(self.errors if self.t >= 3 else (0.001, 0.002)), "min_distance": 0.5, "safety_distance": 0.1,
                 "termination_reason": None, "cost": 1.0 if self.t == 3 else 0.0, "shield_active": active,
                 "action_nominal": np.asarray(action, np.float32),
                 "action_safe": np.asarray(action, np.float32) * (0.5 if active else 1.0)}
@@ -54,6 +56,13 @@ def test_rollout_records_the_cost_and_the_shields_interventions_and_correction()
     assert episode["shield_interventions"] == pytest.approx(0.5)
     assert episode["shield_relative_correction"] == pytest.approx(0.25)  # (0 + 0.5 + 0 + 0.5) / 4
     assert set(metrics.METRICS) <= set(episode)
+    assert episode["stalled"] == 0.0 and episode["stall_time"] == pytest.approx(0.16)  # never: the episode's 4 steps
+
+
+def test_a_stall_is_the_first_step_a_hand_falls_5_cm_behind():
+    env = _Scripted(steps=5, errors=(0.001, 0.06))  # from step 3 on
+    episode = rollouts.rollout(env, env, seed=0)
+    assert episode["stalled"] == 1.0 and episode["stall_time"] == pytest.approx(3 * 0.04)
 
 
 def test_reach_excess_is_a_floor_under_any_controllers_tracking_error():

@@ -184,8 +184,8 @@ def record_resets(monkeypatch) -> list:
         drawn.append((self.task_split, seed, task_of(self)))
         return out
 
-    def recording_sub_envs(self, mask, seeds):
-        reset_envs(self, mask, seeds)
+    def recording_sub_envs(self, mask, seeds, *chosen):
+        reset_envs(self, mask, seeds, *chosen)
         r = self.references
         for i in np.flatnonzero(mask):
             task = np.concatenate([self.state.q[i], *[np.concatenate([r.centre[i, arm], r.a[i, arm], r.b[i, arm],

@@ -15,7 +15,7 @@ import gymnasium as gym
 import pytest
 import yaml
 
-from dualarm_env import ENV_IDS, ROBOTS
+from dualarm_env import ENV_IDS, ROBOTS, TRACK_IDS
 from dualarm_env.plugins import ENTRY_POINT_GROUP, import_robot_modules, load_entry_points
 from dualarm_env.robots.registry import ENV_ROBOTS
 
@@ -299,9 +299,9 @@ def test_benchmarks_measure_a_robot_of_your_own():
     out = _python("benchmarks/env_speed.py", *IIWA, "--envs", "dualarm/DualIiwa-v0", "--steps", "20", "--resets", "1",
                   "--loads", "1")
     assert out.returncode == 0, out.stderr[-3000:]
-    assert "dualarm/DualIiwa-v0 kinematic" in out.stdout and "dualarm/Modular-v0" not in out.stdout
+    assert "| dualarm/DualIiwa-v0 | kinematic |" in out.stdout and "dualarm/Modular-v0" not in out.stdout
     bad = _python("benchmarks/shield_speed.py", "--envs", "dualarm/DualIiwa-v0")
-    assert bad.returncode == 2 and f"--envs must be among {list(ENV_IDS)}" in bad.stderr  # the built-in ids
+    assert bad.returncode == 2 and f"--envs must be among {list(ENV_IDS + TRACK_IDS)}" in bad.stderr  # built-in ids
 
 
 # (e) a module that cannot be imported: a clear error naming it, before any work
