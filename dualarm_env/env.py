@@ -35,7 +35,7 @@ import numpy as np
 
 from dualarm_env.body import CollisionWorld
 from dualarm_env.filters import MODES, FilterState, resolve_filter
-from dualarm_env.model_errors import ActionDelay, Draw, ModelErrors
+from dualarm_env.model_errors import ActionDelay, Draw, ModelErrors, start_episode
 from dualarm_env.observations import tracking_observation
 from dualarm_env.physics import ENGINES, make_engine
 from dualarm_env.robots import get_robot
@@ -207,12 +207,8 @@ class DualArmEnv(gym.Env):
         self.q, self.qdot, self.sim_time = q0.copy(), np.zeros_like(q0), 0.0
         self._last_action = np.zeros_like(q0)
         self.engine.reset(0, self.q, self.qdot)
-        chosen = (options or {}).get("model_draw")
-        if chosen is not None or not self.model_errors.nominal:
-            errors = self.model_errors
-            self.model_draw = errors.draw(self.np_random) if chosen is None else errors.chosen(chosen)
-            if not self.model_errors.motors_nominal:
-                self.engine.set_model(0, self.model_draw.effort_scale, self.model_draw.payload)
+        self.model_draw = start_episode(self.model_errors, self.engine, 0, self.np_random,
+                                        (options or {}).get("model_draw"), self.model_draw)
         if self._delay is not None:
             self._delay.reset(_SUB_ENV, self.model_draw.control_delay)
         if self.shield is not None:

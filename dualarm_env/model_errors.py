@@ -106,6 +106,18 @@ class ModelErrors:
                     float(rng.uniform(*payload)) if payload[0] < payload[1] else payload[0])
 
 
+def start_episode(errors: ModelErrors, engine, i: int, rng: np.random.Generator, chosen=None,
+                  current: Draw = Draw()) -> Draw:
+    """Sub-env i's model errors for its new episode: ``chosen`` (checked against the ranges), else drawn
+    where ranges are declared, else ``current``; set on its engine's motors and hands."""
+    if chosen is None and errors.nominal:
+        return current
+    draw = errors.draw(rng) if chosen is None else errors.chosen(chosen)
+    if not errors.motors_nominal:
+        engine.set_model(i, draw.effort_scale, draw.payload)
+    return draw
+
+
 class ActionDelay:
     """Each sub-env's actions, handed on ``delay`` control steps late (zeros until then)."""
 

@@ -292,11 +292,13 @@ class MuJoCoEngine:
         if payload and not self.payload:
             raise ValueError("this engine was made without payloads (MuJoCoEngine(payload=True))")
         if self.payload:
-            model = self.models(i)
-            for body in self._payloads:
-                model.body_mass[body] = payload
-                model.body_inertia[body] = 0.4 * payload * PAYLOAD_RADIUS ** 2  # a solid sphere's
+            self._carry(self.models(i), payload)
             self._weigh(i)
+
+    def _carry(self, model, mass):
+        """``mass`` kg at each hand of ``model``: a solid sphere of ``PAYLOAD_RADIUS``."""
+        model.body_mass[self._payloads] = mass
+        model.body_inertia[self._payloads] = 0.4 * mass * PAYLOAD_RADIUS ** 2
 
     def motor_reach_scale(self, effort_scale, payload, samples: int = 256):
         """Engine.motor_reach_scale, measured over ``samples`` random q within the limits (seeded): per joint
@@ -315,8 +317,7 @@ class MuJoCoEngine:
             inertia = []
             for mass in (0.0, payload):
                 if self.payload:
-                    model.body_mass[self._payloads] = mass
-                    model.body_inertia[self._payloads] = 0.4 * mass * PAYLOAD_RADIUS ** 2
+                    self._carry(model, mass)
                 self._set(data, q, np.zeros_like(q))
                 mujoco.mj_forward(model, data)
                 inertia.append(data.M[self._diagonal].copy())

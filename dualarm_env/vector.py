@@ -38,7 +38,7 @@ from gymnasium.vector.utils import batch_space
 from dualarm_env import batch
 from dualarm_env.env import DualArmEnv
 from dualarm_env.filters import FilterState, is_filter
-from dualarm_env.model_errors import ActionDelay
+from dualarm_env.model_errors import ActionDelay, start_episode
 from dualarm_env.references import ReferenceBatch
 from dualarm_env.safety import COST_KEYS, KINDS, VIOLATION_KINDS
 from dualarm_env.tasks import TaskStream
@@ -175,7 +175,9 @@ class DualArmVectorEnv(VectorEnv):
         if unknown:
             raise ValueError(f"options takes 'reset_mask' and 'model_draw', got {sorted(unknown)}")
         chosen = (options or {}).get("model_draw")  # one setting for every reset sub-env (DualArmEnv.reset)
-        self._reset_envs(mask, seeds, None if chosen is None else self.model_errors.chosen(chosen))
+        if chosen is not None:
+            self.model_errors.chosen(chosen)  # checked before any sub-env resets
+        self._reset_envs(mask, seeds, chosen)
         self._reset_done = True
         obs, _, info = self._observe(mask)
         if not mask.all():  # the others keep their current observation
@@ -204,10 +206,8 @@ class DualArmVectorEnv(VectorEnv):
             self.state.fk_valid[i] = False
             self.references.set(i, reference)
             self.engine.reset(i, q0, np.zeros_like(q0))
-            if chosen is not None or not self.model_errors.nominal:
-                self.model_draws[i] = chosen or self.model_errors.draw(self._np_random[i])
-                if not self.model_errors.motors_nominal:
-                    self.engine.set_model(i, self.model_draws[i].effort_scale, self.model_draws[i].payload)
+            self.model_draws[i] = start_episode(self.model_errors, self.engine, i, self._np_random[i], chosen,
+                                                self.model_draws[i])
             self._delay.reset([i], self.model_draws[i].control_delay)
         self.last_action[mask] = 0.0
         self.elapsed[mask] = 0
