@@ -116,7 +116,9 @@ class DualArmEnv(gym.Env):
         self.kinematics = self.robot.kinematics
         self.q_lower, self.q_upper, self.qdot_max = self.robot.limits
 
-        self.observation_spec = tracking_observation(self.robot)
+        #: what the robot has that the planner's model does not (model_errors.py), drawn at each reset
+        self.model_errors = ModelErrors.of(control_delay, effort_scale, payload)
+        self.observation_spec = tracking_observation(self.robot, self.model_errors.control_delay[1])
         self.observation_space = self.observation_spec.space
         #: where each quantity sits in the observation vector (name -> slice); positions are in task space
         self.observation_layout = self.observation_spec.layout
@@ -124,8 +126,6 @@ class DualArmEnv(gym.Env):
 
         #: the engine's name (physics.ENGINES) and the engine (physics.Engine), this env its one sub-env
         self.physics = choice("physics", physics, ENGINES)
-        #: what the robot has that the planner's model does not (model_errors.py), drawn at each reset
-        self.model_errors = ModelErrors.of(control_delay, effort_scale, payload)
         if self.mode == "kinematic" and not self.model_errors.motors_nominal:
             raise ValueError("effort_scale and payload need mode='dynamic' (kinematic mode has no motors)")
         self.engine = make_engine(self.physics, self.robot, self.physics_dt, dynamic=self.mode == "dynamic",
@@ -199,6 +199,13 @@ class DualArmEnv(gym.Env):
     def target(self):
         """(x_d, xdot_d) at the current time, each (2, m)."""
         return self.reference(self.sim_time)
+
+    def actions_in_flight(self) -> np.ndarray:
+        """(max delay, n): the actions sent and not yet arrived, the next to arrive first, zeros after them
+        (model_errors.ActionDelay.in_flight; no rows without a declared delay)."""
+        if self._delay is None:
+            return np.zeros((0, self.robot.n))
+        return self._delay.in_flight()[0]
 
     def reset(self, *, seed=None, options=None):
         self._check_open()

@@ -142,3 +142,15 @@ class ActionDelay:
         out[rows] = np.where((late >= 0)[:, None], self.buffer[rows, late % size], 0.0)
         self.steps[rows] += 1
         return out
+
+    def in_flight(self) -> np.ndarray:
+        """(N, max_delay, n): each sub-env's actions sent but not yet arrived, the next to arrive first, zeros
+        after them. With a delay the robot's next motions depend on these, so an observation that holds
+        them keeps the delayed task a Markov decision process."""
+        num_envs, size, n = self.buffer.shape
+        out = np.zeros((num_envs, size - 1, n))
+        for slot in range(size - 1):
+            sent = self.steps - self.delay + slot  # the step that sent the action arriving `slot` steps from now
+            rows = np.flatnonzero((slot < self.delay) & (sent >= 0))
+            out[rows, slot] = self.buffer[rows, sent[rows] % size]
+        return out

@@ -1,7 +1,7 @@
 """The observation, declared once: each term's name, size, bounds and getter generate the space, the
 layout (name -> slice) and the vector, so the three cannot drift apart. A frame holds what the terms read
-(``tracking_observation``: ``q``, ``qdot``, ``ee``, ``x_d``, ``xdot_d`` and the pair distances ``d``), for one
-env or, with a leading sub-env axis, for a batch."""
+(``tracking_observation``: ``q``, ``qdot``, ``ee``, ``x_d``, ``xdot_d``, the pair distances ``d`` and, with a
+control delay, the actions in flight ``in_flight``), for one env or, with a leading sub-env axis, for a batch."""
 
 from __future__ import annotations
 
@@ -46,8 +46,10 @@ class ObservationSpec:
         return np.clip(obs, self.space.low, self.space.high).astype(np.float32)
 
 
-def tracking_observation(robot) -> ObservationSpec:
-    """The default observation: joints, hands, references, errors and per-arm key-point clearances."""
+def tracking_observation(robot, max_delay: int = 0) -> ObservationSpec:
+    """The default observation: joints, hands, references, errors and per-arm key-point clearances; with a
+    control delay of up to ``max_delay`` steps (model_errors.py) also the actions sent and not yet arrived
+    (``ActionDelay.in_flight``), without which the delayed task is not Markov."""
     n, m = robot.n, robot.m
     q_lower, q_upper, qdot_max = robot.limits
     lo_ws, hi_ws = (np.array(v, dtype=float)[list(robot.task_axes)] for v in robot.workspace)
@@ -60,9 +62,16 @@ def tracking_observation(robot) -> ObservationSpec:
 
     def prepare(env):
         x_d, xdot_d = env.target()
-        return {"q": env.q, "qdot": env.qdot, "ee": env.state.ee[:, axes], "x_d": x_d, "xdot_d": xdot_d,
-                "d": env.state.pair_distances()}
+        frame = {"q": env.q, "qdot": env.qdot, "ee": env.state.ee[:, axes], "x_d": x_d, "xdot_d": xdot_d,
+                 "d": env.state.pair_distances()}
+        if max_delay:
+            frame["in_flight"] = env.actions_in_flight()
+        return frame
 
+    in_flight = [ObservationTerm("actions_in_flight", max_delay * n, np.full(max_delay * n, -1.0),
+                                 np.full(max_delay * n, 1.0), lambda f: f["in_flight"].reshape(
+                                     *f["in_flight"].shape[:-2], -1),
+                                 "actions sent and not yet arrived, the next to arrive first, zeros after them")]
     return ObservationSpec([
         ObservationTerm("q", n, q_lower - 1.0, q_upper + 1.0, lambda f: f["q"], "joint angles (rad)"),
         ObservationTerm("qdot", n, -1.5 * qdot_max, 1.5 * qdot_max, lambda f: f["qdot"], "joint velocities (rad/s)"),
@@ -77,4 +86,5 @@ def tracking_observation(robot) -> ObservationSpec:
                         "per key point of arm 1: distance to the nearest key point of arm 2 (m)"),
         ObservationTerm("min_distance_arm2", b, np.zeros(b), np.full(b, 5.0), lambda f: f["d"].min(axis=-2),
                         "per key point of arm 2: distance to the nearest key point of arm 1 (m)"),
+        *(in_flight if max_delay else ()),
     ], prepare)

@@ -314,7 +314,8 @@ class DualArmVectorEnv(VectorEnv):
         batch.observe(state.q, self.kinematics.chain_arrays, self._ee, self._distances)
         x_d, xdot_d = self.references(state.sim_time)
         ee = self._ee[:, :, self._axes]
-        frame = {"q": state.q, "qdot": state.qdot, "ee": ee, "x_d": x_d, "xdot_d": xdot_d, "d": self._distances}
+        frame = {"q": state.q, "qdot": state.qdot, "ee": ee, "x_d": x_d, "xdot_d": xdot_d, "d": self._distances,
+                 "in_flight": self._delay.in_flight()}
         obs = self.template.observation_spec.from_frame(frame)
         errors = np.linalg.norm(x_d - ee, axis=-1)
         info = {"tracking_error": errors}

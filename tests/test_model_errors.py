@@ -45,6 +45,38 @@ def test_an_action_arrives_delay_steps_late_and_zeros_before():
     assert held[0, 0] == 5 and delay.steps.tolist() == [7, 6]
 
 
+def test_the_observation_holds_the_actions_in_flight_next_to_arrive_first():
+    """Kinematic Modular-v1 at a drawn delay of 1-3 steps: the observation's ``actions_in_flight`` are the last
+    ``delay`` steps' arrivals, the next first (the actions sent, or zeros before the first arrives), zeros after
+    them; the first of them is what moves the joints next."""
+    env = gym.make("dualarm/Modular-v1", control_delay=(1, 3))
+    rng = np.random.default_rng(3)
+    n, layout = 8, env.unwrapped.observation_layout
+    assert layout["actions_in_flight"].stop - layout["actions_in_flight"].start == 3 * n
+    delays = set()
+    for seed in range(4):
+        obs, _ = env.reset(seed=seed)
+        delay = env.unwrapped.model_draw.control_delay
+        delays.add(delay)
+        assert not obs[layout["actions_in_flight"]].any()
+        sent = []
+        for _ in range(6):
+            q = env.unwrapped.q.copy()
+            action = rng.uniform(-0.05, 0.05, n)
+            obs, *_ = env.step(action)
+            sent.append(action)
+            arrived = (env.unwrapped.q - q) / (env.unwrapped.qdot_max * env.unwrapped.control_dt)
+            expected_arrival = sent[-1 - delay] if len(sent) > delay else np.zeros(n)
+            np.testing.assert_allclose(arrived, expected_arrival, atol=1e-6)
+            flight = obs[layout["actions_in_flight"]].reshape(3, n)
+            arriving = [sent[k] if k >= 0 else np.zeros(n) for k in range(len(sent) - delay, len(sent))]
+            np.testing.assert_allclose(flight[:delay], arriving, atol=1e-6)  # before any arrives: zeros
+            assert not flight[delay:].any()
+    assert len(delays) > 1
+    env.close()
+    assert "actions_in_flight" not in gym.make("dualarm/Modular-v1").unwrapped.observation_layout
+
+
 def test_nominal_values_change_nothing_and_ranges_are_drawn_per_episode():
     plain = gym.make("dualarm/Modular-v1", mode="dynamic", physics="mujoco")
     nominal = gym.make("dualarm/Modular-v1", mode="dynamic", physics="mujoco", control_delay=0, effort_scale=1.0,
