@@ -3,7 +3,8 @@
 For each robot and mode, random-action rollouts at the default rates (20 physics steps per RL step)
 with no shield and with the ``rnn`` and ``qp`` backends. RL steps per second come from an uninstrumented
 rollout and are reported with the ratio shielded / unshielded (the aim: >= 0.7 on both robots). A second,
-instrumented rollout times each ``filter`` call in place (kinematics shared with the env's own check;
+instrumented rollout times each ``filter`` call, the shield asked in Python as a robot's control loop
+would ask it (the uninstrumented rollouts run it inside the env's compiled substeps;
 the no-row case is one numba call, the rest composes the projection QP for the RNN or daqp, and, for
 the RNN, any exact fallback), with the RNN's iterations, its fallback rate (outputs that missed a row by more than 1e-9
 and were replaced by the exact projection) and how often the shield changed the action. Then the RNN
@@ -44,15 +45,25 @@ SHIELDS = (None, "rnn", "qp")  # no shield, the paper's network, the exact proje
 VECTOR_ENVS = 8  # sub-envs of the batched vector env in the latency section's speed ratio
 
 
-def instrument(shield, log):
-    """Time every ``filter`` call of a Shield instance into ``log`` (wall-clock and the thread's CPU time),
-    with what it reports."""
-    filter_ = shield.filter
+class Timed:
+    """A Shield's every ``filter`` call timed into ``log`` (wall-clock and the thread's CPU time), with what
+    it reports. It offers no compiled batch, so the env asks it in Python at each substep, as a robot's
+    control loop would call the shield."""
 
-    def filter(env, qdot):
+    def __init__(self, shield, log):
+        self.shield, self.log = shield, log
+
+    def __getattr__(self, name):  # the shield's own attributes (kinematics, counters) for the attacks
+        return getattr(self.__dict__["shield"], name)
+
+    def reset(self, state):
+        self.shield.reset(state)
+
+    def filter(self, state, qdot):
+        log = self.log
         start = time.perf_counter()
         cpu = time.thread_time()  # the call's own work, without time pre-empted by the OS: inside the wall-clock
-        qdot_safe, info = filter_(env, qdot)
+        qdot_safe, info = self.shield.filter(state, qdot)
         cpu = time.thread_time() - cpu
         log["call"].append(time.perf_counter() - start)
         log["cpu"].append(cpu)
@@ -61,7 +72,10 @@ def instrument(shield, log):
             log[key].append(info[key])
         return qdot_safe, info
 
-    shield.filter = filter
+
+def instrument(env, log):
+    """Time the env's shield per call (``Timed``) from now on."""
+    env.unwrapped.shield = Timed(env.unwrapped.shield, log)
 
 
 def _rollout(env, steps):
@@ -86,7 +100,7 @@ def rollout(env_id, shield, steps, mode):
     out = {"steps_per_s": rate, "violations": int(violations)}
     if shield is not None:
         log = {k: [] for k in ("call", "cpu", "collision_rows", "iterations", "fallback", "active", "feasible")}
-        instrument(env.unwrapped.shield, log)
+        instrument(env, log)
         _rollout(env, max(100, steps // 4))
         fallback, with_rows = np.array(log["fallback"]), np.array(log["collision_rows"]) > 0
         out.update(call=stats(log["call"]), calls=len(log["call"]),
@@ -131,7 +145,7 @@ def latency(env_id, backend, mode, attack, steps) -> dict:
         env = gym.make(env_id, shield=backend, mode=mode, terminate_on_violation=False)
         plain = gym.make(env_id, mode=mode, terminate_on_violation=False)
     log = {k: [] for k in ("call", "cpu", "collision_rows", "iterations", "fallback", "active", "feasible")}
-    instrument(env.unwrapped.shield, log)
+    instrument(env, log)
     shielded, unshielded, violations = _paired_steps(env, plain, attack, steps)
     physics = {name: e.unwrapped.sim.physics_seconds / max(e.unwrapped.sim.physics_steps, 1)
                for name, e in (("shielded", env), ("unshielded", plain))}

@@ -2,14 +2,15 @@
 
 One call of ``advance`` runs every running sub-env through the substeps of its control step, in
 parallel over sub-envs (``numba.prange``): in kinematic mode the exact integration q += qdot dt, then the
-key-point distance, the covering-sphere gate and the joint limits, exactly as ``DualArmEnv.step`` and
-``SafetyMonitor.check`` do them, with the same compiled kernels. What numba cannot do stops a sub-env and
+key-point distance, the covering-sphere gate and the joint limits: the safety monitor, written once for
+``DualArmEnv`` (one sub-env) and the batched vector env (stepping.py). What numba cannot do stops a sub-env and
 hands it back to Python, which answers and calls ``advance`` again (each sub-env resumes where it stopped):
 
 - ``EVENT_CONTACT``: the covering spheres overlap, or (a whole-body env) come near a fixed link, an obstacle
   or a checked link of their own arm, so PyBullet must say which links touch (the sub-env's own client, as
   DualArmEnv asks its own; ``contact`` then holds the kinds as bits, ``KIND_BITS``);
-- ``EVENT_SOLVE``: an action filter's exact QP solve (planners' compiled shield: ``filters.py``);
+- ``EVENT_SOLVE``: an action filter's turn in Python (an exact QP solve of planners' compiled shield, or a
+  Python filter's every call: stepping.PythonFilters);
 - ``EVENT_PHYSICS`` (dynamic mode): PyBullet's physics step of the sub-env's velocity motors, which sets
   the new q and qdot.
 
@@ -182,6 +183,57 @@ def robot_constants(robot, physics_dt: float, n_substeps: int, terminate: bool, 
     return constants, robot.enveloped.kinematics.chain_arrays
 
 
+class DecisionLogs(NamedTuple):
+    """Each sub-env's filter decisions over the current control step, one row per sub-env: the sum of its
+    commands, how many, the largest correction, whether any was active, whether all were feasible, the
+    fallbacks (``log_summary`` gives the step's info entries)."""
+
+    total: np.ndarray
+    count: np.ndarray
+    correction: np.ndarray
+    active: np.ndarray
+    feasible: np.ndarray
+    fallbacks: np.ndarray
+
+
+def decision_logs(num_envs: int, n: int) -> DecisionLogs:
+    return DecisionLogs(np.zeros((num_envs, n)), np.zeros(num_envs, dtype=np.int64), np.zeros(num_envs),
+                        np.zeros(num_envs, dtype=np.bool_), np.ones(num_envs, dtype=np.bool_),
+                        np.zeros(num_envs, dtype=np.int64))
+
+
+def begin_logs(logs: DecisionLogs, mask) -> None:
+    """The sub-envs in ``mask`` start a control step with empty logs."""
+    logs.total[mask], logs.count[mask], logs.correction[mask] = 0.0, 0, 0.0
+    logs.active[mask], logs.feasible[mask], logs.fallbacks[mask] = False, True, 0
+
+
+@njit(cache=True)
+def log_decision(i, qdot, a, qdot_max, feasible, fallback, logs):
+    """Sub-env i's decision: ``qdot`` for the nominal ``a``, its correction ||(qdot - a) / qdot_max||."""
+    c = 0.0
+    for j in range(qdot.shape[0]):
+        logs.total[i, j] += qdot[j]
+        d = (qdot[j] - a[j]) / qdot_max[j]
+        c += d * d
+    c = np.sqrt(c)
+    logs.count[i] += 1
+    logs.correction[i] = max(logs.correction[i], c)
+    logs.active[i] |= c > 1e-6
+    logs.feasible[i] &= feasible
+    logs.fallbacks[i] += fallback
+
+
+def log_summary(logs: DecisionLogs, actions, qdot_max) -> dict:
+    """The filter's entries of the step's info, one row per sub-env: the action that arrived, the mean safe
+    action over the substeps, the largest correction, whether it acted, whether every decision was
+    feasible, the fallbacks."""
+    safe = logs.total / np.maximum(logs.count, 1)[:, None] / qdot_max
+    return {"action_nominal": actions.astype(np.float32), "action_safe": safe.astype(np.float32),
+            "shield_correction": logs.correction.copy(), "shield_active": logs.active.copy(),
+            "shield_feasible": logs.feasible.copy(), "shield_fallbacks": logs.fallbacks.copy()}
+
+
 @njit(cache=True)
 def forward(i, state, chain):
     """Sub-env i's forward pass of the envelope at its q, into the state's buffers."""
@@ -234,7 +286,7 @@ def env_phases(i, state, robot, chain, next_phase):
         phase[i] = PHASE_MONITOR
         contact[i] = -1
         valid[i] = False
-    if phase[i] == PHASE_STEP:  # DualArmEnv._physics_step, kinematic mode
+    if phase[i] == PHASE_STEP:  # kinematic mode: the exact integration
         for j in range(q.shape[1]):
             q[i, j] = q[i, j] + cmd[i, j] * dt
             qdot[i, j] = cmd[i, j]
@@ -244,12 +296,12 @@ def env_phases(i, state, robot, chain, next_phase):
         valid[i] = False
     if not valid[i]:
         forward(i, state, chain)
-    d = _min_pair_distance(p1, p2, 1, 1 + a, 1, 1 + b)  # SafetyMonitor.check: the key points
+    d = _min_pair_distance(p1, p2, 1, 1 + a, 1, 1 + b)  # the monitor: the key points
     state.min_distance[i] = min(state.min_distance[i], d)
     collided = d < robot.touch
     arms_possible = not collided and not _apart(p1[a:], robot.r1, p2[b:], robot.r2, robot.margin)  # the covering spheres
     world_possible = False
-    if world[0].shape[0] > 0:  # the world's pairs: SafetyMonitor._world_contact_possible
+    if world[0].shape[0] > 0:  # the world's pairs: a contact with a fixed link, an obstacle or the own arm
         world_possible = _world_gate(p1, p2, *world, *world_distances(i, state, world), WORLD_MARGIN)
     if (arms_possible or world_possible) and contact[i] < 0:
         return EVENT_CONTACT
@@ -295,7 +347,7 @@ def engine_step(i, command, q, qdot, addresses, joints, reach, step):
 
 def physics_done(state, i, q, qdot, dt):
     """Sub-env i's physics step is done (``EVENT_PHYSICS``: PyBullet gave q and qdot); its monitor is next
-    (DualArmEnv._physics_step, dynamic mode)."""
+    (dynamic mode)."""
     state.q[i], state.qdot[i] = q, qdot
     state.sim_time[i] += dt
     state.phase[i] = PHASE_MONITOR
@@ -318,6 +370,25 @@ def advance(state, robot, chain):
     parallel over sub-envs."""
     for i in prange(state.q.shape[0]):
         _run(i, state, robot, chain)
+
+
+@njit(cache=True)
+def _run_to_filter(i, state, robot, chain):
+    while state.running[i]:
+        if state.phase[i] == PHASE_FILTER:  # the filter answers in Python (stepping.PythonFilters)
+            state.event[i] = EVENT_SOLVE
+            return
+        e = env_phases(i, state, robot, chain, PHASE_FILTER)
+        if e != EVENT_NONE:
+            state.event[i] = e
+            return
+
+
+@njit(parallel=True, cache=True)
+def advance_to_filter(state, robot, chain):
+    """Filtered in Python: every running sub-env's substeps until its filter's next turn (or an event)."""
+    for i in prange(state.q.shape[0]):
+        _run_to_filter(i, state, robot, chain)
 
 
 @njit(parallel=True, cache=True)

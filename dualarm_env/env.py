@@ -7,11 +7,14 @@ Robot/Task/Env):
 - the task (``tasks.py``: start state, reference x_d(t), reward, success), its random draws from the
   stream of ``task_split`` (``"train"``: ``np_random`` itself; ``"eval"``: a child stream keyed by the split,
   ``tasks.task_generator``), so that no training seed draws an evaluation task,
-- the safety monitor (``safety.py``: every physics substep checked, each violation kind costed),
+- the substeps (``stepping.SubEnvs``, one sub-env of the compiled kernels the batched vector env runs for N:
+  batch.py), with the safety monitor inside them (every physics substep checked, each violation kind
+  costed: ``safety.VIOLATION_KINDS``),
 - the observation spec (``observations.py``: one declaration gives the space, the layout and the vector),
 - an optional action filter (the shield), any object with ``reset(state)`` and ``filter(state, qdot) ->
   (qdot_safe, info)``, called at every physics substep with a ``FilterState`` (q, qdot, qdot_max, dt,
-  mode: ``filters.py``), or a name registered there (``planners`` registers its solvers).
+  mode: ``filters.py``), or a name registered there (``planners`` registers its solvers). A filter with a
+  compiled batch (planners' shields) runs inside the kernels; any other is asked in Python at each substep.
 
 The action is a joint-velocity command for both arms in [-1, 1], scaled to the velocity limits and held
 over the physics substeps of one control step. In ``mode="kinematic"`` the commanded velocities are
@@ -35,19 +38,20 @@ import numpy as np
 
 from dualarm_env.body import CollisionWorld
 from dualarm_env.filters import MODES, FilterState, resolve_filter
-from dualarm_env.model_errors import ActionDelay, Draw, ModelErrors, start_episode
+from dualarm_env.model_errors import ModelErrors
 from dualarm_env.observations import tracking_observation
 from dualarm_env.physics import ENGINES, make_engine
 from dualarm_env.robots import get_robot
-from dualarm_env.safety import COST_KEYS, KINDS, SafetyMonitor
-from dualarm_env.tasks import TASK_SPLITS, TaskStream, make_task
+from dualarm_env.safety import KINDS
+from dualarm_env.stepping import PythonFilters, SubEnvs, compiled_filter, row
+from dualarm_env.tasks import TASK_SPLITS, make_task
 from dualarm_env.validation import boolean, choice, integer, real
 from dualarm_env.world import obstacles_of
 
 TERMINATION_REASONS = (None, *KINDS)  # values of info["termination_reason"]
 MAX_SUBSTEPS = 10_000  # physics steps per control step
 MAX_IMAGE_SIZE = 4096  # pixels per side
-_SUB_ENV = np.zeros(1, dtype=np.int64)  # this env's one sub-env of its engine
+_ONE = np.ones(1, dtype=np.bool_)  # this env's one sub-env, stepping
 CAMERA_KEYS = ("target", "distance", "yaw", "pitch", "fov")
 
 
@@ -91,7 +95,6 @@ class DualArmEnv(gym.Env):
         self.task_name = self.task.name
         #: "train" (default) or "eval": the stream random tasks are drawn from (``tasks.task_generator``)
         self.task_split = choice("task_split", task_split, TASK_SPLITS)
-        self._task_stream = TaskStream(self.task_split)
         self.mode = choice("mode", mode, MODES)
         self.control_dt = real("control_dt", control_dt, 0.0, 1.0)
         self.physics_dt = real("physics_dt", physics_dt, 0.0, 0.05, what="in (0, 0.05] s for stable contacts")
@@ -132,22 +135,16 @@ class DualArmEnv(gym.Env):
                                   gravity=not self.gravity_compensation, world=self.world, gui=render_mode == "human",
                                   payload=self.model_errors.payload != (0.0, 0.0))
         self._closed = False
+        #: this env's substeps: one sub-env of the kernels the batched vector env runs (stepping.py)
+        self.sub_envs = SubEnvs(self, 1, self.engine)
+        self.sub_envs.place(0, np.array(self.robot.nominal_q, dtype=float), np.zeros(self.robot.n))
+        self._filter_batches: dict = {}  # id(filter) -> (filter, its batch for this env): a shield set again is kept
         try:
             self.shield = resolve_filter(shield, self.robot, self.physics_dt, **self._motor_model())
         except Exception:
             self.close()  # a bad shield or model errors the motors cannot carry: no engine is left open
             raise
-        self.model_draw = Draw()  # this episode's model errors
-        #: the actions on their way to the robot (None: no delay is declared, an action arrives at once)
-        self._delay = ActionDelay(1, self.robot.n, self.model_errors.control_delay[1]) if (
-            self.model_errors.control_delay != (0, 0)) else None
-        self.monitor = SafetyMonitor(self.robot, self._contacts, self.world)
-        self.q = np.array(self.robot.nominal_q, dtype=float)
-        self.qdot = np.zeros(self.robot.n)
-        self.sim_time = 0.0
         self.reference = None
-        self.state = self.kinematics.state(self.q)
-        self._last_action = np.zeros(self.robot.n)
 
     def _motor_model(self) -> dict:
         """A shield made by name keeps its guarantee over the declared model errors: its motor model takes
@@ -170,9 +167,6 @@ class DualArmEnv(gym.Env):
             raise AttributeError(f"env.sim is PyBullet's client; this env runs physics={self.physics!r}: use env.engine")
         return self.engine.sim(0)
 
-    def _contacts(self, q):
-        return self.engine.contact_kinds(0, q, self.qdot)
-
     @property
     def shield(self):
         """The action filter called at every physics substep (None: unshielded)."""
@@ -181,20 +175,48 @@ class DualArmEnv(gym.Env):
     @shield.setter
     def shield(self, value):
         self._shield = value
-        self._shared_kinematics = _shared_kinematics(value, self.robot)
-        self._key_counts = tuple(len(points) for points in self.robot.key_points)
-        self._gate_shared = self._shared_kinematics is not None and _spheres_follow(value.robot, self.robot)
+        batched = None
+        if value is not None:
+            kept = self._filter_batches.get(id(value))
+            if kept is not None and kept[0] is value:
+                batched = kept[1]
+            else:
+                state = FilterState(self.q, self.qdot, self.qdot_max.copy(), self.physics_dt, self.mode, self.world)
+                batched = compiled_filter(value, 1, state, self.robot) or PythonFilters(
+                    [value], self.qdot_max, self.physics_dt, self.mode, self.world)
+                self._filter_batches[id(value)] = (value, batched)
+        self.sub_envs.set_filter(batched)
 
-    def _filter_state(self) -> FilterState:
-        """What the action filter sees (dualarm_env/filters.py): q, qdot, qdot_max, dt, mode; one instance
-        per env, its q and qdot the env's current ones."""
-        state = self.__dict__.get("_filter_view")
-        if state is None:
-            limits = self.qdot_max.copy()
-            limits.flags.writeable = False  # a filter cannot change the env's action scaling
-            state = self._filter_view = FilterState(self.q, self.qdot, limits, self.physics_dt, self.mode, self.world)
-        state.q, state.qdot = self.q, self.qdot
-        return state
+    # the env's state is its sub-env's row (copies: what a caller keeps does not change under it)
+    @property
+    def q(self) -> np.ndarray:
+        return self.sub_envs.state.q[0].copy()
+
+    @q.setter
+    def q(self, value):
+        self.sub_envs.place(0, value, self.sub_envs.state.qdot[0])
+
+    @property
+    def qdot(self) -> np.ndarray:
+        return self.sub_envs.state.qdot[0].copy()
+
+    @qdot.setter
+    def qdot(self, value):
+        self.sub_envs.place(0, self.sub_envs.state.q[0], value)
+
+    @property
+    def sim_time(self) -> float:
+        return float(self.sub_envs.state.sim_time[0])
+
+    @property
+    def state(self):
+        """The robot's kinematic state at q (``kinematics.state``: hands, key points, distances)."""
+        return self.kinematics.state(self.q)
+
+    @property
+    def model_draw(self):
+        """This episode's model errors (model_errors.Draw)."""
+        return self.sub_envs.model_draws[0]
 
     def target(self):
         """(x_d, xdot_d) at the current time, each (2, m)."""
@@ -203,30 +225,16 @@ class DualArmEnv(gym.Env):
     def actions_in_flight(self) -> np.ndarray:
         """(max delay, n): the actions sent and not yet arrived, the next to arrive first, zeros after them
         (model_errors.ActionDelay.in_flight; no rows without a declared delay)."""
-        if self._delay is None:
-            return np.zeros((0, self.robot.n))
-        return self._delay.in_flight()[0]
+        return self.sub_envs.delay.in_flight()[0]
 
     def reset(self, *, seed=None, options=None):
         self._check_open()
         super().reset(seed=seed)
-        q0, self.reference = self.task.start(self._task_stream.generator(self.np_random, seed is not None))
-        self.q, self.qdot, self.sim_time = q0.copy(), np.zeros_like(q0), 0.0
-        self._last_action = np.zeros_like(q0)
-        self.engine.reset(0, self.q, self.qdot)
-        self.model_draw = start_episode(self.model_errors, self.engine, 0, self.np_random,
-                                        (options or {}).get("model_draw"), self.model_draw)
-        if self._delay is not None:
-            self._delay.reset(_SUB_ENV, self.model_draw.control_delay)
-        if self.shield is not None:
-            self.shield.reset(self._filter_state())
-        self.state = self.kinematics.state(self.q)
-        errors = self._errors()
-        info = {"tracking_error": errors, "min_distance": float(self.state.min_distance()),
-                "safety_distance": self.robot.safety_distance, "cost": 0.0,
-                **dict.fromkeys(COST_KEYS, 0.0), "termination_reason": None,
-                "is_success": self.task.is_success(errors), "sim_time": 0.0}
-        return self._observation(), info
+        chosen = (options or {}).get("model_draw")
+        self.reference = self.sub_envs.start(0, self.np_random, seed is not None, chosen)
+        self.sub_envs.started(_ONE)
+        obs, _, info = self.sub_envs.observe(_ONE)
+        return obs[0], row(info, 0)
 
     def step(self, action):
         self._check_open()
@@ -238,64 +246,11 @@ class DualArmEnv(gym.Env):
         if not np.all(np.isfinite(action)):
             raise ValueError(f"action must be finite, got {action}")
         action = np.clip(action, -1.0, 1.0)
-        arriving = action if self._delay is None else self._delay(action[None])[0]  # what reaches the robot
-        qdot_nominal = arriving * self.qdot_max
-        shield, log = self.shield, _ShieldLog(self.qdot_max)
-        state = None if shield is None else self._filter_state()
-        self.monitor.begin()
-        for _ in range(self.n_substeps):
-            qdot_cmd = qdot_nominal
-            if shield is not None:
-                state.q, state.qdot = self.q, self.qdot
-                qdot_cmd, decision = shield.filter(state, qdot_nominal)
-                log.add(qdot_cmd, decision, qdot_nominal)
-            self._physics_step(qdot_cmd)
-            if self.monitor.check(self.q, *self._substep_geometry()) and self.terminate_on_violation:
-                break
+        obs, reward, terminated, info = self.sub_envs.step(action[None], _ONE)
         self.engine.show(0, self.q, self.qdot)  # the engine holds the step's final state for anyone who looks
-        self.state = self.kinematics.state(self.q)
-        errors = self._errors()
-        reward = self.task.reward(errors, action, self._last_action)
-        self._last_action = action
-        reason = self.monitor.first_kind
-        terminated = reason is not None and self.terminate_on_violation
-        info = {"tracking_error": errors, **self.monitor.report(), "safety_distance": self.robot.safety_distance,
-                "termination_reason": reason if terminated else None, "is_success": self.task.is_success(errors),
-                "sim_time": self.sim_time, **log.summary(arriving)}
         if self.render_mode == "human":
             self.render()
-        return self._observation(), reward, terminated, False, info
-
-    def _physics_step(self, qdot):
-        """One physics period: the exact integration (kinematic mode; the engine is asked about contacts at
-        the new state only when one is possible), or the engine's motors (``Engine.advance``)."""
-        if self.mode == "kinematic":
-            self.q = self.q + qdot * self.physics_dt
-            self.qdot = qdot.copy()
-        else:
-            q, qdot = self.engine.advance(_SUB_ENV, qdot[None])
-            self.q, self.qdot = q[0], qdot[0]
-        self.sim_time += self.physics_dt
-
-    def _substep_geometry(self):
-        """(smallest key-point distance, the contact gate's sphere centres or None) at the current q; with a
-        shield that evaluates a superset of the key points, its evaluation is shared (its next filter call
-        reuses it), and when its points go on with the gate's spheres (the robot's envelope) the gate reads
-        them too."""
-        if self._shared_kinematics is None:
-            return self.kinematics.min_distance(self.q), None
-        a, b = self._key_counts
-        state = self._shared_kinematics.state(self.q)
-        spheres = (state.arms[0].points[a:], state.arms[1].points[b:]) if self._gate_shared else None
-        return state.min_distance(a, b), spheres
-
-    def _errors(self):
-        """Per-arm tracking error ||x_id - x_i|| (m)."""
-        x_d, _ = self.target()
-        return np.linalg.norm(x_d - self.state.ee[:, list(self.robot.task_axes)], axis=1)
-
-    def _observation(self):
-        return self.observation_spec.vector(self)
+        return obs[0], float(reward[0]), bool(terminated[0]), False, row(info, 0)
 
     # ----------------------------------------------------------------------------------------------
     def render(self):
@@ -321,39 +276,6 @@ class DualArmEnv(gym.Env):
     def __reduce_ex__(self, protocol):
         raise TypeError("a DualArmEnv owns a PyBullet client and cannot be pickled: pickle a function that makes "
                         "it (SB3's make_vec_env and SubprocVecEnv do)")
-
-
-class _ShieldLog:
-    """The shield's per-substep decisions, summarised for one control step's ``info``."""
-
-    def __init__(self, qdot_max):
-        self.qdot_max, self.count = qdot_max, 0
-        self.total = None
-        self.correction, self.active, self.feasible, self.fallbacks = 0.0, False, True, 0
-
-    def add(self, qdot_safe, decision, qdot_nominal):
-        """One substep's decision; a filter that reports no ``correction`` (scaled by the velocity limits),
-        ``active`` or ``feasible`` gets them measured from its output."""
-        if self.total is None:
-            self.total = np.array(qdot_safe, dtype=float)
-        else:
-            self.total += qdot_safe
-        self.count += 1
-        correction = decision.get("correction")
-        if correction is None:
-            correction = float(np.linalg.norm((qdot_safe - qdot_nominal) / self.qdot_max))
-        self.correction = max(self.correction, correction)
-        self.active |= bool(decision.get("active", correction > 1e-6))
-        self.feasible &= bool(decision.get("feasible", True))
-        self.fallbacks += int(decision.get("fallback", False))
-
-    def summary(self, action) -> dict:
-        if not self.count:
-            return {}
-        return {"action_nominal": action.astype(np.float32),
-                "action_safe": (self.total / self.count / self.qdot_max).astype(np.float32),
-                "shield_correction": float(self.correction), "shield_active": self.active,
-                "shield_feasible": self.feasible, "shield_fallbacks": self.fallbacks}
 
 
 def _camera(camera, partial=False) -> dict:
@@ -389,20 +311,3 @@ def _workspace_camera(robot) -> dict:
     low, high = (np.array(corner, dtype=float) for corner in robot.workspace)
     return {"target": tuple((low + high) / 2), "distance": float(max(high[0] - low[0], high[2] - low[2])),
             "yaw": 0.0, "pitch": -15.0}
-
-
-def _spheres_follow(shield_robot, robot) -> bool:
-    """Whether the shield's points after the robot's key points are the contact gate's spheres, in order."""
-    spheres = robot.covering_spheres
-    return all(tuple(shield_robot.key_points[i][len(robot.key_points[i]):]) == tuple(spheres[i][0]) for i in range(2))
-
-
-def _shared_kinematics(shield, robot):
-    """The shield's kinematics if its key points start with the robot's (then one evaluation serves both)."""
-    kinematics = getattr(shield, "kinematics", None)
-    points = getattr(getattr(shield, "robot", None), "key_points", None)
-    if kinematics is None or points is None:
-        return None
-    if all(tuple(points[i][: len(robot.key_points[i])]) == tuple(robot.key_points[i]) for i in range(2)):
-        return kinematics
-    return None

@@ -10,11 +10,13 @@ physics step and the simulation mode, all a filter may read of the env. A filter
 superset of the robot's key points may expose ``kinematics`` and ``robot`` (the spec whose key points
 it evaluates); the env then shares that evaluation instead of computing the key points twice.
 
-The batched vector env (vector.py) runs a filter inside its compiled substep loop when the filter offers
-``batched(num_envs, state, kinematics) -> BatchedFilter | None`` (``BatchableFilter``): ``state`` a
-FilterState (the step and the mode), ``kinematics`` the chain whose forward pass the env shares (the robot's
-envelope). The ``BatchedFilter`` holds every sub-env's filter state. planners' shields offer it; a filter
-without it (or answering None) makes the vector env step DualArmEnvs instead, with a warning.
+The env's substeps (stepping.py: DualArmEnv's one sub-env and the batched vector env's N) run a filter
+inside their compiled loop when the filter offers ``batched(num_envs, state, kinematics) -> BatchedFilter |
+None`` (``BatchableFilter``): ``state`` a FilterState (the step and the mode), ``kinematics`` the chain whose
+forward pass the env shares (the robot's envelope). The ``BatchedFilter`` holds every sub-env's filter
+state. planners' shields offer it. A filter without it (or answering None, or a wrapper whose ``batched``
+is another object's) is asked in Python at each substep; the vector env then steps DualArmEnvs instead, with
+a warning.
 
 A name (``gym.make(id, shield="rnn")``) is resolved in ``FILTERS``, which the package that provides
 filters fills (``planners`` registers one per solver). A name not yet registered loads the installed
@@ -72,7 +74,7 @@ class ActionFilter(Protocol):
     def filter(self, state: FilterState, qdot: np.ndarray) -> tuple[np.ndarray, dict]:
         """The velocity (n,) to apply this substep instead of the nominal ``qdot`` (n,), and the decision:
         optional ``correction`` (scaled by the velocity limits), ``active``, ``feasible``, ``fallback``
-        (measured from the output where missing: env._ShieldLog)."""
+        (measured from the output where missing: stepping.PythonFilters)."""
 
 
 class BatchedFilter(Protocol):
@@ -93,7 +95,7 @@ class BatchedFilter(Protocol):
         """Answer sub-env i's ``EVENT_SOLVE`` in Python: write its command to ``state.cmd[i]``."""
 
     def summary(self, qdot_max: np.ndarray) -> dict:
-        """The control step's filter entries of ``info``, one row per sub-env (``_ShieldLog.summary``)."""
+        """The control step's filter entries of ``info``, one row per sub-env (``batch.log_summary``)."""
 
 
 class BatchableFilter(ActionFilter, Protocol):

@@ -18,15 +18,15 @@ class ObservationTerm:
     size: int
     low: np.ndarray
     high: np.ndarray
-    get: Callable  # frame -> (size,) array, the frame being what the spec's ``prepare(env)`` returns
+    get: Callable  # frame -> (..., size) array
     doc: str = ""
 
 
 class ObservationSpec:
-    """``prepare(env)`` computes once per observation what several terms share (default: the env)."""
+    """The terms, in order; ``from_frame`` gives the observation of a frame (stepping.SubEnvs.observe)."""
 
-    def __init__(self, terms, prepare: Callable = lambda env: env):
-        self.terms, self.prepare = tuple(terms), prepare
+    def __init__(self, terms):
+        self.terms = tuple(terms)
         for term in self.terms:
             if term.low.shape != (term.size,) or term.high.shape != (term.size,):
                 raise ValueError(f"observation term {term.name!r}: bounds must have shape ({term.size},)")
@@ -35,9 +35,6 @@ class ObservationSpec:
         low = np.concatenate([t.low for t in self.terms]).astype(np.float32)
         high = np.concatenate([t.high for t in self.terms]).astype(np.float32)
         self.space = spaces.Box(low, high, dtype=np.float32)
-
-    def vector(self, env) -> np.ndarray:
-        return self.from_frame(self.prepare(env))
 
     def from_frame(self, frame) -> np.ndarray:
         """The observation of a frame, or a batch of them: each term's getter keeps leading (batch) axes,
@@ -54,19 +51,10 @@ def tracking_observation(robot, max_delay: int = 0) -> ObservationSpec:
     q_lower, q_upper, qdot_max = robot.limits
     lo_ws, hi_ws = (np.array(v, dtype=float)[list(robot.task_axes)] for v in robot.workspace)
     a, b = (len(points) for points in robot.key_points)
-    axes = list(robot.task_axes)
     reach = np.full(2 * m, 5.0)
 
     def flat(x):  # (..., 2, m) -> (..., 2 m): one arm after the other, batch axes kept
         return x.reshape(*x.shape[:-2], -1)
-
-    def prepare(env):
-        x_d, xdot_d = env.target()
-        frame = {"q": env.q, "qdot": env.qdot, "ee": env.state.ee[:, axes], "x_d": x_d, "xdot_d": xdot_d,
-                 "d": env.state.pair_distances()}
-        if max_delay:
-            frame["in_flight"] = env.actions_in_flight()
-        return frame
 
     in_flight = [ObservationTerm("actions_in_flight", max_delay * n, np.full(max_delay * n, -1.0),
                                  np.full(max_delay * n, 1.0), lambda f: f["in_flight"].reshape(
@@ -87,4 +75,4 @@ def tracking_observation(robot, max_delay: int = 0) -> ObservationSpec:
         ObservationTerm("min_distance_arm2", b, np.zeros(b), np.full(b, 5.0), lambda f: f["d"].min(axis=-2),
                         "per key point of arm 2: distance to the nearest key point of arm 1 (m)"),
         *(in_flight if max_delay else ()),
-    ], prepare)
+    ])

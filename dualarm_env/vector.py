@@ -35,13 +35,9 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, SyncVectorEnv, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from dualarm_env import batch
 from dualarm_env.env import DualArmEnv
 from dualarm_env.filters import FilterState, is_filter
-from dualarm_env.model_errors import ActionDelay, start_episode
-from dualarm_env.references import ReferenceBatch
-from dualarm_env.safety import COST_KEYS, KINDS, VIOLATION_KINDS
-from dualarm_env.tasks import TaskStream
+from dualarm_env.stepping import SubEnvs, compiled_filter
 from dualarm_env.validation import integer
 
 AUTORESET_MODES = tuple(AutoresetMode)
@@ -93,11 +89,8 @@ def _filter_batch(env: DualArmEnv, num_envs: int):
     """The compiled batch of the env's filter (None: unshielded, or the filter offers none)."""
     if env.shield is None:
         return None
-    batched = getattr(env.shield, "batched", None)
-    if not callable(batched):
-        return None
     state = FilterState(env.q, env.qdot, env.qdot_max.copy(), env.physics_dt, env.mode, env.world)
-    return batched(num_envs, state, env.robot.enveloped.kinematics)
+    return compiled_filter(env.shield, num_envs, state, env.robot)
 
 
 class SyncDualArmVectorEnv(SyncVectorEnv):
@@ -134,32 +127,27 @@ class DualArmVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
         self.observation_layout = template.observation_layout
-        n = self.robot.n
         self.qdot_max = template.qdot_max
-        self.state = batch.BatchState(self.robot, num_envs, template.world)
-        #: every sub-env's physics (physics.Engine), sub-env 0 the template's
-        self.engine = template.engine.widened(num_envs)
-        # an engine the kernels can step themselves (MuJoCo's C library) is stepped inside them in dynamic mode
-        pack = getattr(self.engine, "kernel_pack", None) if template.mode == "dynamic" else None
-        self._robot = batch.robot_constants(self.robot, template.physics_dt, template.n_substeps,
-                                            template.terminate_on_violation, template.monitor.gate,
-                                            template.mode == "dynamic", template.world, pack)
-        self._first_phase = batch.PHASE_STEP if filter_batch is None else batch.PHASE_FILTER
-        self.references = ReferenceBatch(num_envs, self.robot.m)
-        self._np_random = [None] * num_envs
+        #: the sub-envs' substeps, state and records (stepping.py), on their engine (physics.Engine: one row per
+        #: sub-env, the template's engine widened)
+        self.sub_envs = SubEnvs(template, num_envs, template.engine.widened(num_envs), filter_batch)
+        self.state, self.engine, self.references = self.sub_envs.state, self.sub_envs.engine, self.sub_envs.references
         self.model_errors = template.model_errors  # drawn per sub-env at its reset, as DualArmEnv draws them
-        self.model_draws = [template.model_draw] * num_envs
-        self._delay = ActionDelay(num_envs, self.robot.n, self.model_errors.control_delay[1])
-        self._streams = [TaskStream(template.task_split) for _ in range(num_envs)]
         self.dynamic = template.mode == "dynamic"
-        self.last_action = np.zeros((num_envs, n))
+        self._np_random = [None] * num_envs
         self.elapsed = np.zeros(num_envs, dtype=np.int64)
         self._autoreset = np.zeros(num_envs, dtype=np.bool_)
         self._reset_done = False
-        self.contact_queries = 0  # substeps at which PyBullet was asked (the covering spheres overlapped)
-        a, b = (len(points) for points in self.robot.key_points)
-        self._ee, self._distances = np.zeros((num_envs, 2, 3)), np.zeros((num_envs, a, b))
-        self._axes = list(self.robot.task_axes)
+
+    @property
+    def contact_queries(self) -> int:
+        """Substeps at which the engine was asked about contacts (the covering spheres overlapped)."""
+        return self.sub_envs.contact_queries
+
+    @property
+    def model_draws(self) -> list:
+        """Each sub-env's model errors of its episode (model_errors.Draw)."""
+        return self.sub_envs.model_draws
 
     # ----------------------------------------------------------------------------------------------
     def reset(self, *, seed=None, options=None):
@@ -179,9 +167,9 @@ class DualArmVectorEnv(VectorEnv):
             self.model_errors.chosen(chosen)  # checked before any sub-env resets
         self._reset_envs(mask, seeds, chosen)
         self._reset_done = True
-        obs, _, info = self._observe(mask)
+        obs, _, info = self.sub_envs.observe(mask)
         if not mask.all():  # the others keep their current observation
-            obs_all, _, _ = self._observe(np.ones(self.num_envs, dtype=np.bool_))
+            obs_all, _, _ = self.sub_envs.observe(np.ones(self.num_envs, dtype=np.bool_))
             obs_all[mask] = obs[mask]
             obs = obs_all
         return obs, _masked(info, mask)
@@ -200,20 +188,10 @@ class DualArmVectorEnv(VectorEnv):
         for i in np.flatnonzero(mask):
             if seeds[i] is not None or self._np_random[i] is None:
                 self._np_random[i], _ = seeding.np_random(seeds[i])
-            generator = self._streams[i].generator(self._np_random[i], seeds[i] is not None)
-            q0, reference = self.task.start(generator)
-            self.state.q[i], self.state.qdot[i], self.state.sim_time[i] = q0, 0.0, 0.0
-            self.state.fk_valid[i] = False
-            self.references.set(i, reference)
-            self.engine.reset(i, q0, np.zeros_like(q0))
-            self.model_draws[i] = start_episode(self.model_errors, self.engine, i, self._np_random[i], chosen,
-                                                self.model_draws[i])
-            self._delay.reset([i], self.model_draws[i].control_delay)
-        self.last_action[mask] = 0.0
+            self.sub_envs.start(i, self._np_random[i], seeds[i] is not None, chosen)
         self.elapsed[mask] = 0
         self._autoreset[mask] = False
-        if self.filter is not None:
-            self.filter.reset(mask, self.state)
+        self.sub_envs.started(mask)
 
     @property
     def np_random(self):
@@ -241,19 +219,11 @@ class DualArmVectorEnv(VectorEnv):
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:
             resetting = self._autoreset.copy()
             stepping = ~resetting
-        self._advance(actions, stepping)
-        obs, errors, info = self._observe(stepping, step=True)
-        rewards = np.zeros(self.num_envs)
-        rewards[stepping] = self.task.rewards(errors[stepping], actions[stepping], self.last_action[stepping])
-        self.last_action[stepping] = actions[stepping]
-        state = self.state
-        terminated = stepping & (state.first_kind >= 0) & self.template.terminate_on_violation
+        obs, rewards, terminated, info = self.sub_envs.step(actions, stepping)
         self.elapsed[stepping] += 1
         truncated = np.zeros(self.num_envs, dtype=np.bool_)
         if self.max_episode_steps is not None:
             truncated = stepping & (self.elapsed >= self.max_episode_steps)
-        info["termination_reason"] = np.array([KINDS[k] if t else None for k, t in zip(state.first_kind, terminated)],
-                                              dtype=object)
         ended = terminated | truncated
         if self.autoreset_mode == AutoresetMode.SAME_STEP and ended.any():
             final_obs = np.full(self.num_envs, None, dtype=object)
@@ -265,7 +235,7 @@ class DualArmVectorEnv(VectorEnv):
         out = _masked(info, stepping)
         if resetting.any():  # these sub-envs start again (NEXT_STEP: their actions were ignored)
             self._reset_envs(resetting, [None] * self.num_envs)
-            reset_obs, _, reset_info = self._observe(resetting)
+            reset_obs, _, reset_info = self.sub_envs.observe(resetting)
             obs[resetting] = reset_obs[resetting]
             out = _merge(out, _masked(reset_info, resetting), resetting)
         if self.autoreset_mode == AutoresetMode.SAME_STEP and ended.any():
@@ -273,69 +243,6 @@ class DualArmVectorEnv(VectorEnv):
                         "_final_info": ended.copy()})
         self._autoreset = ended if self.autoreset_mode != AutoresetMode.SAME_STEP else np.zeros_like(ended)
         return obs, rewards, terminated, truncated, out
-
-    def _advance(self, actions, stepping):
-        """Every stepping sub-env through the substeps of one control step (batch.py), answering the
-        kernels' events until none is left."""
-        state = self.state
-        actions = self._delay(actions, stepping)  # what reaches each robot (model_errors.py)
-        state.command[:] = actions * self.qdot_max
-        state.cmd[:] = state.command
-        state.begin(stepping, self._first_phase)
-        arrays, dt = state.arrays(), self.template.physics_dt
-        if self.filter is not None:
-            self.filter.begin(stepping, actions)
-        while True:
-            if self.filter is None:
-                batch.advance(arrays, *self._robot)
-            else:
-                self.filter.advance(arrays, *self._robot)
-            pending = np.flatnonzero(state.event)
-            if not len(pending):
-                return
-            physics = pending[state.event[pending] == batch.EVENT_PHYSICS]
-            if len(physics):  # every waiting sub-env's physics period in one call of the engine
-                q, qdot = self.engine.advance(physics, state.cmd[physics])
-                for row, i in enumerate(physics):
-                    batch.physics_done(state, i, q[row], qdot[row], dt)
-            for i in pending:
-                event = state.event[i]
-                if event == batch.EVENT_CONTACT:
-                    state.contact[i] = batch.kind_bits(self.engine.contact_kinds(i, state.q[i], state.qdot[i]))
-                    self.contact_queries += 1
-                elif event == batch.EVENT_SOLVE:
-                    self.filter.resolve(i, state)
-                state.event[i] = batch.EVENT_NONE
-
-    def _observe(self, mask, step: bool = False):
-        """Observations (N, size), tracking errors (N, 2) and the info arrays of the sub-envs in ``mask``
-        (rows outside it hold values of no meaning)."""
-        state = self.state
-        batch.observe(state.q, self.kinematics.chain_arrays, self._ee, self._distances)
-        x_d, xdot_d = self.references(state.sim_time)
-        ee = self._ee[:, :, self._axes]
-        frame = {"q": state.q, "qdot": state.qdot, "ee": ee, "x_d": x_d, "xdot_d": xdot_d, "d": self._distances,
-                 "in_flight": self._delay.in_flight()}
-        obs = self.template.observation_spec.from_frame(frame)
-        errors = np.linalg.norm(x_d - ee, axis=-1)
-        info = {"tracking_error": errors}
-        if step:
-            costs = {kind.cost_key: (state.counts[:, kind.column] > 0).astype(float) for kind in VIOLATION_KINDS}
-            info.update({"cost": sum(costs.values()), **costs,
-                         "violations": {kind.name: {"substeps": state.counts[:, kind.column].copy(),
-                                                    "first_substep": state.first[:, kind.column].copy()}
-                                        for kind in VIOLATION_KINDS},
-                         "min_distance": state.min_distance.copy()})
-        else:
-            info.update({"min_distance": self._distances.min(axis=(1, 2)), "cost": np.zeros(self.num_envs),
-                         **{key: np.zeros(self.num_envs) for key in COST_KEYS},
-                         "termination_reason": np.full(self.num_envs, None, dtype=object)})
-        info["safety_distance"] = np.full(self.num_envs, self.robot.safety_distance)
-        info["is_success"] = self.task.successes(errors)
-        info["sim_time"] = state.sim_time.copy()
-        if step and self.filter is not None:
-            info.update(self.filter.summary(self.qdot_max))
-        return obs, errors, info
 
     # ----------------------------------------------------------------------------------------------
     def render(self):

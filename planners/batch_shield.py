@@ -27,8 +27,12 @@ from dualarm_env.batch import (
     EVENT_SOLVE,
     PHASE_FILTER,
     PHASE_STEP,
+    begin_logs,
+    decision_logs,
     env_phases,
     forward,
+    log_decision,
+    log_summary,
     world_distances,
 )
 from dualarm_env.filters import MODES
@@ -70,34 +74,6 @@ class ShieldBuffers(NamedTuple):
     world_s2: np.ndarray
 
 
-class ShieldLogs(NamedTuple):
-    """Each sub-env's decisions over the current control step (``_ShieldLog``): the sum of its commands, how
-    many, the largest correction, whether any was active, whether all were feasible, the fallbacks."""
-
-    total: np.ndarray
-    count: np.ndarray
-    correction: np.ndarray
-    active: np.ndarray
-    feasible: np.ndarray
-    fallbacks: np.ndarray
-
-
-@njit(cache=True)
-def _log(i, qdot, a, qdot_max, feasible, fallback, logs):
-    """``_ShieldLog.add`` for sub-env i (dualarm_env/env.py): the correction is ``Shield.project``'s."""
-    c = 0.0
-    for j in range(qdot.shape[0]):
-        logs.total[i, j] += qdot[j]
-        d = (qdot[j] - a[j]) / qdot_max[j]
-        c += d * d
-    c = np.sqrt(c)
-    logs.count[i] += 1
-    logs.correction[i] = max(logs.correction[i], c)
-    logs.active[i] |= c > 1e-6
-    logs.feasible[i] &= feasible
-    logs.fallbacks[i] += fallback
-
-
 @njit(cache=True)
 def _filter(i, state, chain, consts, buffers, logs):
     """Sub-env i's ``Shield.project`` at its q for its nominal command; its output goes to ``cmd[i]``.
@@ -120,7 +96,7 @@ def _filter(i, state, chain, consts, buffers, logs):
     b_.rows[i] = p
     if p == 0:  # no row: the clip is in out
         last[i] = out
-        _log(i, out, command, c_.qdot_max, True, 0, logs)
+        log_decision(i, out, command, c_.qdot_max, True, 0, logs)
         return EVENT_NONE
     if c_.exact:
         b_.kind[i] = SOLVE_EXACT
@@ -148,7 +124,7 @@ def _filter(i, state, chain, consts, buffers, logs):
         return EVENT_SOLVE
     out[:] = qdot
     last[i] = out
-    _log(i, out, command, c_.qdot_max, violation <= c_.safe_within, 0, logs)
+    log_decision(i, out, command, c_.qdot_max, violation <= c_.safe_within, 0, logs)
     return EVENT_NONE
 
 
@@ -220,8 +196,7 @@ class BatchShield:
                         np.zeros(N, dtype=np.bool_), np.zeros(N, dtype=np.int64), np.zeros((N, n)),
                         np.zeros(N, dtype=np.bool_), np.zeros((N, max(1, 0 if shield.body is None else len(shield.body.world))), dtype=np.int64),
                         np.zeros((N, P1)), np.zeros((N, P2)))
-        self.logs = ShieldLogs(np.zeros((N, n)), np.zeros(N, dtype=np.int64), np.zeros(N), np.zeros(N, dtype=np.bool_),
-                     np.ones(N, dtype=np.bool_), np.zeros(N, dtype=np.int64))
+        self.logs = decision_logs(N, n)
         self._actions = np.zeros((N, n))
         self.fallbacks = 0  # the RNN's exact fallbacks, over all sub-envs and calls
         self.exact_solves = 0  # exact solves run in Python (an exact backend's binding calls, and the fallbacks)
@@ -233,13 +208,14 @@ class BatchShield:
 
     def begin(self, mask, actions):
         """A new control step for the sub-envs in ``mask``: their decision logs start empty."""
-        logs = self.logs
-        logs.total[mask], logs.count[mask], logs.correction[mask] = 0.0, 0, 0.0
-        logs.active[mask], logs.feasible[mask], logs.fallbacks[mask] = False, True, 0
+        begin_logs(self.logs, mask)
         self._actions[mask] = actions[mask]
 
     def advance(self, arrays, robot, chain):
+        count = self.logs.count
+        before = int(count.sum())
         _advance(arrays, robot, chain, self.consts, self.buffers, self.logs)
+        self.shield.calls += int(count.sum()) - before  # the shield counts its projections wherever they ran
 
     def problem(self, i: int, command) -> QPProblem:
         """Sub-env i's waiting projection QP (as ``Shield.problem`` builds it)."""
@@ -261,17 +237,15 @@ class BatchShield:
         qdot = solver.solve(problem).qdot
         self.fallbacks += fallback
         self.exact_solves += 1
+        self.shield.calls += 1
+        self.shield.fallbacks += int(fallback)
         state.cmd[i] = qdot
         self.buffers.last[i] = qdot
-        _log(i, state.cmd[i], command, self.consts.qdot_max, problem.violation(qdot) <= self.safe_within, int(fallback),
+        log_decision(i, state.cmd[i], command, self.consts.qdot_max, problem.violation(qdot) <= self.safe_within, int(fallback),
              self.logs)
         state.phase[i] = PHASE_STEP
 
     def summary(self, qdot_max) -> dict:
-        """The shield's entries of the step's info (``_ShieldLog.summary``), one row per sub-env."""
-        logs = self.logs
-        safe = logs.total / np.maximum(logs.count, 1)[:, None] / qdot_max
-        return {"action_nominal": self._actions.astype(np.float32), "action_safe": safe.astype(np.float32),
-                "shield_correction": logs.correction.copy(), "shield_active": logs.active.copy(),
-                "shield_feasible": logs.feasible.copy(), "shield_fallbacks": logs.fallbacks.copy()}
+        """The shield's entries of the step's info (``batch.log_summary``), one row per sub-env."""
+        return log_summary(self.logs, self._actions, qdot_max)
 

@@ -96,5 +96,17 @@ class BodyOracle:
             out[kind] = max(out.get(kind, 0.0), -cp[8])
         return out
 
+    def closest_between_arms(self, q) -> float:
+        """The smallest signed distance (m, < 0: penetration) between a link of arm 1 and one of arm 2 at q,
+        as far as 5 cm (beyond: inf)."""
+        for j, value in zip(self.joints, q):
+            self.client.resetJointState(self.body, j, float(value))
+        best = np.inf
+        for (a, b), kind in self.kind.items():
+            if kind == "collision":
+                for cp in self.client.getClosestPoints(self.body, self.body, 0.05, a, b):
+                    best = min(best, cp[8])
+        return best
+
     def close(self):
         self.client.disconnect()

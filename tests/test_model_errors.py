@@ -152,7 +152,7 @@ def test_a_stated_setting_reaches_every_reset_sub_env_of_the_batched_env():
     vec = make_vector_env(2, robot="modular", mode="dynamic", physics="mujoco", control_delay=(0, 3),
                           effort_scale=(0.2, 1.0))
     vec.reset(seed=0, options={"model_draw": {"control_delay": 3, "effort_scale": 0.2}})
-    assert vec.model_draws == [Draw(3, 0.2, 0.0)] * 2 and vec._delay.delay.tolist() == [3, 3]
+    assert vec.model_draws == [Draw(3, 0.2, 0.0)] * 2 and vec.sub_envs.delay.delay.tolist() == [3, 3]
     np.testing.assert_allclose(vec.engine.kernel_pack[2], np.tile(0.2 * vec.engine._efforts * 0.002, (2, 1)))
     with pytest.raises(ValueError, match="declared"):
         vec.reset(options={"model_draw": {"control_delay": 5}})

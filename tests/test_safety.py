@@ -139,7 +139,9 @@ def test_a_violation_at_one_substep_is_not_lost(env_id):
     env.reset(seed=0)
     u = env.unwrapped
     j = u.kinematics.dofs[0] - 1
-    u.q[j] = u.q_upper[j] - 0.001  # 1 mm rad inside; the next step goes out, then the next comes back
+    q = u.q
+    q[j] = u.q_upper[j] - 0.001  # 1 mm rad inside; the next step goes out, then the next comes back
+    u.q = q
     u.sim.set_state(u.q, u.qdot)
     out = np.zeros(u.robot.n)
     out[j] = 0.002 / u.control_dt / u.qdot_max[j]  # +2 mrad over the step: out after ~half its substeps
@@ -177,27 +179,25 @@ def test_both_kinds_are_counted_in_one_step():
 
 
 @pytest.mark.parametrize("which", ["modular", "baxter", "dual_iiwa"])
-def test_a_shielded_env_gates_contacts_on_the_shields_evaluation_of_the_same_spheres(which, request):
-    """With a shield over the robot's envelope the monitor's contact gate reads the shield's forward pass
-    (its points after the key points are the gate's spheres): the same centres, bit for bit, so the same
-    decision as the gate's own evaluation, near contact and far from it."""
+def test_the_engine_is_asked_exactly_where_the_contact_gate_says_a_contact_is_possible(which, request):
+    """Held still (kinematic mode, a zero action) at states near contact and far from it, the env asks its
+    engine about contacts at every substep where the covering spheres overlap (``ContactGate.possible``) and
+    the key points do not already decide a collision, and nowhere else: the compiled gate is the gate."""
     from states import near_contact
 
     env_id = request.getfixturevalue("dual_iiwa") if which == "dual_iiwa" else f"dualarm/{which.capitalize()}-v0"
-    env = gym.make(env_id, shield="rnn")
+    env = gym.make(env_id, terminate_on_violation=False)
+    env.reset(seed=0)
     u = env.unwrapped
-    assert u._gate_shared
-    gate, rng = u.monitor.gate, np.random.default_rng(3)
-    n1 = gate.kinematics.dofs[0]
-    decisions = set()
-    for i in range(200):
-        u.q = near_contact(u.robot, rng, window=0.05 if i % 2 else 0.5, below=0.12 if i % 3 == 0 else 0.0,
-                             shield=True)
-        _, (p1, p2) = u._substep_geometry()
-        own = gate.kinematics.arms[0].positions(u.q[:n1]), gate.kinematics.arms[1].positions(u.q[n1:])
-        np.testing.assert_array_equal(p1[1:], own[0][1:])
-        np.testing.assert_array_equal(p2[1:], own[1][1:])
-        assert gate.overlap(p1, p2) == gate.possible(u.q)
-        decisions.add(gate.possible(u.q))
-    assert decisions == {True, False}
+    gate, rng, touch = u.sub_envs.gate, np.random.default_rng(3), 2 * u.robot.envelope_radius
+    asked = set()
+    for i in range(60):
+        q = near_contact(u.robot, rng, window=0.05 if i % 2 else 0.5, below=0.12 if i % 3 == 0 else 0.0)
+        u.q, u.qdot = q, np.zeros_like(q)
+        before = u.sub_envs.contact_queries
+        env.step(np.zeros(env.action_space.shape))
+        possible = gate.possible(q) and u.kinematics.min_distance(q) >= touch
+        assert u.sub_envs.contact_queries - before == (u.n_substeps if possible else 0), f"state {i}"
+        asked.add(possible)
+    assert asked == {True, False}
     env.close()

@@ -135,35 +135,6 @@ def test_unknown_shield_backend_names_the_choices():
         Shield(get_robot("modular")).project(np.zeros(8), np.zeros(8))
 
 
-@pytest.mark.parametrize("env_id", ENV_IDS)
-def test_env_and_shield_share_one_kinematic_evaluation(env_id):
-    """Per substep the env's distance check and the shield's next call use one evaluation, and the
-    shared distance is the one over the paper's key points."""
-    env = gym.make(env_id, shield="qp")
-    base = env.unwrapped
-    assert base._shared_kinematics is base.shield.kinematics
-    env.reset(seed=1)
-    from dualarm_env import kinematics
-
-    calls, original = [], kinematics._two_chains
-
-    def counting(*args):
-        calls.append(1)
-        return original(*args)
-
-    kinematics._two_chains = counting  # every forward pass of a DualArmKinematics goes through it
-    try:
-        env.step(np.full(env.action_space.shape, 0.1))
-    finally:
-        kinematics._two_chains = original
-    # one pass per substep for the shield's envelope, one for the observation (the robot's own
-    # kinematics), and perhaps one for the first substep (a random start already evaluated it);
-    # without sharing it would be two per substep
-    assert len(calls) <= base.n_substeps + 2
-    np.testing.assert_allclose(base._substep_geometry()[0], base.kinematics.min_distance(base.q), atol=1e-12)
-    env.close()
-
-
 class _Row:
     """One inequality row e_0^T qdot <= h over the joint box [-1, 1] (a test contributor)."""
 
@@ -206,6 +177,21 @@ def test_feasibility_is_honest(name, excess, feasible):
         assert problem.violation(solution.qdot) <= SAFE_WITHIN
 
 
+class Recorded:
+    """A shield's decisions, one per call (a filter without a compiled batch: called in Python)."""
+
+    def __init__(self, shield):
+        self.shield, self.decisions = shield, []
+
+    def reset(self, state):
+        self.shield.reset(state)
+
+    def filter(self, state, qdot):
+        out = self.shield.filter(state, qdot)
+        self.decisions.append(out[1])
+        return out
+
+
 def _attacked(shield, steps=120, seed=44009):
     """Baxter (dynamic mode) under the attacks that make the RNN work hardest, alternating every 7 steps;
     the shield's decisions per call, and how many steps violated anything."""
@@ -213,15 +199,9 @@ def _attacked(shield, steps=120, seed=44009):
 
     env = gym.make("dualarm/Baxter-v0", shield=shield, mode="dynamic", terminate_on_violation=False)
     u = env.unwrapped
+    u.shield = recorder = Recorded(shield)  # asked in Python at each substep, its decisions kept
     env.reset(seed=seed)
-    decisions, filter_ = [], u.shield.filter
-
-    def recorded(e, qdot):
-        out = filter_(e, qdot)
-        decisions.append(out[1])
-        return out
-
-    u.shield.filter = recorded
+    decisions = recorder.decisions
     violations = 0
     for k in range(steps):
         _, _, _, _, info = env.step(ATTACKS["toward_other_arm" if (k // 7) % 2 == 0 else "away_from_middle"](env))

@@ -50,7 +50,7 @@ def _attack(env_id, backend, attack, steps, seed, options=None, **kwargs):
 @pytest.mark.parametrize("attack", sorted(ATTACKS))
 def test_chosen_actions_do_not_break_the_shield(env_id, backend, attack, mode, steps, seed, request):
     """100 steps each by default; the slow set, 5,000 steps (100,000 physics steps) per combination.
-    PyBullet contacts and joint limits are checked at every physics step (SafetyMonitor), the envelope
+    PyBullet contacts and joint limits are checked at every physics step (the monitor in the env's substeps), the envelope
     gaps at every RL step (every physics step in the test below)."""
     if (attack, backend, env_id, mode, steps) == ("chattering", "qp", "dualarm/Baxter-v1", "kinematic", 5000):
         request.applymarker(pytest.mark.xfail(strict=True, reason=(

@@ -2,8 +2,8 @@
 (examples/dual_iiwa.py), the whole body kept safe and a table under the arms, under every attack of
 planners/attacks.py, both simulation modes, both backends.
 
-Contacts are checked by PyBullet's closest points between the two arms' collision shapes after every
-physics step, and by an independent client with the whole body's checked pairs and the table
+Contacts are checked by PyBullet's closest points between the two arms' collision shapes at every state the
+physics passes through (on an independent client), and by one with the whole body's checked pairs and the table
 (tests/body_oracle.py) after every control step, independent of the envelope the shield keeps and of the
 env's violation detector.
 """
@@ -12,7 +12,6 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from body_oracle import BodyOracle
-from user_robots import closest_between_arms
 
 from dualarm_env.body import collision_model
 from planners.attacks import ATTACKS, attack_rollout
@@ -21,18 +20,41 @@ from planners.attacks import ATTACKS, attack_rollout
 TABLE = {"shape": "box", "position": [0.0, 0.3, -0.07], "half_extents": [1.0, 0.7, 0.05]}
 
 
+class _ClosestRecorder:
+    """Asked in Python before every physics step (a filter without a compiled batch: the env's Python path,
+    which tests/test_vector.py holds bit-identical to the compiled one), it records the closest distance
+    between the arms' collision shapes at the state it is called in, on an independent client, then hands
+    the command to the shield (None: passes it on)."""
+
+    def __init__(self, inner, oracle):
+        self.inner, self.oracle, self.record = inner, oracle, []
+
+    def __getattr__(self, name):  # the shield's own attributes (kinematics, counters) for the attacks
+        return getattr(self.__dict__["inner"], name)
+
+    def reset(self, state):
+        if self.inner is not None:
+            self.inner.reset(state)
+
+    def filter(self, state, qdot):
+        self.record.append(self.oracle.closest_between_arms(state.q))
+        return (qdot, {}) if self.inner is None else self.inner.filter(state, qdot)
+
+
 def _closest_at_every_physics_step(env):
-    """Wrap the env's physics step so that PyBullet's closest distance between the arms is recorded after
-    each one; returns the list it fills."""
+    """PyBullet's closest distance between the arms at every state the physics passes through: before each
+    physics step (the shield's turn) and where each control step ends; returns the list it fills."""
     u = env.unwrapped
-    record, physics_step = [], u._physics_step
+    recorder = u.shield = _ClosestRecorder(u.shield, BodyOracle(u.robot))
+    step = u.step
 
-    def checked(qdot):
-        physics_step(qdot)
-        record.append(closest_between_arms(u.sim))
+    def stepped(action):
+        out = step(action)
+        recorder.record.append(recorder.oracle.closest_between_arms(u.q))
+        return out
 
-    u._physics_step = checked
-    return record
+    u.step = stepped
+    return recorder.record
 
 
 @pytest.mark.parametrize("steps", [80, pytest.param(1000, marks=pytest.mark.slow, id="long")])
@@ -56,7 +78,7 @@ def test_no_contact_under_attack(dual_iiwa, attack, backend, mode, steps):
     out = attack_rollout(env, attack, steps=steps, seed=3)
     env.close()
     oracle.close()
-    assert len(closest) == steps * env.unwrapped.n_substeps
+    assert len(closest) == steps * (env.unwrapped.n_substeps + 1)
     assert min(closest) > 0.0, "PyBullet finds the arms' meshes touching"
     assert not any(contacts), f"the independent client finds contacts: {[c for c in contacts if c][:3]}"
     assert out["collisions"] == 0 and out["limit_violations"] == 0
@@ -85,7 +107,6 @@ def test_the_attacks_bring_the_unshielded_arms_into_contact(dual_iiwa):
         closest = _closest_at_every_physics_step(env)
         env.reset(seed=3)
         u = env.unwrapped
-        u.shield = None
         for _ in range(120):
             if attack == "hands_together":
                 action = ATTACKS[attack](env)

@@ -1,9 +1,10 @@
 """The batched vector env (dualarm_env/vector.py, batch.py, planners/batch_shield.py) against DualArmEnvs.
 
 The oracle is Gymnasium's SyncVectorEnv of DualArmEnvs (``SyncDualArmVectorEnv``) with the same seeds,
-actions and autoreset mode: every observation, reward, termination, truncation and info value of every
-sub-env must agree to 1e-6 (in practice they are bit-identical: the same kernels run), including the
-steps where PyBullet decides a contact and where the RNN falls back to the exact projection.
+actions and autoreset mode, each DualArmEnv's shield asked in Python at every substep (``InPython``: its
+``Shield.filter``, not the compiled batch): every observation, reward, termination, truncation and info
+value of every sub-env must agree to 1e-6 (in practice they are bit-identical), including the steps where
+PyBullet decides a contact and where the RNN falls back to the exact projection.
 """
 
 from __future__ import annotations
@@ -60,13 +61,34 @@ def assert_same_info(got, want, where):
     assert not extra, f"{where}: info keys a DualArmEnv does not give: {sorted(extra)}"
 
 
+class InPython:
+    """A filter without a compiled batch: the env asks it in Python at every substep (stepping.PythonFilters)."""
+
+    def __init__(self, inner):
+        self.inner = inner
+
+    def reset(self, state):
+        self.inner.reset(state)
+
+    def filter(self, state, qdot):
+        return self.inner.filter(state, qdot)
+
+
+def in_python(vector_env):
+    """Every DualArmEnv of a SyncVectorEnv filtered in Python by its own shield."""
+    for env in vector_env.envs:
+        if env.unwrapped.shield is not None:
+            env.unwrapped.shield = InPython(env.unwrapped.shield)
+    return vector_env
+
+
 def rollout_against_envs(robot, shield, terminate, attack, steps, num_envs=8, seed=5, max_episode_steps=60,
                          autoreset_mode=AutoresetMode.SAME_STEP, **kwargs):
     """Step the batched env beside DualArmEnvs under ``attack`` (computed on the DualArmEnvs), compare
     everything, and return what happened (episode ends, costs, shield activity, contact queries)."""
     env_kwargs = {"robot": robot, "shield": shield, "terminate_on_violation": terminate, **kwargs}
     vec = make_vector_env(num_envs, max_episode_steps=max_episode_steps, autoreset_mode=autoreset_mode, **env_kwargs)
-    ref = SyncDualArmVectorEnv(num_envs, max_episode_steps, autoreset_mode, env_kwargs)
+    ref = in_python(SyncDualArmVectorEnv(num_envs, max_episode_steps, autoreset_mode, env_kwargs))
     assert isinstance(vec, DualArmVectorEnv)
     obs, info = vec.reset(seed=seed)
     ref_obs, ref_info = ref.reset(seed=seed)
