@@ -11,7 +11,7 @@ import yaml
 
 pytest.importorskip("stable_baselines3")
 
-from train_runs import TINY, run_dir
+from train_runs import ENV, TINY, run_dir
 
 
 def test_evaluate_agents_table(runs, capsys):
@@ -114,7 +114,7 @@ def test_each_method_trains_end_to_end_and_is_evaluated(tmp_path):
                                               "-p", "buffer_size=2000"],
     }
     procs = [subprocess.Popen([sys.executable, "-m", "train", "--log-dir", str(tmp_path), "--n-envs", "1",
-                               *TINY, *cli], stdout=subprocess.PIPE,
+                               *ENV, *TINY, *cli], stdout=subprocess.PIPE,
                               stderr=subprocess.STDOUT, text=True) for cli in runs.values()]
     for proc in procs:
         out, _ = proc.communicate(timeout=300)

@@ -19,7 +19,8 @@ def tiny(tmp_path_factory):
     from train import run
 
     root = tmp_path_factory.mktemp("runs")
-    config = {"algo": "ppo", "shield": "none", "n_envs": 2, "log_dir": str(root), "timesteps": 512,
+    config = {"env": "dualarm/Modular-v0", "algo": "ppo", "shield": "none", "n_envs": 2, "log_dir": str(root),
+              "timesteps": 512,
               "eval_freq": 256, "eval_episodes": 1, "checkpoint_freq": 256, "progress_bar": False,
               "hyperparams": {"n_steps": 64, "batch_size": 64, "n_epochs": 1}}
     return root, config, run(config)

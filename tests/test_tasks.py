@@ -205,7 +205,7 @@ def test_a_resumed_run_on_the_evaluation_seeds_still_trains_on_training_tasks(tm
     from train import run
     from train.callbacks import SafetyCallback
 
-    config = {"algo": "ppo", "shield": "none", "n_envs": 2, "seed": 100_000 - 256, "log_dir": str(tmp_path),
+    config = {"env": "dualarm/Modular-v0", "algo": "ppo", "shield": "none", "n_envs": 2, "seed": 100_000 - 256, "log_dir": str(tmp_path),
               "eval_freq": 256, "eval_episodes": 1, "checkpoint_freq": 256, "progress_bar": False, "timesteps": 512,
               "env_kwargs": {"terminate_on_violation": False},
               "hyperparams": {"n_steps": 64, "batch_size": 64, "n_epochs": 1}}

@@ -10,15 +10,15 @@ from train.__main__ import parse_args
 from train.config import DEFAULTS, FIELDS, TrainConfig, command_of, config_of_args, flag_of
 from train.core import resolve_config
 
-OLD_DEFAULTS = {  # train/core.py's DEFAULTS before TrainConfig
-    "imports": [], "env": "dualarm/Modular-v0", "algo": "ppo", "shield": "none", "pretrain": None, "constraint": "none",
+OLD_DEFAULTS = {  # train/core.py's DEFAULTS before TrainConfig, the env aside (now the v1 id)
+    "imports": [], "env": "dualarm/Modular-v1", "algo": "ppo", "shield": "none", "pretrain": None, "constraint": "none",
     "cost_weight": 1.0, "cost_limit": 1.0, "lambda_lr": 0.035, "bc_steps": 10000, "bc_epochs": 20, "residual": False,
     "residual_scale": 1.0, "action_penalty": 0.0, "max_tracking_error": None, "env_kwargs": {}, "seed": 0,
     "timesteps": None, "n_envs": None, "log_dir": "runs", "eval_freq": 10000, "eval_episodes": 5,
     "checkpoint_freq": 25000, "resume": False, "overwrite": False, "progress_bar": True, "verbose": 0, "device": "cpu",
     "n_threads": 1, "hyperparams": {}, "command": None,
     "vec_env": "batched"}  # added with the batched vector env (its default: the same transitions as before)
-HEAD = "python -m train --env dualarm/Modular-v0 --algo ppo --shield none --seed 0 --timesteps 500000 --n-envs 4 --log-dir LOG"
+HEAD = "python -m train --env dualarm/Modular-v1 --algo ppo --shield none --seed 0 --timesteps 500000 --n-envs 32 --log-dir LOG"
 CLI = [  # argv (+ --log-dir LOG) -> the config keys it sets away from the defaults -> command_of(resolved)
     ([], {}, HEAD),
     (["--import", "json", "--import", "os", "--env", "dualarm/Baxter-v0", "--algo", "sac", "--shield", "rnn", "--seed", "3",
@@ -34,7 +34,7 @@ CLI = [  # argv (+ --log-dir LOG) -> the config keys it sets away from the defau
      HEAD + " --constraint penalty --cost-weight 2.5 -e terminate_on_violation=false"),
     (["--constraint", "lagrangian", "--cost-limit", "0.5", "--lambda-lr", "0.01", "--algo", "sac"],
      {"algo": "sac", "constraint": "lagrangian", "cost_limit": 0.5, "lambda_lr": 0.01},
-     ("python -m train --env dualarm/Modular-v0 --algo sac --shield none --seed 0 --timesteps 100000 --n-envs 1 --log-dir LOG "
+     ("python -m train --env dualarm/Modular-v1 --algo sac --shield none --seed 0 --timesteps 100000 --n-envs 8 --log-dir LOG "
      "--constraint lagrangian --cost-limit 0.5 --lambda-lr 0.01 -e terminate_on_violation=false")),
     (["--residual", "--residual-scale", "0.1", "--action-penalty", "0.1", "--max-tracking-error", "0.3"],
      {"action_penalty": 0.1, "max_tracking_error": 0.3, "residual": True, "residual_scale": 0.1},
@@ -196,7 +196,7 @@ def test_the_resolved_config_is_a_frozen_value_that_carries_its_method(tmp_path)
     with pytest.raises(dataclasses.FrozenInstanceError):
         cfg.seed = 1
     assert list(cfg.to_dict()) == list(DEFAULTS) and cfg.to_dict() == resolve_config(config)
-    assert RunFolder.of(cfg) == RunFolder.of(resolve_config(config)) == RunFolder(tmp_path / "sac" / "Modular-v0_rnn-end0.3_s0")
+    assert RunFolder.of(cfg) == RunFolder.of(resolve_config(config)) == RunFolder(tmp_path / "sac" / "Modular-v1_rnn-end0.3_s0")
     assert ResolvedConfig.stored({k: v for k, v in cfg.to_dict().items() if k != "vec_env"}) == cfg  # an older run
 
 

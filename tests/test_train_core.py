@@ -47,8 +47,8 @@ def test_a_run_killed_after_its_checkpoint_resumes_without_counting_the_lost_ste
     from train import run
     from train.callbacks import SafetyCallback
 
-    config = {"algo": "ppo", "shield": "none", "n_envs": 2, "log_dir": str(tmp_path), "eval_freq": 512,
-              "eval_episodes": 1, "checkpoint_freq": 768, "progress_bar": False, "timesteps": 1536,
+    config = {"env": "dualarm/Modular-v0", "algo": "ppo", "shield": "none", "n_envs": 2, "log_dir": str(tmp_path),
+              "eval_freq": 512, "eval_episodes": 1, "checkpoint_freq": 768, "progress_bar": False, "timesteps": 1536,
               "env_kwargs": {"terminate_on_violation": False},  # every episode 250 steps long
               "hyperparams": {"n_steps": 64, "batch_size": 64, "n_epochs": 1}}
     def killed_at_1024(self):
@@ -96,8 +96,8 @@ def test_episodes_finished_before_a_mid_rollout_checkpoint_are_kept(tmp_path, mo
     from train import run
     from train.callbacks import SafetyCallback
 
-    config = {"algo": "ppo", "shield": "none", "n_envs": 2, "log_dir": str(tmp_path), "eval_freq": 0,
-              "eval_episodes": 1, "checkpoint_freq": 544, "progress_bar": False, "timesteps": 1152,
+    config = {"env": "dualarm/Modular-v0", "algo": "ppo", "shield": "none", "n_envs": 2, "log_dir": str(tmp_path),
+              "eval_freq": 0, "eval_episodes": 1, "checkpoint_freq": 544, "progress_bar": False, "timesteps": 1152,
               "env_kwargs": {"terminate_on_violation": False},
               "hyperparams": {"n_steps": 96, "batch_size": 64, "n_epochs": 1}}
     count_episodes = SafetyCallback._on_step
@@ -129,8 +129,8 @@ def test_resume_continues_to_target(runs):
     stored = yaml.safe_load((d / "config.yml").read_text())
     del stored["residual_scale"]  # a run that began before the key existed resumes with its default
     (d / "config.yml").write_text(yaml.safe_dump(stored, sort_keys=False))
-    results = run({"algo": "sac", "shield": "none", "pretrain": "bc", "log_dir": str(runs), "timesteps": 500,
-                   "resume": True, "progress_bar": False})
+    results = run({"env": "dualarm/Modular-v0", "algo": "sac", "shield": "none", "pretrain": "bc", "log_dir": str(runs),
+                   "timesteps": 500, "resume": True, "progress_bar": False})
     assert 500 <= results["timesteps"] < 500 + 8  # SAC collects train_freq=8 steps at a time
     assert results["wall_time"] > first["wall_time"] > first["bc"]["wall_time"] > 0  # chunks add up, BC counted
     assert results["bc"] == first["bc"]
@@ -139,7 +139,8 @@ def test_resume_continues_to_target(runs):
     assert len((d / "command.txt").read_text().splitlines()) == 2
     assert (d / "monitor" / "0.monitor.csv").read_text().count("#{") == 1  # appended, not rewritten
     with pytest.raises(FileExistsError, match="resume"):
-        run({"algo": "sac", "shield": "none", "pretrain": "bc", "log_dir": str(runs), "timesteps": 500})
+        run({"env": "dualarm/Modular-v0", "algo": "sac", "shield": "none", "pretrain": "bc", "log_dir": str(runs),
+             "timesteps": 500})
 
 
 @pytest.mark.parametrize("key, value, allowed", [("env", "dualarm/Nope-v0", "dualarm/Modular-v0"),

@@ -3,6 +3,7 @@
 import subprocess
 import sys
 
+ENV = ["--env", "dualarm/Modular-v0"]  # the env these tests were written for (python -m train's default: v1)
 TINY = ["--timesteps", "300", "--eval-freq", "300", "--eval-episodes", "1", "--checkpoint-freq", "150",
         "--no-progress-bar"]
 BC = ["--pretrain", "bc", "--bc-steps", "300", "--bc-epochs", "5"]
@@ -23,7 +24,7 @@ def run_dir(root, algo, shield):
 def train_runs(root):
     """The three RUNS trainings into ``root``, as concurrent subprocesses; ``root``."""
     procs = [subprocess.Popen([sys.executable, "-m", "train", "--algo", algo, "--shield", shield, "--seed", "0",
-                               "--log-dir", str(root), *TINY, *extra], stdout=subprocess.PIPE,
+                               "--log-dir", str(root), *ENV, *TINY, *extra], stdout=subprocess.PIPE,
                               stderr=subprocess.STDOUT, text=True)
              for (algo, shield), extra in RUNS.items()]
     for proc in procs:

@@ -1,7 +1,7 @@
 """SB3 PPO/SAC training on the dual-arm envs: ``train.run(config) -> results`` and ``python -m train``.
 
     from train import run
-    results = run({"env": "dualarm/Modular-v0", "algo": "ppo", "shield": "rnn", "seed": 0,
+    results = run({"env": "dualarm/Modular-v1", "algo": "ppo", "shield": "rnn", "seed": 0,
                    "timesteps": 200_000})
     results["run_dir"], results["train_collisions"], results["final_eval_return"]
 """

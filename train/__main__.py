@@ -1,6 +1,6 @@
 """python -m train: one training run into runs/{algo}/{envname}_{shield}_s{seed}/.
 
-    python -m train --env dualarm/Modular-v0 --algo sac --shield rnn --seed 0 --timesteps 200000
+    python -m train --env dualarm/Modular-v1 --algo sac --shield rnn --seed 0 --timesteps 200000
     python -m train --algo ppo --shield none --timesteps 100000 --n-envs 4 --pretrain bc
     python -m train --algo ppo --shield rnn --timesteps 400000 --resume      # continue a run in chunks
     python -m train --algo sac -p learning_rate=0.0001 -p gradient_steps=8  # override hyperparameters

@@ -114,7 +114,7 @@ class TrainConfig:
     imports: list = option([], "import this module first (repeatable): a robot module of your own registers its "  # noqa: RUF009
                            "env (register_robot), e.g. --import examples.dual_iiwa; the run records it",
                            record="always", flag="--import", metavar="MODULE")
-    env: str = option("dualarm/Modular-v0", "a registered env id, or one an --import module registers",
+    env: str = option("dualarm/Modular-v1", "a registered env id, or one an --import module registers",
                       record="always", choices=env_choices, cli_choices=False, metavar="ENV_ID")
     algo: str = option("ppo", "the SB3 algorithm (bc: imitation of the RNN planner only)", record="always",
                        choices=ALGOS)

@@ -5,7 +5,7 @@
 The file (see ``train/sweeps/``)::
 
     log_dir: runs/benchmark          # every trial's run folder goes under it, exactly as one run writes it
-    envs: [dualarm/Modular-v0]
+    envs: [dualarm/Modular-v1]
     seeds: [0, 1, 2]
     methods:                         # one entry per method: any train config keys (algo, shield, ...)
       - {algo: ppo, shield: rnn}

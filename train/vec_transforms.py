@@ -5,7 +5,7 @@ per-env wrappers of ``train.methods`` (``ActionPenalty``, ``EndOnDivergence``, `
 Each transform's ``step(actions, step)`` changes the ``VectorStep`` in place (rewards, endings, info
 arrays with their ``"_key"`` masks) and ``reset(mask)`` starts the episodes of the sub-envs in ``mask``.
 The arithmetic is the wrappers' (float64 rewards, the same order of operations), so a run trains the same
-weights and writes the same Monitor CSV rows (columns ``r, l, t`` and ``MONITOR_KEYS``) as before.
+weights and writes the same Monitor CSV rows (columns ``r, l, t`` and ``MONITOR_KEYS``) as the wrappers do.
 """
 
 from __future__ import annotations

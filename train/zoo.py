@@ -1,7 +1,7 @@
 """python -m train.zoo SCRIPT [ARGS...]: an rl-baselines3-zoo script (train, enjoy, record_video, ...)
 with this library's environments registered, for the scripts that have no ``--gym-packages`` option.
 
-    python -m train.zoo record_video --algo ppo --env dualarm/Modular-v0 -f logs/ -n 500
+    python -m train.zoo record_video --algo ppo --env dualarm/Modular-v1 -f logs/ -n 500
 """
 
 from __future__ import annotations

@@ -1,4 +1,5 @@
-# The README's small RL result: PPO and SAC, with and without the RNN shield, 3 seeds, modular env.
+# A quick look at the benchmark's shield comparison: PPO and SAC, with and without the RNN shield, 3 seeds,
+# on the modular env the benchmark used (v0), PPO 61,440 and SAC 30,000 steps per run.
 #   python -m train sweep train/sweeps/readme_small.yml      (re-running resumes)
 log_dir: runs
 envs: [dualarm/Modular-v0]
