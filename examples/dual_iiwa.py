@@ -63,7 +63,7 @@ def combined_urdf(folder: str | Path | None = None) -> Path:
     return path
 
 
-def _limits():
+def urdf_limits():
     """The URDF's angle limits of both arms (rad), and 1.5 rad/s for every joint."""
     joints = {j.get("name"): j.find("limit") for j in ET.parse(SOURCE).getroot().iter("joint")}
     lower = tuple(float(joints[name].get("lower")) for name in JOINTS) * 2
@@ -71,22 +71,22 @@ def _limits():
     return lower, upper, (1.5,) * 14
 
 
-def _key_points(arm):
-    """Six per arm: elbow, forearm, wrist, flange, and two along the upper arm."""
+def key_points(arm: str) -> tuple:
+    """Six per arm: elbow, forearm, wrist, flange, and two along the upper arm (offsets in each link's frame)."""
     links = ((3, (0, 0, 0)), (3, (0, 0, 0.2)), (4, (0, 0, 0.1)), (5, (0, 0, 0)), (5, (0, 0, 0.2)), (7, (0, 0, 0)))
     return tuple(KeyPoint(f"{arm}_lbr_iiwa_link_{i}", offset) for i, offset in links)
 
 
 # both arms reach forward (+y), hands 0.34 m apart; arm b turned by pi about z: mirrored angles
 NOMINAL_Q = (1.2, 0.6, 0.0, -1.4, 0.0, 0.8, 0.0) + (-1.2, 0.6, 0.0, -1.4, 0.0, 0.8, 0.0)
-Q_LOWER, Q_UPPER, QDOT_MAX = _limits()
+Q_LOWER, Q_UPPER, QDOT_MAX = urdf_limits()
 
 DUAL_IIWA = RobotSpec(
     name="dual_iiwa",
     urdf=combined_urdf(),
     arm_joints=tuple(tuple(f"{arm}_{name}" for name in JOINTS) for arm in ARMS),
     ee_links=("a_lbr_iiwa_link_7", "b_lbr_iiwa_link_7"),
-    key_points=(_key_points("a"), _key_points("b")),
+    key_points=(key_points("a"), key_points("b")),
     envelope_radius=0.06,
     safety_distance=0.15,
     task_axes=(0, 1, 2),
