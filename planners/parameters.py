@@ -4,10 +4,10 @@
 shield assumes of the velocity motors and the margins it keeps for their tracking error (shield.py).
 ``parameters_of(robot)`` looks a robot's up by name: the built-in robots' values are registered below, a
 user robot gives its own with ``register_robot_parameters(name, ...)``; a robot without an entry gets
-the defaults (the values of a ``RobotSpec`` built with the deprecated ``planner=`` or
-``motor_acceleration=`` are used for it, as before).
+the defaults (a ``RobotSpec`` built with the deprecated ``planner=`` or ``motor_acceleration=`` gets
+those values instead).
 
-    register_robot_parameters("dual_iiwa", PlannerParameters(K=100.0), motor_acceleration=15.0)
+    register_robot_parameters("my_robot", PlannerParameters(K=100.0), motor_acceleration=15.0)
 """
 
 from __future__ import annotations
@@ -113,7 +113,7 @@ def register_robot_parameters(name: str, planner: PlannerParameters | None = Non
 
 def parameters_of(robot) -> RobotParameters:
     """The parameters of ``robot`` (a RobotSpec): its registered entry, else the defaults, except where
-    the spec was built with the deprecated ``planner=`` / ``motor_acceleration=`` (those win, as before)."""
+    the spec was built with the deprecated ``planner=`` / ``motor_acceleration=`` (those values win)."""
     entry = ROBOT_PARAMETERS.get(robot.name, RobotParameters())
     planner = getattr(robot, "planner", None)
     motor = getattr(robot, "motor_acceleration", None)

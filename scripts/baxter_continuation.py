@@ -16,7 +16,7 @@ continuous scheme cannot get through there, whatever its objective.
 is the least tracking departure that lets a continuous motion through.
 
 ``--reading paper``: the left hand tracks x_1d (the paper's theta_1(0) fits the left arm);
-``current``: the right hand tracks x_1d (dualarm/Baxter-v0's "circles" scenario today).
+``current``: the right hand tracks x_1d (the ``circles_right_first`` scenario).
 """
 
 from __future__ import annotations

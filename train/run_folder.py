@@ -102,8 +102,8 @@ def checkpoint_progress(checkpoint: Path) -> dict:
 
 class RunFolder:
     """One run's folder: its paths (attributes named after the files) and the readers and writers of its
-    files. Reading a file that is absent gives an empty result where today's readers give one (Monitor
-    CSVs, safety.csv, evaluations.npz), else a FileNotFoundError naming the folder."""
+    files. Reading a file that is absent gives an empty result for the Monitor CSVs, safety.csv and
+    evaluations.npz, else a FileNotFoundError naming the folder."""
 
     CHECKPOINT_PREFIX = "model"
 

@@ -13,7 +13,7 @@ Scenarios (both hands go round one circle, opposite each other; x_1d(0) = (0.25,
   ~3.5 s (the paper's start has its hands off target too: 0.10 and 0.67 m). ``elbows_apart`` (left elbow
   up, right elbow down) is the scenario's self-motion preference, at weight 0: on this branch the paper's
   objective alone tracks 15 s, and weight 1 measured the same (README, Results).
-- ``circles_right_first``, the previous reading: the right hand tracks x_1d from the paper's theta_1(0)
+- ``circles_right_first``, the other reading: the right hand tracks x_1d from the paper's theta_1(0)
   mirrored onto the right arm, the left arm near x_2d(0) (the paper's theta_2(0) has six values, a
   typo); it tracks until the crossing at ~8.7 s, where every continuation dead-ends at 8.8 s.
 """
@@ -77,7 +77,7 @@ BAXTER = RobotSpec(
                             "the left hand tracks x_1d, the right x_2d (the paper's reading); 15 s as Fig. 11",
                             preference=elbows_apart, preference_weight=0.0),
         "circles_right_first": Scenario(_Q1 + _Q2, lambda ee0: DualReference((_X1D, _X2D)), 15.0,
-                                        "the right hand tracks x_1d (the previous reading); 15 s"),
+                                        "the right hand tracks x_1d (the other reading); 15 s"),
     },
     nominal_q=_Q1 + _Q2,
     random_spread=0.3,

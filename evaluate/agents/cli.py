@@ -12,7 +12,7 @@ jmpi, no shield) run on the same env and seeds (the env's random task, drawn fro
 evaluation stream: ``task_split="eval"``, which no training seed draws from). Writes
 
     rl_benchmark.json       the data: per group the summary row, per run its curves (``--json`` copies it)
-    agents.md, agents.csv   per group (algo x shield over training seeds; planners): IQM, mean and 95% CI
+    agents.md, agents.csv   per group (algo x shield over training seeds; planners): IQM, mean and 95% bootstrap interval
     episodes.csv            one row per evaluated episode
     learning_curves_{env}.png   eval return and cumulative training violations against timesteps
 

@@ -33,16 +33,18 @@ def _listed(values, fmt: str) -> str:
     return ", ".join(f"{v:{fmt}}" for v in values) if values else "-"
 
 
-SUMMARY_HEADER = ("method", "seeds", "steps / run", "return [95% CI]", "/ RNN planner", "return per run",
-                  "- RNN planner, paired [95% CI]", "paired, per seed", "P(run > RNN planner) [95% CI]",
-                  "success rate [95% CI]", "eval. cost / ep", "eval. collision / limit stops per ep",
+# rliable's 95% percentile bootstrap: an agent's over its runs (for 3 runs about their range), a planner's over tasks
+B = "[95% bootstrap interval]"
+SUMMARY_HEADER = ("method", "seeds", "steps / run", f"return {B}", "/ RNN planner", "return per run",
+                  f"- RNN planner, paired {B}", "paired, per seed", f"P(run > RNN planner) {B}",
+                  f"success rate {B}", "eval. cost / ep", "eval. collision / limit stops per ep",
                   "shield: active steps / rel. correction", "training cost / 1k steps",
                   "training episodes with a violation", "wall-clock / run (min)")
 
 
 def summary_table(rows: list[dict], env_id: str, comparisons=()) -> list[str]:
     """The README's table of one env: per group (agents: over runs; planners: one run, over tasks) its return
-    ([95% CI], as a fraction of the RNN planner's, per run), the paired difference to the RNN planner (over
+    (its 95% bootstrap interval, as a fraction of the RNN planner's, per run), the paired difference to the RNN planner (over
     seeds, and per seed), the probability that a run beats the planner, success, evaluation cost and stops,
     the shield's activity, the training cost rate and failure rate, wall-clock; then ``comparisons``' pairs."""
     mine = [r for r in rows if r["env"] == env_id]
@@ -71,7 +73,7 @@ def summary_table(rows: list[dict], env_id: str, comparisons=()) -> list[str]:
         lines.append("| " + " | ".join(cells) + " |")
     pairs = [c for c in comparisons if c["env"] == env_id]
     if pairs:
-        lines += ["", "| X | Y | the question | X per run | Y per run | mean X - mean Y [95% CI] | P(X > Y) [95% CI] |",
+        lines += ["", f"| X | Y | the question | X per run | Y per run | mean X - mean Y {B} | P(X > Y) {B} |",
                   "|---|---|---|---|---|---|---|"]
         lines += [f"| {c['x']} | {c['y']} | {c['question']} | {_listed(c['x_run_means'], '.1f')} | "
                   f"{_listed(c['y_run_means'], '.1f')} | {_ci([c[k] for k in interval_keys('difference')], '+.1f')} | "
@@ -81,12 +83,13 @@ def summary_table(rows: list[dict], env_id: str, comparisons=()) -> list[str]:
 
 README_TABLE = "<!-- agents table {env} -->", "<!-- /agents table -->"  # the lines between are rewritten
 HEADLINE_TABLE = "<!-- agents headline {env} -->", "<!-- /agents headline -->"  # the short table (README)
-HEADLINE_HEADER = ("method", "seeds", "return [95% CI]", "/ RNN planner", "training episodes with a violation")
+HEADLINE_HEADER = ("method", "seeds", f"return {B}", "/ RNN planner", "training episodes with a violation")
 
 
 def headline_table(rows: list[dict], env_id: str) -> list[str]:
-    """The short table of one env: per group its return [95% CI] (agents: over runs; planners: over tasks),
-    as a fraction of the RNN planner's, and the fraction of its training episodes with a violation."""
+    """The short table of one env: per group its return with its 95% bootstrap interval (agents: over runs;
+    planners: over tasks), as a fraction of the RNN planner's, and the fraction of its training episodes
+    with a violation."""
     mine = [r for r in rows if r["env"] == env_id]
     reference = next((r["return"] for r in mine if r["group"] == REFERENCE), np.nan)
     lines = ["| " + " | ".join(HEADLINE_HEADER) + " |", "|" + "---|" * len(HEADLINE_HEADER)]

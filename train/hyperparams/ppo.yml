@@ -1,7 +1,6 @@
-# PPO hyperparameters per env id, in rl-baselines3-zoo's format (it reads this file as it is: see README),
+# PPO hyperparameters per env id, in rl-baselines3-zoo's format (it reads this file as it is: docs/training.md),
 # keys: SB3 PPO kwargs plus n_timesteps, n_envs, normalize, env_kwargs. `default` serves any other id.
-# Tuned on dualarm/Modular-v0 for a 2-core CPU: 4 DummyVecEnv workers, small MLPs, one torch thread.
-# Eval return 27 -> 155 in 50k steps (gamma 0.99), 28 -> 168 (gamma 0.98); n_steps 256 / batch 64 was slower.
+# Chosen by hand on dualarm/Modular-v0 for a 2-core CPU: 4 envs, small MLPs, one torch thread.
 default: &default
   n_timesteps: 500000
   n_envs: 4

@@ -1,8 +1,7 @@
-# SAC hyperparameters per env id, in rl-baselines3-zoo's format (it reads this file as it is: see README),
+# SAC hyperparameters per env id, in rl-baselines3-zoo's format (it reads this file as it is: docs/training.md),
 # keys: SB3 SAC kwargs plus n_timesteps, n_envs, normalize, env_kwargs. `default` serves any other id.
-# One gradient step per sample runs at ~60-90 fps here; train_freq 8 with 4 gradient steps is ~2x faster.
-# Tried on Modular-v0 (30k steps, eval return): gradient_steps 8 collapsed (43 -> 2), gamma 0.99 or no
-# VecNormalize learned slower than gamma 0.98 (5 -> 113 at 25k; seed 1: 11 -> 117 at 50k).
+# Chosen by hand on dualarm/Modular-v0 for a 2-core CPU: 4 gradient steps every 8 samples (an update-to-data
+# ratio of 0.5), gamma 0.98, observations normalised.
 default: &default
   n_timesteps: 100000
   n_envs: 1
