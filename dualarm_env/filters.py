@@ -6,9 +6,7 @@ A filter is any object with (``ActionFilter``)
     filter(state, qdot) -> (qdot_safe, info)     at every physics substep
 
 where ``state`` is a ``FilterState``: the joint positions and velocities, the velocity limits, the
-physics step and the simulation mode, all a filter may read of the env. A filter that evaluates a
-superset of the robot's key points may expose ``kinematics`` and ``robot`` (the spec whose key points
-it evaluates); the env then shares that evaluation instead of computing the key points twice.
+physics step and the simulation mode, all a filter may read of the env.
 
 The env's substeps (stepping.py: DualArmEnv's one sub-env and the batched vector env's N) run a filter
 inside their compiled loop when the filter offers ``batched(num_envs, state, kinematics) -> BatchedFilter |

@@ -73,7 +73,11 @@ def make_vector_env(num_envs: int = 1, max_episode_steps: int | None = None,
 def _no_batch(shield) -> str:
     """Why ``shield`` has no batched path (filters.BatchableFilter), naming its type."""
     name = type(shield).__name__
-    if callable(getattr(shield, "batched", None)):
+    batched = getattr(shield, "batched", None)
+    owner = getattr(batched, "__self__", shield)
+    if callable(batched) and owner is not shield:
+        return f"{name}'s batched() is its {type(owner).__name__}'s, which would skip {name}.filter()"
+    if callable(batched):
         return f"{name} cannot be compiled in this configuration (its batched() returned None)"
     return f"{name} has no batched() (filters.BatchableFilter)"
 

@@ -137,6 +137,12 @@ def test_sweep_methods_take_the_tuned_config(tmp_path, monkeypatch):
     assert cfg["hyperparams"] == {"n_steps": 64, "batch_size": 64, "n_epochs": 2}
     with pytest.raises(ValueError, match="slow.*known: \\['fast'\\]"):
         sweep.trials({**spec, "methods": [{"tuned": "slow"}]})
+    tune.write_best(tuned, {"dualarm/Modular-v1": {"fast": {**TINY, "tuned_score": 5.0}},
+                            "dualarm/Baxter-v1": {"fast": {**TINY, "max_tracking_error": 0.2, "tuned_score": 5.0}}})
+    track = {**spec, "envs": ["dualarm/ModularDynamic-v1", "dualarm/BaxterCrossing-v1"]}
+    first, second = sweep.trials(track)  # a track takes its base id's choice
+    assert "max_tracking_error" not in first and second["max_tracking_error"] == 0.2
+    assert first["env"] == "dualarm/ModularDynamic-v1" and second["env"] == "dualarm/BaxterCrossing-v1"
 
 
 @pytest.mark.parametrize("name", ["modular", "baxter"])

@@ -313,6 +313,44 @@ def test_a_filter_without_batched_warns_naming_its_type_and_the_compiled_env_doe
             make_vector_env(1, robot="modular", shield=shield).close()
 
 
+class Halving:
+    """A wrapper around a shield that hands on every attribute (``batched`` too) and halves its output."""
+
+    def __init__(self, shield):
+        self.shield, self.calls = shield, 0
+
+    def __getattr__(self, name):
+        return getattr(self.__dict__["shield"], name)
+
+    def reset(self, state):
+        self.shield.reset(state)
+
+    def filter(self, state, qdot):
+        self.calls += 1
+        out, info = self.shield.filter(state, qdot)
+        return 0.5 * out, {**info, "correction": None}
+
+
+def test_a_wrapper_handing_on_a_shields_batched_has_its_own_filter_run():
+    """The wrapper's ``batched`` is its shield's: compiled, the wrapper's ``filter`` would be skipped. The env
+    asks it in Python at every substep, and the vector env falls back to DualArmEnvs, naming it."""
+    env = gym.make("dualarm/Modular-v1", shield="rnn")
+    u = env.unwrapped
+    wrapper = u.shield = Halving(u.shield)
+    env.reset(seed=0)
+    q = u.q
+    _, _, _, _, info = env.step(np.full(8, 0.1))
+    assert wrapper.calls == u.n_substeps
+    np.testing.assert_allclose(u.q - q, info["action_safe"] * u.qdot_max * u.control_dt, atol=1e-9)
+    assert np.all(np.abs(info["action_safe"]) <= 0.5 * np.abs(info["action_nominal"]) + 1e-6)
+    env.close()
+    with pytest.warns(UserWarning, match="Halving"):
+        vec = make_vector_env(1, robot="modular", shield=Halving(dualarm_env.filters.resolve_filter(
+            "rnn", dualarm_env.get_robot("modular"), 0.002)))
+    assert isinstance(vec, SyncDualArmVectorEnv)
+    vec.close()
+
+
 # --- bad input -------------------------------------------------------------------------------------
 def test_bad_actions_name_the_sub_env():
     env = make_vector_env(4, robot="modular", shield="rnn")

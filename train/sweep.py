@@ -94,18 +94,21 @@ def trials(spec: dict) -> list[dict]:
 
 
 def tuned_method(env: str, method: dict) -> dict:
-    """A method entry ``{tuned: NAME, ...}``: the config ``python -m train tune --best`` chose for ``env`` and
-    NAME (``train/hyperparams/tuned.yml``), the entry's other keys on top."""
+    """A method entry ``{tuned: NAME, ...}``: the config ``python -m train tune --best`` chose for ``env`` (a
+    track without its own: its base id's, dualarm_env/tracks.py) and NAME (``train/hyperparams/tuned.yml``),
+    the entry's other keys on top."""
     if "tuned" not in method:
         return method
+    from dualarm_env.tracks import TRACKS
     from train.tune import TUNED_FILE
 
-    table = yaml.safe_load(TUNED_FILE.read_text()) if TUNED_FILE.is_file() else {}
+    table = (yaml.safe_load(TUNED_FILE.read_text()) if TUNED_FILE.is_file() else {}) or {}
     name, extra = method["tuned"], {k: v for k, v in method.items() if k != "tuned"}
-    known = sorted((table or {}).get(env, {}))
+    source = env if env in table or env not in TRACKS else TRACKS[env][0]  # a track: its base id's choice
+    known = sorted(table.get(source, {}))
     if name not in known:
-        raise ValueError(f"tuned method {name!r} has no entry for {env} in {TUNED_FILE.name}; known: {known}")
-    chosen = {k: v for k, v in table[env][name].items() if k != "tuned_score"}
+        raise ValueError(f"tuned method {name!r} has no entry for {source} in {TUNED_FILE.name}; known: {known}")
+    chosen = {k: v for k, v in table[source][name].items() if k != "tuned_score"}
     return {**chosen, **extra, "hyperparams": {**chosen.get("hyperparams", {}), **extra.get("hyperparams", {})}}
 
 
