@@ -1,5 +1,5 @@
 site_name: dualarm
-site_description: Collision-free motion planning (the RNN/QP planner of Xu et al.) and safe RL on dual-arm robots
+site_description: Collision-free motion planning (the RNN/QP planner of the paper on RNN-based collision-free motion planning for dual manipulators) and safe RL on dual-arm robots
 repo_url: https://github.com/dualarm/dualarm
 docs_dir: docs
 site_dir: site

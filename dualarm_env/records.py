@@ -39,7 +39,8 @@ def load_average() -> float | None:
         return None
 
 
-PACKAGES = ("numpy", "numba", "pybullet", "gymnasium", "stable-baselines3", "torch", "qpsolvers", "daqp", "optuna")
+PACKAGES = ("numpy", "numba", "pybullet", "mujoco", "gymnasium", "stable-baselines3", "torch", "qpsolvers", "daqp",
+            "optuna", "rliable")
 
 
 def versions() -> dict:

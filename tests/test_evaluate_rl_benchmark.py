@@ -17,12 +17,14 @@ def test_evaluating_one_robot_keeps_the_others_in_the_json(tmp_path):
 
     earlier = {"evaluation_seeds": [1, 2], "task_split": "eval", **{k: a + b for (k, a), b in zip(
         part("dualarm/Baxter-v0", "ppo / shield rnn", 5.0).items(),
-        part("dualarm/Modular-v0", "ppo / shield rnn", 1.0).values())}}
+        part("dualarm/Modular-v0", "ppo / shield rnn", 1.0).values())},
+        "provenance": {"dualarm/Baxter-v0": {"commit": "old"}, "dualarm/Modular-v0": {"commit": "old"}}}
     path = tmp_path / "rl_benchmark.json"
     path.write_text(json.dumps(earlier))
     new = {"evaluation_seeds": [1, 2], "task_split": "eval", "metrics": [],
-           **part("dualarm/Modular-v0", "ppo / shield rnn", 2.0)}
+           **part("dualarm/Modular-v0", "ppo / shield rnn", 2.0), "provenance": {"dualarm/Modular-v0": {"commit": "new"}}}
     merged = merge_kept(new, path, ["dualarm/Modular-v0"])
+    assert merged["provenance"] == {"dualarm/Baxter-v0": {"commit": "old"}, "dualarm/Modular-v0": {"commit": "new"}}
     assert [(r["env"], r["return"]) for r in merged["rows"]] == [("dualarm/Baxter-v0", 5.0), ("dualarm/Modular-v0", 2.0)]
     assert np.isnan(merged["rows"][0]["return_lo"])  # null read back as NaN, as --from-json does
     assert {(r["env"], r["eval_returns"][0]) for r in merged["runs"] + merged["planners"]} == {

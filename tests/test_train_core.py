@@ -32,6 +32,7 @@ def test_run_folder_contents(runs, algo, shield):
     assert results["timesteps"] >= 300 and int(rows[-1]["timesteps"]) == results["timesteps"]
     assert results["train_collisions"] == int(rows[-1]["total_collisions"])
     assert np.isfinite(results["final_eval_return"])
+    assert results["provenance"]["commit"] and results["provenance"]["versions"]["stable-baselines3"]
     if algo == "sac":
         assert (d / "checkpoints" / "model_replay_buffer_last.pkl").exists()
     if "--pretrain" in RUNS[algo, shield]:

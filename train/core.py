@@ -28,6 +28,7 @@ import yaml
 
 import dualarm_env  # noqa: F401  (importing it registers the env ids)
 from dualarm_env.plugins import import_robot_modules
+from dualarm_env.records import provenance
 from train.config import (  # noqa: F401  (ALGOS, HYPERPARAMS_DIR, PRETRAIN, load_hyperparams: importable here too)
     ALGOS,
     HYPERPARAMS_DIR,
@@ -324,6 +325,7 @@ def finish(training: Training, steps0: int, wall: float) -> dict:
         "final_eval_return_std": float(np.std(returns)),
         "eval_history": {"timesteps": [int(t) for t in evaluation.evaluations_timesteps],
                          "mean_return": [float(np.mean(r)) for r in evaluation.evaluations_results]},
+        "provenance": provenance(),  # the machine, date, commit and package versions of this chunk
     }
     if hasattr(model, "multiplier"):
         results["lagrange_multiplier"] = model.multiplier.value

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dualarm_env.records import provenance
 from evaluate.agents.metrics import METRICS
 from evaluate.agents.rollouts import TASK_SPLIT
 
@@ -19,10 +20,14 @@ def benchmark_data(rows: list[dict], records: list[dict], seeds, planners=(), ta
     over the runs, the paired difference to the RNN planner per seed and over seeds, the probability of
     improvement; for agents the seeds, steps per run, training-time costs and the wall-clock per run), the
     planners' rows on the same seeds, each run's curves and per-task results, the planners' per-task
-    results, per env its task (``task_of``) and the tasks' reach excess (``reach_excess``), and the
-    ``comparisons`` of COMPARISONS."""
+    results, per env its task (``task_of``) and the tasks' reach excess (``reach_excess``), the
+    ``comparisons`` of COMPARISONS, and per env where and when it was evaluated (``records.provenance``:
+    machine, date, commit, package versions)."""
+    stamp = provenance()
+    envs = sorted({entry["env"] for entry in [*records, *planners, *tasks]})
     return {"evaluation_seeds": [int(x) for x in seeds], "task_split": TASK_SPLIT, "metrics": list(METRICS),
-            "rows": rows, "runs": records, "planners": list(planners), "tasks": list(tasks)}
+            "rows": rows, "runs": records, "planners": list(planners), "tasks": list(tasks),
+            "provenance": dict.fromkeys(envs, stamp)}
 
 
 def evaluated_on(data: dict, env_id: str) -> str:
@@ -70,6 +75,9 @@ def merge_kept(data: dict, json_path, env_ids) -> dict:
     print(f"kept from {json_path}: {sorted({r['env'] for r in kept['rows']})}", flush=True)
     merged = {key: kept[key] + data.get(key, []) for key in PER_ENV}
     merged["rows"].sort(key=lambda r: (r["env"], r["kind"] != "planner", r["group"]))
+    kept_envs = {r["env"] for r in kept["rows"]}
+    merged["provenance"] = {**{env: stamp for env, stamp in earlier.get("provenance", {}).items() if env in kept_envs},
+                            **data.get("provenance", {})}
     return {**data, **merged}
 
 
