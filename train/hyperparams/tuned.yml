@@ -91,3 +91,15 @@ dualarm/Modular-v1:
     max_tracking_error: null
     shield: rnn
     tuned_score: 240.52
+  sac:
+    algo: sac
+    hyperparams:
+      gradient_steps: 1
+      learning_rate: 0.00017553132923310116
+      policy_kwargs:
+        net_arch:
+        - 256
+        - 256
+    max_tracking_error: 0.3
+    shield: none
+    tuned_score: 166.25
