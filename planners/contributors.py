@@ -138,11 +138,13 @@ class EscapeVelocityLimit(Contributor):
 
     phase = BOUNDS
 
-    def __init__(self, robot: RobotSpec, alpha):
+    def __init__(self, robot: RobotSpec, alpha, limits=None):
         alpha = np.broadcast_to(np.asarray(alpha, dtype=float), (robot.n,)).copy()
         if not (np.all(np.isfinite(alpha)) and np.all(alpha > 0)):
             raise ValueError(f"alpha must be positive (one value or one per joint), got {alpha!r}")
         self.q_lower, self.q_upper, self.qdot_max = robot.limits
+        if limits is not None:  # (q_lower, q_upper) inside the robot's (the shield's dynamic mode: its margin)
+            self.q_lower, self.q_upper = (np.array(v, dtype=float) for v in limits)
         self.alpha = alpha
 
     def apply(self, builder, state, dt):
@@ -310,13 +312,14 @@ class CollisionLimit(Contributor):
     The state must come from ``robot``'s kinematics.
     """
 
-    def __init__(self, robot: RobotSpec, K: float, metric: str = "distance", screen: bool = True):
+    def __init__(self, robot: RobotSpec, K: float, metric: str = "distance", screen: bool = True,
+                 clearance: float | None = None, max_gain: float = np.inf):
         if not (np.isfinite(K) and K > 0):
             raise ValueError(f"K must be positive, got {K!r}")
         if metric not in COLLISION_METRICS:
             raise ValueError(f"collision_metric must be one of {COLLISION_METRICS}, got {metric!r}")
         self.K, self.squared, self.screen = float(K), metric == "squared", bool(screen)
-        self.max_gain = np.inf  # a further cap (the shield's dynamic mode: what the motors can follow)
+        self.max_gain = float(max_gain)  # a further cap (the shield's dynamic mode: what the motors can follow)
         self.a, self.b = (len(points) for points in robot.key_points)
         self.safety_distance = robot.safety_distance
         if robot.point_radii is None:  # the paper's: every pair keeps D (bit for bit: D + 0 + 0)
@@ -324,6 +327,8 @@ class CollisionLimit(Contributor):
         else:
             self.clearance = robot.safety_distance - 2 * robot.envelope_radius
             self.rho1, self.rho2 = (np.array(r, dtype=float) for r in robot.point_radii)
+        if clearance is not None:  # kept beyond the radii instead (the shield's dynamic mode: plus its margin)
+            self.clearance = float(clearance)
         self.ineq_capacity = self.a * self.b
         self.distances = np.zeros((self.a, self.b))
         self._vmax, self._s1, self._s2 = np.zeros(robot.n), np.zeros(self.a), np.zeros(self.b)
@@ -410,13 +415,14 @@ class BodyCollisionLimit(Contributor):
     of ``robot.enveloped`` (evaluated from the state's q with its own kinematics when the state is another
     chain's, e.g. the paper's key points of the planner)."""
 
-    def __init__(self, world, K: float, screen: bool = True):
+    def __init__(self, world, K: float, screen: bool = True, clearance: float | None = None,
+                 max_gain: float = np.inf):
         if not (np.isfinite(K) and K > 0):
             raise ValueError(f"K must be positive, got {K!r}")
         self.world, self.K, self.screen = world, float(K), bool(screen)
         self.kinematics = world.robot.enveloped.kinematics
-        self.clearance = world.clearance
-        self.max_gain = np.inf
+        self.clearance = world.clearance if clearance is None else float(clearance)
+        self.max_gain = float(max_gain)
         self.ineq_capacity = FACE_ROWS * len(world)  # rows (and row ids) per pair: world._world_rows
         #: per arm and joint, the longest distance from the joint to a sphere it moves (``joint_point_lengths``)
         self.reach = tuple(joint_point_lengths(arm).max(axis=0, initial=0.0) for arm in self.kinematics.arms)

@@ -128,8 +128,8 @@ _NO_PAIRS: dict[int, tuple] = {}  # id(spec) -> (spec, arrays): a world's arrays
 
 
 def _no_pairs(spec) -> tuple:
-    """The arrays of ``spec``'s world without pairs (arm against arm only), made once per spec: the single
-    env's shield remakes its pack at every episode's ``set_mode``."""
+    """The arrays of ``spec``'s world without pairs (arm against arm only), made once per spec: a shield
+    remakes its pack whenever its mode changes."""
     entry = _NO_PAIRS.get(id(spec))
     if entry is None or entry[0] is not spec:
         from dualarm_env.body import CollisionWorld

@@ -8,6 +8,8 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 from dualarm_env.robots import RobotSpec
 from planners.contributors import (
     BodyCollisionLimit,
@@ -20,9 +22,11 @@ from planners.contributors import (
 from planners.problem import ProblemBuilder, ProblemSettings, QPProblem
 
 
-def _body(world, p, settings):
+def _body(world, p, settings, clearance=None, max_gain=np.inf):
     """The whole-body rows (``BodyCollisionLimit``) of a world with pairs, else none."""
-    return [BodyCollisionLimit(world, p.K, settings.screen)] if world is not None and not world.empty else []
+    if world is None or world.empty:
+        return []
+    return [BodyCollisionLimit(world, p.K, settings.screen, clearance, max_gain)]
 
 
 def planner_builder(robot: RobotSpec, settings: ProblemSettings | None = None, extra=(), world=None) -> ProblemBuilder:
@@ -47,16 +51,23 @@ def build_problem(robot: RobotSpec, state, x_d, xdot_d, settings: ProblemSetting
 
 
 def shield_builder(robot: RobotSpec, settings: ProblemSettings, motor_acceleration, extra=(),
-                   world=None) -> ProblemBuilder:
+                   world=None, mode=None) -> ProblemBuilder:
     """The shield's projection QP (shield.py): the nearest velocity to an action (``NearestVelocity``'s
     target) within eq. (10)'s bounds, the motors' one-step reach (``MotorLimit``, ``motor_acceleration``
     rad/s^2 per joint; inactive until given a velocity) and eq. (7)'s rows over ``robot.enveloped``, plus
-    any ``extra`` contributors; with a ``world``, the whole-body rows as the planner's. The Shield finds its
-    parts with ``builder.get``."""
+    any ``extra`` contributors; with a ``world``, the whole-body rows as the planner's. ``mode`` (a
+    ``shield.ShieldMode``; None: the paper's values) gives the bounds, gains, clearances and gain cap the
+    contributors are made with. The Shield finds its parts with ``builder.get``."""
     p = settings.params
-    parts = [NearestVelocity(robot.n), EscapeVelocityLimit(robot, p.alpha), MotorLimit(robot, motor_acceleration),
-             CollisionLimit(robot.enveloped, p.K, settings.collision_metric, settings.screen),
-             *_body(world, p, settings), *extra]
+    if mode is None:
+        limit, collision, body = EscapeVelocityLimit(robot, p.alpha), {}, {}
+    else:
+        limit = EscapeVelocityLimit(robot, mode.alpha, (mode.q_lower, mode.q_upper))
+        collision = {"clearance": mode.clearance, "max_gain": mode.max_gain}
+        body = {"clearance": mode.body_clearance, "max_gain": mode.max_gain}
+    parts = [NearestVelocity(robot.n), limit, MotorLimit(robot, motor_acceleration),
+             CollisionLimit(robot.enveloped, p.K, settings.collision_metric, settings.screen, **collision),
+             *_body(world, p, settings, **body), *extra]
     return ProblemBuilder(robot.n, parts, settings.tracking_penalty)
 
 

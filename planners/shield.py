@@ -138,19 +138,32 @@ class Shield:
     def _compose(self, world):
         """The projection QP's builder for ``world`` (None: arm against arm only), in the current mode."""
         self.world = world
-        self.builder = shield_builder(self._spec, self.settings, self.dynamic.accelerations(self._spec.n), self._extra,
-                                      world)
-        self.objective, self.limit = self.builder.get(NearestVelocity), self.builder.get(EscapeVelocityLimit)
-        self.motor, self.collision = self.builder.get(MotorLimit), self.builder.get(CollisionLimit)
-        bodies = [c for c in self.builder.contributors if isinstance(c, BodyCollisionLimit)]
-        self.body = bodies[0] if bodies else None
+        self._builders: dict = {}  # mode name -> the projection QP made with that mode's values
+        self._use(self._builder(None))
         # the built-in recipe (no extra contributors): its fast path is one compiled call
         recipe = is_shield_recipe(self.builder, body=True)
         self._lengths = tuple(map(joint_point_lengths, self.kinematics.arms)) if recipe else None
         self._clearance = self.collision.clearance
-        self._fast = None
         if self.mode is not None:
-            self.set_mode(self.mode)
+            mode, self.mode = self.mode, None
+            self.set_mode(mode)
+
+    def _builder(self, values: ShieldMode | None):
+        """The projection QP with ``values`` (None: the paper's), made once per mode."""
+        key = None if values is None else values.name
+        if key not in self._builders:
+            self._builders[key] = shield_builder(self._spec, self.settings, self.dynamic.accelerations(self._spec.n),
+                                                 self._extra, self.world, values)
+        return self._builders[key]
+
+    def _use(self, builder):
+        """Make ``builder`` the projection QP, its parts the shield's."""
+        self.builder = builder
+        self.objective, self.limit = builder.get(NearestVelocity), builder.get(EscapeVelocityLimit)
+        self.motor, self.collision = builder.get(MotorLimit), builder.get(CollisionLimit)
+        bodies = [c for c in builder.contributors if isinstance(c, BodyCollisionLimit)]
+        self.body = bodies[0] if bodies else None
+        self._fast = None  # the compiled fast path's pack is the builder's
 
     @property
     def kinematics(self):
@@ -167,15 +180,11 @@ class Shield:
         motors in one step (MotorLimit), and alpha_j <= a_j / qdot_max_j, K <= min_j a_j / qdot_max_j."""
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+        if mode == self.mode:
+            return
+        # a mode is a value: its contributors are made with its values once, and switching selects them
         self.mode, self.mode_values = mode, self._mode_values(mode)
-        values, limit = self.mode_values, self.limit
-        # the recipe's contributors read the mode's values (the full QP), the fast path its pack (rebuilt)
-        limit.q_lower, limit.q_upper, limit.alpha[:] = values.q_lower, values.q_upper, values.alpha
-        self.collision.clearance, self.collision.max_gain = values.clearance, values.max_gain
-        if self.body is not None:
-            self.body.clearance, self.body.max_gain = values.body_clearance, values.max_gain
-        self.motor.active = False
-        self._fast = None
+        self._use(self._builder(self.mode_values))
 
     def _mode_values(self, mode: str) -> ShieldMode:
         dynamic = mode == "dynamic"

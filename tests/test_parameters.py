@@ -64,6 +64,24 @@ def test_the_shield_takes_its_dynamic_settings(user_robot):
         Shield(user_robot, "qp", dynamic={"motor_acceleration": 8.0})
 
 
+def test_a_mode_is_a_value_its_contributors_made_once_and_never_changed(user_robot):
+    """Switching modes selects the mode's projection QP, made with its values once: neither mode's
+    contributors change when the other is in use."""
+    lower = user_robot.limits[0]
+    shield = Shield(user_robot, "qp", dt=2e-3, mode="dynamic")
+    dynamic = shield.builder
+    limit, collision = shield.limit, shield.collision
+    q_lower, clearance, gain = limit.q_lower.copy(), collision.clearance, collision.max_gain
+    shield.set_mode("kinematic")
+    kinematic = shield.builder
+    assert kinematic is not dynamic and shield.limit is not limit
+    np.testing.assert_array_equal(limit.q_lower, q_lower)  # the dynamic mode's, untouched
+    assert collision.clearance == clearance and collision.max_gain == gain < np.inf
+    np.testing.assert_array_equal(shield.limit.q_lower, lower)
+    shield.set_mode("dynamic")
+    assert shield.builder is dynamic and shield.limit is limit and shield.mode_values.name == "dynamic"
+
+
 @pytest.mark.parametrize("kwargs, error, match", [
     ({"motor_acceleration": 0.0}, ValueError, r"^motor_acceleration must be > 0"),
     ({"motor_acceleration": (20.0, -1.0)}, ValueError, r"^motor_acceleration\[1\] must be > 0"),
