@@ -138,7 +138,7 @@ class DualArmEnv(gym.Env):
         #: this env's substeps: one sub-env of the kernels the batched vector env runs (stepping.py)
         self.sub_envs = SubEnvs(self, 1, self.engine)
         self.sub_envs.place(0, np.array(self.robot.nominal_q, dtype=float), np.zeros(self.robot.n))
-        self._filter_batches: dict = {}  # id(filter) -> (filter, its batch for this env): a shield set again is kept
+        self._filter_batch = (None, None)  # the last filter set and its batch: a shield set again is kept
         try:
             self.shield = resolve_filter(shield, self.robot, self.physics_dt, **self._motor_model())
         except Exception:
@@ -177,14 +177,13 @@ class DualArmEnv(gym.Env):
         self._shield = value
         batched = None
         if value is not None:
-            kept = self._filter_batches.get(id(value))
-            if kept is not None and kept[0] is value:
-                batched = kept[1]
+            if self._filter_batch[0] is value:  # SafetyShield sets its shield at every call
+                batched = self._filter_batch[1]
             else:
                 state = FilterState(self.q, self.qdot, self.qdot_max.copy(), self.physics_dt, self.mode, self.world)
                 batched = compiled_filter(value, 1, state, self.robot) or PythonFilters(
                     [value], self.qdot_max, self.physics_dt, self.mode, self.world)
-                self._filter_batches[id(value)] = (value, batched)
+                self._filter_batch = (value, batched)
         self.sub_envs.set_filter(batched)
 
     # the env's state is its sub-env's row (copies: what a caller keeps does not change under it)
