@@ -3,12 +3,13 @@ contributors, solved by its RNN (eq. 14) or an exact solver (daqp, any qpsolvers
 pseudo-inverse (JMPI) baseline, and the safety shield.
 
 One level per module: ``parameters`` (the gains per robot), ``problem`` (the QP as data and its builder),
-``contributors`` (its parts), ``recipes`` (the planner's and the shield's QPs), ``solvers`` and ``rnn``
+``contributors`` (its parts), ``compiled_bounds`` (bounds with compiled kernels), ``recipes`` (the planner's and the shield's QPs), ``solvers`` and ``rnn``
 (the solvers), ``solver_registry`` and ``planner_registry`` (names), ``base`` and ``jmpi`` (planners),
 ``shield``, ``policy`` (a planner as an SB3 policy), ``attacks`` (actions that try to break a shield).
 """
 
 from planners.base import Planner, PlanResult, QPPlanner
+from planners.compiled_bounds import CompiledBounds
 from planners.contributors import (
     BodyCollisionLimit,
     CollisionLimit,
@@ -49,6 +50,7 @@ __all__ = [
     "SOLVER_ALIASES",
     "BodyCollisionLimit",
     "CollisionLimit",
+    "CompiledBounds",
     "Contributor",
     "DaqpSolver",
     "DynamicSettings",

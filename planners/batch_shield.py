@@ -1,17 +1,17 @@
 """The shield compiled for N sub-envs: ``Shield.batched(num_envs, state)`` (the batched vector env's filter).
 
 Each sub-env's substep runs ``Shield.project`` with the same compiled kernels, its box and rows by the very
-function the single env's fast path calls (planners/projection.py's ``project_box``): eq. (10)'s bounds
-(``_escape_bounds``; in dynamic mode narrowed to the motors' one-step reach around the sub-env's last
-command, ``_reachable_bounds``, with the mode's gains and margins), the certified pre-screen of eq. (7)'s pairs
+function the single env's fast path calls (planners/projection.py's ``project_box``): the bound parts'
+kernels (eq. 10's; in dynamic mode the motors' one-step reach around the sub-env's last command, with the
+mode's gains and margins; any extra ``CompiledBounds``), the certified pre-screen of eq. (7)'s pairs
 (``_collision_candidates``'s, as ``_screen_by_reach`` decides it) and, when no pair can bind, the clip (the fast path); else the Jacobians, the
 rows (``_collision_rows``), the RNN's warm-started solve (``_tick``, eq. 14) and the check of every row to
 ``FEASIBILITY_TOL``. What numba cannot do, an exact solve (an exact backend's every binding call, or the
 RNN's rare miss, the fallback), is handed back to Python (``EVENT_SOLVE``) and solved by the shield's own
 solvers. Each sub-env keeps its own warm start and its own per-step decision log.
 
-Only the shield of the built-in recipe (``recipes.shield_builder`` without ``extra`` contributors), with
-the RNN in converged mode or an exact backend and no deadline, is compiled (either mode); for any other
+Only a shield whose every part is compiled (``recipes.is_shield_recipe``: extra contributors only of
+``CompiledBounds``), with the RNN in converged mode or an exact backend and no deadline, is compiled (either mode); for any other
 ``batched`` returns None and the vector env steps DualArmEnvs instead.
 """
 
@@ -37,7 +37,14 @@ from dualarm_env.batch import (
 )
 from dualarm_env.filters import MODES
 from planners.problem import QPProblem, _violation
-from planners.projection import RowBuffers, ShieldConstants, project_box, shield_constants
+from planners.projection import (
+    RowBuffers,
+    ShieldConstants,
+    bounds_packs,
+    project_box,
+    row_buffers,
+    shield_constants,
+)
 from planners.recipes import is_shield_recipe
 from planners.rnn import RNNSolver, _tick
 from planners.solvers import FEASIBILITY_TOL, SAFE_WITHIN
@@ -46,10 +53,10 @@ SOLVE_EXACT, SOLVE_FALLBACK = 1, 2  # why a sub-env waits for Python: an exact b
 
 
 class ShieldBuffers(NamedTuple):
-    """Each sub-env's projection problem and what it keeps between calls, one row per sub-env: the box, the
-    rows (``rows`` of them) with their scales and ids, the pre-screen's scratch, the RNN's warm start, why it
-    waits for Python (``kind``), the last command (dynamic mode's reach is centred on it) and the whole-body
-    pre-screen's scratch."""
+    """Each sub-env's projection problem and what it keeps between calls, one row per sub-env: first
+    ``projection.RowBuffers``'s fields (the box, the rows with their scales and ids, the screens' scratch),
+    then how many rows were kept, the RNN's warm start, why it waits for Python (``kind``) and the last
+    command (the bound parts see it)."""
 
     lb: np.ndarray
     ub: np.ndarray
@@ -57,31 +64,31 @@ class ShieldBuffers(NamedTuple):
     h: np.ndarray
     scale: np.ndarray
     ids: np.ndarray
-    rows: np.ndarray
     dist: np.ndarray
     vmax: np.ndarray
     s1: np.ndarray
     s2: np.ndarray
     candidates: np.ndarray
+    world_candidates: np.ndarray
+    world_s1: np.ndarray
+    world_s2: np.ndarray
+    rows: np.ndarray
     warm_qdot: np.ndarray
     warm_by_id: np.ndarray
     has_warm: np.ndarray
     kind: np.ndarray
     last: np.ndarray
     has_last: np.ndarray
-    world_candidates: np.ndarray
-    world_s1: np.ndarray
-    world_s2: np.ndarray
 
 
 @njit(cache=True)
-def _filter(i, state, chain, consts, buffers, logs):
+def _filter(i, state, chain, consts, bounds, buffers, logs):
     """Sub-env i's ``Shield.project`` at its q for its nominal command; its output goes to ``cmd[i]``.
     Returns ``EVENT_SOLVE`` when an exact solve must run in Python (the problem waits in the buffers)."""
     q, command, c_, b_ = state.q[i], state.command[i], consts, buffers
     n, last = q.shape[0], b_.last
-    if c_.dynamic and not b_.has_last[i]:  # MotorLimit: the reach is centred on the last command (the measured
-        last[i] = state.qdot[i]  # velocity after a reset)
+    if not b_.has_last[i]:  # the bound parts see the last command (MotorLimit centres its reach on it): after a
+        last[i] = state.qdot[i]  # reset, the measured velocity
         b_.has_last[i] = True
     if not state.fk_valid[i]:  # the envelope's forward pass at q (shared with the env's monitor)
         forward(i, state, chain)
@@ -91,7 +98,7 @@ def _filter(i, state, chain, consts, buffers, logs):
     rows = RowBuffers(b_.lb[i], b_.ub[i], b_.G[i], b_.h[i], b_.scale[i], b_.ids[i], b_.dist[i], b_.vmax[i], b_.s1[i],
                       b_.s2[i], b_.candidates[i], b_.world_candidates[i], b_.world_s1[i], b_.world_s2[i])
     out = state.cmd[i]
-    p = project_box(c_, q, command, c_.dynamic, last[i], state.points1[i], state.origins1[i], state.axes1[i],
+    p = project_box(c_, bounds, q, command, last[i], True, state.points1[i], state.origins1[i], state.axes1[i],
                     state.points2[i], state.origins2[i], state.axes2[i], dist, exact, rows, out)
     b_.rows[i] = p
     if p == 0:  # no row: the clip is in out
@@ -129,12 +136,12 @@ def _filter(i, state, chain, consts, buffers, logs):
 
 
 @njit(cache=True)
-def _run(i, state, robot, chain, consts, buffers, logs):
+def _run(i, state, robot, chain, consts, bounds, buffers, logs):
     """Sub-env i's remaining substeps, each filtered before it is integrated (or until an event)."""
     phase, event = state.phase, state.event
     while state.running[i]:
         if phase[i] == PHASE_FILTER:
-            e = _filter(i, state, chain, consts, buffers, logs)
+            e = _filter(i, state, chain, consts, bounds, buffers, logs)
             if e != EVENT_NONE:
                 event[i] = e
                 return
@@ -146,14 +153,14 @@ def _run(i, state, robot, chain, consts, buffers, logs):
 
 
 @njit(parallel=True, cache=True)
-def _advance(state, robot, chain, consts, buffers, logs):
+def _advance(state, robot, chain, consts, bounds, buffers, logs):
     """Every running sub-env's remaining substeps, in parallel over sub-envs."""
     for i in prange(state.q.shape[0]):
-        _run(i, state, robot, chain, consts, buffers, logs)
+        _run(i, state, robot, chain, consts, bounds, buffers, logs)
 
 
 def compilable(shield, kinematics=None, world=None) -> bool:
-    """Whether ``shield`` is one ``BatchShield`` can run: the built-in recipe, a known mode, the RNN in
+    """Whether ``shield`` is one ``BatchShield`` can run: every part compiled, a known mode, the RNN in
     converged mode without noise or an exact backend, no deadline, (when given) ``kinematics``, the
     chain the env evaluates, the one the shield evaluates, and whole-body rows only of the env's ``world``
     (whose distances the env's monitor evaluates for both)."""
@@ -178,24 +185,17 @@ class BatchShield:
     def __init__(self, shield, num_envs: int):
         self.shield = shield
         n, collision = shield.robot.n, shield.collision
-        kinematics = shield.kinematics
         self.tracking_penalty = shield.settings.tracking_penalty
         self.weight = float(shield.objective.weight)
         self.dynamic = shield.mode == "dynamic"
         self.safe_within = float(shield.dynamic.safe_within) if self.dynamic else SAFE_WITHIN
         self.consts: ShieldConstants = shield_constants(shield, self.safe_within, self.tracking_penalty)
-        a, b = collision.a, collision.b
-        world_cap = 0 if shield.body is None else shield.body.ineq_capacity
-        cap = collision.ineq_capacity + world_cap
-        P1, P2 = (len(arm._point_frames) for arm in kinematics.arms)
-        N = num_envs
-        self.buffers = ShieldBuffers(np.zeros((N, n)), np.zeros((N, n)), np.zeros((N, cap, n)), np.zeros((N, cap)),
-                        np.ones((N, cap)), np.zeros((N, cap), dtype=np.int64), np.zeros(N, dtype=np.int64),
-                        np.zeros((N, a, b)), np.zeros((N, n)), np.zeros((N, a)), np.zeros((N, b)),
-                        np.zeros((N, cap), dtype=np.int64), np.zeros((N, n)), np.zeros((N, cap)),
-                        np.zeros(N, dtype=np.bool_), np.zeros(N, dtype=np.int64), np.zeros((N, n)),
-                        np.zeros(N, dtype=np.bool_), np.zeros((N, max(1, 0 if shield.body is None else len(shield.body.world))), dtype=np.int64),
-                        np.zeros((N, P1)), np.zeros((N, P2)))
+        self.bounds = bounds_packs(shield.builder, shield.dt)  # the bound parts' kernels' packs, in order
+        N, cap = num_envs, collision.ineq_capacity + (0 if shield.body is None else shield.body.ineq_capacity)
+        self.buffers = ShieldBuffers(*row_buffers(shield, (N,)), rows=np.zeros(N, dtype=np.int64),
+                                     warm_qdot=np.zeros((N, n)), warm_by_id=np.zeros((N, cap)),
+                                     has_warm=np.zeros(N, dtype=np.bool_), kind=np.zeros(N, dtype=np.int64),
+                                     last=np.zeros((N, n)), has_last=np.zeros(N, dtype=np.bool_))
         self.logs = decision_logs(N, n)
         self._actions = np.zeros((N, n))
         self.fallbacks = 0  # the RNN's exact fallbacks, over all sub-envs and calls
@@ -204,7 +204,7 @@ class BatchShield:
     def reset(self, mask, state=None):
         """Forget the warm start of the sub-envs in ``mask`` (``Shield.reset``)."""
         self.buffers.has_warm[mask] = False
-        self.buffers.has_last[mask] = False  # dynamic mode: the next reach is centred on the measured velocity
+        self.buffers.has_last[mask] = False  # the next call starts from the measured velocity
 
     def begin(self, mask, actions):
         """A new control step for the sub-envs in ``mask``: their decision logs start empty."""
@@ -214,7 +214,7 @@ class BatchShield:
     def advance(self, arrays, robot, chain):
         count = self.logs.count
         before = int(count.sum())
-        _advance(arrays, robot, chain, self.consts, self.buffers, self.logs)
+        _advance(arrays, robot, chain, self.consts, self.bounds, self.buffers, self.logs)
         self.shield.calls += int(count.sum()) - before  # the shield counts its projections wherever they ran
 
     def problem(self, i: int, command) -> QPProblem:

@@ -4,7 +4,8 @@ A contributor has a ``phase`` (BOUNDS, ROWS or OBJECTIVE), the number of rows it
 (``eq_capacity``, ``ineq_capacity``) and ``apply(builder, state, dt)``; for the fast path
 (``ProblemBuilder.box_if_free``) it may also answer ``narrow_box`` (bounds and rows) or ``box_optimum``
 (an objective term), without composing the problem. Adding a constraint to every
-planner and shield is one such class (README, "Adding a constraint"). The hot ones fill the builder's
+planner and shield is one such class (docs/planners.md, "Adding a constraint"); a bound that subclasses
+``CompiledBounds`` hands the shield a compiled kernel too (compiled_bounds.py), so the shield stays compiled. The hot ones fill the builder's
 buffers in numba, so a tick allocates nothing; the collision rows' kernels are in collision_kernels.py.
 """
 
@@ -25,30 +26,9 @@ from planners.collision_kernels import (
     _screen_by_reach,  # noqa: F401 (re-exported: where callers found it)
     joint_point_lengths,
 )
+from planners.compiled_bounds import CompiledBounds, bounds_kernel, bounds_pack
 from planners.parameters import parameters_of
-from planners.problem import BOUNDS, COLLISION_METRICS, OBJECTIVE, ROWS
-
-
-class Contributor:
-    """Base class: override ``apply``; set ``phase`` and the capacities."""
-
-    phase = ROWS
-    eq_capacity = 0
-    ineq_capacity = 0
-
-    def apply(self, builder, state, dt: float) -> None:
-        raise NotImplementedError
-
-    def narrow_box(self, state, dt: float, lb, ub) -> bool:
-        """The fast path's question: narrow [lb, ub] as ``apply`` would narrow the bounds and say whether
-        nothing else this contributor adds can bind at ``state`` (True), so that the QP is a box. The
-        default, False, is always right: compose the full problem."""
-        return False
-
-    def box_optimum(self, lb, ub, out) -> bool:
-        """An objective term alone over the box [lb, ub]: write its minimiser to ``out`` (True), or False
-        if it cannot tell (the default)."""
-        return False
+from planners.problem import COLLISION_METRICS, OBJECTIVE, Contributor
 
 
 # --- objective terms -------------------------------------------------------------------------------
@@ -128,7 +108,13 @@ def _escape_bounds(q, q_lower, q_upper, qdot_max, alpha, lb, ub):
         ub[j] = min(ub[j], max(lo, hi))
 
 
-class EscapeVelocityLimit(Contributor):
+@bounds_kernel("q_lower", "q_upper", "qdot_max", "alpha")
+@njit(cache=True)
+def _escape_kernel(pack, q, last, has_last, lb, ub):
+    _escape_bounds(q, pack.q_lower, pack.q_upper, pack.qdot_max, pack.alpha, lb, ub)
+
+
+class EscapeVelocityLimit(CompiledBounds):
     """Eq. (10): qdot_r^- = max(qdot^-, alpha (q^- - q)), qdot_r^+ = min(qdot^+, alpha (q^+ - q)).
 
     Outside a limit the bound points back inside at up to the velocity limit, so lb <= ub always. The
@@ -136,9 +122,10 @@ class EscapeVelocityLimit(Contributor):
     ``alpha`` is one gain or one per joint (the shield's dynamic mode lowers it where a motor is slow).
     """
 
-    phase = BOUNDS
+    kernel = _escape_kernel
 
     def __init__(self, robot: RobotSpec, alpha, limits=None):
+        super().__init__(robot.n)
         alpha = np.broadcast_to(np.asarray(alpha, dtype=float), (robot.n,)).copy()
         if not (np.all(np.isfinite(alpha)) and np.all(alpha > 0)):
             raise ValueError(f"alpha must be positive (one value or one per joint), got {alpha!r}")
@@ -147,7 +134,11 @@ class EscapeVelocityLimit(Contributor):
             self.q_lower, self.q_upper = (np.array(v, dtype=float) for v in limits)
         self.alpha = alpha
 
-    def apply(self, builder, state, dt):
+    def pack(self, dt):
+        return bounds_pack(_escape_kernel, self.alpha.shape[0], q_lower=self.q_lower, q_upper=self.q_upper,
+                           qdot_max=self.qdot_max, alpha=self.alpha)
+
+    def apply(self, builder, state, dt):  # the kernel's own call, without a pack (the planner's every tick)
         _escape_bounds(state.q, self.q_lower, self.q_upper, self.qdot_max, self.alpha, builder.lb, builder.ub)
 
     def bounds(self, q):
@@ -181,41 +172,49 @@ def _reachable_bounds(qdot, step, lb, ub):
             ub[j] = min(ub[j], hi)
 
 
-class MotorLimit(Contributor):
-    """What the velocity motors can reach in one step: |qdot_cmd - qdot| <= a dt (the shield's dynamic
-    mode; ``acceleration`` a per joint, rad/s^2). ``set_velocity(qdot)`` (the measured joint velocity)
-    before each build; until then, or with ``active = False``, it adds nothing."""
+@bounds_kernel("step", "engaged")
+@njit(cache=True)
+def _reach_kernel(pack, q, last, has_last, lb, ub):
+    if has_last and pack[0].engaged:
+        _reachable_bounds(last, pack.step, lb, ub)
 
-    phase = BOUNDS
 
-    def __init__(self, robot: RobotSpec, acceleration=None):
+class MotorLimit(CompiledBounds):
+    """What the velocity motors can reach in one step: |qdot_cmd - qdot| <= a dt around the velocity they
+    track, the last command (the shield's dynamic mode; ``acceleration`` a per joint, rad/s^2).
+    ``set_velocity(qdot)`` (or the shield's ``set_last``) before each build; until then, or when not
+    ``engaged`` (the shield's kinematic mode: one compiled kernel serves both modes), it adds nothing."""
+
+    kernel = _reach_kernel
+
+    def __init__(self, robot: RobotSpec, acceleration=None, engaged: bool = True):
+        super().__init__(robot.n)
         if acceleration is None:  # the robot's (also what the deprecated robot.motor_acceleration reads as)
             acceleration = parameters_of(robot).dynamic.accelerations(robot.n)
         acceleration = np.broadcast_to(np.asarray(acceleration, dtype=float), (robot.n,)).copy()
         if not np.all(acceleration > 0):
             raise ValueError(f"acceleration must be positive (one value or one per joint), got {acceleration!r}")
         self.acceleration = acceleration
-        self.qdot = np.zeros(robot.n)
-        self.active = False
-        self._step = np.full(robot.n, np.inf)
+        self.engaged = bool(engaged)
 
     def set_velocity(self, qdot):
-        self.qdot[:] = qdot
-        self.active = True
+        self.set_last(qdot)
+
+    @property
+    def active(self) -> bool:
+        return self.engaged and self.has_last
+
+    @property
+    def qdot(self) -> np.ndarray:
+        return self.last
 
     def step(self, dt: float) -> np.ndarray:
-        """Per joint, how far the command may be from the measured velocity (inf when inactive)."""
-        self._step[:] = self.acceleration * dt if self.active else np.inf
-        return self._step
+        """Per joint, how far the command may be from the velocity it tracks (inf when it has none)."""
+        return self.acceleration * dt if self.active else np.full(self.acceleration.shape[0], np.inf)
 
-    def apply(self, builder, state, dt):
-        if self.active:
-            _reachable_bounds(self.qdot, self.step(dt), builder.lb, builder.ub)
-
-    def narrow_box(self, state, dt, lb, ub):
-        if self.active:
-            _reachable_bounds(self.qdot, self.step(dt), lb, ub)
-        return True
+    def pack(self, dt):
+        return bounds_pack(_reach_kernel, self.acceleration.shape[0], step=self.acceleration * dt,
+                           engaged=float(self.engaged))
 
 
 # --- rows ------------------------------------------------------------------------------------------

@@ -233,6 +233,28 @@ class ProblemBuilder:
 BOUNDS, ROWS, OBJECTIVE = 0, 1, 2  # contributor phases
 
 
+class Contributor:
+    """Base class: override ``apply``; set ``phase`` and the capacities."""
+
+    phase = ROWS
+    eq_capacity = 0
+    ineq_capacity = 0
+
+    def apply(self, builder, state, dt: float) -> None:
+        raise NotImplementedError
+
+    def narrow_box(self, state, dt: float, lb, ub) -> bool:
+        """The fast path's question: narrow [lb, ub] as ``apply`` would narrow the bounds and say whether
+        nothing else this contributor adds can bind at ``state`` (True), so that the QP is a box. The
+        default, False, is always right: compose the full problem."""
+        return False
+
+    def box_optimum(self, lb, ub, out) -> bool:
+        """An objective term alone over the box [lb, ub]: write its minimiser to ``out`` (True), or False
+        if it cannot tell (the default)."""
+        return False
+
+
 @dataclass(frozen=True)
 class ProblemSettings:
     """The paper's parameters plus our documented choices, for the planner's and the shield's QPs."""

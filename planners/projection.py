@@ -1,13 +1,14 @@
 """The shield's projection box, written once: ``project_box`` for the single env and the batched one.
 
-For the built-in recipe (recipes.shield_builder) it is ``ProblemBuilder.box_if_free`` and the first half of
-``Shield.project`` in one compiled call: eq. (10)'s box, narrowed in dynamic mode to the motors' one-step
-reach around the last command (``MotorLimit``); the certified pre-screen (1) of eq. (7)'s pairs
+For a recipe whose every part is compiled (recipes.is_shield_recipe) it is ``ProblemBuilder.box_if_free`` and
+the first half of ``Shield.project`` in one compiled call: the box of the bound parts' kernels in order
+(``bounds_packs``, compiled_bounds.narrow_all: eq. 10's, in dynamic mode the motors' one-step reach around the
+last command, ``MotorLimit``, and any extra ``CompiledBounds``); the certified pre-screen (1) of eq. (7)'s pairs
 (``_screen_by_reach``, or ``_collision_candidates`` for the squared metric) and of the whole-body world's
 (``_world_candidates``); the rows that survive the exact screen (2), written to the buffers. No row: the
 projection is the clip, in ``out``. ``Shield._box_if_free`` (DualArmEnv's substeps) and
 ``batch_shield._filter`` (the batched vector env's) both call it, with the same ``ShieldConstants``
-(``shield_constants``: the shield in its mode, by name).
+(``shield_constants``: the shield in its mode, by name) and bound packs.
 """
 
 from __future__ import annotations
@@ -19,12 +20,12 @@ from numba import njit
 
 from dualarm_env.kinematics import _point_jacobians
 from dualarm_env.world import _world_candidates, _world_rows
+from planners.compiled_bounds import narrow_all
 from planners.contributors import (
+    CompiledBounds,
     _clip_into,
     _collision_candidates,
     _collision_rows,
-    _escape_bounds,
-    _reachable_bounds,
     _screen_by_reach,
     joint_point_lengths,
 )
@@ -32,17 +33,14 @@ from planners.contributors import (
 
 class ShieldConstants(NamedTuple):
     """What the compiled projection reads of a ``Shield`` in its mode, by name (flat: numba's parallel loops
-    take no nesting): each arm's point frames; eq. (10)'s limits and gains; eq. (7)'s clearance, radii, gain,
+    take no nesting), besides the bound parts' packs: each arm's point frames; the velocity limits (the
+    decision log's scale); eq. (7)'s clearance, radii, gain,
     metric and screen; the objective's weight; whether the backend is exact; the RNN's settings (``_tick``);
-    the points' reach per joint (``joint_point_lengths``); the motors' one-step reach (dynamic mode); what
-    counts as feasible; the whole-body rows' world arrays, clearance, gain, first row id and reach."""
+    the points' reach per joint (``joint_point_lengths``); what counts as feasible; the whole-body rows' world arrays, clearance, gain, first row id and reach."""
 
     f1: np.ndarray
     f2: np.ndarray
-    q_lower: np.ndarray
-    q_upper: np.ndarray
     qdot_max: np.ndarray
-    alpha: np.ndarray
     clearance: float
     rho1: np.ndarray
     rho2: np.ndarray
@@ -61,8 +59,6 @@ class ShieldConstants(NamedTuple):
     check_every: int
     lengths1: np.ndarray
     lengths2: np.ndarray
-    dynamic: bool
-    reach: np.ndarray
     safe_within: float
     world_pairs: np.ndarray
     world_radii: np.ndarray
@@ -103,14 +99,17 @@ def shield_constants(shield, safe_within: float, tracking_penalty: float) -> Shi
     rnn = (1.0, 0.0, 1e-3, 1.5, 1, 0.0, 1) if exact else (
         solver.safety_priority, solver.margin, solver.epsilon, solver.r_scale, solver.max_steps, solver.tol,
         solver.check_every)
-    dynamic = shield.mode == "dynamic"
     return ShieldConstants(
-        kinematics.arms[0]._point_frames, kinematics.arms[1]._point_frames, limit.q_lower, limit.q_upper,
-        limit.qdot_max, limit.alpha, float(collision.clearance), collision.rho1, collision.rho2,
+        kinematics.arms[0]._point_frames, kinematics.arms[1]._point_frames, limit.qdot_max, float(collision.clearance), collision.rho1, collision.rho2,
         float(collision.gain(shield.dt)), collision.squared, collision.screen, float(shield.objective.weight), exact,
         float(rnn[0]), float(rnn[1]), float(tracking_penalty), float(rnn[2]), float(rnn[3]), int(rnn[4]),
         float(rnn[5]), int(rnn[6]), *(shield._lengths or tuple(map(joint_point_lengths, kinematics.arms))),
-        dynamic, shield.motor.acceleration * shield.dt, float(safe_within), *_world(shield))
+        float(safe_within), *_world(shield))
+
+
+def bounds_packs(builder, dt: float) -> tuple:
+    """The packs of ``builder``'s bound parts at step dt, in the order they narrow the box."""
+    return tuple(c.pack(dt) for c in builder.contributors if isinstance(c, CompiledBounds))
 
 
 def _world(shield):
@@ -153,17 +152,16 @@ def row_buffers(shield, leading: tuple = ()) -> RowBuffers:
 
 
 @njit(cache=True)
-def project_box(c, q, target, centred, center, p1, o1, z1, p2, o2, z2, world_dist, world_exact, buffers, out):
-    """The box and the rows that can bind at q (module docstring; ``p*``, ``o*``, ``z*``: each arm's points,
-    row 0 the end effector, joint origins and axes; ``center``: the command the motors' reach is centred on
-    when ``centred``; ``world_*``: the world's distances at q, ``world.SharedDistances``). Returns how many
+def project_box(c, bounds, q, target, last, has_last, p1, o1, z1, p2, o2, z2, world_dist, world_exact, buffers,
+                out):
+    """The box and the rows that can bind at q (module docstring; ``bounds``: the bound parts' packs;
+    ``p*``, ``o*``, ``z*``: each arm's points, row 0 the end effector, joint origins and axes; ``last``: the
+    shield's last command, when ``has_last``; ``world_*``: the world's distances at q, ``world.SharedDistances``). Returns how many
     rows were kept; none: clip(target) is in ``out``."""
     lb, ub, bf = buffers.lb, buffers.ub, buffers
     for j in range(q.shape[0]):
         lb[j], ub[j] = -np.inf, np.inf
-    _escape_bounds(q, c.q_lower, c.q_upper, c.qdot_max, c.alpha, lb, ub)
-    if centred:
-        _reachable_bounds(center, c.reach, lb, ub)
+    narrow_all(bounds, q, last, has_last, lb, ub)
     f1, f2, clearance, rho1, rho2, K, squared, screen = c.f1, c.f2, c.clearance, c.rho1, c.rho2, c.K, c.squared, c.screen
     k1, k2 = p1[1:], p2[1:]  # row 0: the end effectors
     if screen and not squared:  # the same candidates, most pairs without a square root

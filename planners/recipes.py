@@ -3,7 +3,8 @@
 - the paper's planner, eq. (11): ``NearestVelocity()`` (the minimum-norm objective 11a) + ``TrackingTask``
   (eq. 3) + ``EscapeVelocityLimit`` (eq. 10) + ``CollisionLimit`` over the paper's key points (eq. 7);
 - the shield's projection: ``NearestVelocity(a)`` + ``EscapeVelocityLimit`` + ``MotorLimit`` (dynamic
-  mode only) + ``CollisionLimit`` over the robot's whole envelope (``RobotSpec.enveloped``).
+  mode only) + ``CollisionLimit`` over the robot's whole envelope (``RobotSpec.enveloped``), plus the
+  whole-body rows (``BodyCollisionLimit``) and any extra contributors.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from dualarm_env.robots import RobotSpec
 from planners.contributors import (
     BodyCollisionLimit,
     CollisionLimit,
+    CompiledBounds,
     EscapeVelocityLimit,
     MotorLimit,
     NearestVelocity,
@@ -54,7 +56,7 @@ def shield_builder(robot: RobotSpec, settings: ProblemSettings, motor_accelerati
                    world=None, mode=None) -> ProblemBuilder:
     """The shield's projection QP (shield.py): the nearest velocity to an action (``NearestVelocity``'s
     target) within eq. (10)'s bounds, the motors' one-step reach (``MotorLimit``, ``motor_acceleration``
-    rad/s^2 per joint; inactive until given a velocity) and eq. (7)'s rows over ``robot.enveloped``, plus
+    rad/s^2 per joint; engaged in dynamic mode only) and eq. (7)'s rows over ``robot.enveloped``, plus
     any ``extra`` contributors; with a ``world``, the whole-body rows as the planner's. ``mode`` (a
     ``shield.ShieldMode``; None: the paper's values) gives the bounds, gains, clearances and gain cap the
     contributors are made with. The Shield finds its parts with ``builder.get``."""
@@ -65,17 +67,20 @@ def shield_builder(robot: RobotSpec, settings: ProblemSettings, motor_accelerati
         limit = EscapeVelocityLimit(robot, mode.alpha, (mode.q_lower, mode.q_upper))
         collision = {"clearance": mode.clearance, "max_gain": mode.max_gain}
         body = {"clearance": mode.body_clearance, "max_gain": mode.max_gain}
-    parts = [NearestVelocity(robot.n), limit, MotorLimit(robot, motor_acceleration),
+    motor = MotorLimit(robot, motor_acceleration, engaged=mode is not None and mode.name == "dynamic")
+    parts = [NearestVelocity(robot.n), limit, motor,
              CollisionLimit(robot.enveloped, p.K, settings.collision_metric, settings.screen, **collision),
              *_body(world, p, settings, **body), *extra]
     return ProblemBuilder(robot.n, parts, settings.tracking_penalty)
 
 
 def is_shield_recipe(builder: ProblemBuilder, body: bool = False) -> bool:
-    """Whether ``builder`` is ``shield_builder``'s without extra contributors (the one compiled whole);
-    ``body``: with or without its whole-body rows (the batched shield compiles both)."""
+    """Whether every part of ``builder`` has a compiled path, so that the shield runs it in one compiled call:
+    the nearest-velocity objective, eq. (7)'s rows, bounds with kernels (``CompiledBounds``: eq. 10's, the
+    motors' reach, any extra) and, with ``body``, the whole-body rows (the batched shield compiles both)."""
     kinds = [type(c) for c in builder.contributors]
-    recipe = [NearestVelocity, EscapeVelocityLimit, MotorLimit, CollisionLimit]
-    if body and BodyCollisionLimit in kinds:
-        recipe.append(BodyCollisionLimit)
-    return len(kinds) == len(recipe) and set(kinds) == set(recipe)
+    rows = [BodyCollisionLimit] if body else []
+    if kinds.count(NearestVelocity) != 1 or kinds.count(CollisionLimit) != 1 or kinds.count(BodyCollisionLimit) > 1:
+        return False
+    return all(kind in (NearestVelocity, CollisionLimit, *rows) or (issubclass(kind, CompiledBounds)
+               and kind.kernel is not None) for kind in kinds)

@@ -49,6 +49,7 @@ from planners.batch_shield import BatchShield, compilable
 from planners.contributors import (
     BodyCollisionLimit,
     CollisionLimit,
+    CompiledBounds,
     EscapeVelocityLimit,
     MotorLimit,
     NearestVelocity,
@@ -56,7 +57,7 @@ from planners.contributors import (
 )
 from planners.parameters import DynamicSettings, parameters_of
 from planners.problem import ProblemSettings, QPProblem
-from planners.projection import project_box, row_buffers, shield_constants
+from planners.projection import bounds_packs, project_box, row_buffers, shield_constants
 from planners.recipes import is_shield_recipe, shield_builder
 from planners.solver_registry import is_registered_solver, make_solver, on_solver_registered, solver_names
 from planners.solvers import FEASIBILITY_TOL, SAFE_WITHIN, DaqpSolver, Solution
@@ -161,6 +162,7 @@ class Shield:
         self.builder = builder
         self.objective, self.limit = builder.get(NearestVelocity), builder.get(EscapeVelocityLimit)
         self.motor, self.collision = builder.get(MotorLimit), builder.get(CollisionLimit)
+        self._bounds = [c for c in builder.contributors if isinstance(c, CompiledBounds)]
         bodies = [c for c in builder.contributors if isinstance(c, BodyCollisionLimit)]
         self.body = bodies[0] if bodies else None
         self._fast = None  # the compiled fast path's pack is the builder's
@@ -265,17 +267,18 @@ class Shield:
         state = self.kinematics.state(q)
         if self._lengths is None:
             return self.builder.box_if_free(state, self.dt, out)
-        pack, buffers, no_world = self._fast_path()
+        pack, bounds, buffers, no_world = self._fast_path()
         body = self.body  # the whole-body rows at the distances the env's monitor evaluated at q
         dist, exact = no_world if body is None else body.world.shared.at(body.kinematics.state(q))
-        (arm1, arm2), motor = state.arms, self.motor
-        return project_box(pack, state.q, self.objective.target, motor.active, motor.qdot, arm1.points,
+        (arm1, arm2), last = state.arms, self._last_command
+        return project_box(pack, bounds, state.q, self.objective.target, np.zeros(q.shape[0]) if last is None else last,
+                           last is not None, arm1.points,
                            arm1.joint_origins, arm1.joint_axes, arm2.points, arm2.joint_origins, arm2.joint_axes, dist,
                            exact, buffers, out) == 0
 
     def _fast_path(self):
-        """The compiled fast path's pack (``projection.ShieldConstants``, in the current mode, step and screen)
-        and buffers (the collision limit's screen scratch and the builder's box, as the contributors' path)."""
+        """The compiled fast path's pack (``projection.ShieldConstants``, in the current mode, step and screen),
+        the bound parts' packs and buffers (the collision limit's screen scratch and the builder's box, as the contributors' path)."""
         key = (self.dt, self.collision.screen)
         if self._fast is None or self._fast[0] != key:
             dynamic = self.mode == "dynamic"
@@ -284,7 +287,8 @@ class Shield:
             fresh, c = row_buffers(self), self.collision
             buffers = fresh._replace(lb=self.builder._box_lb, ub=self.builder._box_ub, dist=c.distances, vmax=c._vmax,
                                      s1=c._s1, s2=c._s2, candidates=c._candidates)
-            self._fast = key, pack, buffers, (np.zeros((2, 1)), np.zeros(1, dtype=np.bool_))
+            self._fast = (key, pack, bounds_packs(self.builder, self.dt), buffers,
+                          (np.zeros((2, 1)), np.zeros(1, dtype=np.bool_)))
         return self._fast[1:]
 
     def filter(self, state, qdot_nominal):
@@ -305,19 +309,21 @@ class Shield:
         return BatchShield(self, num_envs) if compilable(self, kinematics, world) else None
 
     def _set_velocity(self, qdot):
-        """Dynamic mode: the motors' reach is centred on the last command (the velocity they track); the
-        first call after a reset starts from the measured velocity. Centring on the measured velocity
-        instead would let a joint that runs ahead of its command drag the next command with it."""
-        if self.mode != "dynamic":
-            return
-        if self._last_command is None:
-            if qdot is None:
-                raise ValueError("a dynamic-mode shield needs the measured joint velocity: pass qdot=")
+        """The bound parts see the last command (in dynamic mode MotorLimit centres the motors' reach on it,
+        the velocity they track); the first call after a reset starts from the measured velocity. Centring on
+        the measured velocity instead would let a joint that runs ahead of its command drag the next command
+        with it."""
+        if self._last_command is None and qdot is not None:
             self._last_command = np.array(qdot, dtype=float)
-        self.motor.set_velocity(self._last_command)
+        if self._last_command is None and self.mode == "dynamic":
+            raise ValueError("a dynamic-mode shield needs the measured joint velocity: pass qdot=")
+        for part in self._bounds:
+            part.set_last(self._last_command)
 
     def _remember(self, qdot):
-        if self.mode == "dynamic":
+        if self._last_command is None:
+            self._last_command = np.array(qdot, dtype=float)
+        else:
             self._last_command[:] = qdot
 
     def project(self, q, a, qdot_max=None, qdot=None):

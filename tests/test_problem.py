@@ -47,8 +47,9 @@ def test_the_fast_path_is_the_full_projection(name, mode, compiled):
     for i in range(120):
         q = near_contact(robot, rng, window=0.02 if i % 2 else 0.4, margin=-0.05 if i % 4 == 0 else 0.05, shield=True)
         a = rng.uniform(-1.2, 1.2, robot.n) * vmax
-        if mode == "dynamic":
-            shield.motor.set_velocity(rng.uniform(-1, 1, robot.n) * vmax * (0.2 if i % 3 else 1.0))
+        if mode == "dynamic":  # the last command, which the motors' reach is centred on
+            shield._last_command = None
+            shield._set_velocity(rng.uniform(-1, 1, robot.n) * vmax * (0.2 if i % 3 else 1.0))
         out = np.full(robot.n, np.nan)
         free = shield._box_if_free(q, a, out)
         problem = _with_motor(shield, q, a)

@@ -76,7 +76,7 @@ def test_composed_planner_qp_has_the_optimum_of_eq_11(name):
 
 def test_the_shield_recipe_is_the_projection_qp():
     """shield_builder: the nearest velocity to a within eq. (10)'s bounds and eq. (7)'s rows over the
-    enveloped robot (every pair unscreened), the motors' reach inactive until given a velocity."""
+    enveloped robot (every pair unscreened); the motors' reach engaged only in dynamic mode."""
     from planners import MotorLimit, shield_builder
 
     robot = get_robot("baxter")
@@ -94,4 +94,4 @@ def test_the_shield_recipe_is_the_projection_qp():
     assert problem.A.shape[0] == 0
     a_cov, b_cov = (len(points) for points in robot.enveloped.key_points)
     assert problem.G.shape[0] == a_cov * b_cov > len(robot.key_points[0]) * len(robot.key_points[1])
-    assert not builder.get(MotorLimit).active and builder.get(CollisionLimit).K == settings.params.K
+    assert not builder.get(MotorLimit).engaged and builder.get(CollisionLimit).K == settings.params.K

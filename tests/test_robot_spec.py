@@ -413,7 +413,7 @@ def test_planner_vocabulary_in_the_spec_is_deprecated_and_still_used(modular):
     assert spec.motor_acceleration == (5.0,) * 8  # normalised as before
     assert parameters_of(spec).planner.K == 50.0
     np.testing.assert_array_equal(parameters_of(spec).dynamic.accelerations(8), np.full(8, 5.0))
-    shield = Shield(spec, "qp", dt=1e-3)
+    shield = Shield(spec, "qp", dt=1e-3, mode="dynamic")
     assert shield.collision.K == 50.0 and np.all(shield.motor.acceleration == 5.0)
     import dualarm_env
 
