@@ -23,6 +23,7 @@ a kernel whose source changes gets a new type and numba's cache never returns th
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import inspect
 import re
@@ -73,7 +74,7 @@ def bounds_pack(kernel, n: int, **values) -> np.ndarray:
     fields = _KERNELS[tag][1]
     if set(values) != set(fields):
         raise ValueError(f"{kernel.py_func.__qualname__}'s pack takes the fields {fields}, got {tuple(values)}")
-    dtype = np.dtype([(tag, np.uint8)] + [(name, np.float64) for name in fields], align=True)
+    dtype = _dtype(tag, fields)
     pack = np.zeros(n, dtype=dtype)
     for name in fields:
         value = np.asarray(values[name], dtype=float)
@@ -81,6 +82,11 @@ def bounds_pack(kernel, n: int, **values) -> np.ndarray:
             raise ValueError(f"{name} must be one number or {n} (one per joint), got shape {value.shape}")
         pack[name] = value
     return pack
+
+
+@functools.lru_cache(maxsize=None)
+def _dtype(tag: str, fields: tuple) -> np.dtype:
+    return np.dtype([(tag, np.uint8)] + [(name, np.float64) for name in fields], align=True)
 
 
 def narrow_bounds(pack, q, last, has_last, lb, ub):
@@ -116,6 +122,7 @@ class CompiledBounds(Contributor):
 
     phase = BOUNDS
     kernel = None  # a @bounds_kernel
+    uses_last = True  # False: the kernel ignores the last command (the shield need not hand it over)
 
     def __init__(self, n: int):
         self.last = np.zeros(n)

@@ -123,6 +123,7 @@ class EscapeVelocityLimit(CompiledBounds):
     """
 
     kernel = _escape_kernel
+    uses_last = False
 
     def __init__(self, robot: RobotSpec, alpha, limits=None):
         super().__init__(robot.n)
@@ -205,6 +206,10 @@ class MotorLimit(CompiledBounds):
         return self.engaged and self.has_last
 
     @property
+    def uses_last(self) -> bool:
+        return self.engaged
+
+    @property
     def qdot(self) -> np.ndarray:
         return self.last
 
@@ -215,6 +220,15 @@ class MotorLimit(CompiledBounds):
     def pack(self, dt):
         return bounds_pack(_reach_kernel, self.acceleration.shape[0], step=self.acceleration * dt,
                            engaged=float(self.engaged))
+
+    def apply(self, builder, state, dt):  # the kernel's own call, without a pack
+        if self.active:
+            _reachable_bounds(self.last, self.acceleration * dt, builder.lb, builder.ub)
+
+    def narrow_box(self, state, dt, lb, ub):
+        if self.active:
+            _reachable_bounds(self.last, self.acceleration * dt, lb, ub)
+        return True
 
 
 # --- rows ------------------------------------------------------------------------------------------

@@ -162,7 +162,7 @@ class Shield:
         self.builder = builder
         self.objective, self.limit = builder.get(NearestVelocity), builder.get(EscapeVelocityLimit)
         self.motor, self.collision = builder.get(MotorLimit), builder.get(CollisionLimit)
-        self._bounds = [c for c in builder.contributors if isinstance(c, CompiledBounds)]
+        self._bounds = [c for c in builder.contributors if isinstance(c, CompiledBounds) and c.uses_last]
         bodies = [c for c in builder.contributors if isinstance(c, BodyCollisionLimit)]
         self.body = bodies[0] if bodies else None
         self._fast = None  # the compiled fast path's pack is the builder's
