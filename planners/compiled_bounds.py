@@ -84,7 +84,7 @@ def bounds_pack(kernel, n: int, **values) -> np.ndarray:
     return pack
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _dtype(tag: str, fields: tuple) -> np.dtype:
     return np.dtype([(tag, np.uint8)] + [(name, np.float64) for name in fields], align=True)
 
