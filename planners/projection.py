@@ -92,7 +92,7 @@ class RowBuffers(NamedTuple):
 
 
 def shield_constants(shield, safe_within: float, tracking_penalty: float) -> ShieldConstants:
-    """``shield`` (a built-in recipe's, its dt known) in its current mode, as the compiled projection reads it;
+    """``shield`` (every part compiled, its dt known) in its current mode, as the compiled projection reads it;
     ``safe_within``: the mode's feasibility tolerance."""
     kinematics, collision, limit, solver = shield.kinematics, shield.collision, shield.limit, shield.solver
     exact = bool(solver.exact)

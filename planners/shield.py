@@ -141,7 +141,7 @@ class Shield:
         self.world = world
         self._builders: dict = {}  # mode name -> the projection QP made with that mode's values
         self._use(self._builder(None))
-        # the built-in recipe (no extra contributors): its fast path is one compiled call
+        # every part compiled (no extra contributors but CompiledBounds): its fast path is one compiled call
         recipe = is_shield_recipe(self.builder, body=True)
         self._lengths = tuple(map(joint_point_lengths, self.kinematics.arms)) if recipe else None
         self._clearance = self.collision.clearance
@@ -260,9 +260,9 @@ class Shield:
 
     def _box_if_free(self, q, a, out) -> bool:
         """The fast path (``ProblemBuilder.box_if_free``) for the problem ``problem(q, a)`` would build: True
-        with its optimum, clip(a), in ``out`` when no row can bind at q (call ``_set_velocity`` first). The
-        built-in recipe's in one compiled call, the batched shield's own (projection.project_box), with the
-        whole-body rows at the distances the env's monitor evaluated at q."""
+        with its optimum, clip(a), in ``out`` when no row can bind at q (call ``_set_velocity`` first). A
+        recipe whose every part is compiled runs it in one compiled call, the batched shield's own
+        (projection.project_box), with the whole-body rows at the distances the env's monitor evaluated at q."""
         self.objective.target[:] = a
         state = self.kinematics.state(q)
         if self._lengths is None:
