@@ -23,7 +23,7 @@ COMMON = {"env": "dualarm/Modular-v1", "seed": 0, "eval_freq": 0, "eval_episodes
           "progress_bar": False}
 RUNS = {  # kinematic Modular-v1 (its default mode)
     "ppo-shield-residual-actpen": {"algo": "ppo", "shield": "rnn", "residual": True, "residual_scale": 0.1,
-                                   "action_penalty": 0.1, "timesteps": 4096},
+                                   "action_penalty": 0.1, "timesteps": 16384},  # 512 steps per sub-env: episodes end
     "sac-penalty-end": {"algo": "sac", "shield": "none", "constraint": "penalty", "cost_weight": 1.0,
                         "max_tracking_error": 0.3, "timesteps": 3000},
     "sac-penalty-end-dummy": {"algo": "sac", "shield": "rnn", "constraint": "penalty", "max_tracking_error": 0.3,
