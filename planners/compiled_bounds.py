@@ -27,6 +27,7 @@ import functools
 import hashlib
 import inspect
 import re
+import sys
 
 import numpy as np
 from numba import literal_unroll, njit
@@ -47,6 +48,10 @@ def bounds_kernel(*fields: str):
         function = getattr(kernel, "py_func", None)
         if function is None:
             raise TypeError(f"bounds_kernel registers a numba njit function, got {kernel!r}")
+        module = sys.modules.get(function.__module__)
+        if getattr(module, "__file__", None) is None:  # numba caches the shield's kernels with it, by module
+            raise ValueError(f"a bounds kernel must be defined in a module file (a .py numba can import again), "
+                             f"got {function.__qualname__} of module {function.__module__!r}")
         tag = _tag(function)
         _KERNELS[tag] = (kernel, fields)
         kernel.bounds_tag = tag
@@ -56,11 +61,7 @@ def bounds_kernel(*fields: str):
 
 
 def _tag(function) -> str:
-    try:
-        body = inspect.getsource(function)
-    except (OSError, TypeError):  # defined where no source file is kept (an interpreter): its code object
-        body = repr((function.__code__.co_code, function.__code__.co_consts, function.__code__.co_names))
-    source = f"{function.__module__}.{function.__qualname__}\n{body}"
+    source = f"{function.__module__}.{function.__qualname__}\n{inspect.getsource(function)}"
     name = re.sub(r"\W", "_", function.__qualname__)
     return f"kernel_{name}_{hashlib.sha1(source.encode()).hexdigest()[:12]}"
 

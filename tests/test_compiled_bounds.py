@@ -1,6 +1,6 @@
-"""A bound contributor written in one file (this one: a joint-acceleration limit) runs compiled in the
-single env's fast path and in the batched vector env's filter (planners/compiled_bounds.py), and keeps its
-bound there."""
+"""A bound contributor written in one file (examples/joint_acceleration.py: a joint-acceleration limit) runs
+compiled in the single env's fast path and in the batched vector env's filter (planners/compiled_bounds.py),
+and keeps its bound there."""
 
 import warnings
 
@@ -12,43 +12,15 @@ from test_vector import rollout_against_envs
 from dualarm_env import DualArmEnv, get_robot
 from dualarm_env.filters import register_filter
 from dualarm_env.vector import DualArmVectorEnv, make_vector_env
-from planners import CompiledBounds, Shield
+from examples.joint_acceleration import JointAccelerationLimit
+from examples.joint_acceleration import acceleration_kernel as _acceleration_kernel
+from planners import Shield
 from planners.compiled_bounds import bounds_kernel, bounds_pack, narrow_all
 from planners.recipes import is_shield_recipe
 
 pytestmark = pytest.mark.xdist_group("compiled_bounds")  # one worker compiles the kernels with this part
 
 ACCELERATION = 40.0  # rad/s^2: 0.08 rad/s per 2 ms substep
-
-
-@bounds_kernel("step")
-@njit(cache=True)
-def _acceleration_kernel(pack, q, last, has_last, lb, ub):
-    """|qdot - last| <= step per joint; where that misses [lb, ub] the box stays (safety first), reduced to
-    its point nearest the reachable interval."""
-    if not has_last:
-        return
-    for j in range(q.shape[0]):
-        lo, hi = last[j] - pack[j].step, last[j] + pack[j].step
-        if hi < lb[j]:
-            ub[j] = lb[j]
-        elif lo > ub[j]:
-            lb[j] = ub[j]
-        else:
-            lb[j], ub[j] = max(lb[j], lo), min(ub[j], hi)
-
-
-class JointAccelerationLimit(CompiledBounds):
-    """Consecutive commands differ by at most a dt per joint (kinematic mode too, unlike MotorLimit)."""
-
-    kernel = _acceleration_kernel
-
-    def __init__(self, robot, acceleration):
-        super().__init__(robot.n)
-        self.acceleration = np.broadcast_to(np.asarray(acceleration, dtype=float), (robot.n,)).copy()
-
-    def pack(self, dt):
-        return bounds_pack(_acceleration_kernel, self.acceleration.shape[0], step=self.acceleration * dt)
 
 
 def _accelerated(robot, dt=None, **options):
@@ -129,3 +101,20 @@ def test_a_pack_names_its_fields():
         bounds_pack(njit(lambda pack, q, last, has_last, lb, ub: None), 8, step=1.0)
     with pytest.raises(ValueError, match="identifiers"):
         bounds_kernel("not a name")
+
+
+def test_a_kernel_outside_a_module_file_is_refused():
+    """numba caches the shield's compiled path with the kernel's module: one it cannot import again (an
+    interpreter's, a notebook cell's) would make that cache unloadable in the next process."""
+    cell = {"__name__": "notebook_cell", "njit": njit, "bounds_kernel": bounds_kernel}
+    with pytest.raises(ValueError, match="must be defined in a module file"):
+        exec("@bounds_kernel('step')\n@njit\ndef k(pack, q, last, has_last, lb, ub):\n    pass\n", cell)  # noqa: S102 (a notebook cell)
+
+
+def test_the_docs_listing_is_the_example_file():
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    page = (root / "docs" / "planners.md").read_text()
+    listing = page.split("<!-- file: examples/joint_acceleration.py -->\n```py\n", 1)[1].split("```", 1)[0]
+    assert listing == (root / "examples" / "joint_acceleration.py").read_text()
