@@ -140,7 +140,7 @@ class CompiledBounds(Contributor):
         raise NotImplementedError
 
     def apply(self, builder, state, dt):
-        narrow_all((self.pack(dt),), state.q, self.last, self.has_last, builder.lb, builder.ub)
+        self.narrow_box(state, dt, builder.lb, builder.ub)
 
     def narrow_box(self, state, dt, lb, ub):
         narrow_all((self.pack(dt),), state.q, self.last, self.has_last, lb, ub)

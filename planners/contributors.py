@@ -5,7 +5,8 @@ A contributor has a ``phase`` (BOUNDS, ROWS or OBJECTIVE), the number of rows it
 (``ProblemBuilder.box_if_free``) it may also answer ``narrow_box`` (bounds and rows) or ``box_optimum``
 (an objective term), without composing the problem. Adding a constraint to every
 planner and shield is one such class (docs/planners.md, "Adding a constraint"); a bound that subclasses
-``CompiledBounds`` hands the shield a compiled kernel too (compiled_bounds.py), so the shield stays compiled. The hot ones fill the builder's
+``CompiledBounds`` hands the shield a compiled kernel too (compiled_bounds.py), so the shield stays
+compiled. The hot ones fill the builder's
 buffers in numba, so a tick allocates nothing; the collision rows' kernels are in collision_kernels.py.
 """
 
@@ -139,16 +140,13 @@ class EscapeVelocityLimit(CompiledBounds):
         return bounds_pack(_escape_kernel, self.alpha.shape[0], q_lower=self.q_lower, q_upper=self.q_upper,
                            qdot_max=self.qdot_max, alpha=self.alpha)
 
-    def apply(self, builder, state, dt):  # the kernel's own call, without a pack (the planner's every tick)
-        _escape_bounds(state.q, self.q_lower, self.q_upper, self.qdot_max, self.alpha, builder.lb, builder.ub)
-
     def bounds(self, q):
         """(lb, ub) of eq. (10) alone at joint angles q."""
         lb, ub = np.full(self.alpha.shape[0], -np.inf), np.full(self.alpha.shape[0], np.inf)
         _escape_bounds(np.asarray(q, dtype=float), self.q_lower, self.q_upper, self.qdot_max, self.alpha, lb, ub)
         return lb, ub
 
-    def narrow_box(self, state, dt, lb, ub):
+    def narrow_box(self, state, dt, lb, ub):  # the kernel's own call, without a pack (the planner's every tick)
         _escape_bounds(state.q, self.q_lower, self.q_upper, self.qdot_max, self.alpha, lb, ub)
         return True
 
@@ -213,19 +211,11 @@ class MotorLimit(CompiledBounds):
     def qdot(self) -> np.ndarray:
         return self.last
 
-    def step(self, dt: float) -> np.ndarray:
-        """Per joint, how far the command may be from the velocity it tracks (inf when it has none)."""
-        return self.acceleration * dt if self.active else np.full(self.acceleration.shape[0], np.inf)
-
     def pack(self, dt):
         return bounds_pack(_reach_kernel, self.acceleration.shape[0], step=self.acceleration * dt,
                            engaged=float(self.engaged))
 
-    def apply(self, builder, state, dt):  # the kernel's own call, without a pack
-        if self.active:
-            _reachable_bounds(self.last, self.acceleration * dt, builder.lb, builder.ub)
-
-    def narrow_box(self, state, dt, lb, ub):
+    def narrow_box(self, state, dt, lb, ub):  # the kernel's own call, without a pack
         if self.active:
             _reachable_bounds(self.last, self.acceleration * dt, lb, ub)
         return True

@@ -271,14 +271,16 @@ class Shield:
         body = self.body  # the whole-body rows at the distances the env's monitor evaluated at q
         dist, exact = no_world if body is None else body.world.shared.at(body.kinematics.state(q))
         (arm1, arm2), last = state.arms, self._last_command
-        return project_box(pack, bounds, state.q, self.objective.target, np.zeros(q.shape[0]) if last is None else last,
-                           last is not None, arm1.points,
+        known = last is not None  # None: no command yet (a kinematic-mode call without qdot)
+        return project_box(pack, bounds, state.q, self.objective.target, last if known else np.zeros(q.shape[0]),
+                           known, arm1.points,
                            arm1.joint_origins, arm1.joint_axes, arm2.points, arm2.joint_origins, arm2.joint_axes, dist,
                            exact, buffers, out) == 0
 
     def _fast_path(self):
         """The compiled fast path's pack (``projection.ShieldConstants``, in the current mode, step and screen),
-        the bound parts' packs and buffers (the collision limit's screen scratch and the builder's box, as the contributors' path)."""
+        the bound parts' packs and buffers (the collision limit's screen scratch and the builder's box, as
+        the contributors' path)."""
         key = (self.dt, self.collision.screen)
         if self._fast is None or self._fast[0] != key:
             dynamic = self.mode == "dynamic"
