@@ -50,7 +50,7 @@ def kind_bits(kinds) -> int:
 
 class StateArrays(NamedTuple):
     """``BatchState``'s arrays as the kernels read them, by name (flat: numba's parallel loops take no
-    nested tuples); ``world_*`` are ``world.distance_cache``'s four arrays."""
+    nested tuples); ``world_*`` are ``world.distance_cache``'s five arrays."""
 
     q: np.ndarray
     qdot: np.ndarray
@@ -78,6 +78,7 @@ class StateArrays(NamedTuple):
     world_ref2: np.ndarray
     world_dist: np.ndarray
     world_exact: np.ndarray
+    world_face: np.ndarray
 
 
 class RobotConstants(NamedTuple):
@@ -254,7 +255,7 @@ def world_distances(i, state, world):
     dist, exact = state.world_dist[i], state.world_exact[i]
     if not state.world_valid[i]:
         _world_bounds(state.points1[i], state.points2[i], *world, state.world_ref1[i], state.world_ref2[i], dist,
-                      exact)
+                      exact, state.world_face[i])
         state.world_valid[i] = True
     return dist, exact
 

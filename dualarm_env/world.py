@@ -192,12 +192,25 @@ def _piece_distance(x0, x1, x2, i, pieces):
         if norm < 1e-12:
             return -pieces[i, 7], 0.0, 0.0, 1.0
         return norm - pieces[i, 7], u0 / norm, u1 / norm, u2 / norm
+    best, f_best = _highest_face(x0, x1, x2, i, pieces)
+    return best, pieces[i, f_best], pieces[i, f_best + 1], pieces[i, f_best + 2]
+
+
+@njit(cache=True, inline="always")
+def _face_value(x0, x1, x2, i, f, pieces):
+    """n_f . x - o_f of polytope piece i's face at plane column f: a lower bound of its distance."""
+    return pieces[i, f] * x0 + pieces[i, f + 1] * x1 + pieces[i, f + 2] * x2 - pieces[i, f + 3]
+
+
+@njit(cache=True, inline="always")
+def _highest_face(x0, x1, x2, i, pieces):
+    """Polytope piece i's highest face at x: (its value, its plane column), the first of equal values."""
     best, f_best = -np.inf, 9
     for f in range(9, 9 + 4 * int(pieces[i, 8]), 4):
-        value = pieces[i, f] * x0 + pieces[i, f + 1] * x1 + pieces[i, f + 2] * x2 - pieces[i, f + 3]
+        value = _face_value(x0, x1, x2, i, f, pieces)
         if value > best:
             best, f_best = value, f
-    return best, pieces[i, f_best], pieces[i, f_best + 1], pieces[i, f_best + 2]
+    return best, f_best
 
 
 @njit(cache=True, inline="always")
@@ -237,6 +250,7 @@ def _world_distances(p1, p2, pairs, radii, pieces, out):
 # --- the distances shared at one configuration: bounds from a reference, exact where a bound cannot tell ---------
 REFERENCE_RADIUS = 0.02  # m: a sphere this far from its reference centre makes every pair's distance new
 BOUND_TOL = 1e-9  # m: a bound decides only with this much to spare (far beyond the kernels' rounding)
+NEAR_FACE = 0.05  # m: a polytope pair whose last highest face is farther at a new reference keeps that face's bound
 # a polytope pair's rows: its nearest face's and those of up to two more faces within FACE_BAND of it (_world_rows)
 FACE_BAND = 0.03  # m
 FACE_ROWS = 3
@@ -245,11 +259,12 @@ FACE_ROWS = 3
 def distance_cache(robot, pairs: int, leading: tuple = ()) -> tuple:
     """What ``_world_bounds`` keeps for one env (``leading``: (N,) for N sub-envs): each arm's reference sphere
     centres and how far each has moved since, (points, 4); each pair's distance at the reference and its bound
-    or exact distance now, (2, pairs); whether now's is exact, (pairs,). No reference yet: every centre at inf."""
+    or exact distance now, (2, pairs); whether now's is exact, (pairs,); a polytope pair's highest face when it
+    was last evaluated exactly (its plane column), (pairs,). No reference yet: every centre at inf."""
     p1, p2 = (len(arm._point_frames) for arm in robot.enveloped.kinematics.arms)
     size = max(1, pairs)
     return (np.full((*leading, p1, 4), np.inf), np.full((*leading, p2, 4), np.inf), np.zeros((*leading, 2, size)),
-            np.zeros((*leading, size), dtype=np.bool_))
+            np.zeros((*leading, size), dtype=np.bool_), np.full((*leading, size), 9, dtype=np.int64))
 
 
 class SharedDistances:
@@ -288,15 +303,26 @@ def _moved(points, reference):
 
 
 @njit(cache=True)
-def _world_bounds(p1, p2, pairs, radii, pieces, ref1, ref2, dist, exact):
+def _world_bounds(p1, p2, pairs, radii, pieces, ref1, ref2, dist, exact, face):
     """Every pair's distance at p1, p2 as a lower bound (``dist[1]``, ``exact`` False), the distance at the
     reference minus how far its points moved since: each distance of ``_pair_geometry`` is 1-Lipschitz in each
     point (a face's n.x - o with |n| = 1, a segment's distance, two points' distance). When a sphere moved more
-    than REFERENCE_RADIUS (or there is no reference) every pair is evaluated exactly and p1, p2 become the
-    reference. The monitor's gate and the shield's screen then evaluate only the pairs a bound cannot decide
-    (``_exact_distance``)."""
+    than REFERENCE_RADIUS (or there is no reference) p1, p2 become the reference: every pair is evaluated
+    exactly, except a polytope pair whose last highest face (``face``) is more than NEAR_FACE away, which
+    keeps that face's value, a lower bound (one face instead of all). The monitor's gate and the shield's
+    screen then evaluate only the pairs a bound cannot decide (``_evaluate``)."""
     if not max(_moved(p1, ref1), _moved(p2, ref2)) <= REFERENCE_RADIUS:  # no reference: inf (nan: exact too)
         for r in range(pairs.shape[0]):
+            arm, k, piece = pairs[r, 0], pairs[r, 1], pairs[r, 2]
+            if pairs[r, 3] < 0 and pieces[piece, 0] == POLYTOPE:  # scalar reads: see _pair_geometry
+                x0, x1, x2 = (p1[k, 0], p1[k, 1], p1[k, 2]) if arm == 0 else (p2[k, 0], p2[k, 1], p2[k, 2])
+                d = _face_value(x0, x1, x2, piece, face[r], pieces) - radii[arm, k]
+                exact[r] = d <= NEAR_FACE
+                if exact[r]:
+                    best, face[r] = _highest_face(x0, x1, x2, piece, pieces)
+                    d = best - radii[arm, k]
+                dist[0, r] = dist[1, r] = d
+                continue
             dist[0, r] = dist[1, r] = _pair_geometry(r, p1, p2, pairs, radii, pieces)[3]
             exact[r] = True
         for ref, points in ((ref1, p1), (ref2, p2)):

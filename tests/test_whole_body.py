@@ -206,7 +206,7 @@ def test_the_shared_distances_decide_as_every_pair_evaluated(robot, obstacles):
             _world_bounds(p1, p2, *arrays, *cache)
             out, scratch = np.zeros(len(d), dtype=np.int64), (np.zeros(n), np.zeros(len(p1)), np.zeros(len(p2)))
             count = _world_candidates(p1, arms[0].joint_origins, arms[0].joint_counts, p2, arms[1].joint_origins,
-                                      arms[1].joint_counts, *arrays, *cache[2:], *reach, clearance, K, -vmax, vmax,
+                                      arms[1].joint_counts, *arrays, *cache[2:4], *reach, clearance, K, -vmax, vmax,
                                       True, *scratch, out)
             np.testing.assert_array_equal(out[:count], want)
     assert bounded > 0.5 * 600 * len(world)  # the bounds decided most pairs
