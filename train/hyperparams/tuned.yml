@@ -103,3 +103,29 @@ dualarm/Modular-v1:
     max_tracking_error: 0.3
     shield: none
     tuned_score: 166.25
+  sac_lagrangian:
+    algo: sac
+    constraint: lagrangian
+    cost_limit: 3.5131829785321553
+    hyperparams:
+      gradient_steps: 2
+      learning_rate: 0.0008039690675437348
+      policy_kwargs:
+        net_arch:
+        - 64
+        - 64
+    lambda_lr: 0.019689502921181056
+    max_tracking_error: 0.3
+    tuned_score: 199.3
+  sac_shielded:
+    algo: sac
+    hyperparams:
+      gradient_steps: 1
+      learning_rate: 0.0008680584109413783
+      policy_kwargs:
+        net_arch:
+        - 256
+        - 256
+    max_tracking_error: 0.3
+    shield: rnn
+    tuned_score: 217.51
