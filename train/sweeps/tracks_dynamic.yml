@@ -3,8 +3,8 @@
 # tuned.yml; a track takes its base id's choice).
 #   python -m train sweep train/sweeps/tracks_dynamic.yml --workers 2      (resumable: run the same command again)
 # Compute plan (docs/results/tracks/compute_plan.json, two runs side by side on 2 cores): shielded PPO 0.3 h,
-# residual PPO 0.7 h, PPO-Lagrangian 0.3 h for the 5 seeds. Shielded SAC and dualarm/BaxterDynamic-v1 join
-# once their tuning is chosen.
+# residual PPO 0.7 h, PPO-Lagrangian 0.3 h, shielded SAC 1.3 h for the 5 seeds (2.6 h in all).
+# dualarm/BaxterDynamic-v1 joins once Baxter-v1's tuning is chosen.
 log_dir: runs/tracks
 envs: [dualarm/ModularDynamic-v1]
 seeds: [0, 1, 2, 3, 4]
@@ -12,5 +12,6 @@ methods:
   - {tuned: ppo_shielded}
   - {tuned: ppo_residual}
   - {tuned: ppo_lagrangian}
+  - {tuned: sac_shielded}
 budgets: {ppo: 1000000, sac: 200000}
 overrides: {eval_freq: 50000, eval_episodes: 10, checkpoint_freq: 50000}
