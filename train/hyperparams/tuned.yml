@@ -1,4 +1,17 @@
 # Chosen by python -m train tune (train/tuning/): per env id, the best trial's config of each method.
+dualarm/Baxter-v1:
+  ppo:
+    algo: ppo
+    hyperparams:
+      learning_rate: 0.0003177506053972025
+      policy_kwargs:
+        log_std_init: -1.0
+        net_arch:
+        - 256
+        - 256
+    max_tracking_error: 0.3
+    shield: none
+    tuned_score: 205.46
 dualarm/Modular-v1:
   bc:
     algo: bc
