@@ -12,6 +12,20 @@ dualarm/Baxter-v1:
     max_tracking_error: 0.3
     shield: none
     tuned_score: 205.46
+  ppo_lagrangian:
+    algo: ppo
+    constraint: lagrangian
+    cost_limit: 1.0489437621395998
+    hyperparams:
+      learning_rate: 0.00022445996098643172
+      policy_kwargs:
+        log_std_init: -1.0
+        net_arch:
+        - 128
+        - 128
+    lambda_lr: 0.005417758855116338
+    max_tracking_error: 0.3
+    tuned_score: 215.15
 dualarm/Modular-v1:
   bc:
     algo: bc
