@@ -26,6 +26,19 @@ dualarm/Baxter-v1:
     lambda_lr: 0.005417758855116338
     max_tracking_error: 0.3
     tuned_score: 215.15
+  ppo_penalty:
+    algo: ppo
+    constraint: penalty
+    cost_weight: 0.10833940339191803
+    hyperparams:
+      learning_rate: 8.67722490522216e-05
+      policy_kwargs:
+        log_std_init: -1.0
+        net_arch:
+        - 128
+        - 128
+    max_tracking_error: 0.3
+    tuned_score: 206.41
 dualarm/Modular-v1:
   bc:
     algo: bc
