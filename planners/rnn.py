@@ -42,30 +42,53 @@ MODES = ("coupled", "converged")
 @njit(cache=True)
 def _integrate(qdot, l1, l2, H, c, A, b, G, h, lb, ub, prio, margin, r, L, steps, tol, check_every, noise):
     """``steps`` semi-implicit steps of eq. (14) with rows G scaled by ``prio`` (duals l2 in that
-    scale), or fewer once the KKT residual is below tol. Updates qdot, l1, l2 in place."""
+    scale), or fewer once the KKT residual is below tol. Updates qdot, l1, l2 in place.
+
+    Each sum runs over its terms in the same order as the plain loops would (``_kkt_residual``'s), only
+    laid out so that every joint's or row's sum advances together (vectorisable, contiguous); a row whose
+    dual is 0 adds nothing to the joints' sums and is skipped."""
     n, me, p = qdot.shape[0], A.shape[0], G.shape[0]
+    Gp = np.empty((p, n))  # the scaled rows, row-major for the joints' sums
+    Gp_t = np.empty((n, p))  # and joint-major for the rows' sums
+    At = np.empty((n, me))
+    for i in range(p):
+        for j in range(n):
+            Gp[i, j] = G[i, j] * prio
+            Gp_t[j, i] = Gp[i, j]
+    for i in range(me):
+        for j in range(n):
+            At[j, i] = A[i, j]
+    offset = np.empty(p)
+    for i in range(p):
+        offset[i] = -((h[i] - margin) * prio)
+    s, eq_residual, g = np.empty(n), np.empty(me), np.empty(p)
     done = 0
     for step in range(steps):
         for j in range(n):
-            s = -c[j]
-            for i in range(me):
-                s += A[i, j] * l1[i]
-            for i in range(p):
-                s -= (G[i, j] * prio) * l2[i]
-            target = min(max(s / H[j], lb[j]), ub[j])
+            s[j] = -c[j]
+        for i in range(me):
+            for j in range(n):
+                s[j] += A[i, j] * l1[i]
+        for i in range(p):
+            if l2[i] != 0.0:
+                for j in range(n):
+                    s[j] -= Gp[i, j] * l2[i]
+        for j in range(n):
+            target = min(max(s[j] / H[j], lb[j]), ub[j])
             qdot[j] = (qdot[j] + r * target) / (1.0 + r)
             if step == 0 and noise.shape[0] > 0:
                 qdot[j] += noise[j]
+        eq_residual[:] = b
+        g[:] = offset
+        for j in range(n):
+            for i in range(me):
+                eq_residual[i] -= At[j, i] * qdot[j]
+            for i in range(p):
+                g[i] += Gp_t[j, i] * qdot[j]
         for i in range(me):
-            s = b[i]
-            for j in range(n):
-                s -= A[i, j] * qdot[j]
-            l1[i] = min(max(l1[i] + r * s, -L), L)
+            l1[i] = min(max(l1[i] + r * eq_residual[i], -L), L)
         for i in range(p):
-            g = -((h[i] - margin) * prio)
-            for j in range(n):
-                g += (G[i, j] * prio) * qdot[j]
-            l2[i] = max(l2[i] + r * g, l2[i] / (1.0 + r))
+            l2[i] = max(l2[i] + r * g[i], l2[i] / (1.0 + r))
             if l2[i] < 1e-200:  # inactive duals decay geometrically: flush them before subnormals
                 l2[i] = 0.0
         done = step + 1
