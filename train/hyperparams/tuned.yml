@@ -39,6 +39,18 @@ dualarm/Baxter-v1:
         - 128
     max_tracking_error: 0.3
     tuned_score: 206.41
+  ppo_shielded:
+    algo: ppo
+    hyperparams:
+      learning_rate: 0.0003177506053972025
+      policy_kwargs:
+        log_std_init: -1.0
+        net_arch:
+        - 256
+        - 256
+    max_tracking_error: 0.3
+    shield: rnn
+    tuned_score: 220.23
 dualarm/Modular-v1:
   bc:
     algo: bc
