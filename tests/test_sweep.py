@@ -76,6 +76,8 @@ def test_a_killed_sweep_resumes_without_redoing_finished_trials(tmp_path):
     ("envs: []\nseeds: [0]\nmethods: [{algo: ppo}]", "'envs' must be a non-empty list"),
     ("envs: [dualarm/Modular-v0]\nseeds: [0]\nmethods: [{algo: ppo}]\nbogus: 1", "unknown keys"),
     ("envs: [dualarm/Modular-v0]\nseeds: [0]\nmethods: [{algo: dqn}]", "algo must be one of"),
+    ("envs: [dualarm/Modular-v0]\nseeds: [0]\nmethods: [{algo: ppo, seeds: []}]", "'seeds' must be a non-empty list"),
+    ("envs: [dualarm/Modular-v0]\nseeds: [0]\nmethods: [{algo: ppo, seeds: [0.5]}]", "list of ints"),
 ])
 def test_bad_sweep_files_fail_before_any_trial(text, match, tmp_path):
     spec = tmp_path / "bad.yml"
@@ -87,14 +89,15 @@ def test_bad_sweep_files_fail_before_any_trial(text, match, tmp_path):
 def test_the_shipped_sweep_files_resolve():
     """Every file in train/sweeps/ names valid trials (the benchmark's grids: 10 methods x 3 seeds, shielded
     PPO with early termination as an 11th; on the modular robot the residual at scale 1, on Baxter the cost
-    methods and shielded SAC with early termination too)."""
+    methods and shielded SAC with early termination too; on Modular-v1, 6 PPO-family groups and BC x 10
+    seeds and the SAC family x 5)."""
     from pathlib import Path
 
     from train.sweep import load_spec, trials
 
     files = sorted((Path(__file__).resolve().parents[1] / "train" / "sweeps").glob("*.yml"))
     counts = {f.stem: len(trials(load_spec(f))) for f in files}
-    assert counts == {"modular": 36, "baxter": 42, "readme_small": 12, "tracks_dynamic": 20}
+    assert counts == {"modular": 36, "baxter": 42, "readme_small": 12, "tracks_dynamic": 20, "modular_v1": 85}
 
 
 def test_a_failing_trial_is_reported_and_the_others_go_on(tmp_path):
@@ -114,3 +117,53 @@ overrides: {{eval_freq: 128, eval_episodes: 1, checkpoint_freq: 64}}
     assert "failed" in out.stdout and "trained" in out.stdout
     assert "run the same command again" in out.stderr
     assert len(list((tmp_path / "fail").glob("ppo/*/results.json"))) == 1
+
+
+def test_a_method_s_own_seeds_replace_the_file_s(tmp_path):
+    from train.sweep import load_spec, trials
+
+    spec = tmp_path / "seeds.yml"
+    spec.write_text("envs: [dualarm/Modular-v1]\nseeds: [0, 1, 2]\n"
+                    "methods: [{algo: ppo}, {algo: sac, seeds: [5, 6]}]\nbudgets: {ppo: 1000, sac: 500}\n")
+    got = [(cfg.get("algo"), cfg["seed"], cfg["timesteps"]) for cfg in trials(load_spec(spec))]
+    assert got == [("ppo", 0, 1000), ("ppo", 1, 1000), ("ppo", 2, 1000), ("sac", 5, 500), ("sac", 6, 500)]
+    assert all("seeds" not in cfg for cfg in trials(load_spec(spec)))
+
+
+def test_the_compute_plan_takes_rate_fixed_and_evaluation_costs_from_the_probes(monkeypatch):
+    """A run whose wall-clock is 12 s + steps / 800 + 3 s per evaluation: the plan recovers each part and
+    totals a 1M-step run with 20 evaluations, two seeds side by side."""
+    from train import compute_plan
+
+    def fake(cfg, timesteps=None, eval_freq=None, **_):
+        steps = timesteps or cfg["timesteps"]
+        evaluations = steps // eval_freq if eval_freq else 0
+        return 12.0 + steps / 800 + 3.0 * evaluations
+
+    monkeypatch.setattr(compute_plan, "wall_clock", fake)
+    cfg = {"env": "dualarm/Modular-v1", "algo": "ppo", "seed": 0, "timesteps": 1_000_000, "eval_freq": 50_000}
+    row = compute_plan.measure(cfg, seeds=2)
+    assert row["steps_per_s"] == pytest.approx(800)
+    assert row["fixed_s"] == pytest.approx(12.0) and row["eval_s"] == pytest.approx(3.0)
+    assert row["evaluations"] == 20
+    assert row["hours_per_run"] == pytest.approx((1_000_000 / 800 + 12 + 60) / 3600)
+    assert row["hours_all_seeds_two_at_once"] == pytest.approx(2 * row["hours_per_run"] / compute_plan.SIDE_BY_SIDE["ppo"])
+    assert [(cfg["seed"], n) for cfg, n in compute_plan.groups([{**cfg, "seed": s} for s in range(3)] +
+                                                               [{**cfg, "algo": "sac", "seed": 0}])] == [(0, 3), (0, 1)]
+
+
+def test_plan_times_a_sweep_s_groups_without_training_its_grid(tmp_path, monkeypatch):
+    from train import compute_plan
+    from train.sweep import main
+
+    monkeypatch.setattr(compute_plan, "PROBES", {"ppo": (128, 384)})
+    spec = _spec(tmp_path, "plan.yml", seeds=(0, 1), budget=100_000)
+    out = tmp_path / "plan.json"
+    assert main([str(spec), "--plan", "--plan-json", str(out)]) == 0
+    plan = json.loads(out.read_text())
+    (row,) = plan["rows"]
+    assert row["seeds"] == 2 and row["steps_per_s"] > 0 and row["evaluations"] == 100_000 // 128
+    assert plan["runs"] == 2 and plan["provenance"]["commit"]
+    assert not list((tmp_path / "plan").rglob("*.json"))  # the grid's log_dir: nothing of the grid was trained
+    bad = _sweep(spec, "--plan-json", str(out))
+    assert bad.returncode == 2 and "--plan-json needs --plan" in bad.stderr

@@ -1,6 +1,7 @@
 """Sweeps: the grid a YAML file declares, one ``train.run(config)`` per trial, local or on Ray Tune.
 
     python -m train sweep SWEEP.yml [--backend local|ray] [--workers N] [--address ADDR] [--import MODULE ...]
+    python -m train sweep SWEEP.yml --plan [--plan-json PATH]      # time each group, print the grid's cost
 
 The file (see ``train/sweeps/``)::
 
@@ -11,11 +12,14 @@ The file (see ``train/sweeps/``)::
       - {algo: ppo, shield: rnn}
       - {algo: sac, constraint: lagrangian}
       - {tuned: ppo_shielded}        # the config python -m train tune --best chose for each env
+      - {tuned: sac, seeds: [0, 1]}  # a method's own seeds replace the file's
     budgets: {ppo: 500000, sac: 100000}   # timesteps per algorithm (optional)
     overrides: {eval_freq: 20000, eval_episodes: 10, progress_bar: false}   # every trial (optional)
     imports: [examples.dual_iiwa]    # modules that register the envs of your own robots (optional)
 
-Trials = envs x methods x seeds. Re-running the same command skips finished trials (their
+Trials = envs x methods x seeds. ``--plan`` trains nothing of the grid: it times each group (an env and a
+method) at short budgets and prints the grid's compute plan (``train/compute_plan.py``), ``--plan-json PATH``
+also writes it. Re-running the same command skips finished trials (their
 ``results.json`` reaches the budget) and resumes unfinished ones from their checkpoints, under either
 backend. ``local`` (default) is a process pool with one torch thread per trial; ``ray`` runs the same
 trials under Ray Tune on this machine or on the cluster at ``--address`` (``pip install -e
@@ -79,7 +83,8 @@ def trials(spec: dict) -> list[dict]:
     out = []
     for env in spec["envs"]:
         for method in spec["methods"]:
-            for seed in spec["seeds"]:
+            method, seeds = method_seeds(method, spec["seeds"])
+            for seed in seeds:
                 cfg = {**spec["overrides"], **tuned_method(env, method), "env": env, "seed": seed,
                        "log_dir": spec["log_dir"]}
                 extra = cfg.get("imports", [])
@@ -91,6 +96,17 @@ def trials(spec: dict) -> list[dict]:
                 resolve(cfg)  # a bad trial fails the sweep at once, naming the key
                 out.append(cfg)
     return out
+
+
+def method_seeds(method: dict, seeds: list) -> tuple[dict, list]:
+    """A method entry without its own ``seeds`` key, and the seeds it runs: that key's (a non-empty list of
+    ints) or the file's."""
+    if "seeds" not in method:
+        return method, seeds
+    own = method["seeds"]
+    if not (isinstance(own, list) and own and all(isinstance(s, int) and not isinstance(s, bool) for s in own)):
+        raise ValueError(f"a method's 'seeds' must be a non-empty list of ints, got {own!r}")
+    return {k: v for k, v in method.items() if k != "seeds"}, own
 
 
 def tuned_method(env: str, method: dict) -> dict:
@@ -149,9 +165,9 @@ def run_trial(cfg: dict, threads: int | None = None) -> dict:
 
 
 def _line(i: int, total: int, cfg: dict, result: dict) -> str:
-    from train.methods import method_tag
+    from train.compute_plan import method_label
 
-    name = f"{cfg['env'].split('/')[-1]} {cfg.get('algo', 'ppo')} {method_tag({'shield': 'none', **cfg})} s{cfg['seed']}"
+    name = f"{cfg['env'].split('/')[-1]} {method_label(cfg)} s{cfg['seed']}"
     if result["state"] == "failed":
         return f"[{i}/{total}] {name:<42} failed   {result['error']}"
     return (f"[{i}/{total}] {name:<42} {result['state']:<8} steps {result.get('timesteps', 0):>8} "
@@ -230,7 +246,12 @@ def main(argv) -> int:
     p.add_argument("--address", help="ray: an existing cluster (ray://host:10001 or host:6379)")
     p.add_argument("--import", dest="imports", action="append", default=[], metavar="MODULE",
                    help="a module every trial imports first (repeatable), e.g. one that registers your robot")
+    p.add_argument("--plan", action="store_true",
+                   help="train nothing of the grid: time each group at short budgets and print the compute plan")
+    p.add_argument("--plan-json", type=Path, metavar="PATH", help="with --plan: also write the plan there")
     args = p.parse_args(argv)
+    if args.plan_json and not args.plan:
+        p.error("--plan-json needs --plan")
     if args.workers < 1:
         p.error(f"--workers must be >= 1, got {args.workers}")
     if args.address and args.backend != "ray":
@@ -239,6 +260,11 @@ def main(argv) -> int:
         spec = load_spec(args.spec)
         spec["imports"] = [*args.imports, *spec["imports"]]
         configs = trials(spec)
+        if args.plan:
+            from train.compute_plan import plan
+
+            plan(configs, args.plan_json)
+            return 0
         states = [state_of(cfg) for cfg in configs]
         print(f"{len(configs)} trials: {states.count('done')} done, {states.count('partial')} to resume, "
               f"{states.count('new')} new ({args.backend}, {args.workers} at a time)", flush=True)

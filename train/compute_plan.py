@@ -1,0 +1,125 @@
+"""A sweep's compute plan from measured per-run speeds: ``python -m train sweep FILE --plan [--plan-json PATH]``.
+
+Each group of the sweep (one env and one method) trains its first seed three times for a short budget, each
+in a fresh process with one torch and one numba thread, as the sweep runs its trials:
+- ``short`` and ``long`` steps (``PROBES``) without periodic evaluations: the steps per second is their
+  difference of steps over their difference of wall-clock, so start-up, any pretraining (BC) and the final
+  evaluation cancel; they come back as the group's fixed cost, the short run's wall-clock less its steps at
+  that rate;
+- ``short`` steps with evaluations every quarter of them: the extra wall-clock per evaluation.
+A run of the sweep's budget then takes ``budget / rate + fixed + evaluations x cost per evaluation``. A BC
+run (no RL steps) is timed once as the sweep configures it. Two trials side by side on two cores (the
+sweep's default ``--workers 2``) make ``SIDE_BY_SIDE`` times the steps per second of one alone (measured:
+``docs/results/speed.json`` key ``train``), so the grid's wall-clock is its runs' hours over that factor.
+Time it on a quiet machine: anything else running slows the probes, and the plan with them.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+#: two single-thread runs at once against one alone, per algorithm (docs/results/speed.json key ``train``)
+SIDE_BY_SIDE = {"ppo": 1.98, "sac": 2.14, "bc": 2.0}
+#: (short, long) probe budgets: PPO in updates of 2,048 samples (32 sub-envs x 64 steps), SAC past learning_starts
+PROBES = {"ppo": (4096, 12288), "sac": (3000, 6000)}
+EVALUATIONS_PER_PROBE = 4
+
+
+def groups(configs: list[dict]) -> list[tuple[dict, int]]:
+    """The sweep's groups in order: the first seed's config of each (env, method) and its number of seeds."""
+    seen: dict[str, list] = {}
+    for cfg in configs:
+        key = json.dumps({k: v for k, v in cfg.items() if k not in ("seed", "log_dir")}, sort_keys=True)
+        if key in seen:
+            seen[key][1] += 1
+        else:
+            seen[key] = [cfg, 1]
+    return [(cfg, count) for cfg, count in seen.values()]
+
+
+def _timed_run(cfg: dict) -> float:
+    """Seconds of one ``train.run(cfg)`` in this (fresh) process, one torch and one numba thread."""
+    import numba
+    import torch
+
+    torch.set_num_threads(1)
+    numba.set_num_threads(1)
+    from train.core import run
+
+    start = time.perf_counter()
+    run(cfg)
+    return time.perf_counter() - start
+
+
+def wall_clock(cfg: dict, **changes) -> float:
+    """Seconds one run of ``cfg`` with ``changes`` takes, start to end, in a fresh process, into a folder that
+    is removed afterwards (no checkpoints)."""
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    with tempfile.TemporaryDirectory() as folder:
+        probe = {**cfg, "checkpoint_freq": 0, "progress_bar": False, "overwrite": True, "resume": False,
+                 **changes, "log_dir": folder}
+        with ProcessPoolExecutor(max_workers=1, max_tasks_per_child=1) as pool:
+            return pool.submit(_timed_run, probe).result()
+
+
+def measure(cfg: dict, seeds: int) -> dict:
+    """One group's row: its probes, rate, fixed and per-evaluation costs, hours per run and for its seeds."""
+    algo, budget = cfg.get("algo", "ppo"), int(cfg.get("timesteps", 0))
+    eval_freq = int(cfg.get("eval_freq", 0) or 0)
+    row = {"env": cfg["env"], "method": {k: v for k, v in cfg.items() if k not in ("env", "seed", "log_dir")},
+           "algo": algo, "seeds": seeds}
+    if algo == "bc":
+        wall = wall_clock(cfg)
+        row.update(probe_wall_s=[wall], steps_per_s=None, fixed_s=wall, eval_s=0.0, evaluations=0, budget_steps=0)
+        hours = wall / 3600
+    else:
+        short, long = PROBES[algo]
+        walls = [wall_clock(cfg, timesteps=steps, eval_freq=0) for steps in (short, long)]
+        every = short // EVALUATIONS_PER_PROBE
+        evaluated = wall_clock(cfg, timesteps=short, eval_freq=every)
+        rate = (long - short) / (walls[1] - walls[0])
+        fixed = walls[0] - short / rate
+        per_eval = max(0.0, (evaluated - walls[0]) / EVALUATIONS_PER_PROBE)
+        evaluations = budget // eval_freq if eval_freq else 0
+        hours = (budget / rate + fixed + evaluations * per_eval) / 3600
+        row.update(probe_steps=[short, long, short], probe_wall_s=walls + [evaluated], steps_per_s=rate,
+                   fixed_s=fixed, eval_s=per_eval, evaluations=evaluations, budget_steps=budget)
+    row.update(hours_per_run=hours, hours_all_seeds_two_at_once=seeds * hours / SIDE_BY_SIDE[algo])
+    return row
+
+
+def plan(configs: list[dict], out: Path | None = None, print_=print) -> dict:
+    """Time every group of ``configs`` (the sweep's trials) and total the grid; write ``out`` if given."""
+    from dualarm_env.records import provenance
+
+    started = provenance()
+    rows = []
+    print_("| env | method | seeds | steps/s | h per run | h, all seeds, 2 at once |\n|---|---|---|---|---|---|")
+    for cfg, seeds in groups(configs):
+        row = measure(cfg, seeds)
+        rows.append(row)
+        rate = "-" if row["steps_per_s"] is None else f"{row['steps_per_s']:,.0f}"
+        print_(f"| {row['env']} | {method_label(row['method'])} | {seeds} | {rate} | {row['hours_per_run']:.2f} | "
+               f"{row['hours_all_seeds_two_at_once']:.1f} |")
+    total = sum(row["hours_all_seeds_two_at_once"] for row in rows)
+    print_(f"total: {len(configs)} runs, {total:.1f} h of two-core compute at two runs side by side")
+    result = {"provenance": started, "side_by_side": SIDE_BY_SIDE, "probes": PROBES, "rows": rows,
+              "runs": len(configs), "total_hours": total}
+    if out is not None:
+        out = Path(out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(result, indent=1) + "\n")
+        print_(f"wrote {out}")
+    return result
+
+
+def method_label(method: dict) -> str:
+    """A group's method in a few words: its algorithm and what it adds (method_tag)."""
+    from train.methods import method_tag
+
+    return f"{method.get('algo', 'ppo')} {method_tag({'shield': 'none', **method})}"
