@@ -1,14 +1,14 @@
-"""evaluate/agents/rl_benchmark.py: evaluating one robot keeps the file's others, on the same seeds and tasks."""
+"""evaluate/agents/rl_benchmark.py: evaluating one robot keeps the file's others, each with the tasks it was evaluated on."""
 
 import json
 
 import numpy as np
-import pytest
 
 
 def test_evaluating_one_robot_keeps_the_others_in_the_json(tmp_path):
-    """--envs with --json: the file's other robots stay (same evaluation seeds), this robot's are replaced."""
-    from evaluate.agents.rl_benchmark import merge_kept
+    """--envs with --json: the file's other robots stay with their evaluation seeds and split, this robot's are
+    replaced."""
+    from evaluate.agents.rl_benchmark import evaluated_on, merge_kept, settings_of
 
     def part(env, group, value):
         return {"rows": [{"env": env, "kind": "agent", "group": group, "return": value, "return_lo": None}],
@@ -29,11 +29,17 @@ def test_evaluating_one_robot_keeps_the_others_in_the_json(tmp_path):
     assert np.isnan(merged["rows"][0]["return_lo"])  # null read back as NaN, as --from-json does
     assert {(r["env"], r["eval_returns"][0]) for r in merged["runs"] + merged["planners"]} == {
         ("dualarm/Baxter-v0", 5.0), ("dualarm/Modular-v0", 2.0)}
-    with pytest.raises(ValueError, match="other seeds"):
-        merge_kept({**new, "evaluation_seeds": [3]}, path, ["dualarm/Modular-v0"])
-    with pytest.raises(ValueError, match="task_split='eval' tasks, these on 'train'"):  # other tasks, same seeds
-        merge_kept({**new, "task_split": "train"}, path, ["dualarm/Modular-v0"])
+    assert merged["evaluation_seeds"] == [1, 2] and merged["task_split"] == "eval"  # shared by both envs
+    # another env on other tasks: each keeps what it was evaluated on, the top-level keys go
+    other = merge_kept({**new, "evaluation_seeds": [3], "task_split": "train",
+                        "tasks": [{"env": "dualarm/Modular-v0", "task": "random", "evaluation_seeds": [3],
+                                   "task_split": "train"}]}, path, ["dualarm/Modular-v0"])
+    assert "evaluation_seeds" not in other and "task_split" not in other
+    assert settings_of(other, "dualarm/Baxter-v0") == {"task_split": "eval", "evaluation_seeds": [1, 2]}
+    assert settings_of(other, "dualarm/Modular-v0") == {"task_split": "train", "evaluation_seeds": [3]}
+    assert evaluated_on(other, "dualarm/Baxter-v0") == "task not recorded, split eval, 2 tasks (reset seeds 1-2)"
+    assert evaluated_on(other, "dualarm/Modular-v0") == "task random, split train, 1 tasks (reset seeds 3-3)"
     path.write_text(json.dumps({key: value for key, value in earlier.items() if key != "task_split"}))
-    with pytest.raises(ValueError, match="task_split='train' tasks"):  # a file from before the split
-        merge_kept(new, path, ["dualarm/Modular-v0"])
+    old = merge_kept(new, path, ["dualarm/Modular-v0"])  # a file from before the split: its envs on "train"
+    assert settings_of(old, "dualarm/Baxter-v0")["task_split"] == "train" and "task_split" not in old
     assert merge_kept(new, tmp_path / "none.json", ["dualarm/Modular-v0"]) is new

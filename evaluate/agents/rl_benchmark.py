@@ -1,5 +1,10 @@
 """rl_benchmark.json: its layout (``benchmark_data``), strict-JSON writing and reading (NaN as null), and
-merging a new evaluation into an earlier file that holds other envs (``merge_kept``)."""
+merging a new evaluation into an earlier file that holds other envs (``merge_kept``).
+
+Each env's entry of ``tasks`` records what it was evaluated on (``task_split``, ``evaluation_seeds``), so
+one file holds envs evaluated on other tasks (the v0 grid on training-split tasks beside the v1 groups on
+held-out ones); the top-level keys of the same names are there only while every env shares them. A file
+written before the per-env keys existed records them only at the top level, for every env it holds."""
 
 from __future__ import annotations
 
@@ -25,18 +30,28 @@ def benchmark_data(rows: list[dict], records: list[dict], seeds, planners=(), ta
     machine, date, commit, package versions)."""
     stamp = provenance()
     envs = sorted({entry["env"] for entry in [*records, *planners, *tasks]})
-    return {"evaluation_seeds": [int(x) for x in seeds], "task_split": TASK_SPLIT, "metrics": list(METRICS),
-            "rows": rows, "runs": records, "planners": list(planners), "tasks": list(tasks),
-            "provenance": dict.fromkeys(envs, stamp)}
+    settings = {"evaluation_seeds": [int(x) for x in seeds], "task_split": TASK_SPLIT}
+    return {**settings, "metrics": list(METRICS), "rows": rows, "runs": records, "planners": list(planners),
+            "tasks": [{**entry, **settings} for entry in tasks], "provenance": dict.fromkeys(envs, stamp)}
+
+
+def settings_of(data: dict, env_id: str) -> dict:
+    """``env_id``'s ``task_split`` and ``evaluation_seeds`` in ``data`` (module docstring): its ``tasks``
+    entry's, else the file's top-level ones (a file without any split was evaluated before the split existed,
+    on the training stream's tasks: "train")."""
+    entry = next((t for t in data.get("tasks", []) if t["env"] == env_id), {})
+    return {"task_split": entry.get("task_split", data.get("task_split", "train")),
+            "evaluation_seeds": [int(s) for s in entry.get("evaluation_seeds", data.get("evaluation_seeds", []))]}
 
 
 def evaluated_on(data: dict, env_id: str) -> str:
     """What ``data`` (rl_benchmark.json's content) records of the tasks ``env_id`` was evaluated on: the
     task, the split and their number (reset seeds); "not recorded" for what it lacks."""
     entry = next((t for t in data.get("tasks", []) if t["env"] == env_id), {})
-    seeds = [int(s) for s in data.get("evaluation_seeds", [])]
+    known = entry.get("task_split", data.get("task_split"))
+    seeds = settings_of(data, env_id)["evaluation_seeds"]
     parts = [f"task {entry['task']}" if entry.get("task") else "task not recorded",
-             f"split {data['task_split']}" if data.get("task_split") else "split not recorded"]
+             f"split {known}" if known else "split not recorded"]
     if seeds:
         contiguous = seeds == list(range(seeds[0], seeds[0] + len(seeds)))
         parts.append(f"{len(seeds)} tasks" + (f" (reset seeds {seeds[0]}-{seeds[-1]})" if contiguous else ""))
@@ -56,29 +71,31 @@ def read_data(path) -> dict:
 
 
 def merge_kept(data: dict, json_path, env_ids) -> dict:
-    """``data`` with the other envs' rows, runs and planners of the rl_benchmark.json at ``json_path`` (a
-    benchmark evaluated one robot at a time); refused if that file used other evaluation seeds."""
+    """``data`` with the other envs' rows, runs, planners and tasks of the rl_benchmark.json at ``json_path``
+    (a benchmark evaluated one robot at a time), each kept env with the split and seeds it was evaluated on
+    (``settings_of``); the top-level settings stay only where every env shares them."""
     if json_path is None or not Path(json_path).is_file():
         return data
     earlier = read_data(json_path)
     kept = {key: [r for r in earlier.get(key, []) if r["env"] not in env_ids] for key in PER_ENV}
     if not any(kept.values()):
         return data
-    if earlier["evaluation_seeds"] != data["evaluation_seeds"]:
-        raise ValueError(f"--json {json_path} holds other envs evaluated on other seeds; evaluate them again "
-                         "with the same --episodes/--seeds, or write to a new file")
-    # a file without the key was evaluated before the split existed, on the training stream's tasks
-    if earlier.get("task_split", "train") != data["task_split"]:
-        raise ValueError(f"--json {json_path} holds other envs evaluated on task_split="
-                         f"{earlier.get('task_split', 'train')!r} tasks, these on {data['task_split']!r}: evaluate "
-                         "them again, or write to a new file")
-    print(f"kept from {json_path}: {sorted({r['env'] for r in kept['rows']})}", flush=True)
+    kept_envs = sorted({r["env"] for key in PER_ENV for r in kept[key]})
+    tasks = {t["env"]: t for t in kept["tasks"]}
+    kept["tasks"] = [{**tasks.get(env, {"env": env}), **settings_of(earlier, env)} for env in kept_envs]
+    print(f"kept from {json_path}: {kept_envs}", flush=True)
+    new_envs = sorted({r["env"] for key in PER_ENV for r in data.get(key, [])})
+    tasks = {t["env"]: t for t in data.get("tasks", [])}
+    data = {**data, "tasks": [{**tasks.get(env, {"env": env}), **settings_of(data, env)} for env in new_envs]}
     merged = {key: kept[key] + data.get(key, []) for key in PER_ENV}
     merged["rows"].sort(key=lambda r: (r["env"], r["kind"] != "planner", r["group"]))
-    kept_envs = {r["env"] for r in kept["rows"]}
     merged["provenance"] = {**{env: stamp for env, stamp in earlier.get("provenance", {}).items() if env in kept_envs},
                             **data.get("provenance", {})}
-    return {**data, **merged}
+    out = {key: value for key, value in data.items() if key not in ("task_split", "evaluation_seeds")}
+    shared = {json.dumps(settings_of({"tasks": merged["tasks"]}, t["env"]), sort_keys=True) for t in merged["tasks"]}
+    if len(shared) == 1:  # every env evaluated alike: the top-level keys say so
+        out.update(json.loads(shared.pop()))
+    return {**out, **merged}
 
 
 def strict(value):

@@ -191,8 +191,8 @@ def restat(data: dict) -> dict:
     """rl_benchmark.json's ``rows`` and ``comparisons`` made from its per-task records alone (``planners``:
     ``planner_row``; ``runs``, per canonical method: ``agent_row``; against the RNN planner of the same env);
     the file's own rows give only what the records lack (a group's command; a metric the evaluation did not
-    store per task). A row without records stays as it was. The rest of ``data`` is kept (``task_split``:
-    "train" for a file evaluated before the split existed, on the tasks the training stream draws)."""
+    store per task). A row without records stays as it was. The rest of ``data`` is kept as it is (what each env was
+    evaluated on: ``rl_benchmark.settings_of``)."""
     stored = {(r["env"], identity(r)): r for r in data.get("rows", [])}
     planners = [PlannerRecord.of(p) for p in data.get("planners", [])]
     references = {p.env: np.asarray(p.returns, dtype=float) for p in planners if p.group == REFERENCE}
@@ -208,5 +208,5 @@ def restat(data: dict) -> dict:
     made = {(r.env, r.identity) for r in rows}
     kept = [r for key, r in stored.items() if key not in made]
     out = sorted([r.as_dict() for r in rows] + kept, key=_row_order)
-    return {**data, **({"runs": runs} if "runs" in data else {}), "task_split": data.get("task_split", "train"),
-            "metrics": list(METRICS), "rows": out, "comparisons": comparisons_of(rows + [Row.of(r) for r in kept])}
+    return {**data, **({"runs": runs} if "runs" in data else {}), "metrics": list(METRICS), "rows": out,
+            "comparisons": comparisons_of(rows + [Row.of(r) for r in kept])}
