@@ -134,3 +134,38 @@ def test_each_method_trains_end_to_end_and_is_evaluated(tmp_path):
         assert group in table
 
 
+
+
+def test_each_group_s_median_run_exports_small_and_rolls_out_as_the_original(runs, tmp_path):
+    """--export-median: one run folder per group under DIR, the model without critics' weights or optimizer
+    moments (zeroed, deflated), and --runs DIR gives every exported run the same episodes as the original."""
+    import zipfile
+
+    from evaluate.__main__ import main
+    from evaluate.agents.export import median_runs
+
+    first, exported, again = tmp_path / "first", tmp_path / "policies", tmp_path / "again"
+    assert main(["agents", "--runs", str(runs), "--out", str(first), "--episodes", "2", "--planners",
+                 "--export-median", str(exported)]) == 0
+    data = json.loads((first / "rl_benchmark.json").read_text())
+    chosen = median_runs(data)
+    assert len(chosen) == len({(r["env"], r["group"]) for r in data["runs"]}) == 3
+    for record in chosen:
+        original = runs / record["method"]["algo"] / record["run"].split("/")[-1] / "model.zip"
+        small = exported / record["method"]["algo"] / original.parent.name / "model.zip"
+        assert small.stat().st_size < 0.5 * original.stat().st_size
+        with zipfile.ZipFile(small) as z:
+            assert all(i.compress_type == zipfile.ZIP_DEFLATED for i in z.infolist())
+    assert main(["agents", "--runs", str(exported), "--out", str(again), "--episodes", "2", "--planners"]) == 0
+    rerun = json.loads((again / "rl_benchmark.json").read_text())
+    returns = {(r["group"], r["seed"]): r["eval_returns"] for r in data["runs"]}
+    assert {(r["group"], r["seed"]): r["eval_returns"] for r in rerun["runs"]} == returns
+
+
+def test_median_run_is_the_lower_middle_one():
+    from evaluate.agents.export import median_runs
+
+    records = [{"env": "e", "group": "g", "seed": s, "eval_return": r, "eval_returns": [r]}
+               for s, r in enumerate([5.0, 1.0, 3.0, 2.0])]
+    assert [r["seed"] for r in median_runs({"runs": records})] == [3]  # returns 1, 2, 3, 5: the lower middle, 2
+    assert [r["seed"] for r in median_runs({"runs": records[:3]})] == [2]  # 1, 3, 5: 3

@@ -5,6 +5,7 @@
     python -m evaluate agents --from-json docs/results/rl_benchmark.json --out DIR [--figures DIR]   (no rollouts)
     ... --readme README.md      (also: each env's summary table into the README's marked block)
     ... --import examples.dual_iiwa      (a robot module of your own; a run's recorded imports are imported too)
+    ... --export-median DIR     (also: each group's median run, actor weights only, as run folders under DIR)
 
 Every run folder under ``--runs`` holding ``model.zip`` and ``config.yml`` (``python -m train``) is
 rolled out deterministically with the shield it was trained with; the planners (ExpertPolicy rnn, qp,
@@ -75,6 +76,9 @@ def main(argv=None):
     p.add_argument("--readme", type=Path,
                    help="a markdown file whose '<!-- agents table ENV -->' ... '<!-- /agents table -->' blocks get "
                         "ENV's summary table (e.g. README.md)")
+    p.add_argument("--export-median", type=Path, metavar="DIR",
+                   help="also write each group's median run as a small run folder under DIR (actor weights only; "
+                        "evaluate/agents/export.py), which --runs DIR rolls out as the original")
     args = p.parse_args(sys.argv[1:] if argv is None else argv)
     try:
         import_robot_modules(args.imports)
@@ -92,8 +96,7 @@ def main(argv=None):
         data = restat(read_data(args.from_json))  # the rows from the per-task records
         write_data(data, [args.out / "rl_benchmark.json", args.json])
         render(data, args.out, args.figures)
-        _report(args, data)
-        return 0
+        return _report(args, data, p)
     if args.episodes < 1:
         p.error("--episodes must be >= 1")
     if not args.runs.is_dir():
@@ -104,14 +107,25 @@ def main(argv=None):
         p.error(str(error))
     seeds = args.seeds or [SEED_BASE + i for i in range(args.episodes)]
     data = evaluate_all(args.runs, args.out, seeds, planners, args.json, args.envs, args.figures, args.fresh)
-    _report(args, data)
-    return 0
+    return _report(args, data, p)
 
 
-def _report(args, data):
-    """Print agents.md; with ``--readme`` write each env's summary table into that file's marked blocks."""
+def _report(args, data, parser) -> int:
+    """Print agents.md; with ``--readme`` write each env's summary table into that file's marked blocks; with
+    ``--export-median`` export each group's median run."""
     print((args.out / "agents.md").read_text())
     print(f"wrote {args.out}/")
+    if args.export_median is not None:
+        from evaluate.agents.export import export_median_runs
+
+        try:
+            written = export_median_runs(data, args.export_median)
+        except ValueError as error:
+            parser.error(f"--export-median: {error}")
+        size = sum(f.stat().st_size for folder in written for f in folder.iterdir()) / 2**20
+        print(f"median runs of {len(written)} groups in {args.export_median}/ ({size:.1f} MiB); roll them out with "
+              f"python -m evaluate agents --runs {args.export_median} --planners --episodes N")
     if args.readme is not None:
         done = update_readme(args.readme, data["rows"], data.get("comparisons", ()))
         print(f"tables in {args.readme}: {done or 'none (no markers)'}")
+    return 0
