@@ -169,3 +169,30 @@ def test_median_run_is_the_lower_middle_one():
                for s, r in enumerate([5.0, 1.0, 3.0, 2.0])]
     assert [r["seed"] for r in median_runs({"runs": records})] == [3]  # returns 1, 2, 3, 5: the lower middle, 2
     assert [r["seed"] for r in median_runs({"runs": records[:3]})] == [2]  # 1, 3, 5: 3
+
+
+def test_on_rolls_every_run_and_planner_out_in_the_env_made_with_those_arguments(runs, tmp_path, capsys):
+    """--on mode=dynamic: rows keyed ENV[mode=dynamic], the planner's episodes those of that env (a direct
+    rollout agrees, the kinematic one does not), the run's cache keyed by it; a value the env refuses is a
+    usage error naming it."""
+    from evaluate.__main__ import main
+    from evaluate.agents.rollouts import env_key, env_of, evaluate_one
+    from planners.policy import ExpertPolicy
+
+    key = "dualarm/Modular-v0[mode=dynamic]"
+    assert env_key("dualarm/Modular-v0", {"mode": "dynamic"}) == key and env_of(key) == ("dualarm/Modular-v0", {"mode": "dynamic"})
+    out = tmp_path / "dynamic"
+    assert main(["agents", "--runs", str(runs), "--out", str(out), "--episodes", "1", "--planners", "rnn",
+                 "--envs", "dualarm/Modular-v0", "--on", "mode=dynamic"]) == 0
+    data = json.loads((out / "rl_benchmark.json").read_text())
+    assert {r["env"] for r in data["rows"]} == {key} and [t["env"] for t in data["tasks"]] == [key]
+    planner = next(p for p in data["planners"] if p["group"] == "planner rnn")
+    direct = evaluate_one(key, "none", lambda env: ExpertPolicy(env), [100000])[0]["return"]
+    kinematic = evaluate_one("dualarm/Modular-v0", "none", lambda env: ExpertPolicy(env), [100000])[0]["return"]
+    assert planner["eval_returns"] == [pytest.approx(direct, abs=1e-9)] and abs(direct - kinematic) > 1e-6
+    cached = json.loads((run_dir(runs, "ppo", "rnn") / "evaluation.json").read_text())
+    assert cached["key"]["on"] == {"mode": "dynamic"}
+    with pytest.raises(SystemExit):
+        main(["agents", "--runs", str(runs), "--out", str(out), "--episodes", "1", "--planners",
+              "--envs", "dualarm/Modular-v0", "--on", "mode=bogus"])
+    assert "mode" in capsys.readouterr().err

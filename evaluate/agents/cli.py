@@ -6,6 +6,8 @@
     ... --readme README.md      (also: each env's summary table into the README's marked block)
     ... --import examples.dual_iiwa      (a robot module of your own; a run's recorded imports are imported too)
     ... --export-median DIR     (also: each group's median run, actor weights only, as run folders under DIR)
+    ... --on physics=pybullet   (every env made with these arguments on top: agents trained on one engine run
+                                 on the other, their rows under "ENV_ID[physics=pybullet]")
 
 Every run folder under ``--runs`` holding ``model.zip`` and ``config.yml`` (``python -m train``) is
 rolled out deterministically with the shield it was trained with; the planners (ExpertPolicy rnn, qp,
@@ -34,6 +36,8 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+
+import yaml
 
 import dualarm_env  # registers the env ids
 from dualarm_env.plugins import import_robot_modules
@@ -76,6 +80,9 @@ def main(argv=None):
     p.add_argument("--readme", type=Path,
                    help="a markdown file whose '<!-- agents table ENV -->' ... '<!-- /agents table -->' blocks get "
                         "ENV's summary table (e.g. README.md)")
+    p.add_argument("--on", nargs="+", metavar="KEY=VALUE", default=[],
+                   help="make every evaluated env (agents' and planners') with these arguments on top of its own, "
+                        "e.g. physics=pybullet (the transfer rows); its rows are keyed ENV_ID[KEY=VALUE,...]")
     p.add_argument("--export-median", type=Path, metavar="DIR",
                    help="also write each group's median run as a small run folder under DIR (actor weights only; "
                         "evaluate/agents/export.py), which --runs DIR rolls out as the original")
@@ -106,7 +113,16 @@ def main(argv=None):
     except ValueError as error:
         p.error(str(error))
     seeds = args.seeds or [SEED_BASE + i for i in range(args.episodes)]
-    data = evaluate_all(args.runs, args.out, seeds, planners, args.json, args.envs, args.figures, args.fresh)
+    on = {}
+    for item in args.on:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            p.error(f"--on: expected KEY=VALUE, got {item!r}")
+        on[key] = yaml.safe_load(value)
+    try:
+        data = evaluate_all(args.runs, args.out, seeds, planners, args.json, args.envs, args.figures, args.fresh, on)
+    except ValueError as error:
+        p.error(str(error))
     return _report(args, data, p)
 
 

@@ -14,7 +14,14 @@ from evaluate.agents.figures import aggregates, learning_curves, per_task_figure
 from evaluate.agents.metrics import PER_TASK
 from evaluate.agents.records import Episode, method_fields
 from evaluate.agents.rl_benchmark import benchmark_data, merge_kept, write_data
-from evaluate.agents.rollouts import default_planners, evaluate_one, reach_excess, task_of
+from evaluate.agents.rollouts import (
+    default_planners,
+    env_key,
+    evaluate_one,
+    make_eval_env,
+    reach_excess,
+    task_of,
+)
 from evaluate.agents.rows import restat
 from evaluate.agents.run_data import (
     TrainedRun,
@@ -60,17 +67,18 @@ def planner_records(episodes: list[Episode]) -> list[dict]:
             for env_id, group, run in keys]
 
 
-def run_records(runs: list[TrainedRun], episodes: list[Episode]) -> list[dict]:
+def run_records(runs: list[TrainedRun], episodes: list[Episode], on: dict | None = None) -> list[dict]:
     """What the rows and figures need of each trained run (and rl_benchmark.json keeps): its method (its
     label and fields), seed, the command that trains it (SEED for the seed), its curves, its training
-    violations, its mean evaluation return and its per-task results."""
+    violations, its mean evaluation return and its per-task results; its env is the one it was evaluated in
+    (``rollouts.env_key`` with ``on``)."""
     records = []
     for run in runs:
         steps, ret = return_curve(run.folder)
         vsteps, total = violation_curve(run.folder)
         evals = [e.values["return"] for e in episodes if e.run == str(run.path)]
         method = run.method
-        records.append({"env": run.config.env, "group": method.label, "method": method_fields(method),
+        records.append({"env": env_key(run.config.env, on), "group": method.label, "method": method_fields(method),
                         "run": str(run.path), "seed": run.config.seed, "command": reproduction([run.folder])["command"],
                         **training_stats(run.folder),
                         "eval_return": float(np.mean(evals)) if evals else float("nan"),
@@ -91,9 +99,10 @@ def summarise(episodes: list[dict]) -> list[dict]:
 
 
 def evaluate_all(runs_root: Path, out: Path, seeds, planners=None, json_path=None,
-                 envs=None, figures=None, fresh: bool = False) -> list[dict]:
+                 envs=None, figures=None, fresh: bool = False, on: dict | None = None) -> list[dict]:
     """Roll out every run (of ``envs``, default all; a run's earlier rollouts on the same seeds are reused
-    unless ``fresh``) and planner (default: ``default_planners()``) on ``seeds``; write rl_benchmark.json (in
+    unless ``fresh``) and planner (default: ``default_planners()``) on ``seeds``, in each env made with ``on``
+    on top of its own arguments (``rollouts.env_key``: the transfer rows); write rl_benchmark.json (in
     ``out`` and at ``json_path``, keeping that file's other envs), the tables and figures; return the file's
     content."""
     from planners.policy import ExpertPolicy
@@ -103,24 +112,28 @@ def evaluate_all(runs_root: Path, out: Path, seeds, planners=None, json_path=Non
     found = find_runs(runs_root)
     envs = checked_envs(found, envs)
     runs = [r for r in found if r.config.env in envs]
-    env_ids = sorted({r.config.env for r in runs}) or sorted(envs)[:1]
+    keys = sorted({env_key(r.config.env, on) for r in runs}) or [env_key(e, on) for e in sorted(envs)[:1]]
+    for key in keys if on else ():  # arguments the env refuses fail here, before any rollout
+        try:
+            make_eval_env(key).close()
+        except (ValueError, TypeError) as error:
+            raise ValueError(f"--on {on}: {key}: {error}") from error
     episodes = []
     for run in runs:
         method = run.method
-        episodes += [Episode(run.config.env, "agent", method.label, str(run.path), e, method)
-                     for e in evaluate_run(run, seeds, fresh)]
-    for env_id in env_ids:
+        episodes += [Episode(env_key(run.config.env, on), "agent", method.label, str(run.path), e, method)
+                     for e in evaluate_run(run, seeds, fresh, on)]
+    for key in keys:
         for solver in planners:
-            print(f"evaluating planner {solver} on {env_id} ({len(seeds)} episodes)", flush=True)
-            eps = evaluate_one(env_id, "none", lambda env, s=solver: ExpertPolicy(env, planner=s), seeds)
-            episodes += [Episode(env_id, "planner", f"planner {solver}", solver, e) for e in eps]
+            print(f"evaluating planner {solver} on {key} ({len(seeds)} episodes)", flush=True)
+            eps = evaluate_one(key, "none", lambda env, s=solver: ExpertPolicy(env, planner=s), seeds)
+            episodes += [Episode(key, "planner", f"planner {solver}", solver, e) for e in eps]
     if not episodes:
         raise ValueError(f"nothing to evaluate: no runs under {runs_root} and no planners")
     out.mkdir(parents=True, exist_ok=True)
-    tasks = [{"env": env_id, "task": task_of(env_id), "reach_excess": reach_excess(env_id, seeds)}
-             for env_id in env_ids]
-    data = merge_kept(benchmark_data([], run_records(runs, episodes), seeds, planner_records(episodes), tasks),
-                      json_path, env_ids)
+    tasks = [{"env": key, "task": task_of(key), "reach_excess": reach_excess(key, seeds)} for key in keys]
+    data = merge_kept(benchmark_data([], run_records(runs, episodes, on), seeds, planner_records(episodes), tasks),
+                      json_path, keys)
     data = restat(data)  # every env's rows from the per-task records (the kept envs' too)
     write_tables(data["rows"], [e.as_dict() for e in episodes], out, data["comparisons"], data)
     write_data(data, [out / "rl_benchmark.json", json_path])

@@ -1,6 +1,10 @@
 """Rolling policies out: one deterministic episode's metrics (``rollout``), a policy on an env's held-out
 evaluation tasks (``evaluate_one``), the planners that are rolled out by default, and how far each
-evaluation task's targets leave the arms' reach (``reach_excess``)."""
+evaluation task's targets leave the arms' reach (``reach_excess``).
+
+An evaluation env is named by its key (``env_key``): the id, or the id with the constructor arguments an
+evaluation sets on top of it, ``"dualarm/ModularDynamic-v1[physics=pybullet]"`` (``python -m evaluate agents
+--on physics=pybullet``: agents trained on one engine rolled out on the other, the transfer rows)."""
 
 from __future__ import annotations
 
@@ -16,6 +20,38 @@ SUCCESS_ERROR = 0.02  # m: success = no termination and a mean final-second erro
 FINAL_STEPS = 25  # the final second at the 25 Hz control rate
 STALL_ERROR = 0.05  # m: an episode stalls where a hand first falls this far behind its target
 CONTACT_KINDS = tuple(kind for kind in KINDS if kind != "joint_limit")  # the "collisions" metric: any contact
+
+
+def env_key(env_id: str, on: dict | None = None) -> str:
+    """The name of ``env_id`` made with the arguments ``on`` on top of its own (module docstring)."""
+    if not on:
+        return env_id
+    return f"{env_id}[{','.join(f'{k}={_shown(v)}' for k, v in sorted(on.items()))}]"
+
+
+def env_of(key: str) -> tuple[str, dict]:
+    """The id and the arguments of an evaluation env's key (``env_key``'s inverse)."""
+    import yaml
+
+    env_id, sep, rest = key.partition("[")
+    if not sep:
+        return key, {}
+    pairs = [item.partition("=") for item in rest.rstrip("]").split(",")]
+    return env_id, {k: yaml.safe_load(v) for k, _, v in pairs}
+
+
+def _shown(value) -> str:
+    import yaml
+
+    return yaml.safe_dump(value, default_flow_style=True).strip().removesuffix("...").strip()
+
+
+def make_eval_env(key: str, **kwargs):
+    """``gym.make`` of an evaluation env's key (its id and arguments) on the held-out tasks, with ``kwargs``."""
+    import gymnasium as gym
+
+    env_id, on = env_of(key)
+    return gym.make(env_id, task_split=kwargs.pop("task_split", TASK_SPLIT), **{**on, **kwargs})
 
 
 def default_planners() -> tuple[str, ...]:
@@ -84,13 +120,15 @@ def rollout(env, policy, seed: int) -> dict:
     }
 
 
-def evaluate_one(env_id: str, shield: str, make_policy, seeds, residual: bool = False,
+def evaluate_one(key: str, shield: str, make_policy, seeds, residual: bool = False,
                  residual_scale: float = 1.0) -> list[dict]:
     """The episodes (``rollout``) of ``make_policy(env)`` on ``seeds``, in the env the policy acts in (its
-    shield and residual planner), on the held-out evaluation tasks (``TASK_SPLIT``)."""
+    shield and residual planner), on the held-out evaluation tasks (``TASK_SPLIT``); ``key``: an env id or
+    an evaluation env's key (``env_key``)."""
     from train.methods import policy_env
 
-    env = policy_env(env_id, shield, residual, residual_scale, task_split=TASK_SPLIT)
+    env_id, on = env_of(key)
+    env = policy_env(env_id, shield, residual, residual_scale, task_split=TASK_SPLIT, **on)
     policy = make_policy(env)
     episodes = [rollout(env, policy, seed) for seed in seeds]
     env.close()
@@ -98,10 +136,9 @@ def evaluate_one(env_id: str, shield: str, make_policy, seeds, residual: bool = 
 
 
 def task_of(env_id: str) -> str:
-    """The task ``env_id``'s evaluation rolls out: the id's default (``DualArmEnv.task_name``)."""
-    import gymnasium as gym
-
-    env = gym.make(env_id, task_split=TASK_SPLIT)
+    """The task ``env_id``'s evaluation rolls out (an id or an evaluation env's key): the env's default
+    (``DualArmEnv.task_name``)."""
+    env = make_eval_env(env_id)
     name = env.unwrapped.task_name
     env.close()
     return name
@@ -111,9 +148,7 @@ def reach_excess(env_id: str, seeds, task_split: str = TASK_SPLIT) -> list[float
     """Per evaluation task: how far (m) its targets go beyond their arm's reach over the episode, at most
     (``ArmChain.reach``: a bound no configuration beats; 0: always within it). A task above 0 cannot be
     tracked to the end by any controller: the planner's misses and an agent's gains are read against it."""
-    import gymnasium as gym
-
-    env = gym.make(env_id, task_split=task_split)  # the tasks the rollouts had
+    env = make_eval_env(env_id, task_split=task_split)  # the tasks the rollouts had
     base = env.unwrapped
     axes = list(base.robot.task_axes)
     bounds = [arm.reach() for arm in base.robot.kinematics.arms]

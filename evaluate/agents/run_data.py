@@ -12,7 +12,7 @@ import numpy as np
 from dualarm_env.safety import COUNT_NAMES
 from evaluate.agents.metrics import METRICS, PER_TASK
 from evaluate.agents.rl_benchmark import json_default
-from evaluate.agents.rollouts import TASK_SPLIT, evaluate_one
+from evaluate.agents.rollouts import TASK_SPLIT, env_key, evaluate_one
 from train.methods import Method
 from train.resolved import ResolvedConfig
 from train.run_folder import RunFolder
@@ -154,12 +154,15 @@ def violation_curve(run_dir):
     return thinned(*_folder(run_dir).violation_curve())
 
 
-def evaluate_run(run: TrainedRun, seeds, fresh: bool = False) -> list[dict]:
-    """A run's episodes on ``seeds``, from its folder's evaluation cache when that was made from the same
-    model.zip (size and modification time) and seeds, else rolled out (and stored there)."""
+def evaluate_run(run: TrainedRun, seeds, fresh: bool = False, on: dict | None = None) -> list[dict]:
+    """A run's episodes on ``seeds`` (in its env made with ``on`` on top: ``rollouts.env_key``), from its
+    folder's evaluation cache when that was made from the same model.zip (size and modification time), seeds
+    and env, else rolled out (and stored there, in place of the cache of another env)."""
     folder, cfg = run.folder, run.config
     key = {"seeds": [int(x) for x in seeds], "task_split": TASK_SPLIT,
            **folder.model_stamp()}  # a cache of the unsplit tasks (no task_split) is rolled out again
+    if on:
+        key["on"] = dict(on)
     stored = None if fresh else folder.evaluation_cache()
     if stored is not None:
         fields = {*METRICS, *PER_TASK.values()}  # an older cache without a metric added since is rolled out again
@@ -167,7 +170,7 @@ def evaluate_run(run: TrainedRun, seeds, fresh: bool = False) -> list[dict]:
             return stored["episodes"]
     print(f"evaluating {folder.path} ({len(seeds)} episodes)", flush=True)
     agent = AgentPolicy(folder, cfg.algo, cfg.constraint)
-    episodes = evaluate_one(cfg.env, cfg.shield, lambda env: agent, seeds, residual=bool(cfg.residual),
+    episodes = evaluate_one(env_key(cfg.env, on), cfg.shield, lambda env: agent, seeds, residual=bool(cfg.residual),
                             residual_scale=cfg.residual_scale)
     folder.write_evaluation_cache({"key": key, "episodes": episodes}, default=json_default)
     return episodes
