@@ -197,3 +197,25 @@ def test_a_daqp_run_and_a_qp_run_are_one_group():
     assert {r["group"] for r in restated["runs"]} == {"ppo / shield qp"}
     again = restat(rl_benchmark.loose(rl_benchmark.strict(restated)))  # the file read back: its nulls as NaN
     assert [(r["group"], r["runs"]) for r in again["rows"] if r["kind"] == "agent"] == [("ppo / shield qp", 3)]
+
+
+def test_a_tuned_grid_compares_its_methods_by_family():
+    """One group per method family, each with its own tuned knobs (episode end, residual scale): the family
+    pairs are made (the shield against PPO whatever their episode ends; the residual at its tuned scale
+    against shielded PPO), numbered from those groups' runs; none of the fixed-knob pairs is."""
+    from evaluate.agents.rows import FAMILY_COMPARISONS
+
+    planner = planner_returns()
+    groups = {"ppo / shield none / ends at error > 0.6 m": -100.0, "ppo / shield rnn / ends at error > 0.3 m": -20.0,
+              "ppo / shield rnn / residual x0.02 / ends at error > 0.3 m": -18.0, "ppo / shield none / lagrangian": -60.0}
+    runs = [record(group, s, planner + offset + 5.0 * s) for group, offset in groups.items() for s in range(3)]
+    comparisons = restat(data_of(runs, planner))["comparisons"]
+    by_question = {c["question"]: c for c in comparisons}
+    assert set(by_question) == {"the shield (PPO)", "PPO-Lagrangian against PPO", "the shield against the Lagrangian (PPO)",
+                                "the planner as the base of shielded PPO (residual)"}
+    assert set(by_question) <= {pair.question for pair in FAMILY_COMPARISONS}
+    shield = by_question["the shield (PPO)"]
+    assert (shield["x"], shield["y"]) == ("ppo / shield rnn / ends at error > 0.3 m", "ppo / shield none / ends at error > 0.6 m")
+    assert shield["difference"] == pytest.approx(80.0) and shield["difference_lo"] > 0
+    residual = by_question["the planner as the base of shielded PPO (residual)"]
+    assert residual["difference"] == pytest.approx(2.0) and residual["difference_lo"] < 0 < residual["difference_hi"]

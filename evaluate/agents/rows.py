@@ -149,16 +149,44 @@ COMPARISONS = tuple(Comparison(x, y, question) for x, y, question in (  # the me
 ))
 
 
+
+def family(method: Method) -> Method:
+    """``method`` without its tuning knobs (residual scale, action penalty, episode end): a grid tuned per
+    method (``python -m train tune``) has one group of each family."""
+    return replace(method, residual_scale=1.0, action_penalty=0.0, max_tracking_error=None)
+
+
+BC = Method("bc")
+FAMILY_COMPARISONS = tuple(Comparison(x, y, question) for x, y, question in (  # the pairs of a tuned grid
+    (SHIELDED[PPO], PPO, "the shield (PPO)"),
+    (SHIELDED[SAC], SAC, "the shield (SAC)"),
+    (replace(PPO, constraint="lagrangian"), PPO, "PPO-Lagrangian against PPO"),
+    (replace(PPO, constraint="penalty"), PPO, "cost shaping against PPO"),
+    (replace(SAC, constraint="lagrangian"), SAC, "SAC-Lagrangian against SAC"),
+    (SHIELDED[PPO], replace(PPO, constraint="lagrangian"), "the shield against the Lagrangian (PPO)"),
+    (SHIELDED[SAC], replace(SAC, constraint="lagrangian"),
+     "the shield against the Lagrangian (SAC)"),
+    (replace(SHIELDED[PPO], residual=True), SHIELDED[PPO], "the planner as the base of shielded PPO (residual)"),
+    (replace(SHIELDED[PPO], pretrain="bc"), SHIELDED[PPO], "a BC start for shielded PPO"),
+    (replace(SHIELDED[PPO], pretrain="bc"), BC, "shielded PPO after BC against BC alone"),
+    (SHIELDED[SAC], SHIELDED[PPO], "SAC against PPO behind the shield"),
+))
+
 def comparisons_of(rows: list[Row]) -> list[dict]:
-    """Per env and pair of COMPARISONS present (the rows found by their methods): both groups' run scores
-    (mean returns), the difference of their means with a 95% bootstrap interval resampling each group's runs
-    independently, and rliable's probability of improvement P(X > Y) with its interval (NaN intervals when
-    a group has fewer than 2 runs)."""
-    by_key = {(r.env, r.method): r for r in rows if r.method is not None and r.columns.get("run_means")}
+    """Per env and pair of COMPARISONS present (the rows found by their methods), or, in an env with one
+    group per ``family`` (a tuned grid), of FAMILY_COMPARISONS (the rows found by their families): both
+    groups' run scores (mean returns), the difference of their means with a 95% bootstrap interval resampling
+    each group's runs independently, and rliable's probability of improvement P(X > Y) with its interval (NaN
+    intervals when a group has fewer than 2 runs)."""
+    trained = [r for r in rows if r.method is not None and r.columns.get("run_means")]
     out = []
-    for env_id in sorted({env for env, _ in by_key}):
-        for pair in COMPARISONS:
-            x, y = by_key.get((env_id, pair.x)), by_key.get((env_id, pair.y))
+    for env_id in sorted({r.env for r in trained}):
+        mine = [r for r in trained if r.env == env_id]
+        families = [family(r.method) for r in mine]
+        tuned = len(set(families)) == len(families)
+        by_key = dict(zip(families, mine)) if tuned else {r.method: r for r in mine}
+        for pair in FAMILY_COMPARISONS if tuned else COMPARISONS:
+            x, y = by_key.get(pair.x), by_key.get(pair.y)
             if x is None or y is None:
                 continue
             x_runs, y_runs = x.columns["run_means"], y.columns["run_means"]
