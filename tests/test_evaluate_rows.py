@@ -219,3 +219,26 @@ def test_a_tuned_grid_compares_its_methods_by_family():
     assert shield["difference"] == pytest.approx(80.0) and shield["difference_lo"] > 0
     residual = by_question["the planner as the base of shielded PPO (residual)"]
     assert residual["difference"] == pytest.approx(2.0) and residual["difference_lo"] < 0 < residual["difference_hi"]
+
+
+def test_the_written_summary_says_which_differences_hold(tmp_path):
+    """summary_text on a tuned grid: the best group by return, each group against the planner and each family
+    pair said to hold (interval clear of 0) or not; update_readme writes it into the file's marked block."""
+    planner = planner_returns()
+    groups = {"ppo / shield none": -100.0, "ppo / shield rnn / ends at error > 0.3 m": -20.0,
+              "ppo / shield rnn / residual x0.02 / ends at error > 0.3 m": -18.0}
+    runs = [record(group, s, planner + offset + 5.0 * s) for group, offset in groups.items() for s in range(3)]
+    data = restat(data_of(runs, planner))
+    lines = tables.summary_text(data["rows"], ENV, data["comparisons"])
+    assert lines[0].startswith("- Best learned method: **ppo / shield rnn / residual x0.02 / ends at error > 0.3 m**")
+    assert lines[0].endswith(": holds.")  # -13 on average, every seed below the planner
+    text = "\n".join(lines)
+    assert "- the shield (PPO) (ppo / shield rnn / ends at error > 0.3 m against ppo / shield none): +80.0 [" in text
+    shield = next(line for line in lines if "the shield (PPO)" in line)
+    residual = next(line for line in lines if "(residual)" in line)
+    assert shield.endswith(", holds") and residual.endswith(", does not hold")
+    assert "  - ppo / shield none: 1 min, 0 violations over 3 runs, 0.0% of episodes" in lines
+    page = tmp_path / "page.md"
+    page.write_text(f"# x\n<!-- agents summary {ENV} -->\nold\n<!-- /agents summary -->\nafter\n")
+    assert tables.update_readme(page, data["rows"], data["comparisons"]) == [ENV]
+    assert page.read_text() == f"# x\n<!-- agents summary {ENV} -->\n" + text + "\n<!-- /agents summary -->\nafter\n"

@@ -101,11 +101,56 @@ def headline_table(rows: list[dict], env_id: str) -> list[str]:
     return lines
 
 
+SUMMARY_TEXT = "<!-- agents summary {env} -->", "<!-- /agents summary -->"  # the written summary
+
+
+def _holds(values) -> str:
+    """Whether a 95% interval (point, lo, hi) excludes 0: 'holds' above or below, 'does not hold' across it,
+    'no interval' without one."""
+    _, lo, hi = (np.nan if v is None else float(v) for v in values)
+    if np.isnan(lo) or np.isnan(hi):
+        return "no interval"
+    return "holds" if lo > 0 or hi < 0 else "does not hold"
+
+
+def summary_text(rows: list[dict], env_id: str, comparisons=()) -> list[str]:
+    """One env's results in words, from its rows alone: the best agent group (by the IQM return over its
+    runs) against the RNN planner, each group's paired difference to the planner and each comparison of
+    ``comparisons``, each said to hold at 95% over seeds or not (its interval excludes 0 or not), and each
+    group's training cost (minutes per run, training violations, training episodes with one)."""
+    agents = [r for r in rows if r["env"] == env_id and r["kind"] == "agent"]
+    if not agents:
+        return []
+    vs_rnn = interval_keys("return_vs_rnn")
+    best = max(agents, key=lambda r: r["return"])
+    best_vs_rnn = [best.get(k, np.nan) for k in vs_rnn]
+    lines = [(f"- Best learned method: **{best['group']}**, return {_cell(best, 'return', '.1f')} over "
+              f"{best['runs']} seeds; against the RNN planner, paired per seed, "
+              f"{_ci(best_vs_rnn, '+.1f')}: {_holds(best_vs_rnn)}."),
+             "- Against the RNN planner (paired per seed, 95% over seeds):"]
+    for r in sorted(agents, key=lambda r: -r["return"]):
+        lines.append(f"  - {r['group']}: {_ci([r.get(k, np.nan) for k in vs_rnn], '+.1f')}, "
+                     f"{_holds([r.get(k, np.nan) for k in vs_rnn])}")
+    pairs = [c for c in comparisons if c["env"] == env_id]
+    if pairs:
+        lines.append("- Between methods (mean X - mean Y, each group's runs resampled):")
+        for c in pairs:
+            diff = [c[k] for k in interval_keys("difference")]
+            lines.append(f"  - {c['question']} ({c['x']} against {c['y']}): {_ci(diff, '+.1f')}, {_holds(diff)}")
+    lines.append("- Training cost per run (wall-clock, violations in all its training, episodes with one):")
+    for r in agents:
+        violations = r.get("train_collisions_total", 0) + r.get("train_joint_limit_violations_total", 0)
+        lines.append(f"  - {r['group']}: {r['wall_time'] / 60:.0f} min, {violations:,.0f} violations over "
+                     f"{r['runs']} runs, {r['train_violating_episode_fraction']:.1%} of episodes")
+    return lines
+
+
 def update_readme(path: Path, rows: list[dict], comparisons=()) -> list[str]:
     """In the markdown file at ``path``, replace the lines between ``<!-- agents table ENV -->`` and the next
-    ``<!-- /agents table -->`` by ENV's summary table and its comparisons (``summary_table``), and those between
-    ``<!-- agents headline ENV -->`` and ``<!-- /agents headline -->`` by its short table (``headline_table``);
-    return the envs rewritten (``dualarm_env.records.write_blocks``)."""
+    ``<!-- /agents table -->`` by ENV's summary table and its comparisons (``summary_table``), those between
+    ``<!-- agents headline ENV -->`` and ``<!-- /agents headline -->`` by its short table (``headline_table``),
+    and those between ``<!-- agents summary ENV -->`` and ``<!-- /agents summary -->`` by its results in words
+    (``summary_text``); return the envs rewritten (``dualarm_env.records.write_blocks``)."""
     from dualarm_env.records import write_blocks
 
     envs = sorted({r["env"] for r in rows})
@@ -113,12 +158,14 @@ def update_readme(path: Path, rows: list[dict], comparisons=()) -> list[str]:
               for env_id in envs}  # each table without its heading
     blocks.update({(HEADLINE_TABLE[0].format(env=env_id), HEADLINE_TABLE[1]): headline_table(rows, env_id)
                    for env_id in envs})
+    blocks.update({(SUMMARY_TEXT[0].format(env=env_id), SUMMARY_TEXT[1]): summary_text(rows, env_id, comparisons)
+                   for env_id in envs})
+    markers = (README_TABLE, HEADLINE_TABLE, SUMMARY_TEXT)
     try:
         found = set(write_blocks(path, blocks))
     except ValueError as error:
         raise ValueError(f"--readme {error}") from error
-    return [env_id for env_id in envs if {marker[0].format(env=env_id) for marker in (README_TABLE, HEADLINE_TABLE)}
-            & found]
+    return [env_id for env_id in envs if {marker[0].format(env=env_id) for marker in markers} & found]
 
 
 STATISTICS_NOTE = (
