@@ -196,3 +196,26 @@ def test_on_rolls_every_run_and_planner_out_in_the_env_made_with_those_arguments
         main(["agents", "--runs", str(runs), "--out", str(out), "--episodes", "1", "--planners",
               "--envs", "dualarm/Modular-v0", "--on", "mode=bogus"])
     assert "mode" in capsys.readouterr().err
+
+
+def test_a_planner_behind_the_shield_is_a_row_of_its_own(runs, tmp_path):
+    """--planners rnn rnn+shield: the planner alone and behind the RNN shield, two rows; the shielded one's
+    episodes are a direct rollout's in the shielded env, its row marked shielded."""
+    from evaluate.__main__ import main
+    from evaluate.agents.rollouts import evaluate_one, planner_group, planner_spec
+    from planners.policy import ExpertPolicy
+
+    assert planner_spec("rnn+shield") == ("rnn", "rnn") and planner_group("rnn+shield") == "planner rnn / shield rnn"
+    out = tmp_path / "planners"
+    assert main(["agents", "--runs", str(runs), "--out", str(out), "--episodes", "1", "--planners", "rnn",
+                 "rnn+shield", "--envs", "dualarm/Modular-v0"]) == 0
+    data = json.loads((out / "rl_benchmark.json").read_text())
+    rows = {r["group"]: r for r in data["rows"] if r["kind"] == "planner"}
+    assert set(rows) == {"planner rnn", "planner rnn / shield rnn"}
+    assert rows["planner rnn / shield rnn"]["shielded"] and not rows["planner rnn"]["shielded"]
+    direct = evaluate_one("dualarm/Modular-v0", "rnn", lambda env: ExpertPolicy(env), [100000])[0]
+    shielded = next(p for p in data["planners"] if p["group"] == "planner rnn / shield rnn")
+    assert shielded["eval_returns"] == [pytest.approx(direct["return"], abs=1e-9)]
+    assert shielded["eval_shield_interventions"] == [pytest.approx(direct["shield_interventions"])]
+    alone = next(p for p in data["planners"] if p["group"] == "planner rnn")  # no shield: no correction measured
+    assert alone["eval_shield_relative_corrections"] == [None] and shielded["eval_shield_relative_corrections"][0] >= 0

@@ -43,7 +43,7 @@ import dualarm_env  # registers the env ids
 from dualarm_env.plugins import import_robot_modules
 from evaluate.agents.evaluation import checked_envs, evaluate_all, render
 from evaluate.agents.rl_benchmark import read_data, write_data
-from evaluate.agents.rollouts import SEED_BASE, default_planners
+from evaluate.agents.rollouts import SEED_BASE, default_planners, planner_spec
 from evaluate.agents.rows import restat
 from evaluate.agents.run_data import find_runs
 from evaluate.agents.tables import update_readme
@@ -62,7 +62,8 @@ def main(argv=None):
     p.add_argument("--seeds", type=int, nargs="+", help="evaluation reset seeds (default: 100000 + i)")
     p.add_argument("--planners", nargs="*", metavar="PLANNER",
                    help=f"planner baselines to include (default: all registered, {', '.join(default_planners())}; "
-                        "any of planners.planner_names(), those an --import module registers too)")
+                        "any of planners.planner_names(), those an --import module registers too; NAME+shield: "
+                        "the planner behind the RNN shield, e.g. rnn+shield)")
     p.add_argument("--json", type=Path, help="also write rl_benchmark.json here (e.g. docs/results/rl_benchmark.json)")
     p.add_argument("--from-json", type=Path,
                    help="no rollouts: the rows, tables and figures from this rl_benchmark.json's per-task records "
@@ -92,7 +93,7 @@ def main(argv=None):
     except (ValueError, TypeError) as error:
         p.error(f"--import: {error}")
     planners = list(default_planners()) if args.planners is None else args.planners
-    unknown = [name for name in planners if not is_planner(name)]  # the registry now, after --import
+    unknown = [name for name in planners if not is_planner(planner_spec(name)[0])]  # the registry now, after --import
     if unknown:
         p.error(f"--planners: unknown {unknown}; allowed: {list(planner_names())} (one of your own: --import its module)")
     if args.readme is not None and not args.readme.is_file():

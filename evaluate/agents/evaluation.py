@@ -19,6 +19,8 @@ from evaluate.agents.rollouts import (
     env_key,
     evaluate_one,
     make_eval_env,
+    planner_group,
+    planner_spec,
     reach_excess,
     task_of,
 )
@@ -101,7 +103,8 @@ def summarise(episodes: list[dict]) -> list[dict]:
 def evaluate_all(runs_root: Path, out: Path, seeds, planners=None, json_path=None,
                  envs=None, figures=None, fresh: bool = False, on: dict | None = None) -> list[dict]:
     """Roll out every run (of ``envs``, default all; a run's earlier rollouts on the same seeds are reused
-    unless ``fresh``) and planner (default: ``default_planners()``) on ``seeds``, in each env made with ``on``
+    unless ``fresh``) and planner (default: ``default_planners()``; ``NAME+shield``: behind the RNN shield,
+    ``rollouts.planner_spec``) on ``seeds``, in each env made with ``on``
     on top of its own arguments (``rollouts.env_key``: the transfer rows); write rl_benchmark.json (in
     ``out`` and at ``json_path``, keeping that file's other envs), the tables and figures; return the file's
     content."""
@@ -124,10 +127,11 @@ def evaluate_all(runs_root: Path, out: Path, seeds, planners=None, json_path=Non
         episodes += [Episode(env_key(run.config.env, on), "agent", method.label, str(run.path), e, method)
                      for e in evaluate_run(run, seeds, fresh, on)]
     for key in keys:
-        for solver in planners:
-            print(f"evaluating planner {solver} on {key} ({len(seeds)} episodes)", flush=True)
-            eps = evaluate_one(key, "none", lambda env, s=solver: ExpertPolicy(env, planner=s), seeds)
-            episodes += [Episode(key, "planner", f"planner {solver}", solver, e) for e in eps]
+        for spec in planners:
+            name, shield = planner_spec(spec)
+            print(f"evaluating {planner_group(spec)} on {key} ({len(seeds)} episodes)", flush=True)
+            eps = evaluate_one(key, shield, lambda env, s=name: ExpertPolicy(env, planner=s), seeds)
+            episodes += [Episode(key, "planner", planner_group(spec), spec, e) for e in eps]
     if not episodes:
         raise ValueError(f"nothing to evaluate: no runs under {runs_root} and no planners")
     out.mkdir(parents=True, exist_ok=True)

@@ -136,8 +136,11 @@ class Row:
 
     @property
     def shielded(self) -> bool:
-        """Whether the row's policy acts through a shield (its method's field; a planner runs unshielded)."""
-        return self.method is not None and self.method.shielded
+        """Whether the row's policy acts through a shield (its method's field; a planner's group says so:
+        ``rollouts.planner_group``)."""
+        if self.method is None:
+            return self.kind == "planner" and " / shield " in self.group
+        return self.method.shielded
 
     @property
     def identity(self) -> Method | str:

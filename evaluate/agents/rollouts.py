@@ -54,6 +54,23 @@ def make_eval_env(key: str, **kwargs):
     return gym.make(env_id, task_split=kwargs.pop("task_split", TASK_SPLIT), **{**on, **kwargs})
 
 
+SHIELDED = "+shield"  # a planner given as NAME+shield runs behind the env's RNN shield
+
+
+def planner_spec(spec: str) -> tuple[str, str]:
+    """A planner as ``--planners`` names it: (the planner, the shield it acts through): ``"rnn"`` is the RNN
+    planner alone, ``"rnn+shield"`` the RNN planner behind the RNN shield (the model-based baseline where the
+    planner's model is wrong: the dynamic tracks)."""
+    name = spec.removesuffix(SHIELDED)
+    return name, "rnn" if spec.endswith(SHIELDED) else "none"
+
+
+def planner_group(spec: str) -> str:
+    """A planner's group label: ``planner rnn``, or ``planner rnn / shield rnn`` behind the shield."""
+    name, shield = planner_spec(spec)
+    return f"planner {name}" + ("" if shield == "none" else f" / shield {shield}")
+
+
 def default_planners() -> tuple[str, ...]:
     """The planners rolled out beside the agents unless told otherwise: every registered planner (rnn, qp,
     jmpi and any registered since), read from the registry at each call, not frozen at import."""

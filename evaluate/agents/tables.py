@@ -208,7 +208,7 @@ def write_tables(rows: list[dict], episodes: list[dict], out: Path, comparisons=
               "episode's summed step costs (collision + joint limit; an evaluation episode ends at its first "
               "violating step). Shield: the fraction of steps it changed the action, and the mean over steps "
               "of ||a - a_shielded|| / ||a||. Agents run with the shield (and residual planner) they were "
-              "trained with; planners unshielded. Training: violations (collisions + joint-limit violations, "
+              "trained with; planners unshielded unless their group names a shield. Training: violations (collisions + joint-limit violations, "
               "violating steps) per run; cost rate: cumulative cost / cumulative steps (Safety Gym's); -: "
               "none (imitation only takes no env step and has no curve)."), ""]
     header = ["env", "group", "runs", "episodes", "CI over", "return (mean)",
