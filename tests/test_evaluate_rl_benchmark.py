@@ -35,8 +35,10 @@ def test_evaluating_one_robot_keeps_the_others_in_the_json(tmp_path):
                         "tasks": [{"env": "dualarm/Modular-v0", "task": "random", "evaluation_seeds": [3],
                                    "task_split": "train"}]}, path, ["dualarm/Modular-v0"])
     assert "evaluation_seeds" not in other and "task_split" not in other
-    assert settings_of(other, "dualarm/Baxter-v0") == {"task_split": "eval", "evaluation_seeds": [1, 2]}
-    assert settings_of(other, "dualarm/Modular-v0") == {"task_split": "train", "evaluation_seeds": [3]}
+    assert settings_of(other, "dualarm/Baxter-v0") == {"task_split": "eval", "evaluation_seeds": [1, 2],
+                                                       "reference": "planner rnn"}
+    assert settings_of(other, "dualarm/Modular-v0") == {"task_split": "train", "evaluation_seeds": [3],
+                                                        "reference": "planner rnn"}
     assert evaluated_on(other, "dualarm/Baxter-v0") == "task not recorded, split eval, 2 tasks (reset seeds 1-2)"
     assert evaluated_on(other, "dualarm/Modular-v0") == "task random, split train, 1 tasks (reset seeds 3-3)"
     path.write_text(json.dumps({key: value for key, value in earlier.items() if key != "task_split"}))

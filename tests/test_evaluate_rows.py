@@ -242,3 +242,21 @@ def test_the_written_summary_says_which_differences_hold(tmp_path):
     page.write_text(f"# x\n<!-- agents summary {ENV} -->\nold\n<!-- /agents summary -->\nafter\n")
     assert tables.update_readme(page, data["rows"], data["comparisons"]) == [ENV]
     assert page.read_text() == f"# x\n<!-- agents summary {ENV} -->\n" + text + "\n<!-- /agents summary -->\nafter\n"
+
+
+def test_the_paired_differences_are_to_the_env_s_reference_planner():
+    """An env whose tasks entry names 'planner rnn / shield rnn' as its reference: each run's paired
+    difference is to that planner's returns (20 below the RNN planner's alone on every task), not to the
+    RNN planner alone."""
+    planner = planner_returns()
+    runs = [record("ppo / shield rnn", s, planner - 10.0 + s) for s in range(3)]
+    data = data_of(runs, planner)
+    shielded = {**data["planners"][0], "group": "planner rnn / shield rnn",
+                "eval_returns": list(planner - 20.0)}
+    data = {**data, "planners": data["planners"] + [shielded],
+            "tasks": [{"env": ENV, "reference": "planner rnn / shield rnn"}]}
+    row = row_of(data, "ppo / shield rnn")
+    assert row["return_vs_rnn_runs"] == pytest.approx([10.0, 11.0, 12.0])
+    assert row_of({**data, "tasks": []}, "ppo / shield rnn")["return_vs_rnn_runs"] == pytest.approx([-10.0, -9.0, -8.0])
+    text = "\n".join(tables.summary_text(restat(data)["rows"], ENV, (), "planner rnn / shield rnn"))
+    assert "against planner rnn / shield rnn, paired per seed, +11.0 [" in text

@@ -219,3 +219,23 @@ def test_a_planner_behind_the_shield_is_a_row_of_its_own(runs, tmp_path):
     assert shielded["eval_shield_interventions"] == [pytest.approx(direct["shield_interventions"])]
     alone = next(p for p in data["planners"] if p["group"] == "planner rnn")  # no shield: no correction measured
     assert alone["eval_shield_relative_corrections"] == [None] and shielded["eval_shield_relative_corrections"][0] >= 0
+
+
+def test_paired_differences_are_to_the_chosen_reference_planner(runs, tmp_path):
+    """--reference 'planner rnn / shield rnn': each run's paired difference is its return less that planner's
+    on the same tasks, the env's tasks entry records the reference; a reference not among the planners is a
+    usage error."""
+    from evaluate.__main__ import main
+
+    out = tmp_path / "reference"
+    assert main(["agents", "--runs", str(runs), "--out", str(out), "--episodes", "2", "--planners", "rnn",
+                 "rnn+shield", "--reference", "planner rnn / shield rnn", "--envs", "dualarm/Modular-v0"]) == 0
+    data = json.loads((out / "rl_benchmark.json").read_text())
+    assert data["tasks"][0]["reference"] == "planner rnn / shield rnn"
+    base = next(p for p in data["planners"] if p["group"] == "planner rnn / shield rnn")["eval_returns"]
+    run = next(r for r in data["runs"] if r["group"] == "ppo / shield rnn")
+    row = next(r for r in data["rows"] if r["group"] == "ppo / shield rnn")
+    assert row["return_vs_rnn_runs"] == [pytest.approx(np.mean(np.subtract(run["eval_returns"], base)))]
+    with pytest.raises(SystemExit):
+        main(["agents", "--runs", str(runs), "--out", str(out), "--episodes", "1", "--planners", "rnn",
+              "--reference", "planner qp"])

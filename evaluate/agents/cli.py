@@ -42,8 +42,9 @@ import yaml
 import dualarm_env  # registers the env ids
 from dualarm_env.plugins import import_robot_modules
 from evaluate.agents.evaluation import checked_envs, evaluate_all, render
+from evaluate.agents.metrics import REFERENCE
 from evaluate.agents.rl_benchmark import read_data, write_data
-from evaluate.agents.rollouts import SEED_BASE, default_planners, planner_spec
+from evaluate.agents.rollouts import SEED_BASE, default_planners, planner_group, planner_spec
 from evaluate.agents.rows import restat
 from evaluate.agents.run_data import find_runs
 from evaluate.agents.tables import update_readme
@@ -81,6 +82,9 @@ def main(argv=None):
     p.add_argument("--readme", type=Path,
                    help="a markdown file whose '<!-- agents table ENV -->' ... '<!-- /agents table -->' blocks get "
                         "ENV's summary table (e.g. README.md)")
+    p.add_argument("--reference", metavar="GROUP",
+                   help=f"the planner row the paired differences and ratios are to (default: {REFERENCE!r}; "
+                        "e.g. 'planner rnn / shield rnn' with --planners ... rnn+shield); one of the planners' groups")
     p.add_argument("--on", nargs="+", metavar="KEY=VALUE", default=[],
                    help="make every evaluated env (agents' and planners') with these arguments on top of its own, "
                         "e.g. physics=pybullet (the transfer rows); its rows are keyed ENV_ID[KEY=VALUE,...]")
@@ -96,6 +100,9 @@ def main(argv=None):
     unknown = [name for name in planners if not is_planner(planner_spec(name)[0])]  # the registry now, after --import
     if unknown:
         p.error(f"--planners: unknown {unknown}; allowed: {list(planner_names())} (one of your own: --import its module)")
+    groups = [planner_group(name) for name in planners]
+    if args.reference is not None and args.from_json is None and args.reference not in groups:
+        p.error(f"--reference {args.reference!r} is not among the planners' groups {groups}")
     if args.readme is not None and not args.readme.is_file():
         p.error(f"--readme {args.readme} is not a file")
     if args.from_json is not None:
@@ -121,7 +128,8 @@ def main(argv=None):
             p.error(f"--on: expected KEY=VALUE, got {item!r}")
         on[key] = yaml.safe_load(value)
     try:
-        data = evaluate_all(args.runs, args.out, seeds, planners, args.json, args.envs, args.figures, args.fresh, on)
+        data = evaluate_all(args.runs, args.out, seeds, planners, args.json, args.envs, args.figures, args.fresh, on,
+                            args.reference or REFERENCE)
     except ValueError as error:
         p.error(str(error))
     return _report(args, data, p)
@@ -143,6 +151,6 @@ def _report(args, data, parser) -> int:
         print(f"median runs of {len(written)} groups in {args.export_median}/ ({size:.1f} MiB); roll them out with "
               f"python -m evaluate agents --runs {args.export_median} --planners --episodes N")
     if args.readme is not None:
-        done = update_readme(args.readme, data["rows"], data.get("comparisons", ()))
+        done = update_readme(args.readme, data["rows"], data.get("comparisons", ()), data)
         print(f"tables in {args.readme}: {done or 'none (no markers)'}")
     return 0

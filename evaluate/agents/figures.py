@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from evaluate.agents.metrics import REFERENCE
-from evaluate.agents.rl_benchmark import evaluated_on
+from evaluate.agents.rl_benchmark import evaluated_on, reference_of
 from evaluate.agents.statistics import ci95, seeded_intervals
 
 
@@ -39,14 +39,14 @@ def _checked(data: dict) -> dict:
     return data
 
 
-def _planner_lines(ax, rows: list[dict], env_id: str, where: str):
+def _planner_lines(ax, rows: list[dict], env_id: str, where: str, reference: str = REFERENCE):
     """Each planner's mean return on ``env_id``'s evaluation tasks as a black horizontal line, labelled; the
-    RNN planner's (the reference) solid."""
+    reference planner's (the RNN planner unless the evaluation chose another) solid."""
     planners = [r for r in rows if r["env"] == env_id and r["kind"] == "planner"]
     styles = iter((":", "--", "-.", (0, (1, 4)), (0, (5, 1))))
     for row in planners:
         value = row.get("return_mean", row["return"])
-        style = ("-", 1.3) if row["group"] == REFERENCE else (next(styles, ":"), 1.0)
+        style = ("-", 1.3) if row["group"] == reference else (next(styles, ":"), 1.0)
         ax.axhline(value, ls=style[0], lw=style[1], color="k", label=f"{row['group']}: {value:.1f} ({where})")
     return planners
 
@@ -109,7 +109,7 @@ def return_vs_violations(records: list[dict], rows: list[dict], out: Path, data:
 
     for env_id in sorted({r["env"] for r in records}):
         fig, ax = plt.subplots(figsize=(10, 4.5), layout="constrained")
-        planners = _planner_lines(ax, rows, env_id, "mean over the tasks")
+        planners = _planner_lines(ax, rows, env_id, "mean over the tasks", reference_of(data, env_id))
         groups = sorted({r["group"] for r in records if r["env"] == env_id})
         colours = group_colours(groups)
         for group in groups:
@@ -134,7 +134,8 @@ AGGREGATES = ("Median", "IQM", "Mean", "Optimality Gap")
 def normalised_scores(data: dict, env_id: str) -> dict:
     """Per group a (runs, tasks) matrix of return / the RNN planner's row return (its mean over the tasks;
     a planner: one run)."""
-    reference = next(r["return"] for r in data["rows"] if r["env"] == env_id and r["group"] == REFERENCE)
+    group = reference_of(data, env_id)
+    reference = next(r["return"] for r in data["rows"] if r["env"] == env_id and r["group"] == group)
     scores = defaultdict(list)
     for record in data["runs"]:
         if record["env"] == env_id and record.get("eval_returns"):
@@ -163,7 +164,7 @@ def aggregates(data: dict, out: Path):
 
     _checked(data)
     for env_id in sorted({r["env"] for r in data["runs"]}):
-        if not any(r["env"] == env_id and r["group"] == REFERENCE for r in data["rows"]):
+        if not any(r["env"] == env_id and r["group"] == reference_of(data, env_id) for r in data["rows"]):
             continue
         scores = normalised_scores(data, env_id)
         runs = {g: m.mean(axis=1, keepdims=True) for g, m in scores.items()}
@@ -205,8 +206,8 @@ def per_task_figure(data: dict, out: Path):
 
     _checked(data)
     for env_id in sorted({r["env"] for r in data["runs"]}):
-        reference = next((p for p in data.get("planners", []) if p["env"] == env_id and p["group"] == REFERENCE),
-                         None)
+        reference = next((p for p in data.get("planners", []) if p["env"] == env_id
+                          and p["group"] == reference_of(data, env_id)), None)
         groups = sorted({r["group"] for r in data["runs"] if r["env"] == env_id and r.get("eval_returns")})
         if reference is None or not groups:
             continue

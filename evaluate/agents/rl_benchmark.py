@@ -14,13 +14,13 @@ from pathlib import Path
 import numpy as np
 
 from dualarm_env.records import provenance
-from evaluate.agents.metrics import METRICS
+from evaluate.agents.metrics import METRICS, REFERENCE
 from evaluate.agents.rollouts import TASK_SPLIT
 
 PER_ENV = ("rows", "runs", "planners", "tasks")  # rl_benchmark.json's lists, each entry of one env
 
 
-def benchmark_data(rows: list[dict], records: list[dict], seeds, planners=(), tasks=()) -> dict:
+def benchmark_data(rows: list[dict], records: list[dict], seeds, planners=(), tasks=(), reference: str = REFERENCE) -> dict:
     """rl_benchmark.json: per env and method group the summary row (``restat``: every evaluation metric
     over the runs, the paired difference to the RNN planner per seed and over seeds, the probability of
     improvement; for agents the seeds, steps per run, training-time costs and the wall-clock per run), the
@@ -30,18 +30,25 @@ def benchmark_data(rows: list[dict], records: list[dict], seeds, planners=(), ta
     machine, date, commit, package versions)."""
     stamp = provenance()
     envs = sorted({entry["env"] for entry in [*records, *planners, *tasks]})
-    settings = {"evaluation_seeds": [int(x) for x in seeds], "task_split": TASK_SPLIT}
+    settings = {"evaluation_seeds": [int(x) for x in seeds], "task_split": TASK_SPLIT, "reference": reference}
     return {**settings, "metrics": list(METRICS), "rows": rows, "runs": records, "planners": list(planners),
             "tasks": [{**entry, **settings} for entry in tasks], "provenance": dict.fromkeys(envs, stamp)}
 
 
 def settings_of(data: dict, env_id: str) -> dict:
-    """``env_id``'s ``task_split`` and ``evaluation_seeds`` in ``data`` (module docstring): its ``tasks``
-    entry's, else the file's top-level ones (a file without any split was evaluated before the split existed,
-    on the training stream's tasks: "train")."""
+    """``env_id``'s ``task_split``, ``evaluation_seeds`` and ``reference`` (the planner group its paired
+    differences are to) in ``data`` (module docstring): its ``tasks`` entry's, else the file's top-level ones
+    (a file without any split was evaluated before the split existed, on the training stream's tasks:
+    "train"; one without a reference against ``REFERENCE``, the RNN planner alone)."""
     entry = next((t for t in data.get("tasks", []) if t["env"] == env_id), {})
     return {"task_split": entry.get("task_split", data.get("task_split", "train")),
-            "evaluation_seeds": [int(s) for s in entry.get("evaluation_seeds", data.get("evaluation_seeds", []))]}
+            "evaluation_seeds": [int(s) for s in entry.get("evaluation_seeds", data.get("evaluation_seeds", []))],
+            "reference": entry.get("reference", data.get("reference", REFERENCE))}
+
+
+def reference_of(data: dict | None, env_id: str) -> str:
+    """The planner group ``env_id``'s paired differences and ratios in ``data`` are to (``settings_of``)."""
+    return settings_of(data or {}, env_id)["reference"]
 
 
 def evaluated_on(data: dict, env_id: str) -> str:
@@ -91,7 +98,7 @@ def merge_kept(data: dict, json_path, env_ids) -> dict:
     merged["rows"].sort(key=lambda r: (r["env"], r["kind"] != "planner", r["group"]))
     merged["provenance"] = {**{env: stamp for env, stamp in earlier.get("provenance", {}).items() if env in kept_envs},
                             **data.get("provenance", {})}
-    out = {key: value for key, value in data.items() if key not in ("task_split", "evaluation_seeds")}
+    out = {key: value for key, value in data.items() if key not in ("task_split", "evaluation_seeds", "reference")}
     shared = {json.dumps(settings_of({"tasks": merged["tasks"]}, t["env"]), sort_keys=True) for t in merged["tasks"]}
     if len(shared) == 1:  # every env evaluated alike: the top-level keys say so
         out.update(json.loads(shared.pop()))

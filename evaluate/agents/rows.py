@@ -9,8 +9,9 @@ from dataclasses import replace
 
 import numpy as np
 
-from evaluate.agents.metrics import METRICS, RECORD_OF, REFERENCE, TRAINING, interval_keys
+from evaluate.agents.metrics import METRICS, RECORD_OF, TRAINING, interval_keys
 from evaluate.agents.records import Comparison, PlannerRecord, Row, RunRecord, identity, method_of
+from evaluate.agents.rl_benchmark import reference_of
 from evaluate.agents.statistics import (
     clipped,
     cost_rate,
@@ -217,13 +218,14 @@ def _normalised(record: dict) -> dict:
 
 def restat(data: dict) -> dict:
     """rl_benchmark.json's ``rows`` and ``comparisons`` made from its per-task records alone (``planners``:
-    ``planner_row``; ``runs``, per canonical method: ``agent_row``; against the RNN planner of the same env);
+    ``planner_row``; ``runs``, per canonical method: ``agent_row``; against the env's reference planner,
+    ``rl_benchmark.reference_of``: the RNN planner unless the evaluation chose another);
     the file's own rows give only what the records lack (a group's command; a metric the evaluation did not
     store per task). A row without records stays as it was. The rest of ``data`` is kept as it is (what each env was
     evaluated on: ``rl_benchmark.settings_of``)."""
     stored = {(r["env"], identity(r)): r for r in data.get("rows", [])}
     planners = [PlannerRecord.of(p) for p in data.get("planners", [])]
-    references = {p.env: np.asarray(p.returns, dtype=float) for p in planners if p.group == REFERENCE}
+    references = {p.env: np.asarray(p.returns, dtype=float) for p in planners if p.group == reference_of(data, p.env)}
     rows = [planner_row(p, references.get(p.env), stored.get((p.env, p.group))) for p in planners if p.returns]
     runs = [_normalised(record) for record in data.get("runs", [])]
     groups = defaultdict(list)

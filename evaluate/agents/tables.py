@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from evaluate.agents.metrics import METRICS, NOT_MEASURED, REFERENCE, TRAINING, interval_keys
-from evaluate.agents.rl_benchmark import evaluated_on
+from evaluate.agents.rl_benchmark import evaluated_on, reference_of
 from evaluate.agents.rollouts import FINAL_STEPS, SUCCESS_ERROR
 
 
@@ -42,13 +42,14 @@ SUMMARY_HEADER = ("method", "seeds", "steps / run", f"return {B}", "/ RNN planne
                   "training episodes with a violation", "wall-clock / run (min)")
 
 
-def summary_table(rows: list[dict], env_id: str, comparisons=()) -> list[str]:
+def summary_table(rows: list[dict], env_id: str, comparisons=(), reference: str = REFERENCE) -> list[str]:
     """The README's table of one env: per group (agents: over runs; planners: one run, over tasks) its return
     (its 95% bootstrap interval, as a fraction of the RNN planner's, per run), the paired difference to the RNN planner (over
     seeds, and per seed), the probability that a run beats the planner, success, evaluation cost and stops,
-    the shield's activity, the training cost rate and failure rate, wall-clock; then ``comparisons``' pairs."""
+    the shield's activity, the training cost rate and failure rate, wall-clock; then ``comparisons``' pairs.
+    ``reference``: the planner group the ratios and paired differences are to (``reference_of``)."""
     mine = [r for r in rows if r["env"] == env_id]
-    reference = next((r["return"] for r in mine if r["group"] == REFERENCE), np.nan)
+    reference = next((r["return"] for r in mine if r["group"] == reference), np.nan)
     lines = [f"## {env_id}", "", "| " + " | ".join(SUMMARY_HEADER) + " |", "|" + "---|" * len(SUMMARY_HEADER)]
     for r in mine:
         agent = r["kind"] == "agent"
@@ -86,12 +87,12 @@ HEADLINE_TABLE = "<!-- agents headline {env} -->", "<!-- /agents headline -->"  
 HEADLINE_HEADER = ("method", "seeds", f"return {B}", "/ RNN planner", "training episodes with a violation")
 
 
-def headline_table(rows: list[dict], env_id: str) -> list[str]:
+def headline_table(rows: list[dict], env_id: str, reference: str = REFERENCE) -> list[str]:
     """The short table of one env: per group its return with its 95% bootstrap interval (agents: over runs;
-    planners: over tasks), as a fraction of the RNN planner's, and the fraction of its training episodes
-    with a violation."""
+    planners: over tasks), as a fraction of the ``reference`` planner's, and the fraction of its training
+    episodes with a violation."""
     mine = [r for r in rows if r["env"] == env_id]
-    reference = next((r["return"] for r in mine if r["group"] == REFERENCE), np.nan)
+    reference = next((r["return"] for r in mine if r["group"] == reference), np.nan)
     lines = ["| " + " | ".join(HEADLINE_HEADER) + " |", "|" + "---|" * len(HEADLINE_HEADER)]
     for r in mine:
         agent = r["kind"] == "agent"
@@ -113,7 +114,7 @@ def _holds(values) -> str:
     return "holds" if lo > 0 or hi < 0 else "does not hold"
 
 
-def summary_text(rows: list[dict], env_id: str, comparisons=()) -> list[str]:
+def summary_text(rows: list[dict], env_id: str, comparisons=(), reference: str = REFERENCE) -> list[str]:
     """One env's results in words, from its rows alone: the best agent group (by the IQM return over its
     runs) against the RNN planner, each group's paired difference to the planner and each comparison of
     ``comparisons``, each said to hold at 95% over seeds or not (its interval excludes 0 or not), and each
@@ -125,9 +126,9 @@ def summary_text(rows: list[dict], env_id: str, comparisons=()) -> list[str]:
     best = max(agents, key=lambda r: r["return"])
     best_vs_rnn = [best.get(k, np.nan) for k in vs_rnn]
     lines = [(f"- Best learned method: **{best['group']}**, return {_cell(best, 'return', '.1f')} over "
-              f"{best['runs']} seeds; against the RNN planner, paired per seed, "
+              f"{best['runs']} seeds; against {reference}, paired per seed, "
               f"{_ci(best_vs_rnn, '+.1f')}: {_holds(best_vs_rnn)}."),
-             "- Against the RNN planner (paired per seed, 95% over seeds):"]
+             f"- Against {reference} (paired per seed, 95% over seeds):"]
     for r in sorted(agents, key=lambda r: -r["return"]):
         lines.append(f"  - {r['group']}: {_ci([r.get(k, np.nan) for k in vs_rnn], '+.1f')}, "
                      f"{_holds([r.get(k, np.nan) for k in vs_rnn])}")
@@ -145,21 +146,23 @@ def summary_text(rows: list[dict], env_id: str, comparisons=()) -> list[str]:
     return lines
 
 
-def update_readme(path: Path, rows: list[dict], comparisons=()) -> list[str]:
+def update_readme(path: Path, rows: list[dict], comparisons=(), data: dict | None = None) -> list[str]:
     """In the markdown file at ``path``, replace the lines between ``<!-- agents table ENV -->`` and the next
     ``<!-- /agents table -->`` by ENV's summary table and its comparisons (``summary_table``), those between
     ``<!-- agents headline ENV -->`` and ``<!-- /agents headline -->`` by its short table (``headline_table``),
     and those between ``<!-- agents summary ENV -->`` and ``<!-- /agents summary -->`` by its results in words
-    (``summary_text``); return the envs rewritten (``dualarm_env.records.write_blocks``)."""
+    (``summary_text``), each against the env's reference planner in ``data`` (``reference_of``); return the
+    envs rewritten (``dualarm_env.records.write_blocks``)."""
     from dualarm_env.records import write_blocks
 
     envs = sorted({r["env"] for r in rows})
-    blocks = {(README_TABLE[0].format(env=env_id), README_TABLE[1]): summary_table(rows, env_id, comparisons)[2:]
-              for env_id in envs}  # each table without its heading
-    blocks.update({(HEADLINE_TABLE[0].format(env=env_id), HEADLINE_TABLE[1]): headline_table(rows, env_id)
+    refs = {env_id: reference_of(data, env_id) for env_id in envs}
+    blocks = {(README_TABLE[0].format(env=env_id), README_TABLE[1]):
+              summary_table(rows, env_id, comparisons, refs[env_id])[2:] for env_id in envs}  # without its heading
+    blocks.update({(HEADLINE_TABLE[0].format(env=env_id), HEADLINE_TABLE[1]): headline_table(rows, env_id, refs[env_id])
                    for env_id in envs})
-    blocks.update({(SUMMARY_TEXT[0].format(env=env_id), SUMMARY_TEXT[1]): summary_text(rows, env_id, comparisons)
-                   for env_id in envs})
+    blocks.update({(SUMMARY_TEXT[0].format(env=env_id), SUMMARY_TEXT[1]):
+                   summary_text(rows, env_id, comparisons, refs[env_id]) for env_id in envs})
     markers = (README_TABLE, HEADLINE_TABLE, SUMMARY_TEXT)
     try:
         found = set(write_blocks(path, blocks))
@@ -198,7 +201,7 @@ def write_tables(rows: list[dict], episodes: list[dict], out: Path, comparisons=
     lines = ["# Trained agents vs planners", "", STATISTICS_NOTE, ""]
     envs = sorted({r["env"] for r in rows})
     for env_id in envs:
-        lines += summary_table(rows, env_id, comparisons) + [""]
+        lines += summary_table(rows, env_id, comparisons, reference_of(data, env_id)) + [""]
     settings = "; ".join(f"{env_id}: {evaluated_on(data or {}, env_id)}" for env_id in envs)
     lines += ["## Every metric", "",
              (f"Deterministic rollouts, every group of an env on the same seeded tasks ({settings}); "
