@@ -1,8 +1,8 @@
 """rl_benchmark.json: its layout (``benchmark_data``), strict-JSON writing and reading (NaN as null), and
 merging a new evaluation into an earlier file that holds other envs (``merge_kept``).
 
-Each env's entry of ``tasks`` records what it was evaluated on (``task_split``, ``evaluation_seeds``), so
-one file holds envs evaluated on other tasks (the v0 grid on training-split tasks beside the v1 groups on
+Each env's entry of ``tasks`` records what it was evaluated on (``task_split``, ``evaluation_seeds``) and
+the planner its paired differences are to (``reference``), so one file holds envs evaluated on other tasks (the v0 grid on training-split tasks beside the v1 groups on
 held-out ones); the top-level keys of the same names are there only while every env shares them. A file
 written before the per-env keys existed records them only at the top level, for every env it holds."""
 
