@@ -148,6 +148,11 @@ def test_the_compute_plan_takes_rate_fixed_and_evaluation_costs_from_the_probes(
     assert row["evaluations"] == 20
     assert row["hours_per_run"] == pytest.approx((1_000_000 / 800 + 12 + 60) / 3600)
     assert row["hours_all_seeds_two_at_once"] == pytest.approx(2 * row["hours_per_run"] / compute_plan.SIDE_BY_SIDE["ppo"])
+    from train.resolved import resolve
+
+    bare = {"env": "dualarm/Modular-v1", "algo": "ppo", "seed": 0}  # no budget given: the run's own, and its eval_freq
+    row = compute_plan.measure(bare, seeds=1)
+    assert row["budget_steps"] == resolve(bare).timesteps and row["evaluations"] == resolve(bare).timesteps // 10_000
     assert [(cfg["seed"], n) for cfg, n in compute_plan.groups([{**cfg, "seed": s} for s in range(3)] +
                                                                [{**cfg, "algo": "sac", "seed": 0}])] == [(0, 3), (0, 1)]
 

@@ -68,9 +68,13 @@ def wall_clock(cfg: dict, **changes) -> float:
 
 
 def measure(cfg: dict, seeds: int) -> dict:
-    """One group's row: its probes, rate, fixed and per-evaluation costs, hours per run and for its seeds."""
-    algo, budget = cfg.get("algo", "ppo"), int(cfg.get("timesteps", 0))
-    eval_freq = int(cfg.get("eval_freq", 0) or 0)
+    """One group's row: its probes, rate, fixed and per-evaluation costs, hours per run and for its seeds (the
+    budget and evaluation frequency the run resolves to: the sweep's, else the hyperparameter file's and the
+    defaults)."""
+    from train.resolved import resolve
+
+    resolved = resolve(cfg)
+    algo, budget, eval_freq = resolved.algo, int(resolved.timesteps), int(resolved.eval_freq or 0)
     row = {"env": cfg["env"], "method": {k: v for k, v in cfg.items() if k not in ("env", "seed", "log_dir")},
            "algo": algo, "seeds": seeds}
     if algo == "bc":
