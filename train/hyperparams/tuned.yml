@@ -39,6 +39,20 @@ dualarm/Baxter-v1:
         - 128
     max_tracking_error: 0.3
     tuned_score: 206.41
+  ppo_residual:
+    algo: ppo
+    hyperparams:
+      learning_rate: 5.6735776576151486e-05
+      policy_kwargs:
+        log_std_init: -1.0
+        net_arch:
+        - 128
+        - 128
+    max_tracking_error: 0.6
+    residual: true
+    residual_scale: 0.020403078330967394
+    shield: rnn
+    tuned_score: 244.63
   ppo_shielded:
     algo: ppo
     hyperparams:
