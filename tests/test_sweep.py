@@ -155,13 +155,16 @@ def test_the_compute_plan_takes_rate_fixed_and_evaluation_costs_from_the_probes(
     assert row["budget_steps"] == resolve(bare).timesteps and row["evaluations"] == resolve(bare).timesteps // 10_000
     assert [(cfg["seed"], n) for cfg, n in compute_plan.groups([{**cfg, "seed": s} for s in range(3)] +
                                                                [{**cfg, "algo": "sac", "seed": 0}])] == [(0, 3), (0, 1)]
+    monkeypatch.setattr(compute_plan, "wall_clock", lambda cfg, timesteps=None, **_: 30.0 - (timesteps or 0) / 1e6)
+    with pytest.raises(RuntimeError, match="too close to time a rate"):  # noise larger than the probes' difference
+        compute_plan.measure(cfg, seeds=2)
 
 
 def test_plan_times_a_sweep_s_groups_without_training_its_grid(tmp_path, monkeypatch):
     from train import compute_plan
     from train.sweep import main
 
-    monkeypatch.setattr(compute_plan, "PROBES", {"ppo": (128, 384)})
+    monkeypatch.setattr(compute_plan, "PROBES", {"ppo": (128, 128 + 64 * 48)})  # 48 updates more: seconds apart
     spec = _spec(tmp_path, "plan.yml", seeds=(0, 1), budget=100_000)
     out = tmp_path / "plan.json"
     assert main([str(spec), "--plan", "--plan-json", str(out)]) == 0

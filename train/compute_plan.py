@@ -1,12 +1,13 @@
 """A sweep's compute plan from measured per-run speeds: ``python -m train sweep FILE --plan [--plan-json PATH]``.
 
-Each group of the sweep (one env and one method) trains its first seed three times for a short budget, each
+Each group of the sweep (one env and one method) trains its first seed four times for a short budget, each
 in a fresh process with one torch and one numba thread, as the sweep runs its trials:
 - ``short`` and ``long`` steps (``PROBES``) without periodic evaluations: the steps per second is their
   difference of steps over their difference of wall-clock, so start-up, any pretraining (BC) and the final
   evaluation cancel; they come back as the group's fixed cost, the short run's wall-clock less its steps at
   that rate;
 - ``short`` steps with evaluations every quarter of them: the extra wall-clock per evaluation.
+A first, untimed ``short`` run before them compiles whatever numba has not cached yet.
 A run of the sweep's budget then takes ``budget / rate + fixed + evaluations x cost per evaluation``. A BC
 run (no RL steps) is timed once as the sweep configures it. Two trials side by side on two cores (the
 sweep's default ``--workers 2``) make ``SIDE_BY_SIDE`` times the steps per second of one alone (measured:
@@ -83,9 +84,14 @@ def measure(cfg: dict, seeds: int) -> dict:
         hours = wall / 3600
     else:
         short, long = PROBES[algo]
+        wall_clock(cfg, timesteps=short, eval_freq=0)  # warm-up: a fresh install compiles numba's functions once
         walls = [wall_clock(cfg, timesteps=steps, eval_freq=0) for steps in (short, long)]
         every = short // EVALUATIONS_PER_PROBE
         evaluated = wall_clock(cfg, timesteps=short, eval_freq=every)
+        if walls[1] <= walls[0] * 1.05:
+            raise RuntimeError(f"{cfg['env']} {method_label(row['method'])}: the {long:,}-step probe took "
+                               f"{walls[1]:.2f} s against {walls[0]:.2f} s for {short:,} steps, too close to "
+                               "time a rate: the machine is too busy, or the probes (PROBES) are too short")
         rate = (long - short) / (walls[1] - walls[0])
         fixed = walls[0] - short / rate
         per_eval = max(0.0, (evaluated - walls[0]) / EVALUATIONS_PER_PROBE)
