@@ -32,3 +32,17 @@ def test_an_unknown_planner_is_refused_with_the_registered_ones(tmp_path):
     error = out.stderr.strip().splitlines()[-1]
     assert "--planners: unknown ['mysolver']" in error and "'rnn', 'qp', 'jmpi'" in error
     assert not (tmp_path / "out").exists()
+
+
+def test_keep_runs_needs_the_file_it_keeps_runs_of(tmp_path, capsys):
+    import pytest
+
+    from evaluate.agents.cli import main
+
+    (tmp_path / "runs").mkdir()
+    for extra in ([], ["--from-json", str(tmp_path / "x.json"), "--json", str(tmp_path / "y.json")]):
+        with pytest.raises(SystemExit) as stop:
+            main(["--runs", str(tmp_path / "runs"), "--out", str(tmp_path / "out"), "--keep-runs", *extra])
+        assert stop.value.code == 2
+        assert "--keep-runs needs --json FILE" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()

@@ -45,3 +45,33 @@ def test_evaluating_one_robot_keeps_the_others_in_the_json(tmp_path):
     old = merge_kept(new, path, ["dualarm/Modular-v0"])  # a file from before the split: its envs on "train"
     assert settings_of(old, "dualarm/Baxter-v0")["task_split"] == "train" and "task_split" not in old
     assert merge_kept(new, tmp_path / "none.json", ["dualarm/Modular-v0"]) is new
+
+
+def test_keep_runs_pools_a_grid_evaluated_in_parts(tmp_path, capsys):
+    """--keep-runs: the file's runs of the evaluated env that this evaluation lacks stay (their folders may be
+    gone), one evaluated again replaces its record, other seeds of the same group stay; tasks must match."""
+    import pytest
+
+    from evaluate.agents.rl_benchmark import merge_kept
+
+    env = "dualarm/Modular-v1"
+
+    def run(group, seed, value):
+        return {"env": env, "group": group, "seed": seed, "eval_returns": [value]}
+
+    settings = {"evaluation_seeds": [1, 2], "task_split": "eval"}
+    earlier = {**settings, "rows": [], "planners": [], "tasks": [{"env": env, **settings}],
+               "runs": [run("ppo / shield rnn", 0, 1.0), run("ppo / shield rnn", 1, 2.0), run("sac", 0, 3.0)],
+               "provenance": {env: {"commit": "old"}}}
+    path = tmp_path / "grid.json"
+    path.write_text(json.dumps(earlier))
+    new = {**settings, "metrics": [], "rows": [], "planners": [], "tasks": [{"env": env, **settings}],
+           "runs": [run("ppo / shield rnn", 1, 9.0), run("ppo / shield rnn", 2, 4.0)], "provenance": {env: {"commit": "new"}}}
+    merged = merge_kept(new, path, [env], keep_runs=True)
+    assert sorted((r["group"], r["seed"], r["eval_returns"][0]) for r in merged["runs"]) == [
+        ("ppo / shield rnn", 0, 1.0), ("ppo / shield rnn", 1, 9.0), ("ppo / shield rnn", 2, 4.0), ("sac", 0, 3.0)]
+    assert "2 earlier run(s)" in capsys.readouterr().out  # seed 0 and sac
+    assert [r["seed"] for r in merge_kept(new, path, [env])["runs"]] == [1, 2]  # without it: this evaluation only
+    other = {**new, "evaluation_seeds": [1, 3], "tasks": [{"env": env, "task_split": "eval", "evaluation_seeds": [1, 3]}]}
+    with pytest.raises(ValueError, match=r"--keep-runs: dualarm/Modular-v1's earlier runs .* seeds \[1, 2\].*\[1, 3\]"):
+        merge_kept(other, path, [env], keep_runs=True)

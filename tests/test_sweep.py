@@ -130,6 +130,25 @@ def test_a_method_s_own_seeds_replace_the_file_s(tmp_path):
     assert all("seeds" not in cfg for cfg in trials(load_spec(spec)))
 
 
+def test_skip_evaluated_leaves_out_the_trials_a_benchmark_file_records(tmp_path):
+    """--skip-evaluated: a trial is recorded when its env, group and seed have a run trained to its budget; a
+    run short of the budget, another seed or another group is trained."""
+    from train.sweep import evaluated, load_spec, trials
+
+    spec = tmp_path / "grid.yml"
+    spec.write_text(f"log_dir: {tmp_path / 'grid'}\nenvs: [dualarm/Modular-v1]\nseeds: [0, 1, 2]\n"
+                    "methods: [{algo: ppo, shield: rnn}, {algo: bc}]\nbudgets: {ppo: 1000}\n")
+    runs = [{"env": "dualarm/Modular-v1", "group": "ppo / shield rnn", "seed": 0, "timesteps": 1000.0},
+            {"env": "dualarm/Modular-v1", "group": "ppo / shield rnn", "seed": 1, "timesteps": 600.0},
+            {"env": "dualarm/Modular-v0", "group": "ppo / shield rnn", "seed": 2, "timesteps": 1000.0},
+            {"env": "dualarm/Modular-v1", "group": "bc / shield none", "seed": 2, "timesteps": 0.0}]
+    path = tmp_path / "rl_benchmark.json"
+    path.write_text(json.dumps({"runs": runs}))
+    assert evaluated(trials(load_spec(spec)), path) == [True, False, False, False, False, True]
+    with pytest.raises(ValueError, match="--skip-evaluated .*missing.json is not a file"):
+        evaluated(trials(load_spec(spec)), tmp_path / "missing.json")
+
+
 def test_the_compute_plan_takes_rate_fixed_and_evaluation_costs_from_the_probes(monkeypatch):
     """A run whose wall-clock is 12 s + steps / 800 + 3 s per evaluation: the plan recovers each part and
     totals a 1M-step run with 20 evaluations, two seeds side by side."""

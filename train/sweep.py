@@ -2,6 +2,7 @@
 
     python -m train sweep SWEEP.yml [--backend local|ray] [--workers N] [--address ADDR] [--import MODULE ...]
     python -m train sweep SWEEP.yml --plan [--plan-json PATH]      # time each group, print the grid's cost
+    python -m train sweep SWEEP.yml --skip-evaluated FILE          # not the trials FILE already holds
 
 The file (see ``train/sweeps/``)::
 
@@ -24,6 +25,10 @@ also writes it. Re-running the same command skips finished trials (their
 backend. ``local`` (default) is a process pool with one torch thread per trial; ``ray`` runs the same
 trials under Ray Tune on this machine or on the cluster at ``--address`` (``pip install -e
 ".[distributed]"``; multi-node clusters need the log_dir on storage every node sees).
+
+``--skip-evaluated FILE`` leaves out the trials whose run an rl_benchmark.json already records (same env,
+group and seed, trained to the budget): a grid trained and evaluated in parts (``python -m evaluate agents
+--json FILE --keep-runs``) on machines whose run folders do not last.
 
 ``--import MODULE`` (repeatable) and the file's ``imports`` go into every trial's config (key ``imports``):
 each trial, a fresh process under either backend, imports them before it resolves its env, and records
@@ -143,6 +148,27 @@ def state_of(cfg: dict) -> str:
     return "new"
 
 
+def evaluated(configs: list[dict], path) -> list[bool]:
+    """Per trial, whether the rl_benchmark.json at ``path`` records its run: the same env, group
+    (``run_data.group_of``) and seed, trained to at least the trial's budget."""
+    from evaluate.agents.rl_benchmark import read_data
+    from evaluate.agents.run_data import group_of
+    from train.resolved import resolve
+
+    if not Path(path).is_file():
+        raise ValueError(f"--skip-evaluated {path} is not a file")
+    steps = {}
+    for r in read_data(path).get("runs", []):
+        key = (r["env"], r["group"], r.get("seed"))
+        steps[key] = max(steps.get(key, 0), r.get("timesteps", 0))
+    done = []
+    for cfg in configs:
+        resolved = resolve(cfg)
+        key = (resolved.env, group_of(resolved), resolved.seed)
+        done.append(key in steps and (resolved.algo == "bc" or steps[key] >= resolved.timesteps))
+    return done
+
+
 def run_trial(cfg: dict, threads: int | None = None) -> dict:
     """One trial as ``train.run`` (resumed from its checkpoint if it has one, restarted if it has none);
     ``threads``: the batched env's compiled loop uses at most this many (trials side by side share the cores)."""
@@ -249,6 +275,8 @@ def main(argv) -> int:
     p.add_argument("--plan", action="store_true",
                    help="train nothing of the grid: time each group at short budgets and print the compute plan")
     p.add_argument("--plan-json", type=Path, metavar="PATH", help="with --plan: also write the plan there")
+    p.add_argument("--skip-evaluated", type=Path, metavar="FILE",
+                   help="leave out the trials whose run this rl_benchmark.json records (env, group, seed, budget)")
     args = p.parse_args(argv)
     if args.plan_json and not args.plan:
         p.error("--plan-json needs --plan")
@@ -265,6 +293,10 @@ def main(argv) -> int:
 
             plan(configs, args.plan_json)
             return 0
+        if args.skip_evaluated is not None:
+            recorded = evaluated(configs, args.skip_evaluated)
+            print(f"{sum(recorded)} of {len(configs)} trials recorded in {args.skip_evaluated}: skipped", flush=True)
+            configs = [cfg for cfg, done in zip(configs, recorded) if not done]
         states = [state_of(cfg) for cfg in configs]
         print(f"{len(configs)} trials: {states.count('done')} done, {states.count('partial')} to resume, "
               f"{states.count('new')} new ({args.backend}, {args.workers} at a time)", flush=True)

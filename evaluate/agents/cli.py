@@ -2,6 +2,7 @@
 
     python -m evaluate agents --runs runs/ [--out results/agents] [--episodes 10] [--seeds 1 2 3] [--json FILE]
                               [--envs dualarm/Modular-v0 ...]      (one robot at a time: --json keeps the others)
+    ... --json FILE --keep-runs  (a grid in parts: FILE's runs not under --runs stay, pooled into the rows)
     python -m evaluate agents --from-json docs/results/rl_benchmark.json --out DIR [--figures DIR]   (no rollouts)
     ... --readme README.md      (also: each env's summary table into the README's marked block)
     ... --import examples.dual_iiwa      (a robot module of your own; a run's recorded imports are imported too)
@@ -66,6 +67,10 @@ def main(argv=None):
                         "any of planners.planner_names(), those an --import module registers too; NAME+shield: "
                         "the planner behind the RNN shield, e.g. rnn+shield)")
     p.add_argument("--json", type=Path, help="also write rl_benchmark.json here (e.g. docs/results/rl_benchmark.json)")
+    p.add_argument("--keep-runs", action="store_true",
+                   help="with --json: keep that file's runs of the evaluated envs that --runs does not hold (keyed "
+                        "by env, group and seed; a run found again replaces its record), e.g. a grid trained and "
+                        "evaluated in parts whose earlier run folders are gone; every part on the same --seeds")
     p.add_argument("--from-json", type=Path,
                    help="no rollouts: the rows, tables and figures from this rl_benchmark.json's per-task records "
                         "(the file with its rows remade is written to --out, and to --json if given)")
@@ -103,6 +108,8 @@ def main(argv=None):
     groups = [planner_group(name) for name in planners]
     if args.reference is not None and args.from_json is None and args.reference not in groups:
         p.error(f"--reference {args.reference!r} is not among the planners' groups {groups}")
+    if args.keep_runs and (args.json is None or args.from_json is not None):
+        p.error("--keep-runs needs --json FILE (the file whose runs it keeps) and rollouts (not --from-json)")
     if args.readme is not None and not args.readme.is_file():
         p.error(f"--readme {args.readme} is not a file")
     if args.from_json is not None:
@@ -129,7 +136,7 @@ def main(argv=None):
         on[key] = yaml.safe_load(value)
     try:
         data = evaluate_all(args.runs, args.out, seeds, planners, args.json, args.envs, args.figures, args.fresh, on,
-                            args.reference or REFERENCE)
+                            args.reference or REFERENCE, args.keep_runs)
     except ValueError as error:
         p.error(str(error))
     return _report(args, data, p)

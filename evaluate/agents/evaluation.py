@@ -102,13 +102,14 @@ def summarise(episodes: list[dict]) -> list[dict]:
 
 def evaluate_all(runs_root: Path, out: Path, seeds, planners=None, json_path=None,
                  envs=None, figures=None, fresh: bool = False, on: dict | None = None,
-                 reference: str = REFERENCE) -> list[dict]:
+                 reference: str = REFERENCE, keep_runs: bool = False) -> list[dict]:
     """Roll out every run (of ``envs``, default all; a run's earlier rollouts on the same seeds are reused
     unless ``fresh``) and planner (default: ``default_planners()``; ``NAME+shield``: behind the RNN shield,
     ``rollouts.planner_spec``) on ``seeds``, in each env made with ``on``
     on top of its own arguments (``rollouts.env_key``: the transfer rows); write rl_benchmark.json (in
-    ``out`` and at ``json_path``, keeping that file's other envs), the tables and figures, the paired
-    differences against the ``reference`` planner group; return the file's content."""
+    ``out`` and at ``json_path``, keeping that file's other envs, and with ``keep_runs`` its runs of these
+    envs not evaluated now: ``merge_kept``), the tables and figures, the paired differences against the
+    ``reference`` planner group; return the file's content."""
     from planners.policy import ExpertPolicy
 
     planners = default_planners() if planners is None else planners
@@ -138,7 +139,7 @@ def evaluate_all(runs_root: Path, out: Path, seeds, planners=None, json_path=Non
     out.mkdir(parents=True, exist_ok=True)
     tasks = [{"env": key, "task": task_of(key), "reach_excess": reach_excess(key, seeds)} for key in keys]
     data = merge_kept(benchmark_data([], run_records(runs, episodes, on), seeds, planner_records(episodes), tasks,
-                                     reference), json_path, keys)
+                                     reference), json_path, keys, keep_runs)
     data = restat(data)  # every env's rows from the per-task records (the kept envs' too)
     write_tables(data["rows"], [e.as_dict() for e in episodes], out, data["comparisons"], data)
     write_data(data, [out / "rl_benchmark.json", json_path])

@@ -1,5 +1,6 @@
 """rl_benchmark.json: its layout (``benchmark_data``), strict-JSON writing and reading (NaN as null), and
-merging a new evaluation into an earlier file that holds other envs (``merge_kept``).
+merging a new evaluation into an earlier file that holds other envs, or other runs of the same envs
+(``merge_kept``).
 
 Each env's entry of ``tasks`` records what it was evaluated on (``task_split``, ``evaluation_seeds``) and
 the planner its paired differences are to (``reference``), so one file holds envs evaluated on other tasks (the v0 grid on training-split tasks beside the v1 groups on
@@ -77,13 +78,41 @@ def read_data(path) -> dict:
     return loose(json.loads(Path(path).read_text()))
 
 
-def merge_kept(data: dict, json_path, env_ids) -> dict:
+def run_key(record: dict) -> tuple:
+    """What makes a run record one run of a benchmark: its env, group and training seed."""
+    return record["env"], record["group"], record.get("seed")
+
+
+def kept_runs(earlier: dict, data: dict, env_ids) -> list[dict]:
+    """The run records of ``earlier`` in ``env_ids`` that ``data`` does not evaluate again (``run_key``): a
+    grid evaluated in parts, whose earlier parts' run folders are gone. Each env must have been evaluated
+    on the same tasks (split and seeds) in both, else the pooled rows would mix tasks: a ValueError says
+    which."""
+    new = {run_key(r) for r in data.get("runs", [])}
+    kept = [r for r in earlier.get("runs", []) if r["env"] in env_ids and run_key(r) not in new]
+    for env in sorted({r["env"] for r in kept}):
+        was, now = settings_of(earlier, env), settings_of(data, env)
+        if (was["task_split"], was["evaluation_seeds"]) != (now["task_split"], now["evaluation_seeds"]):
+            raise ValueError(f"--keep-runs: {env}'s earlier runs were evaluated on split {was['task_split']!r}, "
+                             f"seeds {was['evaluation_seeds']}; this evaluation on split {now['task_split']!r}, seeds "
+                             f"{now['evaluation_seeds']}: evaluate on the same seeds (--seeds) or leave --keep-runs out")
+    return kept
+
+
+def merge_kept(data: dict, json_path, env_ids, keep_runs: bool = False) -> dict:
     """``data`` with the other envs' rows, runs, planners and tasks of the rl_benchmark.json at ``json_path``
     (a benchmark evaluated one robot at a time), each kept env with the split and seeds it was evaluated on
-    (``settings_of``); the top-level settings stay only where every env shares them."""
+    (``settings_of``); the top-level settings stay only where every env shares them. With ``keep_runs``, also
+    the file's runs of ``env_ids`` that ``data`` does not hold (``kept_runs``; a run evaluated again replaces
+    its record)."""
     if json_path is None or not Path(json_path).is_file():
         return data
     earlier = read_data(json_path)
+    if keep_runs:
+        again = kept_runs(earlier, data, env_ids)
+        if again:
+            print(f"kept from {json_path}: {len(again)} earlier run(s) of {sorted({r['env'] for r in again})}", flush=True)
+            data = {**data, "runs": again + data.get("runs", [])}
     kept = {key: [r for r in earlier.get(key, []) if r["env"] not in env_ids] for key in PER_ENV}
     if not any(kept.values()):
         return data
