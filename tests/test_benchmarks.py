@@ -38,7 +38,7 @@ def speed(tmp_path_factory):
         "planner": bench("planner_speed.py", "--duration", 0.05, "--robots", "modular", json_path=path),
         "shield": bench("shield_speed.py", "--steps", 5, "--modes", "kinematic", "--envs", MODULAR, json_path=path),
         "vector": bench("vector_speed.py", "--num-envs", 3, "--seconds", 0.2, "--warmup", 5, "--envs", MODULAR,
-                        json_path=path)}
+                        "--modes", "dynamic", json_path=path)}  # a row per process: one mode, the one with clients
     return path, json.loads(path.read_text()), {key: done.stdout for key, done in printed.items()}
 
 
@@ -97,11 +97,12 @@ def test_vector_speed_rows_and_ratios(speed):
     assert vector["settings"]["num_envs"] == [1, 3] and vector["settings"]["seconds"] == 0.2
     assert vector["settings"]["warmup_steps"] == 5
     assert vector["settings"]["physics"] == ["pybullet", "mujoco"]
-    names = {f"{MODULAR} {m} {shield} {n}{suffix}" for m in ("kinematic", "dynamic") for shield in ("none", "rnn")
+    assert vector["settings"]["modes"] == ["dynamic"]
+    names = {f"{MODULAR} dynamic {shield} {n}{suffix}" for shield in ("none", "rnn")
              for n in ("single", "1", "3") for suffix in ("", " mujoco")}
     assert set(vector["rows"]) == names
     rows = vector["rows"]
-    for m in ("kinematic", "dynamic"):
+    for m in ("dynamic",):
         for shield in ("none", "rnn"):
             for physics, suffix in (("pybullet", ""), ("mujoco", " mujoco")):
                 single = rows[f"{MODULAR} {m} {shield} single{suffix}"]
@@ -117,7 +118,7 @@ def test_vector_speed_rows_and_ratios(speed):
                 if physics == "mujoco":  # no PyBullet client at all
                     assert batched["pybullet_clients"] == single["pybullet_clients"] == 0
                 else:
-                    assert batched["pybullet_clients"] == (3 if m == "dynamic" else batched["pybullet_clients"]) >= 1
+                    assert batched["pybullet_clients"] == 3  # dynamic mode: one client per sub-env
 
 
 def test_train_speed_times_every_path(tmp_path):
