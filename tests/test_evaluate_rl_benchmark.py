@@ -1,4 +1,4 @@
-"""evaluate/agents/rl_benchmark.py: evaluating one robot keeps the file's others, each with the tasks it was evaluated on."""
+"""evaluate/agents/rl_benchmark.py: evaluating one robot keeps the file's others, each with the tasks it was evaluated on; a grid evaluated in parts keeps its runs; evaluation env keys round-trip."""
 
 import json
 
@@ -75,3 +75,16 @@ def test_keep_runs_pools_a_grid_evaluated_in_parts(tmp_path, capsys):
     other = {**new, "evaluation_seeds": [1, 3], "tasks": [{"env": env, "task_split": "eval", "evaluation_seeds": [1, 3]}]}
     with pytest.raises(ValueError, match=r"--keep-runs: dualarm/Modular-v1's earlier runs .* seeds \[1, 2\].*\[1, 3\]"):
         merge_kept(other, path, [env], keep_runs=True)
+
+
+def test_an_evaluation_env_s_key_gives_back_its_arguments():
+    """env_of inverts env_key for values with commas, brackets, nulls and nested lists."""
+    import pytest
+
+    from evaluate.agents.rollouts import env_key, env_of
+
+    for on in ({"mode": "dynamic"}, {"payload_mass": [0.5, 1.0], "physics": "mujoco"}, {"control_delay": None},
+               {"effort_scale": [[0.5, 1.0], 2]}, {}):
+        assert env_of(env_key("dualarm/Baxter-v1", on)) == ("dualarm/Baxter-v1", on)
+    with pytest.raises(ValueError, match="not an evaluation env's key"):
+        env_of("dualarm/Baxter-v1[mode=dynamic")

@@ -224,7 +224,8 @@ def options_table() -> list[str]:
     return lines
 
 
-def _override(text: str):
+def key_value(text: str) -> tuple:
+    """One ``KEY=VALUE`` argument as (key, value), the value read as YAML (``3``, ``0.5``, ``null``, ``[1, 2]``)."""
     key, sep, value = text.partition("=")
     if not sep or not key:
         raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
@@ -254,7 +255,7 @@ def build_parser(**kwargs) -> argparse.ArgumentParser:
         elif hint is list:
             p.add_argument(*flags, dest=name, action="append", default=[], help=help_text, **extra)
         elif hint is dict:
-            p.add_argument(*flags, dest=name, type=_override, action="append", default=[], help=help_text, **extra)
+            p.add_argument(*flags, dest=name, type=key_value, action="append", default=[], help=help_text, **extra)
         else:
             kind = next(t for t in (int, float, str) if t in (hint, *typing.get_args(hint)))
             if choices is not None and meta["cli_choices"]:

@@ -38,8 +38,6 @@ import argparse
 import sys
 from pathlib import Path
 
-import yaml
-
 import dualarm_env  # registers the env ids
 from dualarm_env.plugins import import_robot_modules
 from evaluate.agents.evaluation import checked_envs, evaluate_all, render
@@ -51,6 +49,7 @@ from evaluate.agents.run_data import find_runs
 from evaluate.agents.tables import update_readme
 from planners import planner_names
 from planners.planner_registry import is_planner
+from train.config import key_value
 
 
 def main(argv=None):
@@ -90,7 +89,7 @@ def main(argv=None):
     p.add_argument("--reference", metavar="GROUP",
                    help=f"the planner row the paired differences and ratios are to (default: {REFERENCE!r}; "
                         "e.g. 'planner rnn / shield rnn' with --planners ... rnn+shield); one of the planners' groups")
-    p.add_argument("--on", nargs="+", metavar="KEY=VALUE", default=[],
+    p.add_argument("--on", nargs="+", type=key_value, metavar="KEY=VALUE", default=[],
                    help="make every evaluated env (agents' and planners') with these arguments on top of its own, "
                         "e.g. physics=pybullet (the transfer rows); its rows are keyed ENV_ID[KEY=VALUE,...]")
     p.add_argument("--export-median", type=Path, metavar="DIR",
@@ -128,12 +127,7 @@ def main(argv=None):
     except ValueError as error:
         p.error(str(error))
     seeds = args.seeds or [SEED_BASE + i for i in range(args.episodes)]
-    on = {}
-    for item in args.on:
-        key, sep, value = item.partition("=")
-        if not sep or not key:
-            p.error(f"--on: expected KEY=VALUE, got {item!r}")
-        on[key] = yaml.safe_load(value)
+    on = dict(args.on)
     try:
         data = evaluate_all(args.runs, args.out, seeds, planners, args.json, args.envs, args.figures, args.fresh, on,
                             args.reference or REFERENCE, args.keep_runs)

@@ -8,6 +8,8 @@ evaluation sets on top of it, ``"dualarm/ModularDynamic-v1[physics=pybullet]"`` 
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 
 from dualarm_env.safety import KINDS
@@ -36,7 +38,10 @@ def env_of(key: str) -> tuple[str, dict]:
     env_id, sep, rest = key.partition("[")
     if not sep:
         return key, {}
-    pairs = [item.partition("=") for item in rest.rstrip("]").split(",")]
+    if not rest.endswith("]"):
+        raise ValueError(f"{key!r} is not an evaluation env's key: ENV_ID or ENV_ID[KEY=VALUE,...]")
+    items = re.split(r",(?=[A-Za-z_][A-Za-z0-9_]*=)", rest[:-1])  # a comma inside a value ([1, 2]) stays in it
+    pairs = [item.partition("=") for item in items]
     return env_id, {k: yaml.safe_load(v) for k, _, v in pairs}
 
 
