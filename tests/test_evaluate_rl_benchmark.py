@@ -88,3 +88,17 @@ def test_an_evaluation_env_s_key_gives_back_its_arguments():
         assert env_of(env_key("dualarm/Baxter-v1", on)) == ("dualarm/Baxter-v1", on)
     with pytest.raises(ValueError, match="not an evaluation env's key"):
         env_of("dualarm/Baxter-v1[mode=dynamic")
+
+
+def test_a_planner_s_group_gives_back_its_planner_and_shield():
+    """planner_of_group inverts planner_group (Row.shielded reads a planner row's shield from it)."""
+    import pytest
+
+    from evaluate.agents.records import Row
+    from evaluate.agents.rollouts import planner_group, planner_of_group
+
+    for spec, want in (("rnn", ("rnn", "none")), ("qp+shield", ("qp", "rnn")), ("my_qp+shield", ("my_qp", "rnn"))):
+        assert planner_of_group(planner_group(spec)) == want
+        assert Row("dualarm/Baxter-v1", "planner", planner_group(spec), 1, 1, "tasks", []).shielded == (want[1] != "none")
+    with pytest.raises(ValueError, match="not a planner's group"):
+        planner_of_group("ppo / shield rnn")

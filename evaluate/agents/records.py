@@ -9,6 +9,7 @@ import math
 from dataclasses import asdict, dataclass, field
 
 from evaluate.agents.metrics import PER_TASK
+from evaluate.agents.rollouts import planner_of_group
 from train.methods import Method
 
 TRAINING_STATS = ("train_violations", "train_violations_per_1k_episodes", "train_violating_episodes",
@@ -139,7 +140,7 @@ class Row:
         """Whether the row's policy acts through a shield (its method's field; a planner's group says so:
         ``rollouts.planner_group``)."""
         if self.method is None:
-            return self.kind == "planner" and " / shield " in self.group
+            return self.kind == "planner" and planner_of_group(self.group)[1] != "none"
         return self.method.shielded
 
     @property

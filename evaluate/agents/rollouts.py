@@ -76,6 +76,14 @@ def planner_group(spec: str) -> str:
     return f"planner {name}" + ("" if shield == "none" else f" / shield {shield}")
 
 
+def planner_of_group(group: str) -> tuple[str, str]:
+    """(planner, shield) of a planner's group label (``planner_group``'s inverse); a ValueError for another."""
+    match = re.fullmatch(r"planner (\S+)(?: / shield (\S+))?", group)
+    if match is None:
+        raise ValueError(f"{group!r} is not a planner's group: 'planner NAME' or 'planner NAME / shield SHIELD'")
+    return match[1], match[2] or "none"
+
+
 def default_planners() -> tuple[str, ...]:
     """The planners rolled out beside the agents unless told otherwise: every registered planner (rnn, qp,
     jmpi and any registered since), read from the registry at each call, not frozen at import."""
