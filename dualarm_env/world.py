@@ -435,7 +435,7 @@ def _near_faces(x0, x1, x2, i, pieces):
     f0, f1, f2 = -1, -1, -1
     v0, v1, v2 = -np.inf, -np.inf, -np.inf
     for f in range(9, 9 + 4 * int(pieces[i, 8]), 4):
-        value = pieces[i, f] * x0 + pieces[i, f + 1] * x1 + pieces[i, f + 2] * x2 - pieces[i, f + 3]
+        value = _face_value(x0, x1, x2, i, f, pieces)
         if value > v0:  # strictly: the first of equal values stays the highest, as in _piece_distance
             f2, v2, f1, v1, f0, v0 = f1, v1, f0, v0, f, value
         elif value > v1:
