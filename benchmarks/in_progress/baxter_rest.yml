@@ -1,0 +1,117 @@
+log_dir: runs/tuning/baxter
+envs:
+- dualarm/Baxter-v1
+seeds:
+- 0
+- 1
+budget:
+  ppo: 150000
+  sac: 45000
+reports: 4
+startup_trials: 4
+overrides:
+  eval_freq: 0
+  eval_episodes: 10
+  checkpoint_freq: 37500
+methods:
+- name: bc_ppo_shielded
+  config:
+    algo: ppo
+    shield: rnn
+    pretrain: bc
+  space:
+    learning_rate:
+      log:
+      - 5.0e-05
+      - 0.001
+    net_arch:
+      choice:
+      - - 64
+        - 64
+      - - 128
+        - 128
+      - - 256
+        - 256
+    max_tracking_error:
+      choice:
+      - null
+      - 0.3
+      - 0.6
+    bc_steps:
+      choice:
+      - 20000
+      - 50000
+    bc_epochs:
+      int:
+      - 10
+      - 40
+- name: bc
+  config:
+    algo: bc
+  space:
+    net_arch:
+      choice:
+      - - 64
+        - 64
+      - - 128
+        - 128
+      - - 256
+        - 256
+    bc_steps:
+      choice:
+      - 20000
+      - 50000
+      - 100000
+    bc_epochs:
+      int:
+      - 10
+      - 60
+- name: sac
+  config:
+    algo: sac
+    shield: none
+  space: &id005
+    learning_rate: &id001
+      log:
+      - 5.0e-05
+      - 0.001
+    net_arch: &id002
+      choice:
+      - - 64
+        - 64
+      - - 128
+        - 128
+      - - 256
+        - 256
+    max_tracking_error: &id003
+      choice:
+      - null
+      - 0.3
+      - 0.6
+    gradient_steps: &id004
+      choice:
+      - 1
+      - 2
+      - 4
+- name: sac_lagrangian
+  config:
+    algo: sac
+    constraint: lagrangian
+  space:
+    learning_rate: *id001
+    net_arch: *id002
+    max_tracking_error: *id003
+    gradient_steps: *id004
+    cost_limit:
+      log:
+      - 0.1
+      - 5.0
+    lambda_lr:
+      log:
+      - 0.005
+      - 0.2
+- name: sac_shielded
+  config:
+    algo: sac
+    shield: rnn
+  space: *id005
