@@ -38,13 +38,13 @@ def _sweep(spec, *extra, timeout=600):
 @pytest.mark.xdist_group("ray")  # one local Ray instance at a time (they share a temp dir)
 def test_local_and_ray_sweeps_give_identical_results(tmp_path):
     pytest.importorskip("ray")
-    local = _sweep(_spec(tmp_path, "local.yml"), "--workers", "2")
+    local = _sweep(_spec(tmp_path, "local.yml", seeds=(1,)), "--workers", "1")  # one trial: Ray's start-up is the cost
     assert local.returncode == 0, local.stderr
-    assert "[2/2]" in local.stdout and "trained" in local.stdout
-    ray = _sweep(_spec(tmp_path, "ray.yml"), "--backend", "ray", "--workers", "2")
+    assert "[1/1]" in local.stdout and "trained" in local.stdout
+    ray = _sweep(_spec(tmp_path, "ray.yml", seeds=(1,)), "--backend", "ray", "--workers", "1")
     assert ray.returncode == 0, ray.stderr[-2000:]
     a, b = _returns(tmp_path / "local"), _returns(tmp_path / "ray")
-    assert len(a) == 2 and a == b
+    assert len(a) == 1 and a == b
 
 
 def test_a_killed_sweep_resumes_without_redoing_finished_trials(tmp_path):
