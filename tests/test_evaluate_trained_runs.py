@@ -4,6 +4,7 @@ import csv
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -67,6 +68,9 @@ def test_evaluate_agents_table(runs, capsys):
     (older / "config.yml").write_text(yaml.safe_dump(stored, sort_keys=False))
     assert f"`{ppo['command']}`" in (out / "agents.md").read_text()
     assert {r["group"] for r in data["runs"]} == {g for g, r in groups.items() if r["kind"] == "agent"}
+    for record in data["runs"]:  # the commit each run was trained at, from its results.json
+        stamp = json.loads((Path(record["run"]) / "results.json").read_text())["provenance"]
+        assert record["trained_at"] == {k: stamp[k] for k in ("commit", "uncommitted_changes", "date")}
     for record in data["runs"] + data["planners"]:  # per task, in seed order, for the per-task figures
         assert len(record["eval_returns"]) == len(record["eval_success"]) == len(record["eval_final_errors"]) == 2
         assert len(record["eval_final_clearances"]) == len(record["eval_final_joint_margins"]) == 2

@@ -69,9 +69,17 @@ def planner_records(episodes: list[Episode]) -> list[dict]:
             for env_id, group, run in keys]
 
 
+def trained_at(folder) -> dict:
+    """The commit (and its uncommitted changes) and date a run was trained at, from its results.json's
+    provenance (empty for a run trained before runs recorded it)."""
+    stamp = folder.results().get("provenance") or {}
+    return {k: stamp[k] for k in ("commit", "uncommitted_changes", "date") if k in stamp}
+
+
 def run_records(runs: list[TrainedRun], episodes: list[Episode], on: dict | None = None) -> list[dict]:
     """What the rows and figures need of each trained run (and rl_benchmark.json keeps): its method (its
-    label and fields), seed, the command that trains it (SEED for the seed), its curves, its training
+    label and fields), seed, the command that trains it (SEED for the seed) and the commit it was trained at
+    (``trained_at``), its curves, its training
     violations, its mean evaluation return and its per-task results; its env is the one it was evaluated in
     (``rollouts.env_key`` with ``on``)."""
     records = []
@@ -82,6 +90,7 @@ def run_records(runs: list[TrainedRun], episodes: list[Episode], on: dict | None
         method = run.method
         records.append({"env": env_key(run.config.env, on), "group": method.label, "method": method_fields(method),
                         "run": str(run.path), "seed": run.config.seed, "command": reproduction([run.folder])["command"],
+                        "trained_at": trained_at(run.folder),
                         **training_stats(run.folder),
                         "eval_return": float(np.mean(evals)) if evals else float("nan"),
                         **per_task(episodes, str(run.path)),
