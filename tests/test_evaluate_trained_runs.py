@@ -166,6 +166,35 @@ def test_each_group_s_median_run_exports_small_and_rolls_out_as_the_original(run
     assert {(r["group"], r["seed"]): r["eval_returns"] for r in rerun["runs"]} == returns
 
 
+def test_a_median_run_whose_folder_is_gone_is_trained_again_and_checked(runs, tmp_path, capsys):
+    """--export-median DIR --retrain-missing LOG_DIR: a median run without its folder is trained again from its
+    record's command and exported when it gives the record's returns on every task; a record it does not
+    reproduce is an error naming the difference."""
+    import shutil
+
+    from evaluate.__main__ import main
+
+    first = tmp_path / "first"
+    assert main(["agents", "--runs", str(runs), "--out", str(first), "--episodes", "2", "--planners"]) == 0
+    data = json.loads((first / "rl_benchmark.json").read_text())
+    data["runs"] = [r for r in data["runs"] if r["group"] == "ppo / shield rnn"]  # one run: one retraining
+    data["rows"] = []
+    path = tmp_path / "one.json"
+    path.write_text(json.dumps(data))
+    shutil.rmtree(run_dir(runs, "ppo", "rnn"))  # its folder is gone
+    exported = tmp_path / "policies"
+    assert main(["agents", "--from-json", str(path), "--out", str(tmp_path / "out"), "--export-median", str(exported),
+                 "--retrain-missing", str(tmp_path / "again")]) == 0
+    assert (exported / "ppo" / "Modular-v0_rnn_s0" / "model.zip").is_file()
+    assert (tmp_path / "again" / "ppo" / "Modular-v0_rnn_s0" / "model.zip").is_file()
+    data["runs"][0]["eval_returns"][1] += 0.5  # a record the retrained run does not reproduce
+    path.write_text(json.dumps(data))
+    with pytest.raises(SystemExit):
+        main(["agents", "--from-json", str(path), "--out", str(tmp_path / "out"), "--export-median", str(exported),
+              "--retrain-missing", str(tmp_path / "third")])
+    assert "is not the recorded run: its returns differ by up to 0.5" in capsys.readouterr().err
+
+
 def test_median_run_is_the_lower_middle_one():
     from evaluate.agents.export import median_runs
 

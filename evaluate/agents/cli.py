@@ -7,6 +7,7 @@
     ... --readme README.md      (also: each env's summary table into the README's marked block)
     ... --import examples.dual_iiwa      (a robot module of your own; a run's recorded imports are imported too)
     ... --export-median DIR     (also: each group's median run, actor weights only, as run folders under DIR)
+    ... --export-median DIR --retrain-missing LOG_DIR   (a median run whose folder is gone: trained again, checked)
     ... --on physics=pybullet   (every env made with these arguments on top: agents trained on one engine run
                                  on the other, their rows under "ENV_ID[physics=pybullet]")
 
@@ -95,6 +96,9 @@ def main(argv=None):
     p.add_argument("--export-median", type=Path, metavar="DIR",
                    help="also write each group's median run as a small run folder under DIR (actor weights only; "
                         "evaluate/agents/export.py), which --runs DIR rolls out as the original")
+    p.add_argument("--retrain-missing", type=Path, metavar="LOG_DIR",
+                   help="with --export-median: a median run whose folder is gone is trained again from its record's "
+                        "command into LOG_DIR, and exported only if it scores the record's returns on every task")
     args = p.parse_args(sys.argv[1:] if argv is None else argv)
     try:
         import_robot_modules(args.imports)
@@ -109,6 +113,8 @@ def main(argv=None):
         p.error(f"--reference {args.reference!r} is not among the planners' groups {groups}")
     if args.keep_runs and (args.json is None or args.from_json is not None):
         p.error("--keep-runs needs --json FILE (the file whose runs it keeps) and rollouts (not --from-json)")
+    if args.retrain_missing is not None and args.export_median is None:
+        p.error("--retrain-missing needs --export-median DIR")
     if args.readme is not None and not args.readme.is_file():
         p.error(f"--readme {args.readme} is not a file")
     if args.from_json is not None:
@@ -145,7 +151,7 @@ def _report(args, data, parser) -> int:
         from evaluate.agents.export import export_median_runs
 
         try:
-            written = export_median_runs(data, args.export_median)
+            written = export_median_runs(data, args.export_median, args.retrain_missing)
         except ValueError as error:
             parser.error(f"--export-median: {error}")
         size = sum(f.stat().st_size for folder in written for f in folder.iterdir()) / 2**20

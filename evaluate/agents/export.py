@@ -7,13 +7,22 @@ and VecNormalize statistics as they are, and a model.zip that keeps the weights 
 computed from (the actor: PPO's policy network and action head, SAC's actor) and nothing else. The
 critics, value heads and cost networks are zeroed and the optimizers' moments dropped, then the zip is
 deflated, so what is left of them compresses to almost nothing.
+
+A median run whose folder is gone (a grid trained in parts on machines whose run folders did not last) is
+trained again from its record's command with ``retrain_dir`` (``--retrain-missing LOG_DIR``), and kept only
+if it scores what its record holds on every evaluation task: the same run, made again for its weights.
 """
 
 from __future__ import annotations
 
+import shlex
 import shutil
+import subprocess
+import sys
 import zipfile
 from pathlib import Path
+
+import numpy as np
 
 #: the policy's parameters the deterministic action reads (prefixes of its state_dict's names)
 ACTOR = ("actor.", "mlp_extractor.policy_net.", "action_net.", "log_std", "features_extractor.",
@@ -69,16 +78,61 @@ def _attribute(model, dotted: str):
     return model
 
 
-def export_median_runs(data: dict, out: Path) -> list[Path]:
-    """Each group's median run (``median_runs``) as a small run folder under ``out``; the folders written."""
+def retrain_command(command: str, seed: int, log_dir: Path) -> list[str]:
+    """A run record's ``python -m train`` command (SEED for its seed) as this interpreter's argv, training
+    ``seed`` into ``log_dir``."""
+    words = shlex.split(command)
+    if words[:3] != ["python", "-m", "train"]:
+        raise ValueError(f"not a python -m train command: {command!r}")
+    words = [str(seed) if w == "SEED" else w for w in words[3:]]
+    if "--log-dir" in words:
+        words[words.index("--log-dir") + 1] = str(log_dir)
+    else:
+        words += ["--log-dir", str(log_dir)]
+    return [sys.executable, "-m", "train", *words]
+
+
+def retrained(record: dict, log_dir: Path, seeds) -> Path:
+    """The run of ``record`` trained again from its command into ``log_dir``; a ValueError unless it gives the
+    record's returns on the evaluation ``seeds`` (to 1e-9 on every task)."""
+    from evaluate.agents.rollouts import env_of
+    from evaluate.agents.run_data import evaluate_run, find_runs
+
+    env_id, on = env_of(record["env"])
+    argv = retrain_command(record["command"], int(record["seed"]), Path(log_dir))
+    print(f"training {record['env']} / {record['group']} seed {record['seed']} again: {shlex.join(argv[1:])}", flush=True)
+    done = subprocess.run(argv, capture_output=True, text=True, check=False)
+    if done.returncode != 0:
+        raise ValueError(f"training {record['group']} seed {record['seed']} again failed: {done.stderr[-2000:]}")
+    runs = [r for r in find_runs(log_dir) if (r.config.env, r.method.label, r.config.seed)
+            == (env_id, record["group"], record["seed"])]
+    if len(runs) != 1:
+        raise ValueError(f"{log_dir} holds {len(runs)} runs of {env_id} / {record['group']} seed {record['seed']}")
+    got = np.array([e["return"] for e in evaluate_run(runs[0], seeds, fresh=True, on=on)])
+    want = np.array(record["eval_returns"], dtype=float)
+    if got.shape != want.shape or not np.allclose(got, want, rtol=0.0, atol=1e-9):
+        worst = float(np.max(np.abs(got - want))) if got.shape == want.shape else float("nan")
+        raise ValueError(f"{record['group']} seed {record['seed']} trained again is not the recorded run: its returns "
+                         f"differ by up to {worst:.3g} on the evaluation tasks (trained at "
+                         f"{record.get('trained_at', {}).get('commit', 'an unrecorded commit')}: train at that commit)")
+    return runs[0].path
+
+
+def export_median_runs(data: dict, out: Path, retrain_dir: Path | None = None) -> list[Path]:
+    """Each group's median run (``median_runs``) as a small run folder under ``out``; the folders written. A
+    median run without its model.zip here is trained again into ``retrain_dir`` (``retrained``), if given."""
+    from evaluate.agents.rl_benchmark import settings_of
     from train.run_folder import RunFolder
 
     written = []
     for record in median_runs(data):
         folder = RunFolder(Path(record["run"]))
+        if not folder.model.is_file() and retrain_dir is not None:
+            seeds = settings_of(data, record["env"])["evaluation_seeds"]
+            folder = RunFolder(retrained(record, Path(retrain_dir), seeds))
         if not folder.model.is_file():
             raise ValueError(f"run {record['run']} of {record['env']} / {record['group']} has no model.zip here: "
-                             "export from the machine that holds the runs")
+                             "export from the machine that holds the runs, or train it again (--retrain-missing)")
         method = record["method"]
         target = Path(out) / method["algo"] / folder.path.name
         if target.exists():
