@@ -1,5 +1,20 @@
 # Chosen by python -m train tune (train/tuning/): per env id, the best trial's config of each method.
 dualarm/Baxter-v1:
+  bc_ppo_shielded:
+    algo: ppo
+    bc_epochs: 21
+    bc_steps: 50000
+    hyperparams:
+      learning_rate: 0.000258817021493792
+      policy_kwargs:
+        log_std_init: -1.0
+        net_arch:
+        - 64
+        - 64
+    max_tracking_error: 0.3
+    pretrain: bc
+    shield: rnn
+    tuned_score: 219.72
   ppo:
     algo: ppo
     hyperparams:
