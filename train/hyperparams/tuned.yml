@@ -1,5 +1,16 @@
 # Chosen by python -m train tune (train/tuning/): per env id, the best trial's config of each method.
 dualarm/Baxter-v1:
+  bc:
+    algo: bc
+    bc_epochs: 15
+    bc_steps: 20000
+    hyperparams:
+      policy_kwargs:
+        log_std_init: -1.0
+        net_arch:
+        - 128
+        - 128
+    tuned_score: 50.09
   bc_ppo_shielded:
     algo: ppo
     bc_epochs: 21
