@@ -1,3 +1,4 @@
+# train/tuning/baxter.yml with only the studies not yet reported in docs/results/tuning/.
 log_dir: runs/tuning/baxter
 envs:
 - dualarm/Baxter-v1
@@ -14,58 +15,6 @@ overrides:
   eval_episodes: 10
   checkpoint_freq: 37500
 methods:
-- name: bc_ppo_shielded
-  config:
-    algo: ppo
-    shield: rnn
-    pretrain: bc
-  space:
-    learning_rate:
-      log:
-      - 5.0e-05
-      - 0.001
-    net_arch:
-      choice:
-      - - 64
-        - 64
-      - - 128
-        - 128
-      - - 256
-        - 256
-    max_tracking_error:
-      choice:
-      - null
-      - 0.3
-      - 0.6
-    bc_steps:
-      choice:
-      - 20000
-      - 50000
-    bc_epochs:
-      int:
-      - 10
-      - 40
-- name: bc
-  config:
-    algo: bc
-  space:
-    net_arch:
-      choice:
-      - - 64
-        - 64
-      - - 128
-        - 128
-      - - 256
-        - 256
-    bc_steps:
-      choice:
-      - 20000
-      - 50000
-      - 100000
-    bc_epochs:
-      int:
-      - 10
-      - 60
 - name: sac
   config:
     algo: sac
