@@ -128,6 +128,10 @@ def test_the_benchmark_figures_are_laid_out_for_any_number_of_groups(n, tmp_path
         if not name.startswith("learning_curves"):  # that one's returns are training-time evaluations
             title = fig.get_suptitle() + fig.axes[0].get_title()
             assert "task random_within_reach, split eval, 6 tasks" in title.replace("\n", " "), name
+        if name.startswith("aggregates"):  # the planners (one run each, drawn grey) are not agent groups
+            assert "(3 per agent group)" in fig.get_suptitle().replace("\n", " ")
+            grey = [b for b in fig.axes[0].patches if b.get_facecolor()[:3] == pytest.approx((0.4, 0.4, 0.4))]
+            assert len(grey) == len(PLANNERS)
 
 
 def test_the_figures_refuse_what_they_cannot_draw(tmp_path):

@@ -170,8 +170,9 @@ def aggregates(data: dict, out: Path):
         runs = {g: m.mean(axis=1, keepdims=True) for g, m in scores.items()}
         point, interval = seeded_intervals(runs, aggregate, task_bootstrap=False)
         order = sorted(runs, key=lambda g: point[g][1])
-        colours = {**group_colours(order), **{g: "0.4" for g in order if g.startswith("planner")}}
-        counts = sorted({len(m) for g, m in scores.items() if not g.startswith("planner")})
+        planners = {r["group"] for r in data["rows"] if r["env"] == env_id and r["kind"] == "planner"}
+        colours = {**group_colours(order), **{g: "0.4" for g in order if g in planners}}
+        counts = sorted({len(m) for g, m in scores.items() if g not in planners})
         fig, axes = plt.subplots(1, len(AGGREGATES), figsize=(13, 1.9 + 0.28 * len(order)), sharey=True,
                                  layout="constrained")
         for i, (ax, name) in enumerate(zip(axes, AGGREGATES)):
