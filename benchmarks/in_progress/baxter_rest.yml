@@ -15,11 +15,11 @@ overrides:
   eval_episodes: 10
   checkpoint_freq: 37500
 methods:
-- name: sac
+- name: sac_lagrangian
   config:
     algo: sac
-    shield: none
-  space: &id005
+    constraint: lagrangian
+  space:
     learning_rate: &id001
       log:
       - 5.0e-05
@@ -42,15 +42,6 @@ methods:
       - 1
       - 2
       - 4
-- name: sac_lagrangian
-  config:
-    algo: sac
-    constraint: lagrangian
-  space:
-    learning_rate: *id001
-    net_arch: *id002
-    max_tracking_error: *id003
-    gradient_steps: *id004
     cost_limit:
       log:
       - 0.1
@@ -63,4 +54,8 @@ methods:
   config:
     algo: sac
     shield: rnn
-  space: *id005
+  space:
+    learning_rate: *id001
+    net_arch: *id002
+    max_tracking_error: *id003
+    gradient_steps: *id004
