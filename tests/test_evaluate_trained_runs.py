@@ -174,14 +174,12 @@ def test_a_median_run_whose_folder_is_gone_is_trained_again_and_checked(runs, tm
 
     from evaluate.__main__ import main
 
-    first = tmp_path / "first"
-    assert main(["agents", "--runs", str(runs), "--out", str(first), "--episodes", "2", "--planners"]) == 0
-    data = json.loads((first / "rl_benchmark.json").read_text())
-    data["runs"] = [r for r in data["runs"] if r["group"] == "ppo / shield rnn"]  # one run: one retraining
-    data["rows"] = []
-    path = tmp_path / "one.json"
-    path.write_text(json.dumps(data))
-    shutil.rmtree(run_dir(runs, "ppo", "rnn"))  # its folder is gone
+    first, own = tmp_path / "first", run_dir(tmp_path / "runs", "ppo", "rnn")  # one run (a copy): one retraining
+    shutil.copytree(run_dir(runs, "ppo", "rnn"), own)
+    assert main(["agents", "--runs", str(tmp_path / "runs"), "--out", str(first), "--episodes", "2", "--planners"]) == 0
+    path = first / "rl_benchmark.json"
+    data = json.loads(path.read_text())
+    shutil.rmtree(own)  # its folder is gone
     exported = tmp_path / "policies"
     assert main(["agents", "--from-json", str(path), "--out", str(tmp_path / "out"), "--export-median", str(exported),
                  "--retrain-missing", str(tmp_path / "again")]) == 0
