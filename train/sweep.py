@@ -151,7 +151,7 @@ def state_of(cfg: dict) -> str:
 def evaluated(configs: list[dict], path) -> list[bool]:
     """Per trial, whether the rl_benchmark.json at ``path`` records its run: the same env, group
     (``run_data.group_of``) and seed, trained to at least the trial's budget."""
-    from evaluate.agents.rl_benchmark import read_data
+    from evaluate.agents.rl_benchmark import read_data, run_key
     from evaluate.agents.run_data import group_of
     from train.resolved import resolve
 
@@ -159,8 +159,7 @@ def evaluated(configs: list[dict], path) -> list[bool]:
         raise ValueError(f"--skip-evaluated {path} is not a file")
     steps = {}
     for r in read_data(path).get("runs", []):
-        key = (r["env"], r["group"], r.get("seed"))
-        steps[key] = max(steps.get(key, 0), r.get("timesteps", 0))
+        steps[run_key(r)] = max(steps.get(run_key(r), 0), r.get("timesteps", 0))
     done = []
     for cfg in configs:
         resolved = resolve(cfg)
