@@ -61,7 +61,8 @@ PER_TASK = {"eval_returns": "return", "eval_success": "success", "eval_final_err
             "eval_tracking_errors_arm1": "tracking_error_arm1", "eval_tracking_errors_arm2": "tracking_error_arm2",
             "eval_collisions": "collisions", "eval_joint_limit_violations": "joint_limit_violations",
             "eval_shield_interventions": "shield_interventions", "eval_lengths": "length", "eval_costs": "cost",
-            "eval_shield_relative_corrections": "shield_relative_correction"}
+            "eval_shield_relative_corrections": "shield_relative_correction",
+            "eval_stalled": "stalled", "eval_stall_times": "stall_time"}  # the crossing track's stall (rollouts)
 
 
 RECORD_OF = {metric: key for key, metric in PER_TASK.items()}  # every METRICS entry -> its per-task list
