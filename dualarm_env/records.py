@@ -12,12 +12,21 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 
 
-def _git(*args) -> str | None:
+def _run_git(*args) -> str | None:
     try:
         out = subprocess.run(["git", *args], check=False, cwd=REPO, capture_output=True, text=True, timeout=10)
     except (OSError, subprocess.SubprocessError):
         return None
     return out.stdout if out.returncode == 0 else None
+
+
+def _git(*args) -> str | None:
+    """git's output in this library's own checkout, None elsewhere: an installed wheel (in site-packages,
+    perhaps inside another repository's venv) has no commit of its own."""
+    top = _run_git("rev-parse", "--show-toplevel")
+    if top is None or Path(top.strip()).resolve() != REPO:
+        return None
+    return _run_git(*args)
 
 
 def cpu_model() -> str:
@@ -39,7 +48,7 @@ def load_average() -> float | None:
         return None
 
 
-PACKAGES = ("numpy", "numba", "pybullet", "mujoco", "gymnasium", "stable-baselines3", "torch", "qpsolvers", "daqp",
+PACKAGES = ("dualarm", "numpy", "numba", "pybullet", "mujoco", "gymnasium", "stable-baselines3", "torch", "qpsolvers", "daqp",
             "optuna", "rliable")
 
 

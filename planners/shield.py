@@ -12,7 +12,7 @@ Dynamic mode (PyBullet's velocity motors drive the joints) needs one more assump
 the motors, with the URDF's efforts and gravity compensated, follow a command that changes by at most
 a_j dt per physics step (``DynamicSettings.motor_acceleration``, planners/parameters.py: per robot in
 ``parameters_of(robot).dynamic``, or ``Shield(dynamic=...)``) to within a small tracking error (measured
-in tests/test_motor_model.py: <= 0.055 rad/s, p99 <= 0.04). The shield then
+in tests/test_motor_model.py: below 0.08 rad/s). The shield then
 - keeps every command within a_j dt of the previous one (``MotorLimit``), so the motors can follow it;
 - lowers the gains so that riding a bound never asks for more than that: alpha_j <= a_j / qdot_max_j, and
   K <= min_j a_j / qdot_max_j (riding d - D = h with J qdot = -K h asks the approach speed

@@ -200,3 +200,30 @@ def test_a_benchmark_writes_its_key_of_speed_json_and_the_readme_tables(tmp_path
     bad = subprocess.run([sys.executable, "benchmarks/shield_speed.py", "--readme", str(readme)], cwd=ROOT,
                          capture_output=True, text=True, timeout=300, check=False)
     assert bad.returncode == 2 and "add --json" in bad.stderr
+
+
+def _crossing_rows(text: str) -> dict[str, list[str]]:
+    """docs/tracks.md's crossing table: planner label -> its cells."""
+    start = text.index("| planner | return [95% CI over tasks] | stalled")
+    lines = text[start:].split("\n\n")[0].split("\n")[2:]
+    return {cells[0]: cells[1:] for cells in ([c.strip() for c in line.strip("|").split("|")] for line in lines)}
+
+
+def test_the_crossing_table_is_what_crossing_planners_json_holds():
+    """Each planner's return interval, stalled count, median time to the stall and violation count in
+    docs/tracks.md are the committed per-task lists' (every number of the table checked)."""
+    data = json.loads((RESULTS / "tracks" / "crossing_planners.json").read_text())
+    rows = _crossing_rows((ROOT / "docs" / "tracks.md").read_text())
+    labels = {"RNN": "planner rnn", "QP (daqp)": "planner qp", "JMPI": "planner jmpi"}
+    assert set(rows) == set(labels)
+    for label, group in labels.items():
+        row = next(r for r in data["rows"] if r["group"] == group)
+        per_task = next(p for p in data["planners"] if p["group"] == group)
+        stalled, times = np.array(per_task["eval_stalled"]), np.array(per_task["eval_stall_times"])
+        ended = np.array(per_task["eval_collisions"]) + np.array(per_task["eval_joint_limit_violations"])
+        n = len(stalled)
+        ret, count, median, violations = rows[label]
+        assert ret == f"{row['return']:.1f} [{row['return_lo']:.1f}, {row['return_hi']:.1f}]"
+        assert count == f"{int(stalled.sum())} of {n}"
+        assert median == (f"{np.median(times[stalled > 0]):.1f} s" if stalled.any() else "-")
+        assert violations.split(" ")[0] == str(int(ended.sum()))

@@ -126,7 +126,7 @@ class LastCheckpoint(CheckpointCallback):
     one per save would fill the disk). ``save_now()`` forces a save.
 
     Each save writes ``*_last.partial.*`` files and only then renames them over the checkpoint, the model
-    last: a run killed mid-save (a sweep's session ends at any moment) keeps its previous, whole checkpoint
+    last: a run killed mid-save (a sweep's job can end at any moment) keeps its previous, whole checkpoint
     instead of a truncated zip that no resume can load. With the model goes ``{prefix}_progress_last.json``:
     its timesteps, the run's wall-clock so far (``wall_offset``, the time of earlier chunks and BC, plus
     this chunk's), the line count of every file in ``monitor_dir`` and ``record`` (the run's BC record),

@@ -1,11 +1,8 @@
 # The benchmark on dualarm/Modular-v0 (random tasks): every method against the planners, 3 seeds.
 #   python -m train sweep train/sweeps/modular.yml            (resumable: run the same command again)
-# Shielded PPO with early termination (max_tracking_error): on Baxter, PPO behind the shield sat at
-# returns 5-20 for 200k+ steps on 2 of 3 seeds (no violation ends an episode there, and far off target the
-# reward is flat); a trial with episodes ending 0.3 m off target reached 211 by 140k steps (seed 2).
-# Budgets: PPO 500k (flat from ~200k on the modular robot), SAC 200k (at 100k its curves still rose).
-# Residual PPO: planner + 0.1 x policy (at x1 the policy's imperfect zero cost ~20 return against the planner;
-# the modular sweep keeps the x1 runs as a group of their own).
+# Shielded PPO with early termination (max_tracking_error: training episodes end 0.3 m off target) beside
+# shielded PPO without it. Budgets: PPO 500k, SAC 200k. Residual PPO: planner + 0.1 x policy, and at x1 as a
+# group of its own.
 log_dir: runs/benchmark
 envs: [dualarm/Modular-v0]
 seeds: [0, 1, 2]

@@ -4,11 +4,11 @@
 # 5 of the SAC family.
 #   python -m train sweep train/sweeps/modular_v1.yml --workers 2    (resumable: run the same command again)
 #   python -m train sweep train/sweeps/modular_v1.yml --plan         (the compute plan below)
-# Compute plan (--plan, docs/results/plans/modular_v1.json: each group alone on this 2-core machine, two runs
+# Compute plan (--plan, docs/results/plans/modular_v1.json: each group alone on a 2-core machine, two runs
 # side by side at 1.98x PPO, 2.14x SAC the speed of one): steps/s PPO 3,825, PPO-Lagrangian 3,283, cost shaping
 # 1,715, shielded 2,691, residual 1,006, BC then shielded 1,767; SAC 271, SAC-Lagrangian 243, shielded SAC 361
 # (the tuned update-to-data ratio: 1 gradient step per 8 samples); BC 2 min a run. 85 runs: 7.1 h of the two
-# cores (PPO family 4.8 h, SAC 2.1 h, BC 0.2 h), within the ~30 h budget with Baxter-v1's grid.
+# cores (PPO family 4.8 h, SAC 2.1 h, BC 0.2 h).
 log_dir: runs/benchmark_v1
 envs: [dualarm/Modular-v1]
 seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]

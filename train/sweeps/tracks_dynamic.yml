@@ -4,7 +4,6 @@
 #   python -m train sweep train/sweeps/tracks_dynamic.yml --workers 2      (resumable: run the same command again)
 # Compute plan (docs/results/tracks/compute_plan.json, two runs side by side on 2 cores): shielded PPO 0.3 h,
 # residual PPO 0.7 h, PPO-Lagrangian 0.3 h, shielded SAC 1.3 h for the 5 seeds (2.6 h in all).
-# dualarm/BaxterDynamic-v1 joins once Baxter-v1's tuning is chosen.
 log_dir: runs/tracks
 envs: [dualarm/ModularDynamic-v1]
 seeds: [0, 1, 2, 3, 4]

@@ -6,15 +6,8 @@
 # Every study searches the learning rate and the network size and the method's own knobs; every method may
 # end its training episodes early (max_tracking_error, null: never). Scores: the mean over both seeds of 10
 # deterministic episodes on training-split tasks from validation seeds (seed + 10000 on).
-#
-# Compute plan (this machine: 2 cores; docs/results/speed.json key `train`): two runs side by side, one
-# thread each, make 1.98x (PPO) and 2.14x (SAC) the steps per second of one run alone, so run two workers
-# (--workers 2). Measured: Modular-v1's PPO study took 2.13M of its 3.03M steps (4 of 10 trials pruned),
-# 47 min of run time at one worker (~1,550 steps/s per run). Estimated per robot at two workers: the six
-# PPO-family studies ~2 h, BC ~0.3 h, the three SAC studies ~3 h (~86 steps/s per run with 256x256 nets);
-# ~11-13 h for both robots. The benchmark after it (PPO 6 groups x 10 seeds x 1M, SAC 3 groups x 5 seeds x
-# 300k, both robots): ~11.5 h PPO + ~14.5 h SAC. Total ~38-40 h, over the ~30 h this plan should fit: SAC
-# is already at its 5-seed floor; smaller SAC networks chosen by its tuning would cut its share.
+# Two workers (--workers 2): two single-thread runs side by side make about twice the steps per second of
+# one (docs/results/speed.json key `train`). Each study's trials, steps and wall-clock: docs/results/tuning/.
 log_dir: runs/tuning/baxter
 envs: [dualarm/Baxter-v1]
 seeds: [0, 1]
