@@ -229,3 +229,41 @@ def test_ray_runs_the_same_study_as_trials_of_ray_tune(tmp_path):
     summary = json.loads((report / "Modular-v0-ppo.json").read_text())
     assert summary["finished"] == 2 and all(t["steps"] == 2 * 128 for t in summary["trials"])
     assert (tmp_path / "runs" / "ray" / "tune").is_dir()  # Ray Tune ran them
+
+
+def test_a_resumed_command_that_redraws_a_finished_trials_values_draws_again_and_counts_it_once(tmp_path):
+    """A command resumed on a journal: its seeded sampler draws the first trial's values again. That trial
+    fails at once (its runs are not trained again), the study draws new values, and the summary counts
+    distinct values only (an older journal's repeat is listed as a duplicate, outside the budget)."""
+    spec = tune.load_spec(_spec(tmp_path))
+    name, env, method = tune.studies(spec)[0]
+    assert tune.work(spec, name, env, method, trials=1, threads=1) == 1
+    first = tune._study(spec, name).trials[0]
+    assert tune.work(spec, name, env, method, trials=2, threads=1) == 2  # a fresh process, the same seed
+    study = tune._study(spec, name)
+    states = [t.state.name for t in study.trials]
+    assert states == ["COMPLETE", "FAIL", "COMPLETE"] and study.trials[1].params == first.params
+    assert study.trials[1].user_attrs["duplicate"] and study.trials[2].params != first.params
+    # a journal written before duplicates failed: the repeat finished as a trial of its own
+    import optuna
+
+    study.add_trial(optuna.trial.create_trial(params=first.params, distributions=first.distributions,
+                                              value=first.value, user_attrs=dict(first.user_attrs)))
+    assert tune._finished(study) == 2
+    summary = tune.study_summary(spec, name, env, method, trials=2)
+    repeat = [t for t in summary["trials"] if t.get("duplicate_of") == 0]
+    assert len(repeat) == 1 and not repeat[0]["within_budget"]
+    assert summary["finished"] == 2 and summary["steps"] == sum(
+        t.user_attrs["steps"] for t in study.trials if t.state.name == "COMPLETE" and t.number != repeat[0]["number"])
+
+
+def test_a_searched_through_space_stops_drawing(tmp_path, monkeypatch):
+    """Where every value has been tried, a worker stops after MAX_DUPLICATE_DRAWS repeats in a row."""
+    monkeypatch.setattr(tune, "MAX_DUPLICATE_DRAWS", 3)
+    path = _spec(tmp_path, space={"net_arch": {"choice": [[16]]}})
+    spec = tune.load_spec(path)
+    spec["methods"][0]["space"] = {}
+    name, env, method = tune.studies(spec)[0]
+    method = {**method, "space": {}}
+    assert tune.work(spec, name, env, method, trials=2, threads=1) == 1
+    assert [t.state.name for t in tune._study(spec, name).trials] == ["COMPLETE", "FAIL", "FAIL", "FAIL"]

@@ -236,6 +236,9 @@ def objective(trial, spec: dict, study: str, env: str, method: dict, threads: in
 
     space = {**spec["space"], **method.get("space", {})}
     values = suggest(trial, space)
+    if trial.params in _finished_values(trial.study):
+        trial.set_user_attr("duplicate", True)
+        raise DuplicateTrial(f"trial {trial.number} drew the values of a finished trial: {values}")
     folder = trial_folder(spec, study, values)
     configs = trial_configs(spec, env, method, values, log_dir=str(folder))
     algo = configs[0].get("algo", "ppo")
@@ -264,10 +267,29 @@ def _drop_checkpoints(folder: Path) -> None:
         shutil.rmtree(path, ignore_errors=True)
 
 
-def _finished(study) -> int:
+def _finished_values(study) -> list[dict]:
+    """The values of the study's finished (complete or pruned) trials, each set once."""
     from optuna.trial import TrialState
 
-    return len(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE, TrialState.PRUNED)))
+    seen = []
+    for trial in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE, TrialState.PRUNED)):
+        if trial.params not in seen:
+            seen.append(trial.params)
+    return seen
+
+
+def _finished(study) -> int:
+    """How many distinct sets of values the study has finished: a trial that drew the values of a finished
+    one (a resumed command's sampler repeats its seed's first draws) adds nothing to the search."""
+    return len(_finished_values(study))
+
+
+MAX_DUPLICATE_DRAWS = 50  # draws in a row of finished values after which a worker stops
+
+
+class DuplicateTrial(RuntimeError):
+    """A trial drew the values of a finished trial: it fails at once (its runs' folder holds their results)
+    and the study draws again."""
 
 
 def retry_stopped(spec: dict, name: str) -> int:
@@ -287,17 +309,22 @@ def retry_stopped(spec: dict, name: str) -> int:
 
 
 def work(spec: dict, name: str, env: str, method: dict, trials: int, threads: int, worker: int = 0) -> int:
-    """Run trials of one study until it has ``trials`` finished ones (several workers may share a study,
-    each its own ``worker`` number)."""
+    """Run trials of one study until it has ``trials`` distinct finished ones (several workers may share a
+    study, each its own ``worker`` number), or until ``MAX_DUPLICATE_DRAWS`` draws in a row repeat finished
+    values (a small space searched through)."""
     import numba
-    from optuna.study import MaxTrialsCallback
-    from optuna.trial import TrialState
 
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
     study = _study(spec, name, worker)
     if _finished(study) < trials:
-        stop = MaxTrialsCallback(trials, states=(TrialState.COMPLETE, TrialState.PRUNED))
+        repeats = [0]
+
+        def stop(study, trial):  # at ``trials`` distinct finished ones (a duplicate one fails)
+            repeats[0] = repeats[0] + 1 if trial.user_attrs.get("duplicate") else 0
+            if _finished(study) >= trials or repeats[0] >= MAX_DUPLICATE_DRAWS:
+                study.stop()
+
         study.optimize(lambda t: objective(t, spec, name, env, method, threads), callbacks=[stop],
                        catch=(RuntimeError, FloatingPointError))
     return _finished(study)
@@ -350,8 +377,10 @@ def run_ray(spec: dict, trials: int, workers: int, address: str | None) -> None:
 # ---- what a study found -------------------------------------------------------------------------------------
 def study_summary(spec: dict, name: str, env: str, method: dict, trials: int | None = None) -> dict:
     """Every trial of a study: state, knob values, score per report, per-seed scores, steps, wall-clock.
-    The budget is the first ``trials`` finished trials: the best is chosen among them, and any finished
-    after them (workers side by side can overshoot) are listed with ``"within_budget": false``."""
+    The budget is the first ``trials`` finished trials with values of their own: the best is chosen among
+    them; any finished after them (workers side by side can overshoot) and any that repeated a finished
+    trial's values (``"duplicate_of"`` its number: its runs were not trained again) are listed with
+    ``"within_budget": false``."""
     from optuna.trial import TrialState
 
     from dualarm_env.records import provenance
@@ -360,7 +389,15 @@ def study_summary(spec: dict, name: str, env: str, method: dict, trials: int | N
     space = {**spec["space"], **method.get("space", {})}
     ended = sorted((t for t in study.get_trials(deepcopy=False) if t.state in (TrialState.COMPLETE, TrialState.PRUNED)),
                    key=lambda t: t.datetime_complete)
-    budget = {t.number for t in (ended if trials is None else ended[:trials])}
+    first, duplicate_of = {}, {}
+    for t in ended:
+        key = json.dumps(t.params, sort_keys=True)
+        if key in first:
+            duplicate_of[t.number] = first[key]
+        else:
+            first[key] = t.number
+    distinct = [t for t in ended if t.number not in duplicate_of]
+    budget = {t.number for t in (distinct if trials is None else distinct[:trials])}
     rows = []
     for t in study.get_trials(deepcopy=False):
         if t.state == TrialState.FAIL and not t.user_attrs.get("steps"):
@@ -368,6 +405,7 @@ def study_summary(spec: dict, name: str, env: str, method: dict, trials: int | N
         rows.append({"number": t.number, "state": t.state.name.lower(), "values": decode(space, t.params),
                      "score": t.value, "reports": {str(k): v for k, v in sorted(t.intermediate_values.items())},
                      "within_budget": t.number in budget or t.state not in (TrialState.COMPLETE, TrialState.PRUNED),
+                     **({"duplicate_of": duplicate_of[t.number]} if t.number in duplicate_of else {}),
                      **{k: t.user_attrs.get(k) for k in ("seed_scores", "steps", "wall_time", "violations", "commit")}})
     counted = [r for r in rows if r["within_budget"]]
     complete = [r for r in counted if r["state"] == "complete"]
