@@ -46,3 +46,28 @@ def test_keep_runs_needs_the_file_it_keeps_runs_of(tmp_path, capsys):
         assert stop.value.code == 2
         assert "--keep-runs needs --json FILE" in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
+
+
+def test_task_split_train_evaluates_on_the_tasks_training_draws(tmp_path):
+    """--task-split train rolls out the training stream's task of each seed (as the v0 grid was evaluated),
+    and records the split; the default is the held-out stream, a different task on the same seed."""
+    import gymnasium as gym
+
+    from evaluate.agents.cli import main
+    from evaluate.agents.rollouts import SEED_BASE, rollout
+    from planners.policy import ExpertPolicy
+
+    (tmp_path / "runs").mkdir()
+    returns = {}
+    for split in ("train", "eval"):
+        out = tmp_path / split
+        args = ["--runs", str(tmp_path / "runs"), "--out", str(out), "--episodes", "1", "--envs",
+                "dualarm/Modular-v1", "--planners", "jmpi"]
+        assert main([*args, *(["--task-split", split] if split == "train" else [])]) == 0
+        data = json.loads((out / "rl_benchmark.json").read_text())
+        assert data["task_split"] == split and data["tasks"][0]["task_split"] == split
+        returns[split] = data["planners"][0]["eval_returns"][0]
+        env = gym.make("dualarm/Modular-v1", task_split=split)
+        assert rollout(env, ExpertPolicy(env, planner="jmpi"), SEED_BASE)["return"] == returns[split]
+        env.close()
+    assert returns["train"] != returns["eval"]

@@ -41,10 +41,11 @@ from pathlib import Path
 
 import dualarm_env  # registers the env ids
 from dualarm_env.plugins import import_robot_modules
+from dualarm_env.tasks import TASK_SPLITS
 from evaluate.agents.evaluation import checked_envs, evaluate_all, render
 from evaluate.agents.metrics import REFERENCE
 from evaluate.agents.rl_benchmark import read_data, write_data
-from evaluate.agents.rollouts import SEED_BASE, default_planners, planner_group, planner_spec
+from evaluate.agents.rollouts import SEED_BASE, TASK_SPLIT, default_planners, planner_group, planner_spec
 from evaluate.agents.rows import restat
 from evaluate.agents.run_data import find_runs
 from evaluate.agents.tables import update_readme
@@ -62,6 +63,9 @@ def main(argv=None):
     p.add_argument("--out", type=Path, default=Path("results/agents"), help="output folder")
     p.add_argument("--episodes", type=int, default=10, help="episodes per run and planner (without --seeds)")
     p.add_argument("--seeds", type=int, nargs="+", help="evaluation reset seeds (default: 100000 + i)")
+    p.add_argument("--task-split", choices=TASK_SPLITS, default=TASK_SPLIT,
+                   help="the task stream the evaluation tasks come from: eval (held out from training, the default) "
+                        "or train (the tasks training draws from, as the v0 grid was evaluated)")
     p.add_argument("--planners", nargs="*", metavar="PLANNER",
                    help=f"planner baselines to include (default: all registered, {', '.join(default_planners())}; "
                         "any of planners.planner_names(), those an --import module registers too; NAME+shield: "
@@ -136,7 +140,7 @@ def main(argv=None):
     on = dict(args.on)
     try:
         data = evaluate_all(args.runs, args.out, seeds, planners, args.json, args.envs, args.figures, args.fresh, on,
-                            args.reference or REFERENCE, args.keep_runs)
+                            args.reference or REFERENCE, args.keep_runs, args.task_split)
     except ValueError as error:
         p.error(str(error))
     return _report(args, data, p)

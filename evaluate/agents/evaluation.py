@@ -15,6 +15,7 @@ from evaluate.agents.metrics import PER_TASK, REFERENCE
 from evaluate.agents.records import Episode, method_fields
 from evaluate.agents.rl_benchmark import benchmark_data, merge_kept, write_data
 from evaluate.agents.rollouts import (
+    TASK_SPLIT,
     default_planners,
     env_key,
     evaluate_one,
@@ -111,14 +112,15 @@ def summarise(episodes: list[dict]) -> list[dict]:
 
 def evaluate_all(runs_root: Path, out: Path, seeds, planners=None, json_path=None,
                  envs=None, figures=None, fresh: bool = False, on: dict | None = None,
-                 reference: str = REFERENCE, keep_runs: bool = False) -> list[dict]:
+                 reference: str = REFERENCE, keep_runs: bool = False, task_split: str = TASK_SPLIT) -> list[dict]:
     """Roll out every run (of ``envs``, default all; a run's earlier rollouts on the same seeds are reused
     unless ``fresh``) and planner (default: ``default_planners()``; ``NAME+shield``: behind the RNN shield,
     ``rollouts.planner_spec``) on ``seeds``, in each env made with ``on``
     on top of its own arguments (``rollouts.env_key``: the transfer rows); write rl_benchmark.json (in
     ``out`` and at ``json_path``, keeping that file's other envs, and with ``keep_runs`` its runs of these
     envs not evaluated now: ``merge_kept``), the tables and figures, the paired differences against the
-    ``reference`` planner group; return the file's content."""
+    ``reference`` planner group; return the file's content. The tasks are ``task_split``'s (default the
+    held-out ones; ``"train"``: those training draws from)."""
     from planners.policy import ExpertPolicy
 
     planners = default_planners() if planners is None else planners
@@ -136,19 +138,20 @@ def evaluate_all(runs_root: Path, out: Path, seeds, planners=None, json_path=Non
     for run in runs:
         method = run.method
         episodes += [Episode(env_key(run.config.env, on), "agent", method.label, str(run.path), e, method)
-                     for e in evaluate_run(run, seeds, fresh, on)]
+                     for e in evaluate_run(run, seeds, fresh, on, task_split)]
     for key in keys:
         for spec in planners:
             name, shield = planner_spec(spec)
             print(f"evaluating {planner_group(spec)} on {key} ({len(seeds)} episodes)", flush=True)
-            eps = evaluate_one(key, shield, lambda env, s=name: ExpertPolicy(env, planner=s), seeds)
+            eps = evaluate_one(key, shield, lambda env, s=name: ExpertPolicy(env, planner=s), seeds,
+                               task_split=task_split)
             episodes += [Episode(key, "planner", planner_group(spec), spec, e) for e in eps]
     if not episodes:
         raise ValueError(f"nothing to evaluate: no runs under {runs_root} and no planners")
     out.mkdir(parents=True, exist_ok=True)
-    tasks = [{"env": key, "task": task_of(key), "reach_excess": reach_excess(key, seeds)} for key in keys]
+    tasks = [{"env": key, "task": task_of(key), "reach_excess": reach_excess(key, seeds, task_split)} for key in keys]
     data = merge_kept(benchmark_data([], run_records(runs, episodes, on), seeds, planner_records(episodes), tasks,
-                                     reference), json_path, keys, keep_runs)
+                                     reference, task_split), json_path, keys, keep_runs)
     data = restat(data)  # every env's rows from the per-task records (the kept envs' too)
     write_tables(data["rows"], [e.as_dict() for e in episodes], out, data["comparisons"], data)
     write_data(data, [out / "rl_benchmark.json", json_path])

@@ -21,7 +21,8 @@ from evaluate.agents.rollouts import TASK_SPLIT
 PER_ENV = ("rows", "runs", "planners", "tasks")  # rl_benchmark.json's lists, each entry of one env
 
 
-def benchmark_data(rows: list[dict], records: list[dict], seeds, planners=(), tasks=(), reference: str = REFERENCE) -> dict:
+def benchmark_data(rows: list[dict], records: list[dict], seeds, planners=(), tasks=(), reference: str = REFERENCE,
+                   task_split: str = TASK_SPLIT) -> dict:
     """rl_benchmark.json: per env and method group the summary row (``restat``: every evaluation metric
     over the runs, the paired difference to the RNN planner per seed and over seeds, the probability of
     improvement; for agents the seeds, steps per run, training-time costs and the wall-clock per run), the
@@ -31,7 +32,7 @@ def benchmark_data(rows: list[dict], records: list[dict], seeds, planners=(), ta
     machine, date, commit, package versions)."""
     stamp = provenance()
     envs = sorted({entry["env"] for entry in [*records, *planners, *tasks]})
-    settings = {"evaluation_seeds": [int(x) for x in seeds], "task_split": TASK_SPLIT, "reference": reference}
+    settings = {"evaluation_seeds": [int(x) for x in seeds], "task_split": task_split, "reference": reference}
     return {**settings, "metrics": list(METRICS), "rows": rows, "runs": records, "planners": list(planners),
             "tasks": [{**entry, **settings} for entry in tasks], "provenance": dict.fromkeys(envs, stamp)}
 

@@ -151,14 +151,14 @@ def rollout(env, policy, seed: int) -> dict:
 
 
 def evaluate_one(key: str, shield: str, make_policy, seeds, residual: bool = False,
-                 residual_scale: float = 1.0) -> list[dict]:
+                 residual_scale: float = 1.0, task_split: str = TASK_SPLIT) -> list[dict]:
     """The episodes (``rollout``) of ``make_policy(env)`` on ``seeds``, in the env the policy acts in (its
-    shield and residual planner), on the held-out evaluation tasks (``TASK_SPLIT``); ``key``: an env id or
-    an evaluation env's key (``env_key``)."""
+    shield and residual planner), on the tasks of ``task_split`` (default the held-out evaluation tasks);
+    ``key``: an env id or an evaluation env's key (``env_key``)."""
     from train.methods import policy_env
 
     env_id, on = env_of(key)
-    env = policy_env(env_id, shield, residual, residual_scale, task_split=TASK_SPLIT, **on)
+    env = policy_env(env_id, shield, residual, residual_scale, task_split=task_split, **on)
     policy = make_policy(env)
     episodes = [rollout(env, policy, seed) for seed in seeds]
     env.close()

@@ -154,12 +154,13 @@ def violation_curve(run_dir):
     return thinned(*_folder(run_dir).violation_curve())
 
 
-def evaluate_run(run: TrainedRun, seeds, fresh: bool = False, on: dict | None = None) -> list[dict]:
+def evaluate_run(run: TrainedRun, seeds, fresh: bool = False, on: dict | None = None,
+                 task_split: str = TASK_SPLIT) -> list[dict]:
     """A run's episodes on ``seeds`` (in its env made with ``on`` on top: ``rollouts.env_key``), from its
     folder's evaluation cache when that was made from the same model.zip (size and modification time), seeds
     and env, else rolled out (and stored there, in place of the cache of another env)."""
     folder, cfg = run.folder, run.config
-    key = {"seeds": [int(x) for x in seeds], "task_split": TASK_SPLIT,
+    key = {"seeds": [int(x) for x in seeds], "task_split": task_split,
            **folder.model_stamp()}  # a cache of the unsplit tasks (no task_split) is rolled out again
     if on:
         key["on"] = dict(on)
@@ -171,6 +172,6 @@ def evaluate_run(run: TrainedRun, seeds, fresh: bool = False, on: dict | None = 
     print(f"evaluating {folder.path} ({len(seeds)} episodes)", flush=True)
     agent = AgentPolicy(folder, cfg.algo, cfg.constraint)
     episodes = evaluate_one(env_key(cfg.env, on), cfg.shield, lambda env: agent, seeds, residual=bool(cfg.residual),
-                            residual_scale=cfg.residual_scale)
+                            residual_scale=cfg.residual_scale, task_split=task_split)
     folder.write_evaluation_cache({"key": key, "episodes": episodes}, default=json_default)
     return episodes
