@@ -4,6 +4,7 @@
     python -m evaluate --from-json docs/results/paper_metrics.json --readme     # the README's table, no run
     python -m evaluate --robot modular --scenario tracking --planner rnn --duration 10 --out DIR [--noise SIGMA]
     python -m evaluate agents --runs runs/ [--out results/agents]
+    python -m evaluate strip --run RUN_DIR [--planner rnn] [--seed S]     # one task: agent and planner side by side
     python -m evaluate --import examples.dual_iiwa --robot dual_iiwa --scenario circle --planner rnn   # your robot
 """
 
@@ -33,6 +34,10 @@ def main(argv=None):
         from evaluate.agents import main as agents_main
 
         return agents_main(argv[1:])
+    if argv and argv[0] == "strip":
+        from evaluate.agents.strip import main as strip_main
+
+        return strip_main(argv[1:])
     parser = argparse.ArgumentParser(prog="python -m evaluate", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--import", dest="imports", action="append", default=[], metavar="MODULE",

@@ -270,3 +270,32 @@ def test_paired_differences_are_to_the_chosen_reference_planner(runs, tmp_path):
     with pytest.raises(SystemExit):
         main(["agents", "--runs", str(runs), "--out", str(out), "--episodes", "1", "--planners", "rnn",
               "--reference", "planner qp"])
+
+
+def test_the_strip_shows_the_agent_and_the_planner_on_one_task_as_they_score_unrendered(runs, tmp_path):
+    """python -m evaluate strip: a row per policy with its frames; rendering changes nothing of the episode
+    (the returns in strip.json are those of the same rollouts without frames); a bad --planner is refused."""
+    import gymnasium as gym
+
+    from evaluate.__main__ import main
+    from evaluate.agents.rollouts import rollout
+    from evaluate.agents.run_data import AgentPolicy
+    from evaluate.agents.strip import write_video
+    from planners.policy import ExpertPolicy
+
+    run, out = run_dir(runs, "ppo", "rnn"), tmp_path / "strip"
+    assert main(["strip", "--run", str(run), "--seed", "100003", "--times", "0", "0.4", "99", "--out", str(out)]) == 0
+    summary = json.loads((out / "strip.json").read_text())
+    assert summary["times"] == [0, 0.4] and (out / "strip.png").stat().st_size > 10_000  # 99 s: past the episode
+    agent_row, planner_row = summary["rows"]
+    assert agent_row["label"] == "ppo / shield rnn" and planner_row["label"] == "planner rnn"
+    env = gym.make("dualarm/Modular-v0", shield="rnn", task_split="eval")
+    assert rollout(env, AgentPolicy(run, "ppo"), 100003)["return"] == agent_row["return"]
+    env = gym.make("dualarm/Modular-v0", task_split="eval")
+    assert rollout(env, ExpertPolicy(env, planner="rnn"), 100003)["return"] == planner_row["return"]
+    episodes = [{"frames": {0: np.zeros((4, 6, 3), np.uint8), 2: np.ones((4, 6, 3), np.uint8)}},
+                {"frames": {0: np.full((4, 6, 3), 2, np.uint8)}}]
+    write_video(episodes, tmp_path / "v.gif", fps=5)  # 3 frames, the second episode held at its last
+    assert (tmp_path / "v.gif").stat().st_size > 0
+    with pytest.raises(SystemExit):
+        main(["strip", "--run", str(run), "--planner", "nope", "--out", str(out)])

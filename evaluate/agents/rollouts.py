@@ -103,17 +103,25 @@ def relative_correction(info) -> float:
     return float(np.linalg.norm(nominal - np.asarray(info["action_safe"], dtype=float)) / norm)
 
 
-def rollout(env, policy, seed: int) -> dict:
+def rollout(env, policy, seed: int, frames_at=()) -> dict:
     """One deterministic episode: the table's metrics for it (``cost``: the summed step costs, collision +
-    joint limit; ``shield_relative_correction``: the mean over its steps of ``relative_correction``)."""
+    joint limit; ``shield_relative_correction``: the mean over its steps of ``relative_correction``).
+    ``frames_at``: control steps (0: after the reset) whose ``env.render()`` frame goes into ``"frames"``
+    (step -> image; the env made with ``render_mode="rgb_array"``), and the last step's where the episode
+    ended before one of them."""
     obs, _ = env.reset(seed=seed)
     policy.reset()
     base = env.unwrapped
+    frames_at, frames = {int(k) for k in frames_at}, {}
+    if 0 in frames_at:
+        frames[0] = env.render()
     total, errors, active, done, clearance, margin = 0.0, [], 0, False, [], []
     cost, corrections = 0.0, []
     while not done:
         action, _ = policy.predict(obs, deterministic=True)
         obs, reward, terminated, truncated, info = env.step(action)
+        if len(errors) + 1 in frames_at:
+            frames[len(errors) + 1] = env.render()
         total += reward
         errors.append(info["tracking_error"])
         active += bool(info.get("shield_active", False))
@@ -122,6 +130,8 @@ def rollout(env, policy, seed: int) -> dict:
         clearance.append(info["min_distance"] - info["safety_distance"])
         margin.append(min(np.min(base.q - base.q_lower), np.min(base.q_upper - base.q)))
         done = terminated or truncated
+    if frames_at and max(frames_at) > len(errors):  # ended before a requested step: its last frame too
+        frames[len(errors)] = env.render()
     errors = np.array(errors)
     reason = info["termination_reason"]
     behind = np.flatnonzero(errors.max(axis=1) > STALL_ERROR)
@@ -147,6 +157,7 @@ def rollout(env, policy, seed: int) -> dict:
         # that stalls with both near 0 is held by its constraints, not by its tracking
         "final_clearance": float(np.mean(clearance[-FINAL_STEPS:])),
         "final_joint_margin": float(np.mean(margin[-FINAL_STEPS:])),
+        **({"frames": frames} if frames_at else {}),
     }
 
 
