@@ -235,7 +235,7 @@ def test_a_resumed_command_that_redraws_a_finished_trials_values_draws_again_and
     """A command resumed on a journal: its seeded sampler draws the first trial's values again. That trial
     fails at once (its runs are not trained again), the study draws new values, and the summary counts
     distinct values only (an older journal's repeat is listed as a duplicate, outside the budget)."""
-    spec = tune.load_spec(_spec(tmp_path))
+    spec = tune.load_spec(_spec(tmp_path, seeds=[0], reports=1))
     name, env, method = tune.studies(spec)[0]
     assert tune.work(spec, name, env, method, trials=1, threads=1) == 1
     first = tune._study(spec, name).trials[0]
@@ -260,7 +260,7 @@ def test_a_resumed_command_that_redraws_a_finished_trials_values_draws_again_and
 def test_a_searched_through_space_stops_drawing(tmp_path, monkeypatch):
     """Where every value has been tried, a worker stops after MAX_DUPLICATE_DRAWS repeats in a row."""
     monkeypatch.setattr(tune, "MAX_DUPLICATE_DRAWS", 3)
-    path = _spec(tmp_path, space={"net_arch": {"choice": [[16]]}})
+    path = _spec(tmp_path, seeds=[0], reports=1, space={"net_arch": {"choice": [[16]]}})
     spec = tune.load_spec(path)
     spec["methods"][0]["space"] = {}
     name, env, method = tune.studies(spec)[0]
