@@ -40,6 +40,10 @@ METRICS = {  # column -> its Metric; per run the mean over its episodes, per gro
     "length": Metric("length", decimals=0, clip=(0, INF)),
     "cost": Metric("eval. cost / ep", decimals=2, clip=(0, INF)),
     "shield_relative_correction": Metric("shield rel. correction", decimals=3, clip=(0, INF)),
+    # the crossing track's: a hand first 5 cm behind its target (rollouts.STALL_ERROR), and when (s; an
+    # episode that never stalls counts its whole duration)
+    "stalled": Metric("stalled (frac. ep)", decimals=2, clip=(0, 1)),
+    "stall_time": Metric("time to the stall (s)", decimals=1, clip=(0, INF)),
 }
 
 
@@ -62,7 +66,7 @@ PER_TASK = {"eval_returns": "return", "eval_success": "success", "eval_final_err
             "eval_collisions": "collisions", "eval_joint_limit_violations": "joint_limit_violations",
             "eval_shield_interventions": "shield_interventions", "eval_lengths": "length", "eval_costs": "cost",
             "eval_shield_relative_corrections": "shield_relative_correction",
-            "eval_stalled": "stalled", "eval_stall_times": "stall_time"}  # the crossing track's stall (rollouts)
+            "eval_stalled": "stalled", "eval_stall_times": "stall_time"}
 
 
 RECORD_OF = {metric: key for key, metric in PER_TASK.items()}  # every METRICS entry -> its per-task list
