@@ -227,3 +227,22 @@ def test_the_crossing_table_is_what_crossing_planners_json_holds():
         assert count == f"{int(stalled.sum())} of {n}"
         assert median == (f"{np.median(times[stalled > 0]):.1f} s" if stalled.any() else "-")
         assert violations.split(" ")[0] == str(int(ended.sum()))
+
+
+def test_every_plan_table_is_made_from_its_plan_file(tmp_path):
+    """Each ``<!-- plan table PATH -->`` block of README.md and the docs pages is ``plan_table`` of PATH, as
+    ``python -m train sweep FILE --plan --plan-json PATH --readme PAGE`` writes it."""
+    import re
+
+    from train.compute_plan import PLAN_TABLE, plan_table
+
+    found = 0
+    for page in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]:
+        text = page.read_text()
+        for path in re.findall(r"^<!-- plan table (\S+) -->$", text, flags=re.MULTILINE):
+            block = read_block(text, PLAN_TABLE[0].format(path=path), PLAN_TABLE[1])
+            assert block == plan_table(json.loads((ROOT / path).read_text())), f"{page.name}: {path}"
+            found += 1
+    assert found >= 1
+    plan = json.loads((RESULTS / "plans" / "modular_v1.json").read_text())
+    assert plan_table(plan)[-1].endswith(f"| {plan['total_hours']:.1f} |") and len(plan_table(plan)) == len(plan["rows"]) + 3

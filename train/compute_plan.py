@@ -133,3 +133,32 @@ def method_label(method: dict) -> str:
     from train.methods import method_tag
 
     return f"{method.get('algo', 'ppo')} {method_tag({'shield': 'none', **method})}"
+
+
+PLAN_TABLE = ("<!-- plan table {path} -->", "<!-- /plan table -->")  # a docs page's block made from a plan file
+
+
+def plan_table(result: dict) -> list[str]:
+    """A plan file's table in markdown: per group its env, evaluation group (``Method.label``), seeds, steps
+    per second, hours per run and for all its seeds two side by side, then the total."""
+    from train.methods import Method
+
+    lines = ["| env | group | seeds | steps/s | hours per run | hours, all seeds, two runs side by side |",
+             "|---|---|---|---|---|---|"]
+    for row in result["rows"]:
+        rate = "-" if row["steps_per_s"] is None else f"{row['steps_per_s']:,.0f}"
+        label = Method.of({"algo": row["algo"], **row["method"]}).canonical().label
+        lines.append(f"| {row['env']} | {label} | {row['seeds']} | {rate} | {row['hours_per_run']:.2f} | "
+                     f"{row['hours_all_seeds_two_at_once']:.1f} |")
+    lines.append(f"| all | {result['runs']} runs | | | | {result['total_hours']:.1f} |")
+    return lines
+
+
+def write_plan_table(page, plan_path) -> bool:
+    """Write ``plan_path``'s table into the markdown file ``page`` between its ``PLAN_TABLE`` markers (the
+    path as the marker names it); whether the page has them."""
+    from dualarm_env.records import write_blocks
+
+    begin, end = PLAN_TABLE[0].format(path=Path(plan_path).as_posix()), PLAN_TABLE[1]
+    return bool(write_blocks(page, {(begin, end): plan_table(json.loads(Path(plan_path).read_text()))}))
+

@@ -1,7 +1,7 @@
 """Sweeps: the grid a YAML file declares, one ``train.run(config)`` per trial, local or on Ray Tune.
 
     python -m train sweep SWEEP.yml [--backend local|ray] [--workers N] [--address ADDR] [--import MODULE ...]
-    python -m train sweep SWEEP.yml --plan [--plan-json PATH]      # time each group, print the grid's cost
+    python -m train sweep SWEEP.yml --plan [--plan-json PATH [--readme PAGE]]   # time each group, print the grid's cost
     python -m train sweep SWEEP.yml --skip-evaluated FILE          # not the trials FILE already holds
 
 The file (see ``train/sweeps/``)::
@@ -274,11 +274,18 @@ def main(argv) -> int:
     p.add_argument("--plan", action="store_true",
                    help="train nothing of the grid: time each group at short budgets and print the compute plan")
     p.add_argument("--plan-json", type=Path, metavar="PATH", help="with --plan: also write the plan there")
+    p.add_argument("--readme", type=Path, metavar="PAGE",
+                   help="with --plan-json: write the plan's table into this markdown page, between its "
+                        "'<!-- plan table PATH -->' and '<!-- /plan table -->' lines")
     p.add_argument("--skip-evaluated", type=Path, metavar="FILE",
                    help="leave out the trials whose run this rl_benchmark.json records (env, group, seed, budget)")
     args = p.parse_args(argv)
     if args.plan_json and not args.plan:
         p.error("--plan-json needs --plan")
+    if args.readme and not args.plan_json:
+        p.error("--readme needs --plan-json PATH (the table is made from that file)")
+    if args.readme and not args.readme.is_file():
+        p.error(f"--readme {args.readme} is not a file")
     if args.workers < 1:
         p.error(f"--workers must be >= 1, got {args.workers}")
     if args.address and args.backend != "ray":
@@ -291,6 +298,12 @@ def main(argv) -> int:
             from train.compute_plan import plan
 
             plan(configs, args.plan_json)
+            if args.readme is not None:
+                from train.compute_plan import PLAN_TABLE, write_plan_table
+
+                if not write_plan_table(args.readme, args.plan_json):
+                    print(f"{args.readme} has no {PLAN_TABLE[0].format(path=args.plan_json.as_posix())!r} line: "
+                          "nothing written", file=sys.stderr)
             return 0
         if args.skip_evaluated is not None:
             recorded = evaluated(configs, args.skip_evaluated)
