@@ -186,11 +186,17 @@ def test_plan_times_a_sweep_s_groups_without_training_its_grid(tmp_path, monkeyp
     monkeypatch.setattr(compute_plan, "PROBES", {"ppo": (128, 128 + 64 * 48)})  # 48 updates more: seconds apart
     spec = _spec(tmp_path, "plan.yml", seeds=(0, 1), budget=100_000)
     out = tmp_path / "plan.json"
-    assert main([str(spec), "--plan", "--plan-json", str(out)]) == 0
+    page = tmp_path / "page.md"
+    page.write_text(f"text\n<!-- plan table {out.as_posix()} -->\nold\n<!-- /plan table -->\nafter\n")
+    assert main([str(spec), "--plan", "--plan-json", str(out), "--readme", str(page)]) == 0
     plan = json.loads(out.read_text())
+    assert page.read_text() == "\n".join(["text", f"<!-- plan table {out.as_posix()} -->",
+                                           *compute_plan.plan_table(plan), "<!-- /plan table -->", "after", ""])
     (row,) = plan["rows"]
     assert row["seeds"] == 2 and row["steps_per_s"] > 0 and row["evaluations"] == 100_000 // 128
     assert plan["runs"] == 2 and plan["provenance"]["commit"]
     assert not list((tmp_path / "plan").rglob("*.json"))  # the grid's log_dir: nothing of the grid was trained
     bad = _sweep(spec, "--plan-json", str(out))
     assert bad.returncode == 2 and "--plan-json needs --plan" in bad.stderr
+    bad = _sweep(spec, "--plan", "--readme", str(page))
+    assert bad.returncode == 2 and "--readme needs --plan-json PATH" in bad.stderr
