@@ -8,7 +8,8 @@ planner unshielded, or behind the RNN shield as ``NAME+shield``) on the same hel
 "eval"``, reset seed ``--seed``), rendered with PyBullet at the control steps nearest ``--times``. Writes
 ``strip.png`` (a row per policy, its return and when it stalled in the row's title), ``strip.json`` (each
 row's episode metrics, the seed and times, where and when it was made) and with ``--video`` ``strip.mp4``
-(the two episodes side by side, every control step).
+(the two episodes side by side, every control step). A MuJoCo env (the dynamic tracks) renders where an
+OpenGL backend is named: ``MUJOCO_GL=egl python -m evaluate strip ...``.
 """
 
 from __future__ import annotations
