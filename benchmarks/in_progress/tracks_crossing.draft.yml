@@ -1,0 +1,16 @@
+# The crossing track (docs/tracks.md): the hands swap sides; learned methods behind the shield against the
+# planners, 5 seeds, each method at the configuration tuned on the track's base id, dualarm/Baxter-v1
+# (train/hyperparams/tuned.yml; a track takes its base id's choice).
+#   python -m train sweep train/sweeps/tracks_crossing.yml --workers 2    (resumable: run the same command again)
+#   python -m train sweep train/sweeps/tracks_crossing.yml --plan         (the compute plan below)
+# Compute plan: PLAN
+log_dir: runs/tracks
+envs: [dualarm/BaxterCrossing-v1]
+seeds: [0, 1, 2, 3, 4]
+methods:
+  - {tuned: ppo_shielded}
+  - {tuned: ppo_residual}
+  - {tuned: bc_ppo_shielded}
+  - {tuned: sac_shielded}
+budgets: {ppo: 1000000, sac: 200000}
+overrides: {eval_freq: 50000, eval_episodes: 10, checkpoint_freq: 50000}
