@@ -20,11 +20,11 @@ methods:
     algo: sac
     constraint: lagrangian
   space:
-    learning_rate: &id001
+    learning_rate:
       log:
       - 5.0e-05
       - 0.001
-    net_arch: &id002
+    net_arch:
       choice:
       - - 64
         - 64
@@ -32,12 +32,12 @@ methods:
         - 128
       - - 256
         - 256
-    max_tracking_error: &id003
+    max_tracking_error:
       choice:
       - null
       - 0.3
       - 0.6
-    gradient_steps: &id004
+    gradient_steps:
       choice:
       - 1
       - 2
@@ -50,12 +50,3 @@ methods:
       log:
       - 0.005
       - 0.2
-- name: sac_shielded
-  config:
-    algo: sac
-    shield: rnn
-  space:
-    learning_rate: *id001
-    net_arch: *id002
-    max_tracking_error: *id003
-    gradient_steps: *id004

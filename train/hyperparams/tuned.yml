@@ -103,6 +103,18 @@ dualarm/Baxter-v1:
     max_tracking_error: 0.3
     shield: none
     tuned_score: 68.79
+  sac_shielded:
+    algo: sac
+    hyperparams:
+      gradient_steps: 1
+      learning_rate: 0.00017553132923310116
+      policy_kwargs:
+        net_arch:
+        - 256
+        - 256
+    max_tracking_error: 0.3
+    shield: rnn
+    tuned_score: 78.43
 dualarm/Modular-v1:
   bc:
     algo: bc
