@@ -98,7 +98,7 @@ def test_the_shipped_sweep_files_resolve():
     files = sorted((Path(__file__).resolve().parents[1] / "train" / "sweeps").glob("*.yml"))
     counts = {f.stem: len(trials(load_spec(f))) for f in files}
     assert counts == {"modular": 36, "baxter": 42, "readme_small": 12, "tracks_dynamic": 40, "tracks_crossing": 20,
-                      "modular_v1": 85}
+                      "modular_v1": 85, "baxter_v1": 85}
 
 
 def test_a_failing_trial_is_reported_and_the_others_go_on(tmp_path):

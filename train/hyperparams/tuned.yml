@@ -103,6 +103,20 @@ dualarm/Baxter-v1:
     max_tracking_error: 0.3
     shield: none
     tuned_score: 68.79
+  sac_lagrangian:
+    algo: sac
+    constraint: lagrangian
+    cost_limit: 2.2136914688782374
+    hyperparams:
+      gradient_steps: 2
+      learning_rate: 0.000258817021493792
+      policy_kwargs:
+        net_arch:
+        - 64
+        - 64
+    lambda_lr: 0.03517964032104083
+    max_tracking_error: 0.3
+    tuned_score: 32.5
   sac_shielded:
     algo: sac
     hyperparams:

@@ -3,8 +3,8 @@
 # every method), PPO 1M and SAC 300k environment steps per run, 10 seeds of every PPO-family group and of BC,
 # 5 of the SAC family.
 #   python -m train sweep train/sweeps/baxter_v1.yml --workers 2    (resumable: run the same command again)
-#   python -m train sweep train/sweeps/baxter_v1.yml --plan         (the compute plan below)
-# Compute plan: PLAN
+#   python -m train sweep train/sweeps/baxter_v1.yml --plan --plan-json docs/results/plans/baxter_v1.json --readme docs/benchmark.md
+# Compute plan (--plan, docs/results/plans/baxter_v1.json): docs/benchmark.md.
 log_dir: runs/benchmark_v1
 envs: [dualarm/Baxter-v1]
 seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]
