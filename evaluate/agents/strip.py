@@ -41,7 +41,7 @@ def strip_rows(rows, seed: int, times, video: bool = False) -> list[dict]:
 
 def _nearest(frames: dict, step: int):
     """The frame at ``step``, else the last one before it (the episode ended earlier)."""
-    return frames[max(k for k in frames if k <= step)] if step not in frames else frames[step]
+    return frames[max(k for k in frames if k <= step)]
 
 
 def outcome(episode: dict) -> str:
