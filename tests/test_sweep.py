@@ -151,23 +151,31 @@ def test_skip_evaluated_leaves_out_the_trials_a_benchmark_file_records(tmp_path)
 
 
 def test_the_compute_plan_takes_rate_fixed_and_evaluation_costs_from_the_probes(monkeypatch):
-    """A run whose wall-clock is 12 s + steps / 800 + 3 s per evaluation: the plan recovers each part and
-    totals a 1M-step run with 20 evaluations, two seeds side by side."""
+    """A run that learns for steps / 800 + 3 s per evaluation and spends 12 s outside learning plus a final
+    evaluation of 3 s (skipped when the last periodic one falls at the end) whose length varies with the policy:
+    the plan recovers each part from the learning times and totals a 1M-step run with 20 evaluations, two seeds
+    side by side."""
     from train import compute_plan
+
+    long = compute_plan.PROBES["ppo"][1]
 
     def fake(cfg, timesteps=None, eval_freq=None, **_):
         steps = timesteps or cfg["timesteps"]
         evaluations = steps // eval_freq if eval_freq else 0
-        return 12.0 + steps / 800 + 3.0 * evaluations
+        learning = steps / 800 + 3.0 * evaluations
+        final = 0.0 if eval_freq and steps % eval_freq == 0 else 3.0 + (40.0 if steps == long else 0.0)
+        return 12.0 + learning + final, learning
 
     monkeypatch.setattr(compute_plan, "wall_clock", fake)
     cfg = {"env": "dualarm/Modular-v1", "algo": "ppo", "seed": 0, "timesteps": 1_000_000, "eval_freq": 50_000}
     row = compute_plan.measure(cfg, seeds=2)
-    assert row["steps_per_s"] == pytest.approx(800)
-    assert row["fixed_s"] == pytest.approx(12.0) and row["eval_s"] == pytest.approx(3.0)
+    assert row["steps_per_s"] == pytest.approx(800)  # the long probe's 40 s longer final evaluation is no rate
+    assert row["fixed_s"] == pytest.approx(12.0 + 3.0) and row["eval_s"] == pytest.approx(3.0)
     assert row["evaluations"] == 20
     assert row["hours_per_run"] == pytest.approx((1_000_000 / 800 + 12 + 60) / 3600)
     assert row["hours_all_seeds_two_at_once"] == pytest.approx(2 * row["hours_per_run"] / compute_plan.SIDE_BY_SIDE["ppo"])
+    row = compute_plan.measure({**cfg, "eval_freq": 300_000}, seeds=1)  # 3 evaluations, then a final one
+    assert row["hours_per_run"] == pytest.approx((1_000_000 / 800 + 12 + 3 + 3 * 3) / 3600)
     from train.resolved import resolve
 
     bare = {"env": "dualarm/Modular-v1", "algo": "ppo", "seed": 0}  # no budget given: the run's own, and its eval_freq
@@ -175,7 +183,8 @@ def test_the_compute_plan_takes_rate_fixed_and_evaluation_costs_from_the_probes(
     assert row["budget_steps"] == resolve(bare).timesteps and row["evaluations"] == resolve(bare).timesteps // 10_000
     assert [(cfg["seed"], n) for cfg, n in compute_plan.groups([{**cfg, "seed": s} for s in range(3)] +
                                                                [{**cfg, "algo": "sac", "seed": 0}])] == [(0, 3), (0, 1)]
-    monkeypatch.setattr(compute_plan, "wall_clock", lambda cfg, timesteps=None, **_: 30.0 - (timesteps or 0) / 1e6)
+    monkeypatch.setattr(compute_plan, "wall_clock",
+                        lambda cfg, timesteps=None, **_: (30.0, 20.0 - (timesteps or 0) / 1e6))
     with pytest.raises(RuntimeError, match="too close to time a rate"):  # noise larger than the probes' difference
         compute_plan.measure(cfg, seeds=2)
 

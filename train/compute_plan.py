@@ -1,14 +1,16 @@
 """A sweep's compute plan from measured per-run speeds: ``python -m train sweep FILE --plan [--plan-json PATH]``.
 
 Each group of the sweep (one env and one method) trains its first seed four times for a short budget, each
-in a fresh process with one torch and one numba thread, as the sweep runs its trials:
+in a fresh process with one torch and one numba thread, as the sweep runs its trials; every probe reports its
+whole wall-clock and the part of it spent in ``model.learn`` (the periodic evaluations included):
 - ``short`` and ``long`` steps (``PROBES``) without periodic evaluations: the steps per second is their
-  difference of steps over their difference of wall-clock, so start-up, any pretraining (BC) and the final
-  evaluation cancel; they come back as the group's fixed cost, the short run's wall-clock less its steps at
-  that rate;
-- ``short`` steps with evaluations every quarter of them: the extra wall-clock per evaluation.
+  difference of steps over their difference of learning time, so start-up, any pretraining (BC) and the final
+  evaluation (whose episodes vary in length from one policy to the next) stay out of the rate; the group's
+  fixed cost is the short run's wall-clock less its steps at that rate, its final evaluation included;
+- ``short`` steps with evaluations every quarter of them: the extra learning time per evaluation.
 A first, untimed ``short`` run before them compiles whatever numba has not cached yet.
-A run of the sweep's budget then takes ``budget / rate + fixed + evaluations x cost per evaluation``. A BC
+A run of the sweep's budget then takes ``budget / rate + fixed + evaluations x cost per evaluation``, less one
+evaluation when the last periodic one falls on the budget (the run then skips its separate final one). A BC
 run (no RL steps) is timed once as the sweep configures it. Two trials side by side on two cores (the
 sweep's default ``--workers 2``) make ``SIDE_BY_SIDE`` times the steps per second of one alone (measured:
 ``docs/results/speed.json`` key ``train``), so the grid's wall-clock is its runs' hours over that factor.
@@ -43,23 +45,26 @@ def groups(configs: list[dict]) -> list[tuple[dict, int]]:
     return [(cfg, count) for cfg, count in seen.values()]
 
 
-def _timed_run(cfg: dict) -> float:
-    """Seconds of one ``train.run(cfg)`` in this (fresh) process, one torch and one numba thread."""
+def _timed_run(cfg: dict) -> tuple[float, float]:
+    """Seconds of one ``train.run(cfg)`` in this (fresh) process, one torch and one numba thread: the whole run
+    and its ``model.learn`` part."""
     import numba
     import torch
 
     torch.set_num_threads(1)
     numba.set_num_threads(1)
-    from train.core import run
+    from train.core import build_or_resume, finish, learn, prepare
 
     start = time.perf_counter()
-    run(cfg)
-    return time.perf_counter() - start
+    training = build_or_resume(prepare(cfg))
+    steps0, learning = learn(training)
+    finish(training, steps0, learning)
+    return time.perf_counter() - start, learning
 
 
-def wall_clock(cfg: dict, **changes) -> float:
-    """Seconds one run of ``cfg`` with ``changes`` takes, start to end, in a fresh process, into a folder that
-    is removed afterwards (no checkpoints)."""
+def wall_clock(cfg: dict, **changes) -> tuple[float, float]:
+    """Seconds one run of ``cfg`` with ``changes`` takes, start to end and in ``model.learn``, in a fresh
+    process, into a folder that is removed afterwards (no checkpoints)."""
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     with tempfile.TemporaryDirectory() as folder:
         probe = {**cfg, "checkpoint_freq": 0, "progress_bar": False, "overwrite": True, "resume": False,
@@ -79,26 +84,28 @@ def measure(cfg: dict, seeds: int) -> dict:
     row = {"env": cfg["env"], "method": {k: v for k, v in cfg.items() if k not in ("env", "seed", "log_dir")},
            "algo": algo, "seeds": seeds}
     if algo == "bc":
-        wall = wall_clock(cfg)
+        wall, _ = wall_clock(cfg)
         row.update(probe_wall_s=[wall], steps_per_s=None, fixed_s=wall, eval_s=0.0, evaluations=0, budget_steps=0)
         hours = wall / 3600
     else:
         short, long = PROBES[algo]
         wall_clock(cfg, timesteps=short, eval_freq=0)  # warm-up: a fresh install compiles numba's functions once
-        walls = [wall_clock(cfg, timesteps=steps, eval_freq=0) for steps in (short, long)]
-        every = short // EVALUATIONS_PER_PROBE
-        evaluated = wall_clock(cfg, timesteps=short, eval_freq=every)
-        if walls[1] <= walls[0] * 1.05:
-            raise RuntimeError(f"{cfg['env']} {method_label(row['method'])}: the {long:,}-step probe took "
-                               f"{walls[1]:.2f} s against {walls[0]:.2f} s for {short:,} steps, too close to "
+        probes = [wall_clock(cfg, timesteps=steps, eval_freq=0) for steps in (short, long)]
+        probes.append(wall_clock(cfg, timesteps=short, eval_freq=short // EVALUATIONS_PER_PROBE))
+        (wall, learning), (_, learning_long), (_, learning_evaluated) = probes
+        if learning_long <= learning * 1.05:
+            raise RuntimeError(f"{cfg['env']} {method_label(row['method'])}: the {long:,}-step probe learned for "
+                               f"{learning_long:.2f} s against {learning:.2f} s for {short:,} steps, too close to "
                                "time a rate: the machine is too busy, or the probes (PROBES) are too short")
-        rate = (long - short) / (walls[1] - walls[0])
-        fixed = walls[0] - short / rate
-        per_eval = max(0.0, (evaluated - walls[0]) / EVALUATIONS_PER_PROBE)
+        rate = (long - short) / (learning_long - learning)
+        fixed = wall - short / rate
+        per_eval = max(0.0, (learning_evaluated - learning) / EVALUATIONS_PER_PROBE)
         evaluations = budget // eval_freq if eval_freq else 0
-        hours = (budget / rate + fixed + evaluations * per_eval) / 3600
-        row.update(probe_steps=[short, long, short], probe_wall_s=walls + [evaluated], steps_per_s=rate,
-                   fixed_s=fixed, eval_s=per_eval, evaluations=evaluations, budget_steps=budget)
+        final_is_periodic = evaluations > 0 and budget % eval_freq == 0  # then no separate final evaluation
+        hours = (budget / rate + fixed + (evaluations - final_is_periodic) * per_eval) / 3600
+        row.update(probe_steps=[short, long, short], probe_wall_s=[total for total, _ in probes],
+                   probe_learn_s=[learned for _, learned in probes], steps_per_s=rate, fixed_s=fixed,
+                   eval_s=per_eval, evaluations=evaluations, budget_steps=budget)
     row.update(hours_per_run=hours, hours_all_seeds_two_at_once=seeds * hours / SIDE_BY_SIDE[algo])
     return row
 
