@@ -150,6 +150,19 @@ def test_skip_evaluated_leaves_out_the_trials_a_benchmark_file_records(tmp_path)
         evaluated(trials(load_spec(spec)), tmp_path / "missing.json")
 
 
+def test_the_plan_s_side_by_side_factors_are_the_measured_ones():
+    """SIDE_BY_SIDE (two single-thread runs at once against one alone) is what docs/results/speed.json's
+    ``train`` key measured, to two decimals, for each algorithm it times."""
+    from pathlib import Path
+
+    from train.compute_plan import SIDE_BY_SIDE
+
+    rows = json.loads((Path(__file__).parents[1] / "docs/results/speed.json").read_text())["train"]["rows"]
+    measured = {row["algo"]: row["x_alone"] for row in rows.values() if "x_alone" in row}
+    assert set(measured) == {"ppo", "sac"}
+    assert {algo: SIDE_BY_SIDE[algo] for algo in measured} == {algo: round(x, 2) for algo, x in measured.items()}
+
+
 def test_the_compute_plan_takes_rate_fixed_and_evaluation_costs_from_the_probes(monkeypatch):
     """A run that learns for steps / 800 + 3 s per evaluation and spends 12 s outside learning plus a final
     evaluation of 3 s (skipped when the last periodic one falls at the end) whose length varies with the policy:

@@ -27,7 +27,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 #: two single-thread runs at once against one alone, per algorithm (docs/results/speed.json key ``train``)
-SIDE_BY_SIDE = {"ppo": 1.98, "sac": 2.14, "bc": 2.0}
+SIDE_BY_SIDE = {"ppo": 2.03, "sac": 1.96, "bc": 2.0}
 #: (short, long) probe budgets: PPO in updates of 2,048 samples (32 sub-envs x 64 steps), SAC past learning_starts
 PROBES = {"ppo": (4096, 12288), "sac": (3000, 6000)}
 EVALUATIONS_PER_PROBE = 4
