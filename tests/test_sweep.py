@@ -98,7 +98,7 @@ def test_the_shipped_sweep_files_resolve():
     files = sorted((Path(__file__).resolve().parents[1] / "train" / "sweeps").glob("*.yml"))
     counts = {f.stem: len(trials(load_spec(f))) for f in files}
     assert counts == {"modular": 36, "baxter": 42, "readme_small": 12, "tracks_dynamic": 40, "tracks_crossing": 20,
-                      "modular_v1": 85, "baxter_v1": 85}
+                      "modular_v1": 100, "baxter_v1": 100}
 
 
 def test_a_failing_trial_is_reported_and_the_others_go_on(tmp_path):
@@ -200,6 +200,42 @@ def test_the_compute_plan_takes_rate_fixed_and_evaluation_costs_from_the_probes(
                         lambda cfg, timesteps=None, **_: (30.0, 20.0 - (timesteps or 0) / 1e6))
     with pytest.raises(RuntimeError, match="too close to time a rate"):  # noise larger than the probes' difference
         compute_plan.measure(cfg, seeds=2)
+
+
+def test_a_plan_keeps_the_groups_its_file_has_timed_and_resumes_after_a_stop(tmp_path, monkeypatch):
+    """A group the plan file already holds is not timed again: more seeds re-total it, and a plan stopped in
+    its second group resumes there with the first group's row as it was."""
+    from train import compute_plan
+
+    timed = []
+
+    def fake(cfg, seeds):
+        if cfg["algo"] == "sac" and fail:
+            raise KeyboardInterrupt
+        timed.append(cfg["algo"])
+        return {"env": cfg["env"], "method": {k: v for k, v in cfg.items() if k not in ("env", "seed", "log_dir")},
+                "algo": cfg["algo"], "seeds": seeds, "steps_per_s": 100.0, "hours_per_run": 0.5,
+                "hours_all_seeds_two_at_once": seeds * 0.5 / compute_plan.SIDE_BY_SIDE[cfg["algo"]]}
+
+    monkeypatch.setattr(compute_plan, "measure", fake)
+    out = tmp_path / "plan.json"
+    ppo, sac = ({"env": "dualarm/Modular-v1", "algo": algo, "timesteps": 1000} for algo in ("ppo", "sac"))
+    fail = True
+    with pytest.raises(KeyboardInterrupt):
+        compute_plan.plan([{**ppo, "seed": s} for s in range(2)] + [{**sac, "seed": 0}], out, print_=lambda _: None)
+    stopped = json.loads(out.read_text())
+    assert not stopped["complete"] and [row["algo"] for row in stopped["rows"]] == ["ppo"] and timed == ["ppo"]
+    fail = False
+    done = compute_plan.plan([{**ppo, "seed": s} for s in range(2)] + [{**sac, "seed": 0}], out, print_=lambda _: None)
+    assert timed == ["ppo", "sac"] and done["complete"] and done["rows"][0] == stopped["rows"][0]
+    more = compute_plan.plan([{**ppo, "seed": s} for s in range(2)] + [{**sac, "seed": s} for s in range(10)], out,
+                             print_=lambda _: None)
+    assert timed == ["ppo", "sac"] and more["rows"][1]["seeds"] == 10 and more["runs"] == 12
+    assert more["total_hours"] == pytest.approx(2 * 0.5 / compute_plan.SIDE_BY_SIDE["ppo"] +
+                                                10 * 0.5 / compute_plan.SIDE_BY_SIDE["sac"])
+    assert json.loads(out.read_text()) == json.loads(json.dumps(more))
+    compute_plan.plan([{**ppo, "seed": 0, "timesteps": 2000}], out, print_=lambda _: None)  # another budget: timed
+    assert timed == ["ppo", "sac", "ppo"]
 
 
 def test_plan_times_a_sweep_s_groups_without_training_its_grid(tmp_path, monkeypatch):

@@ -110,29 +110,51 @@ def measure(cfg: dict, seeds: int) -> dict:
     return row
 
 
+def _group_key(env: str, method: dict) -> str:
+    return json.dumps({"env": env, "method": method}, sort_keys=True)
+
+
 def plan(configs: list[dict], out: Path | None = None, print_=print) -> dict:
-    """Time every group of ``configs`` (the sweep's trials) and total the grid; write ``out`` if given."""
+    """Time every group of ``configs`` (the sweep's trials) and total the grid; write ``out`` if given.
+
+    Groups that ``out`` already holds (the same env and method, budget included) keep their timed row and get
+    only the sweep's seeds and the hours they make: a plan resumes after a stop, and a change of seeds re-totals
+    without timing again (remove the file to time every group again)."""
     from dualarm_env.records import provenance
 
     started = provenance()
+    timed = {}
+    if out is not None and Path(out).is_file():
+        timed = {_group_key(row["env"], row["method"]): row for row in json.loads(Path(out).read_text())["rows"]}
     rows = []
+    result = {"provenance": started, "side_by_side": SIDE_BY_SIDE, "probes": PROBES}
     print_("| env | method | seeds | steps/s | h per run | h, all seeds, 2 at once |\n|---|---|---|---|---|---|")
     for cfg, seeds in groups(configs):
-        row = measure(cfg, seeds)
+        known = timed.pop(_group_key(cfg["env"], {k: v for k, v in cfg.items() if k not in ("env", "seed", "log_dir")}),
+                          None)
+        if known is None:
+            row = {**measure(cfg, seeds), "timed": {k: started[k] for k in ("date", "commit") if k in started}}
+        else:
+            row = {**known, "seeds": seeds,
+                   "hours_all_seeds_two_at_once": seeds * known["hours_per_run"] / SIDE_BY_SIDE[known["algo"]]}
         rows.append(row)
         rate = "-" if row["steps_per_s"] is None else f"{row['steps_per_s']:,.0f}"
         print_(f"| {row['env']} | {method_label(row['method'])} | {seeds} | {rate} | {row['hours_per_run']:.2f} | "
-               f"{row['hours_all_seeds_two_at_once']:.1f} |")
-    total = sum(row["hours_all_seeds_two_at_once"] for row in rows)
-    print_(f"total: {len(configs)} runs, {total:.1f} h of two-core compute at two runs side by side")
-    result = {"provenance": started, "side_by_side": SIDE_BY_SIDE, "probes": PROBES, "rows": rows,
-              "runs": len(configs), "total_hours": total}
+               f"{row['hours_all_seeds_two_at_once']:.1f} |{' (timed before)' if known else ''}")
+        if out is not None:  # after every group (the file's other timed groups kept), so a stopped plan resumes
+            _write(out, {**result, "rows": rows + list(timed.values()), "complete": False})
+    result = {**result, "rows": rows, "complete": True, "runs": len(configs),
+              "total_hours": sum(row["hours_all_seeds_two_at_once"] for row in rows)}
+    print_(f"total: {len(configs)} runs, {result['total_hours']:.1f} h of two-core compute at two runs side by side")
     if out is not None:
-        out = Path(out)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(result, indent=1) + "\n")
+        _write(out, result)
         print_(f"wrote {out}")
     return result
+
+
+def _write(out, result: dict):
+    Path(out).parent.mkdir(parents=True, exist_ok=True)
+    Path(out).write_text(json.dumps(result, indent=1) + "\n")
 
 
 def method_label(method: dict) -> str:
