@@ -2,9 +2,9 @@
 # planners, 5 seeds, each method at the configuration tuned on the track's base id, dualarm/Baxter-v1
 # (train/hyperparams/tuned.yml; a track takes its base id's choice).
 #   python -m train sweep train/sweeps/tracks_crossing.yml --workers 2    (resumable: run the same command again)
-# Compute plan (docs/results/tracks/compute_plan.json, timed with the v1 entries' hyperparameters, two runs
-# side by side on 2 cores): shielded PPO 0.3 h, residual PPO 4.4 h, BC then shielded PPO 0.4 h, shielded
-# SAC 1.6 h for the 5 seeds (6.7 h in all).
+#   python -m train sweep train/sweeps/tracks_crossing.yml --plan --plan-json docs/results/plans/tracks_crossing.json --readme docs/tracks.md
+# Compute plan (--plan, docs/results/plans/tracks_crossing.json, each group timed alone on a 2-core machine; its
+# table is in docs/tracks.md): 20 runs, 5.2 h of the two cores at two runs side by side (residual PPO 3.4 h).
 log_dir: runs/tracks
 envs: [dualarm/BaxterCrossing-v1]
 seeds: [0, 1, 2, 3, 4]
