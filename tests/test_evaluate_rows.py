@@ -221,6 +221,22 @@ def test_a_tuned_grid_compares_its_methods_by_family():
     assert residual["difference"] == pytest.approx(2.0) and residual["difference_lo"] < 0 < residual["difference_hi"]
 
 
+def test_a_file_remade_from_its_own_rows_keeps_one_row_per_tuned_group():
+    """A tuned knob of many digits (a residual scale of 0.02110834225092233) is rounded in its group's label:
+    remaking a file that already holds the rows (``--from-json``) gives the same rows, one per group, and
+    the same comparisons, not the stored row again beside the remade one."""
+    from train.methods import Method
+
+    planner = planner_returns()
+    methods = [Method("ppo", "rnn", residual=True, residual_scale=0.02110834225092233, max_tracking_error=0.3),
+               Method("ppo", "rnn")]
+    runs = [methods_record(m, s, planner - 2.0 * i + 1.0 * s) for i, m in enumerate(methods) for s in range(3)]
+    first = restat(data_of(runs, planner))
+    again = restat(rl_benchmark.loose(rl_benchmark.strict(first)))
+    assert [r["group"] for r in again["rows"]] == [r["group"] for r in first["rows"]]
+    assert len(again["rows"]) == 3 and len(again["comparisons"]) == len(first["comparisons"]) == 1
+
+
 def test_the_written_summary_says_which_differences_hold(tmp_path):
     """summary_text on a tuned grid: the best group by return, each group against the planner and each family
     pair said to hold (interval clear of 0) or not; update_readme writes it into the file's marked block."""

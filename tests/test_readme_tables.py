@@ -98,6 +98,20 @@ def test_the_benchmark_tables_are_made_from_rl_benchmark_json(tmp_path, capsys):
         np.testing.assert_array_equal(imread(out / name), imread(ROOT / "docs" / "figures" / name), err_msg=name)
 
 
+def test_the_track_tables_are_made_from_their_grid_files(tmp_path):
+    """docs/tracks.md's agents tables are what ``python -m evaluate agents --from-json GRID --readme
+    docs/tracks.md`` writes from the track's data file: its rows and comparisons remade from the records."""
+    from evaluate.agents import README_TABLE, read_data
+    from evaluate.agents.rows import restat
+    from evaluate.agents.tables import update_readme
+
+    data = restat(read_data(RESULTS / "grids" / "tracks_dynamic.json"))
+    text, remade = _remade(tmp_path, lambda copy: update_readme(copy, data["rows"], data["comparisons"], data),
+                           "docs/tracks.md")
+    assert text == remade
+    assert read_block(text, *[m.format(env="dualarm/ModularDynamic-v1") for m in README_TABLE]) is not None
+
+
 def test_marked_blocks_are_rewritten_between_their_markers_only(tmp_path):
     page = tmp_path / "page.md"
     page.write_text("top\n<!-- a -->\nold\n<!-- /a -->\nmiddle\n<!-- b -->\n<!-- /a -->\nbottom\n")

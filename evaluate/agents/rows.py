@@ -10,7 +10,7 @@ from dataclasses import replace
 import numpy as np
 
 from evaluate.agents.metrics import METRICS, RECORD_OF, TRAINING, interval_keys
-from evaluate.agents.records import Comparison, PlannerRecord, Row, RunRecord, identity, method_of
+from evaluate.agents.records import Comparison, PlannerRecord, Row, RunRecord, method_of
 from evaluate.agents.rl_benchmark import reference_of
 from evaluate.agents.statistics import (
     clipped,
@@ -223,7 +223,7 @@ def restat(data: dict) -> dict:
     the file's own rows give only what the records lack (a group's command; a metric the evaluation did not
     store per task). A row without records stays as it was. The rest of ``data`` is kept as it is (what each env was
     evaluated on: ``rl_benchmark.settings_of``)."""
-    stored = {(r["env"], identity(r)): r for r in data.get("rows", [])}
+    stored = {(r["env"], r["group"]): r for r in data.get("rows", [])}  # by label: a row's knobs are rounded there
     planners = [PlannerRecord.of(p) for p in data.get("planners", [])]
     references = {p.env: np.asarray(p.returns, dtype=float) for p in planners if p.group == reference_of(data, p.env)}
     rows = [planner_row(p, references.get(p.env), stored.get((p.env, p.group))) for p in planners if p.returns]
@@ -233,9 +233,9 @@ def restat(data: dict) -> dict:
         if record.get("eval_returns"):
             typed = RunRecord.of(record)
             groups[typed.env, typed.method].append(typed)
-    rows += [agent_row(env_id, method, members, references.get(env_id), stored.get((env_id, method)))
+    rows += [agent_row(env_id, method, members, references.get(env_id), stored.get((env_id, method.label)))
              for (env_id, method), members in groups.items()]
-    made = {(r.env, r.identity) for r in rows}
+    made = {(r.env, r.group) for r in rows}
     kept = [r for key, r in stored.items() if key not in made]
     out = sorted([r.as_dict() for r in rows] + kept, key=_row_order)
     return {**data, **({"runs": runs} if "runs" in data else {}), "metrics": list(METRICS), "rows": out,
