@@ -98,18 +98,22 @@ def test_the_benchmark_tables_are_made_from_rl_benchmark_json(tmp_path, capsys):
         np.testing.assert_array_equal(imread(out / name), imread(ROOT / "docs" / "figures" / name), err_msg=name)
 
 
-def test_the_track_tables_are_made_from_their_grid_files(tmp_path):
-    """docs/tracks.md's agents tables are what ``python -m evaluate agents --from-json GRID --readme
-    docs/tracks.md`` writes from the track's data file: its rows and comparisons remade from the records."""
-    from evaluate.agents import README_TABLE, read_data
-    from evaluate.agents.rows import restat
-    from evaluate.agents.tables import update_readme
+def test_the_track_tables_and_figures_are_made_from_their_grid_files(tmp_path):
+    """docs/tracks.md's agents tables and the track's figures in docs/figures are what ``python -m evaluate
+    agents --from-json GRID --readme docs/tracks.md`` makes from the track's data file."""
+    from matplotlib.image import imread
 
-    data = restat(read_data(RESULTS / "grids" / "tracks_dynamic.json"))
-    text, remade = _remade(tmp_path, lambda copy: update_readme(copy, data["rows"], data["comparisons"], data),
-                           "docs/tracks.md")
+    from evaluate.agents import README_TABLE
+    from evaluate.agents import main as agents_main
+
+    out = tmp_path / "track"
+    text, remade = _remade(tmp_path, lambda copy: agents_main(["--from-json", str(RESULTS / "grids" / "tracks_dynamic.json"),
+                                                               "--out", str(out), "--readme", str(copy)]), "docs/tracks.md")
     assert text == remade
     assert read_block(text, *[m.format(env="dualarm/ModularDynamic-v1") for m in README_TABLE]) is not None
+    for kind in ("learning_curves", "return_vs_violations", "aggregates", "per_task"):
+        name = f"{kind}_ModularDynamic-v1.png"
+        np.testing.assert_array_equal(imread(out / name), imread(ROOT / "docs" / "figures" / name), err_msg=name)
 
 
 def test_marked_blocks_are_rewritten_between_their_markers_only(tmp_path):
