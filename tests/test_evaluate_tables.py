@@ -50,3 +50,23 @@ def test_the_caption_names_each_envs_task_split_and_tasks_from_the_data(tmp_path
     write_tables(rows, [], tmp_path)
     caption = (tmp_path / "agents.md").read_text()
     assert "; dualarm/Modular-v1: task not recorded, split not recorded)" in caption
+
+
+def test_a_group_whose_curve_still_rises_is_marked_in_both_tables():
+    """A group whose late rise has an interval above 0 carries "rising" on its steps (summary table) and its
+    return (headline); one whose interval spans 0, or that has no curve, does not."""
+    from evaluate.agents.tables import headline_table, summary_table
+
+    def row(group, kind, rise_lo, rise_hi):
+        return {"env": "E", "group": group, "kind": kind, "runs": 3, "steps_per_run": 1000, "return": 100.0,
+                "return_lo": 99.0, "return_hi": 101.0, "success": 0.5, "collisions": 0.0, "joint_limit_violations": 0.0,
+                "train_violating_episode_fraction": 0.1, "wall_time": 600.0, "late_eval_rise": None if rise_lo is None else (rise_lo + rise_hi) / 2,
+                "late_eval_rise_lo": rise_lo, "late_eval_rise_hi": rise_hi}
+
+    rows = [row("planner rnn", "planner", None, None),
+            row("up", "agent", 0.5, 4.0), row("flat", "agent", -0.5, 4.0), row("falling", "agent", -4.0, -0.5)]
+    summary = {line.split(" | ")[0][2:]: line.split(" | ") for line in summary_table(rows, "E")[4:]}
+    assert summary["up"][2] == "1,000, rising" and summary["flat"][2] == summary["falling"][2] == "1,000"
+    headline = {line.split(" | ")[0][2:]: line.split(" | ") for line in headline_table(rows, "E")[2:]}
+    assert headline["up"][2] == "100.0 [99.0, 101.0] (rising)" and headline["flat"][2] == "100.0 [99.0, 101.0]"
+    assert headline["planner rnn"][2] == "100.0 [99.0, 101.0]"
