@@ -165,9 +165,8 @@ def test_the_plan_s_side_by_side_factors_are_the_measured_ones():
 
 def test_the_compute_plan_takes_rate_fixed_and_evaluation_costs_from_the_probes(monkeypatch):
     """A run that learns for steps / 800 + 3 s per evaluation and spends 12 s outside learning plus a final
-    evaluation of 3 s (skipped when the last periodic one falls at the end) whose length varies with the policy:
-    the plan recovers each part from the learning times and totals a 1M-step run with 20 evaluations, two seeds
-    side by side."""
+    evaluation of 3 s whose length varies with the policy: the plan recovers each part from the learning times
+    and totals a 1M-step run with 20 evaluations and its final one, two seeds side by side."""
     from train import compute_plan
 
     long = compute_plan.PROBES["ppo"][1]
@@ -176,7 +175,7 @@ def test_the_compute_plan_takes_rate_fixed_and_evaluation_costs_from_the_probes(
         steps = timesteps or cfg["timesteps"]
         evaluations = steps // eval_freq if eval_freq else 0
         learning = steps / 800 + 3.0 * evaluations
-        final = 0.0 if eval_freq and steps % eval_freq == 0 else 3.0 + (40.0 if steps == long else 0.0)
+        final = 3.0 + (40.0 if steps == long else 0.0)
         return 12.0 + learning + final, learning
 
     monkeypatch.setattr(compute_plan, "wall_clock", fake)
@@ -185,10 +184,8 @@ def test_the_compute_plan_takes_rate_fixed_and_evaluation_costs_from_the_probes(
     assert row["steps_per_s"] == pytest.approx(800)  # the long probe's 40 s longer final evaluation is no rate
     assert row["fixed_s"] == pytest.approx(12.0 + 3.0) and row["eval_s"] == pytest.approx(3.0)
     assert row["evaluations"] == 20
-    assert row["hours_per_run"] == pytest.approx((1_000_000 / 800 + 12 + 60) / 3600)
+    assert row["hours_per_run"] == pytest.approx((1_000_000 / 800 + 12 + 3 + 60) / 3600)
     assert row["hours_all_seeds_two_at_once"] == pytest.approx(2 * row["hours_per_run"] / compute_plan.SIDE_BY_SIDE["ppo"])
-    row = compute_plan.measure({**cfg, "eval_freq": 300_000}, seeds=1)  # 3 evaluations, then a final one
-    assert row["hours_per_run"] == pytest.approx((1_000_000 / 800 + 12 + 3 + 3 * 3) / 3600)
     from train.resolved import resolve
 
     bare = {"env": "dualarm/Modular-v1", "algo": "ppo", "seed": 0}  # no budget given: the run's own, and its eval_freq

@@ -9,8 +9,8 @@ whole wall-clock and the part of it spent in ``model.learn`` (the periodic evalu
   fixed cost is the short run's wall-clock less its steps at that rate, its final evaluation included;
 - ``short`` steps with evaluations every quarter of them: the extra learning time per evaluation.
 A first, untimed ``short`` run before them compiles whatever numba has not cached yet.
-A run of the sweep's budget then takes ``budget / rate + fixed + evaluations x cost per evaluation``, less one
-evaluation when the last periodic one falls on the budget (the run then skips its separate final one). A BC
+A run of the sweep's budget then takes ``budget / rate + fixed + evaluations x cost per evaluation`` (one
+evaluation too many where the last periodic one falls on the run's last step and replaces the final one). A BC
 run (no RL steps) is timed once as the sweep configures it. Two trials side by side on two cores (the
 sweep's default ``--workers 2``) make ``SIDE_BY_SIDE`` times the steps per second of one alone (measured:
 ``docs/results/speed.json`` key ``train``), so the grid's wall-clock is its runs' hours over that factor.
@@ -101,8 +101,7 @@ def measure(cfg: dict, seeds: int) -> dict:
         fixed = wall - short / rate
         per_eval = max(0.0, (learning_evaluated - learning) / EVALUATIONS_PER_PROBE)
         evaluations = budget // eval_freq if eval_freq else 0
-        final_is_periodic = evaluations > 0 and budget % eval_freq == 0  # then no separate final evaluation
-        hours = (budget / rate + fixed + (evaluations - final_is_periodic) * per_eval) / 3600
+        hours = (budget / rate + fixed + evaluations * per_eval) / 3600  # the final evaluation is in ``fixed``
         row.update(probe_steps=[short, long, short], probe_wall_s=[total for total, _ in probes],
                    probe_learn_s=[learned for _, learned in probes], steps_per_s=rate, fixed_s=fixed,
                    eval_s=per_eval, evaluations=evaluations, budget_steps=budget)
