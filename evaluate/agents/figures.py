@@ -188,7 +188,8 @@ def aggregates(data: dict, out: Path):
         axes[0].set_yticks(range(len(order)), order)
         for ax in axes[1:3]:
             ax.axvline(1.0, color="k", lw=0.8, ls=":")
-        fig.supxlabel("run's mean return / RNN planner's (optimality gap: the mean shortfall below 1)",
+        fig.supxlabel(f"run's mean return / {_reference_name(data, env_id)}'s (optimality gap: the mean shortfall "
+                      "below 1)",
                       fontsize=10)
         runs_per_group = "-".join(map(str, (counts[0], counts[-1]) if len(counts) > 1 else counts)) or "no"
         title = (f"{env_id} ({evaluated_on(data, env_id)}): aggregates over runs, 95% bootstrap CI over a "
@@ -198,9 +199,15 @@ def aggregates(data: dict, out: Path):
         plt.close(fig)
 
 
+def _reference_name(data: dict, env_id: str) -> str:
+    """How a figure names the env's reference planner: "RNN planner" (the default), else its group."""
+    group = reference_of(data, env_id)
+    return "RNN planner" if group == REFERENCE else group
+
+
 def per_task_figure(data: dict, out: Path):
-    """Per env: each agent group's return on every evaluation task (mean over its seeds) against the RNN
-    planner's on the same task; above the diagonal (red) the agent beats the planner there; x: a task the
+    """Per env: each agent group's return on every evaluation task (mean over its seeds) against the reference
+    planner's (the RNN planner unless the evaluation chose another; named in the labels) on the same task; above the diagonal (red) the agent beats the planner there; x: a task the
     planner misses (not on target over the final second); triangle: a task whose target leaves its arm's
     reach for part of the episode (``reach_excess`` > 0: no controller tracks it to the end)."""
     plt = _pyplot()
@@ -247,12 +254,12 @@ def per_task_figure(data: dict, out: Path):
                 ax.set_visible(False)
             elif i + cols >= len(groups):  # the lowest panel of its column: its x axis is labelled
                 ax.xaxis.set_tick_params(labelbottom=True)
-                ax.set_xlabel("RNN planner's return", fontsize=8)
+                ax.set_xlabel(f"{_reference_name(data, env_id)}'s return", fontsize=8)
         for ax in axes[:, 0]:
             ax.set_ylabel("agent's return (mean over seeds)", fontsize=8)
-        title = (f"{env_id} ({evaluated_on(data, env_id)}): per evaluation task, agent against the RNN "
-                 "planner (red: agent higher; x: a task the planner misses; triangle: its target leaves the "
-                 "arm's reach)")
+        title = (f"{env_id} ({evaluated_on(data, env_id)}): per evaluation task, agent against the "
+                 f"{_reference_name(data, env_id)} (red: agent higher; x: a task the planner misses; triangle: its "
+                 "target leaves the arm's reach)")
         fig.suptitle(_wrapped(title, width), fontsize=10)
         fig.savefig(out / f"per_task_{env_id.split('/')[-1]}.png", dpi=120)
         plt.close(fig)
