@@ -33,11 +33,25 @@ PROBES = {"ppo": (4096, 12288), "sac": (3000, 6000)}
 EVALUATIONS_PER_PROBE = 4
 
 
+def _method(cfg: dict) -> dict:
+    """A trial's method as a plan row records it: its config without the env, seed and log folder."""
+    return {k: v for k, v in cfg.items() if k not in ("env", "seed", "log_dir")}
+
+
+def _group_key(env: str, method: dict) -> str:
+    return json.dumps({"env": env, "method": method}, sort_keys=True)
+
+
+def _all_seeds(hours_per_run: float, seeds: int, algo: str) -> float:
+    """Hours of ``seeds`` runs at two side by side on two cores."""
+    return seeds * hours_per_run / SIDE_BY_SIDE[algo]
+
+
 def groups(configs: list[dict]) -> list[tuple[dict, int]]:
     """The sweep's groups in order: the first seed's config of each (env, method) and its number of seeds."""
     seen: dict[str, list] = {}
     for cfg in configs:
-        key = json.dumps({k: v for k, v in cfg.items() if k not in ("seed", "log_dir")}, sort_keys=True)
+        key = _group_key(cfg["env"], _method(cfg))
         if key in seen:
             seen[key][1] += 1
         else:
@@ -81,8 +95,7 @@ def measure(cfg: dict, seeds: int) -> dict:
 
     resolved = resolve(cfg)
     algo, budget, eval_freq = resolved.algo, int(resolved.timesteps), int(resolved.eval_freq or 0)
-    row = {"env": cfg["env"], "method": {k: v for k, v in cfg.items() if k not in ("env", "seed", "log_dir")},
-           "algo": algo, "seeds": seeds}
+    row = {"env": cfg["env"], "method": _method(cfg), "algo": algo, "seeds": seeds}
     if algo == "bc":
         wall, _ = wall_clock(cfg)
         row.update(probe_wall_s=[wall], steps_per_s=None, fixed_s=wall, eval_s=0.0, evaluations=0, budget_steps=0)
@@ -105,12 +118,8 @@ def measure(cfg: dict, seeds: int) -> dict:
         row.update(probe_steps=[short, long, short], probe_wall_s=[total for total, _ in probes],
                    probe_learn_s=[learned for _, learned in probes], steps_per_s=rate, fixed_s=fixed,
                    eval_s=per_eval, evaluations=evaluations, budget_steps=budget)
-    row.update(hours_per_run=hours, hours_all_seeds_two_at_once=seeds * hours / SIDE_BY_SIDE[algo])
+    row.update(hours_per_run=hours, hours_all_seeds_two_at_once=_all_seeds(hours, seeds, algo))
     return row
-
-
-def _group_key(env: str, method: dict) -> str:
-    return json.dumps({"env": env, "method": method}, sort_keys=True)
 
 
 def plan(configs: list[dict], out: Path | None = None, print_=print) -> dict:
@@ -129,13 +138,12 @@ def plan(configs: list[dict], out: Path | None = None, print_=print) -> dict:
     result = {"provenance": started, "side_by_side": SIDE_BY_SIDE, "probes": PROBES}
     print_("| env | method | seeds | steps/s | h per run | h, all seeds, 2 at once |\n|---|---|---|---|---|---|")
     for cfg, seeds in groups(configs):
-        known = timed.pop(_group_key(cfg["env"], {k: v for k, v in cfg.items() if k not in ("env", "seed", "log_dir")}),
-                          None)
+        known = timed.pop(_group_key(cfg["env"], _method(cfg)), None)
         if known is None:
             row = {**measure(cfg, seeds), "timed": {k: started[k] for k in ("date", "commit") if k in started}}
         else:
             row = {**known, "seeds": seeds,
-                   "hours_all_seeds_two_at_once": seeds * known["hours_per_run"] / SIDE_BY_SIDE[known["algo"]]}
+                   "hours_all_seeds_two_at_once": _all_seeds(known["hours_per_run"], seeds, known["algo"])}
         rows.append(row)
         rate = "-" if row["steps_per_s"] is None else f"{row['steps_per_s']:,.0f}"
         print_(f"| {row['env']} | {method_label(row['method'])} | {seeds} | {rate} | {row['hours_per_run']:.2f} | "

@@ -207,9 +207,10 @@ def _reference_name(data: dict, env_id: str) -> str:
 
 def per_task_figure(data: dict, out: Path):
     """Per env: each agent group's return on every evaluation task (mean over its seeds) against the reference
-    planner's (the RNN planner unless the evaluation chose another; named in the labels) on the same task; above the diagonal (red) the agent beats the planner there; x: a task the
-    planner misses (not on target over the final second); triangle: a task whose target leaves its arm's
-    reach for part of the episode (``reach_excess`` > 0: no controller tracks it to the end)."""
+    planner's (the RNN planner unless the evaluation chose another; named in the labels) on the same task;
+    above the diagonal (red) the agent beats the planner there; x: a task the planner misses (not on target
+    over the final second); triangle: a task whose target leaves its arm's reach for part of the episode
+    (``reach_excess`` > 0: no controller tracks it to the end)."""
     plt = _pyplot()
 
     _checked(data)
