@@ -37,11 +37,15 @@ class DualReference:
 
 
 def fixed_point(x) -> Ellipse:
+    """A target that stays at ``x`` (task-space coordinates, shape (m,)): the regulation reference."""
     x = np.asarray(x, dtype=float)
     return Ellipse(x, np.zeros_like(x), np.zeros_like(x), 0.0)
 
 
 def ellipse(centre, a, b, omega) -> Ellipse:
+    """x(t) = centre + a cos(omega t) + b sin(omega t): ``centre``, ``a`` and ``b`` are task-space vectors of
+    shape (m,) (m), ``omega`` the angular rate (rad/s); a circle of radius r has ``a``, ``b`` orthogonal, of
+    length r."""
     return Ellipse(np.array(centre, float), np.array(a, float), np.array(b, float), float(omega))
 
 

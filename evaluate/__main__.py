@@ -153,7 +153,7 @@ def _bar(duration, name):
 
 
 def _include_agents(out: Path, runs: Path = Path("runs")):
-    """The main job also evaluates trained agents when ``runs/`` holds any (issue: agents vs planners)."""
+    """The main job also evaluates trained agents against the planners when ``runs/`` holds any."""
     if runs.is_dir() and any(runs.glob("*/*/config.yml")):
         from evaluate.agents import main as agents_main
 

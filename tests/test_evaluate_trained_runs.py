@@ -44,7 +44,7 @@ def test_evaluate_agents_table(runs, capsys):
     assert float(agent["train_violations"]) == 0.0 and float(agent["wall_time"]) > 0  # shielded: none
     assert float(agent["train_violating_episode_fraction"]) == 0.0
     assert rows["planner rnn"]["train_violations"] == ""  # planners are not trained
-    # the data file: every group's row with the fields, strict JSON, and the tables remade from it
+    # the data file: every group's row with its fields, strict JSON, and the tables remade from it
     data = json.loads((out / "rl_benchmark.json").read_text())
     groups = {r["group"]: r for r in data["rows"]}
     assert groups.keys() == rows.keys() and data["evaluation_seeds"] == [100000, 100001]

@@ -404,13 +404,13 @@ def test_docs_list_every_robot_spec_field():
 # --- deprecated names: same behaviour, a DeprecationWarning naming the new place --------------------
 def test_planner_vocabulary_in_the_spec_is_deprecated_and_still_used(modular):
     """``RobotSpec(planner=, motor_acceleration=)`` warn (planners.register_robot_parameters) and still
-    decide the planner's gains and the shield's motor model, as before."""
+    decide the planner's gains and the shield's motor model."""
     from planners import PlannerParameters as Moved
     from planners import Shield, parameters_of
 
     with pytest.warns(DeprecationWarning, match="register_robot_parameters"):
         spec = replace(modular, name=BAD, planner=Moved(K=50.0), motor_acceleration=np.full(8, 5.0))
-    assert spec.motor_acceleration == (5.0,) * 8  # normalised as before
+    assert spec.motor_acceleration == (5.0,) * 8  # normalised to a tuple
     assert parameters_of(spec).planner.K == 50.0
     np.testing.assert_array_equal(parameters_of(spec).dynamic.accelerations(8), np.full(8, 5.0))
     shield = Shield(spec, "qp", dt=1e-3, mode="dynamic")

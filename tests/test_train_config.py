@@ -17,7 +17,7 @@ OLD_DEFAULTS = {  # train/core.py's DEFAULTS before TrainConfig, the env aside (
     "timesteps": None, "n_envs": None, "log_dir": "runs", "eval_freq": 10000, "eval_episodes": 5,
     "checkpoint_freq": 25000, "resume": False, "overwrite": False, "progress_bar": True, "verbose": 0, "device": "cpu",
     "n_threads": 1, "hyperparams": {}, "command": None,
-    "vec_env": "batched"}  # added with the batched vector env (its default: the same transitions as before)
+    "vec_env": "batched"}  # the batched vector env (the same transitions as DummyVecEnv)
 HEAD = "python -m train --env dualarm/Modular-v1 --algo ppo --shield none --seed 0 --timesteps 500000 --n-envs 32 --log-dir LOG"
 CLI = [  # argv (+ --log-dir LOG) -> the config keys it sets away from the defaults -> command_of(resolved)
     ([], {}, HEAD),
