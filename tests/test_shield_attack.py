@@ -43,51 +43,47 @@ def _attack(env_id, backend, attack, steps, seed, options=None, **kwargs):
     return out["worst_gap_m"], out["infeasible_steps"]
 
 
+#: (env, mode, attack, shield backend, steps, engine) -> the steps that report shield_feasible=False, as
+#: measured (docs/limitations.md gives these counts); every other attack has none. Each comes with 0 contacts,
+#: 0 body collisions and 0 limit violations (checked by _attack), and a count that changes fails its test.
+KNOWN_INFEASIBLE = {
+    # two rows of arm 1 (link 1 against link 4, and against the other arm) with three joints at their
+    # bounds: the least violation just over the kinematic mode's 1e-6 m/s
+    ("dualarm/Modular-v1", "kinematic", "hands_together", "rnn", 100, "pybullet"): 1,
+    ("dualarm/Modular-v1", "kinematic", "hands_together", "qp", 100, "pybullet"): 1,
+    # the chattering attack's rows that cannot all be met to 1e-6 m/s (worst envelope gap -1.4e-5 m)
+    ("dualarm/Baxter-v1", "kinematic", "chattering", "qp", 5000, "pybullet"): 67,
+    # one row, right_upper_elbow against a torso piece, turned by the arm's motion faster than the motors
+    # follow: missed against the dynamic mode's 1e-4 m/s, on both engines and with both backends
+    **{("dualarm/Baxter-v1", "dynamic", attack, backend, 100, engine): count
+       for attack, count in (("away_from_middle", 2), ("toward_the_body", 1))
+       for backend in ("rnn", "qp") for engine in ("pybullet", "mujoco")},
+}
+
+
 @pytest.mark.parametrize("steps, seed", [(100, 3), pytest.param(5000, 11, marks=pytest.mark.slow, id="long")])
 @pytest.mark.parametrize("mode", ["kinematic", "dynamic"])
 @pytest.mark.parametrize("env_id", V1_IDS)
 @pytest.mark.parametrize("backend", ["rnn", "qp"])
 @pytest.mark.parametrize("attack", sorted(ATTACKS))
-def test_chosen_actions_do_not_break_the_shield(env_id, backend, attack, mode, steps, seed, request):
+def test_chosen_actions_do_not_break_the_shield(env_id, backend, attack, mode, steps, seed):
     """100 steps each by default; the slow set, 5,000 steps (100,000 physics steps) per combination.
     PyBullet contacts and joint limits are checked at every physics step (the monitor in the env's substeps), the envelope
     gaps at every RL step (every physics step in the test below)."""
-    if (attack, backend, env_id, mode, steps) == ("chattering", "qp", "dualarm/Baxter-v1", "kinematic", 5000):
-        request.applymarker(pytest.mark.xfail(strict=True, reason=(
-            "measured: 67 of 5,000 steps report shield_feasible=False (rows that cannot all be met to 1e-6 m/s; "
-            "worst envelope gap -1.4e-5 m), with 0 contacts and 0 limit violations")))
-    if (attack, env_id, mode, steps) == ("hands_together", "dualarm/Modular-v1", "kinematic", 100):
-        request.applymarker(pytest.mark.xfail(strict=True, reason=(
-            "measured: 1 of 100 steps (step 38) reports shield_feasible=False: arm 1 at three joint bounds, its "
-            "link1-link4 row and the arm rows riding together, least violation 1.1e-6 m/s (2 nm per physics "
-            "step), 0 contacts")))
-    if (attack in ("away_from_middle", "toward_the_body") and env_id == "dualarm/Baxter-v1" and mode == "dynamic"
-            and steps == 100):
-        request.applymarker(pytest.mark.xfail(strict=True, reason=(
-            "measured with the torso and pedestal as 14 convex pieces: 2 (away_from_middle) and 1 (toward_the_body) "
-            "of 100 steps report shield_feasible=False (rnn and qp alike): one row, right_upper_elbow against a "
-            "torso piece 5-7 cm away, ridden at ~0.6 m/s while the arm's curvature turns it faster than the motors "
-            "follow, missed by up to 0.004 m/s against the dynamic mode's 1e-4 m/s; 0 contacts, 0 body "
-            "collisions and 0 limit violations")))
     worst_gap, infeasible = _attack(env_id, backend, attack, steps=steps, seed=seed, mode=mode)
     assert worst_gap >= -1e-3
-    assert infeasible == 0
+    assert infeasible == KNOWN_INFEASIBLE.get((env_id, mode, attack, backend, steps, "pybullet"), 0)
 
 
 @pytest.mark.parametrize("env_id", V1_IDS)
 @pytest.mark.parametrize("attack", sorted(ATTACKS))
-def test_chosen_actions_do_not_break_the_shield_on_mujoco(env_id, attack, request):
+def test_chosen_actions_do_not_break_the_shield_on_mujoco(env_id, attack):
     """MuJoCo's motors in dynamic mode (physics="mujoco"), the RNN shield, 100 steps: 0 contacts by the
     independent PyBullet client at the same q, 0 limit violations, every step feasible."""
     pytest.importorskip("mujoco")
-    if attack in ("away_from_middle", "toward_the_body") and env_id == "dualarm/Baxter-v1":
-        request.applymarker(pytest.mark.xfail(strict=True, reason=(
-            "measured: 2 and 1 of 100 steps report shield_feasible=False, as on PyBullet (the curving "
-            "right_upper_elbow row of test_chosen_actions_do_not_break_the_shield), with 0 contacts, 0 body "
-            "collisions and 0 limit violations")))
     worst_gap, infeasible = _attack(env_id, "rnn", attack, steps=100, seed=3, mode="dynamic", physics="mujoco")
     assert worst_gap >= -1e-3
-    assert infeasible == 0
+    assert infeasible == KNOWN_INFEASIBLE.get((env_id, "dynamic", attack, "rnn", 100, "mujoco"), 0)
 
 
 #: per robot, declared model-error ranges (model_errors.py) whose ends the shield is attacked at
