@@ -442,7 +442,9 @@ def write_report(directory: Path, summaries: list[dict]) -> None:
     for s in summaries:
         (directory / f"{s['study']}.json").write_text(json.dumps(s, indent=1) + "\n")
     summaries = [json.loads(p.read_text()) for p in sorted(directory.glob("*.json"))]
-    intro = "Made by `python -m train tune FILE --trials N --report-dir DIR`: every study with all its trials finished."
+    intro = ("Made by `python -m train tune FILE --trials N --report-dir DIR`: every study with all its trials "
+             "finished. Each study's JSON records where and when its summary was written (`machine`) and each "
+             "trial's commit (`commit`; null for a trial that ran before trials recorded it).")
     lines = ["# Tuning", "", intro, "", "| study | finished | steps | wall-clock (h) | best score | best values |",
              "|---|---|---|---|---|---|"]
     for s in summaries:

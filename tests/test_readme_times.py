@@ -1,0 +1,49 @@
+"""benchmarks/readme_times.py: the README's two commands read from its first lines, pytest's summary read
+into counts, and the README's stated times equal to the committed docs/results/readme_times.json."""
+
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "benchmarks"))
+import readme_times
+
+
+def test_the_readme_commands_are_read_from_its_first_block():
+    commands = readme_times.readme_commands()
+    assert commands["main"].endswith("&& python -m evaluate")
+    assert commands["tests"].endswith("&& python -m pytest")
+    for command in commands.values():
+        assert command.startswith("python3 -m venv .venv && . .venv/bin/activate && pip install torch==2.13.0")
+
+
+def test_ci_installs_exactly_as_the_readme_test_command_says():
+    """.ci/run's first pip lines are the test command's installs (CI must install as a new user would)."""
+    install = readme_times.readme_commands()["tests"].split(readme_times.JOB)[0]
+    readme_pips = [part.strip() for part in install.split("&&") if part.strip().startswith("pip install")]
+    ci_pips = [line.replace(" --quiet", "") for line in (REPO / ".ci" / "run").read_text().splitlines()
+               if line.startswith("pip install")]
+    assert ci_pips[:len(readme_pips)] == readme_pips
+
+
+def test_a_readme_without_the_two_commands_is_refused(tmp_path):
+    readme = tmp_path / "README.md"
+    readme.write_text("# x\n\n```bash\npip install dualarm\n```\n")
+    with pytest.raises(ValueError, match="two commands of the form"):
+        readme_times.readme_commands(readme)
+
+
+@pytest.mark.parametrize("line, counts", [
+    ("1061 passed, 8 xfailed in 546.12s (0:09:06)", {"passed": 1061, "xfailed": 8}),
+    ("==== 3 failed, 1058 passed, 2 skipped, 9 deselected in 601.00s (0:10:01) ====",
+     {"failed": 3, "passed": 1058, "skipped": 2, "deselected": 9}),
+])
+def test_pytest_summary_lines_are_read_into_counts(line, counts):
+    assert readme_times.pytest_counts(f"collected\n....\n{line}\n") == counts
+
+
+def test_output_without_a_summary_is_refused():
+    with pytest.raises(ValueError, match="no pytest summary"):
+        readme_times.pytest_counts("ImportError while loading conftest\n")
