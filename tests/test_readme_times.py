@@ -1,6 +1,8 @@
 """benchmarks/readme_times.py: the README's two commands read from its first lines, pytest's summary read
 into counts, and the README's stated times equal to the committed docs/results/readme_times.json."""
 
+import json
+import re
 import sys
 from pathlib import Path
 
@@ -47,3 +49,16 @@ def test_pytest_summary_lines_are_read_into_counts(line, counts):
 def test_output_without_a_summary_is_refused():
     with pytest.raises(ValueError, match="no pytest summary"):
         readme_times.pytest_counts("ImportError while loading conftest\n")
+
+
+def test_the_readme_states_the_committed_install_times():
+    """README's "The install took A s for the first command and B s for the second" is what
+    docs/results/readme_times.json holds for the README's two commands as they are now."""
+    data = json.loads((REPO / "docs" / "results" / "readme_times.json").read_text())["install"]
+    commands = readme_times.readme_commands()
+    for name in ("main", "tests"):
+        assert data[name]["command"] == commands[name].split(readme_times.JOB)[0], f"{name}: timed another command"
+    stated = re.search(r"The install took (\d+) s for the first\s+command and (\d+) s for the second",
+                       (REPO / "README.md").read_text())
+    assert stated is not None, "README no longer states the install times"
+    assert [int(x) for x in stated.groups()] == [round(data[n]["seconds"]) for n in ("main", "tests")]
