@@ -136,6 +136,28 @@ def test_the_readme_lists_every_id():
     assert set(re.findall(r"^\| `(dualarm/[^`]+)` \|", section, flags=re.MULTILINE)) == set(ENV_IDS + TRACK_IDS)
 
 
+@pytest.mark.parametrize("page", ["README.md", "docs/environments.md"])
+def test_the_id_tables_give_each_ids_tasks_default_and_observation_size(page):
+    """Each row of the page's id table: its default task is the id's, every task it lists is accepted, a
+    robot's own id lists all its robot's tasks (a track: its default), and its obs dim is the env's."""
+    text = (Path(__file__).resolve().parents[1] / page).read_text()
+    rows = re.findall(r"^\| `(dualarm/[^`]+)` \|(.*)\|$", text, flags=re.MULTILINE)
+    assert {env_id for env_id, _ in rows} == set(ENV_IDS + TRACK_IDS), page
+    for env_id, rest in rows:
+        cells = [c.strip() for c in rest.split("|")]
+        tasks, obs_dim = re.findall(r"`([a-z_]+)`", cells[-3]), int(cells[-1].split()[0])
+        default = re.search(r"`([a-z_]+)` \(default\)", cells[-3]).group(1)
+        env = gym.make(env_id)
+        assert default == env.unwrapped.task_name, (page, env_id)
+        if env_id in ENV_IDS:
+            with pytest.raises(ValueError, match="task must be one of") as allowed:
+                gym.make(env_id, task="no such task")
+            assert set(tasks) == set(re.search(r"one of \((.*?)\)", str(allowed.value)).group(1)
+                                     .replace("'", "").replace(" ", "").split(",")), (page, env_id)
+        assert env.observation_space.shape == (obs_dim,), (page, env_id)
+        env.close()
+
+
 def test_env_ids_are_registered():
     assert set(ENV_IDS + TRACK_IDS) <= set(gym.registry)
     assert set(ENV_IDS + TRACK_IDS) <= ENV_ROBOTS.keys()

@@ -89,8 +89,7 @@ def test_bad_sweep_files_fail_before_any_trial(text, match, tmp_path):
 def test_the_shipped_sweep_files_resolve():
     """Every file in train/sweeps/ names valid trials (the benchmark's grids: 10 methods x 3 seeds, shielded
     PPO with early termination as an 11th; on the modular robot the residual at scale 1, on Baxter the cost
-    methods and shielded SAC with early termination too; on Modular-v1, 6 PPO-family groups and BC x 10
-    seeds and the SAC family x 5)."""
+    methods and shielded SAC with early termination too; on each v1 id, 10 groups x 10 seeds)."""
     from pathlib import Path
 
     from train.sweep import load_spec, trials
@@ -99,6 +98,25 @@ def test_the_shipped_sweep_files_resolve():
     counts = {f.stem: len(trials(load_spec(f))) for f in files}
     assert counts == {"modular": 36, "baxter": 42, "readme_small": 12, "tracks_dynamic": 40, "tracks_crossing": 20,
                       "modular_v1": 100, "baxter_v1": 100}
+
+
+def test_the_documented_sweep_paths_work_from_any_folder(tmp_path, monkeypatch):
+    """``train/sweeps/NAME.yml`` as the docs write it is the shipped file from a folder without it (a wheel
+    install, another working folder); a missing file is still an error naming the path."""
+    from pathlib import Path
+
+    from train.sweep import load_spec, packaged
+
+    monkeypatch.chdir(tmp_path)
+    shipped = Path(__file__).resolve().parents[1] / "train" / "sweeps" / "modular_v1.yml"
+    assert packaged(Path("train/sweeps/modular_v1.yml")) == shipped
+    assert load_spec("train/sweeps/modular_v1.yml") == load_spec(shipped)
+    (tmp_path / "train" / "sweeps").mkdir(parents=True)
+    (tmp_path / "train" / "sweeps" / "modular_v1.yml").write_text("envs: [dualarm/Modular-v1]\nseeds: [7]\n"
+                                                                   "methods: [{algo: ppo}]\n")
+    assert load_spec("train/sweeps/modular_v1.yml")["seeds"] == [7]  # a file here comes first
+    with pytest.raises(ValueError, match="sweep file train/sweeps/nothing.yml does not exist"):
+        load_spec("train/sweeps/nothing.yml")
 
 
 def test_a_failing_trial_is_reported_and_the_others_go_on(tmp_path):

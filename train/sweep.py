@@ -51,12 +51,22 @@ BACKENDS = ("local", "ray")
 SPEC_KEYS = ("log_dir", "envs", "seeds", "methods", "budgets", "overrides", "imports")
 
 
+def packaged(path: Path) -> Path:
+    """``path`` itself if it exists; else, for a path of the form ``train/...`` (as the docs name the shipped
+    sweep and tuning files, relative to a clone's root), the installed package's file of that name if there
+    is one, so that the documented commands work from any folder and from a wheel."""
+    if path.exists() or path.is_absolute() or path.parts[:1] != ("train",):
+        return path
+    shipped = Path(__file__).resolve().parent.joinpath(*path.parts[1:])
+    return shipped if shipped.is_file() else path
+
+
 def read_spec(path, kind: str, keys: tuple) -> dict:
     """A sweep or tuning file (``kind``) as a mapping: a missing file, unknown keys and empty ``envs``,
     ``seeds`` or ``methods`` are errors naming what is allowed."""
-    path = Path(path)
+    path = packaged(Path(path))
     if not path.is_file():
-        raise ValueError(f"{kind} file {path} does not exist")
+        raise ValueError(f"{kind} file {path} does not exist (neither here nor among the installed train/ files)")
     spec = yaml.safe_load(path.read_text()) or {}
     if not isinstance(spec, dict):
         raise TypeError(f"{path}: a {kind} file is a mapping with keys {keys}")

@@ -47,6 +47,19 @@ class TrainedRun:
         """The canonical method it trains (``method_of_run``)."""
         return method_of_run(self.config)
 
+    def policy(self) -> AgentPolicy:
+        """Its trained model with its VecNormalize statistics, with SB3's ``predict`` on one observation."""
+        return AgentPolicy(self.folder, self.config.algo, self.config.constraint)
+
+    def env(self, task_split: str = TASK_SPLIT, **env_kwargs):
+        """The env its policy acts in, as evaluation makes it: its env id with its shield and, for a residual
+        run, the planner its action adds to; the held-out tasks unless ``task_split="train"``."""
+        from train.methods import policy_env
+
+        cfg = self.config
+        return policy_env(cfg.env, cfg.shield, bool(cfg.residual), cfg.residual_scale, task_split=task_split,
+                          **env_kwargs)
+
 
 def find_runs(root) -> list[TrainedRun]:
     """Every finished run under ``root`` (``RunFolder.find``)."""
@@ -170,7 +183,7 @@ def evaluate_run(run: TrainedRun, seeds, fresh: bool = False, on: dict | None = 
         if stored.get("key") == key and all(fields <= set(e) for e in stored["episodes"]):
             return stored["episodes"]
     print(f"evaluating {folder.path} ({len(seeds)} episodes)", flush=True)
-    agent = AgentPolicy(folder, cfg.algo, cfg.constraint)
+    agent = run.policy()
     episodes = evaluate_one(env_key(cfg.env, on), cfg.shield, lambda env: agent, seeds, residual=bool(cfg.residual),
                             residual_scale=cfg.residual_scale, task_split=task_split)
     folder.write_evaluation_cache({"key": key, "episodes": episodes}, default=json_default)
