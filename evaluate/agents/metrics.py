@@ -43,7 +43,7 @@ METRICS = {  # column -> its Metric; per run the mean over its episodes, per gro
     # the crossing track's: a hand first 5 cm behind its target (rollouts.STALL_ERROR), and when (s; an
     # episode that never stalls counts its whole duration)
     "stalled": Metric("stalled (frac. ep)", decimals=2, clip=(0, 1)),
-    "stall_time": Metric("time to the stall (s)", decimals=1, clip=(0, INF)),
+    "stall_time": Metric("time to the stall (s; episode length if none)", decimals=1, clip=(0, INF)),
 }
 
 

@@ -222,11 +222,11 @@ def write_tables(rows: list[dict], episodes: list[dict], out: Path, comparisons=
               "per group the value [95% bootstrap interval] over its runs (planners: over tasks; above). "
               "Success: no termination within the episode and each arm's tracking error, averaged over the "
               f"final second ({FINAL_STEPS} steps), below {SUCCESS_ERROR * 1e3:g} mm. Evaluation cost: the "
-              "episode's summed step costs (collision + joint limit; an evaluation episode ends at its first "
-              "violating step). Shield: the fraction of steps it changed the action, and the mean over steps "
+              "episode's summed step costs (arm collisions, joint limits and, on the v1 ids, body and obstacle "
+              "collisions; an evaluation episode ends at its first violating step). Shield: the fraction of steps it changed the action, and the mean over steps "
               "of ||a - a_shielded|| / ||a||. Agents run with the shield (and residual planner) they were "
-              "trained with; planners unshielded unless their group names a shield. Training: violations (collisions + joint-limit violations, "
-              "violating steps) per run; cost rate: cumulative cost / cumulative steps (Safety Gym's); -: "
+              "trained with; planners unshielded unless their group names a shield. Training: violations (violating "
+              "steps of every kind) per run; cost rate: cumulative cost / cumulative steps (Safety Gym's); -: "
               "none (imitation only takes no env step and has no curve)."), ""]
     header = ["env", "group", "runs", "episodes", "CI over", "return (mean)",
               *(m.header for m in (*METRICS.values(), *TRAINING.values()))]
