@@ -254,6 +254,10 @@ def test_the_written_summary_says_which_differences_hold(tmp_path):
     residual = next(line for line in lines if "(residual)" in line)
     assert shield.endswith(", holds") and residual.endswith(", does not hold")
     assert "  - ppo / shield none: 1 min, 0 violations over 3 runs, 0.0% of episodes" in lines
+    # every violation kind counts: a run that met only body collisions (v1) has its violations in the summary
+    runs[0] = {**runs[0], "train_violations": 7.0, "train_violating_episodes": 2.0}
+    again = tables.summary_text(restat(data_of(runs, planner))["rows"], ENV)
+    assert "  - ppo / shield none: 1 min, 7 violations over 3 runs, 0.0% of episodes" in again
     page = tmp_path / "page.md"
     page.write_text(f"# x\n<!-- agents summary {ENV} -->\nold\n<!-- /agents summary -->\nafter\n")
     assert tables.update_readme(page, data["rows"], data["comparisons"]) == [ENV]

@@ -85,8 +85,8 @@ def agent_row(env_id: str, method: Method, members: list[RunRecord], reference=N
     command = next((m.command for m in members if m.command), stored.get("command"))
     if command:
         values["command"] = command
-    for key in ("train_collisions", "train_joint_limit_violations", "train_violating_episodes"):
-        values[f"{key}_total"] = float(sum(m.training[key] for m in members))
+    for key in ("train_violations", "train_collisions", "train_joint_limit_violations", "train_violating_episodes"):
+        values[f"{key}_total"] = float(sum(m.training[key] for m in members))  # train_violations: every kind
     values["steps_per_run"] = float(np.median([m.training["timesteps"] for m in members]))
     for key in TRAINING:
         values.update(zip(interval_keys(key), table[key]))

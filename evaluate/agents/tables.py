@@ -153,7 +153,8 @@ def summary_text(rows: list[dict], env_id: str, comparisons=(), reference: str =
             lines.append(f"  - {c['question']} ({c['x']} against {c['y']}): {_ci(diff, '+.1f')}, {_holds(diff)}")
     lines.append("- Training cost per run (wall-clock, violations in all its training, episodes with one):")
     for r in agents:
-        violations = r.get("train_collisions_total", 0) + r.get("train_joint_limit_violations_total", 0)
+        violations = r.get("train_violations_total",  # every kind; a row made before it was kept: two kinds
+                           r.get("train_collisions_total", 0) + r.get("train_joint_limit_violations_total", 0))
         lines.append(f"  - {r['group']}: {r['wall_time'] / 60:.0f} min, {violations:,.0f} violations over "
                      f"{r['runs']} runs, {r['train_violating_episode_fraction']:.1%} of episodes")
     return lines
