@@ -54,23 +54,24 @@ def outcome(episode: dict) -> str:
 
 
 def write_strip(episodes: list[dict], times, path: Path, title: str = "") -> None:
-    """A row of frames at ``times`` per episode, its label, return and stall in the row's first title."""
+    """A row of frames at ``times`` per episode, headed by its label, return and stall (a line above the row:
+    a rotated label beside it overflows the row's height)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(len(episodes), len(times), figsize=(2.8 * len(times), 2.6 * len(episodes)),
-                             squeeze=False, layout="constrained")
-    for row, episode in zip(axes, episodes):
+    fig = plt.figure(figsize=(2.8 * len(times), 2.9 * len(episodes)), layout="constrained")
+    for band, episode in zip(np.atleast_1d(fig.subfigures(len(episodes), 1)), episodes):
         dt, frames = episode["control_dt"], episode["frames"]
-        for ax, t in zip(row, times):
+        band.suptitle(f"{episode['label']}: return {episode['return']:.1f}, {outcome(episode)}", fontsize=10,
+                      x=0.01, ha="left")
+        for ax, t in zip(np.atleast_1d(band.subplots(1, len(times))), times):
             step = round(t / dt)
             ax.imshow(_nearest(frames, step))
             ax.set_xticks([]), ax.set_yticks([])
             ended = step > episode["length"]
             ax.set_title(f"t = {t:g} s" + (" (ended)" if ended else ""), fontsize=9)
-        row[0].set_ylabel(f"{episode['label']}\nreturn {episode['return']:.1f}, {outcome(episode)}", fontsize=9)
     if title:
         fig.suptitle(title)
     fig.savefig(path, dpi=90)
