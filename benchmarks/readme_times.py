@@ -5,8 +5,10 @@
 Works on a clean copy of the committed tree (``git archive HEAD``) in a temporary folder, as a new user's
 clone: each command of the README's first bash block is run up to its final ``python -m ...`` (the install:
 a fresh ``.venv``, pip's cache off), timed; then the test command's ``python -m pytest`` in that venv with a
-fresh numba cache (``NUMBA_CACHE_DIR`` empty), timed, with pytest's counts. The install downloads from the
-package index, so its time depends on the network; run the suite with nothing else running.
+fresh numba cache (``NUMBA_CACHE_DIR`` empty), timed, with pytest's counts. The install fetches from
+wherever pip is configured to (recorded as ``pip_sources``: its index and find-links settings), so its time
+depends on them; run the suite with nothing else running. The timed tree is the commit (``git archive
+HEAD``), so a working tree with uncommitted changes is refused.
 """
 
 from __future__ import annotations
@@ -46,8 +48,21 @@ def pytest_counts(output: str) -> dict[str, int]:
     summary = [line for line in output.splitlines() if re.search(r"\d+ (passed|failed).* in [\d.]+s", line)]
     if not summary:
         raise ValueError(f"no pytest summary line in the output's last lines: {output.splitlines()[-5:]}")
-    return {kind: int(n) for n, kind in re.findall(r"(\d+) (passed|failed|skipped|deselected|xfailed|xpassed|errors?)",
-                                                  summary[-1])}
+    found = re.findall(r"(\d+) (passed|failed|skipped|deselected|xfailed|xpassed|errors?)", summary[-1])
+    return {kind.replace("errors", "error"): int(n) for n, kind in found}
+
+
+def pip_sources() -> dict[str, str]:
+    """Where pip installs from here: its index, extra-index and find-links settings (``pip config list``
+    and the ``PIP_*`` variables), so a time is read with the sources it was measured with."""
+    listed = subprocess.run([sys.executable, "-m", "pip", "config", "list"], check=False, capture_output=True,
+                            text=True).stdout
+    keys = ("index-url", "extra-index-url", "find-links")
+    found = {line.split("=", 1)[0].strip(): line.split("=", 1)[1].strip().strip("'")
+             for line in listed.splitlines() if "=" in line and line.split("=", 1)[0].strip().endswith(keys)}
+    found.update({name: value for name, value in os.environ.items()
+                  if name in ("PIP_INDEX_URL", "PIP_EXTRA_INDEX_URL", "PIP_FIND_LINKS")})
+    return found
 
 
 def _clean_copy(folder: Path) -> Path:
@@ -70,7 +85,8 @@ def _timed(command: str, cwd: Path, env: dict) -> tuple[float, str]:
 
 def measure(what=WHAT, progress=print) -> dict:
     """{"install": {"main": {"command", "seconds"}, "tests": ...}, "suite": {"command", "seconds", "counts"}}
-    for the parts in ``what`` (the suite needs the test command's install, which it then times too)."""
+    for the parts in ``what`` (the suite runs in the test command's install, made first; its time is kept
+    only when ``what`` has "install")."""
     commands = readme_commands()
     results = {}
     env = {**os.environ, "PIP_NO_CACHE_DIR": "1"}
@@ -108,6 +124,9 @@ def main(argv=None):
     if args.note is not None and args.json is None:
         parser.error("--note is stored in the --json file: add --json")
     machine = provenance(args.note)
+    if machine["uncommitted_changes"]:
+        parser.error(f"the timed tree is HEAD, but the working tree changes {machine['uncommitted_changes']}: commit first")
+    machine["pip_sources"] = pip_sources()
     results = measure(args.what, progress=lambda line: print(line, file=sys.stderr))
     print(json.dumps(results, indent=1))
     if args.json is not None:

@@ -62,22 +62,38 @@ def _committed():
     return sorted(p.parent for p in POLICIES.glob("*/*/model.zip"))
 
 
-def test_the_committed_policies_are_small():
+def test_the_committed_policies_are_the_median_runs_of_complete_groups_and_small():
+    """docs/results/policies/ holds policies, each the median run (median_runs) of a group its grid file
+    records at 10 seeds, and under 10 MB in all."""
+    assert _committed(), "no committed policy"
+    medians = set()
+    for grid in GRIDS.glob("*.json"):
+        data = json.loads(grid.read_text())
+        sizes = {}
+        for r in data["runs"]:
+            sizes[(r["env"], r["group"])] = sizes.get((r["env"], r["group"]), 0) + 1
+        medians |= {Path(r["run"]).name for r in median_runs(data) if sizes[(r["env"], r["group"])] >= 10}
+    assert {folder.name for folder in _committed()} <= medians
     assert sum(f.stat().st_size for f in POLICIES.rglob("*") if f.is_file()) < 10 * 2**20
 
 
 @pytest.mark.parametrize("folder", _committed(), ids=lambda p: p.name)
 def test_each_committed_policy_gives_its_records_returns(folder):
-    """The first three held-out tasks, rolled out from the committed folder: the returns its run's record in
-    the grid file holds, to 1e-9 (the slimming changed no action, VecNormalize's statistics came along)."""
-    from evaluate.agents import evaluate_one
-
+    """The first three held-out tasks, rolled out from the committed folder as docs/training.md does
+    (``TrainedRun.env()``, ``.policy()``, deterministic actions): the returns its run's record in the grid
+    file holds, to 1e-9 (the slimming changed no action, VecNormalize's statistics came along)."""
     run = TrainedRun.of(folder)
     records = [r for grid in GRIDS.glob("*.json") for r in json.loads(grid.read_text())["runs"]
                if Path(r["run"]).name == folder.name and r["env"] == run.config.env]
     assert len(records) == 1, f"{folder.name}: {len(records)} records"
-    seeds = range(100_000, 100_003)
-    policy = run.policy()
-    episodes = evaluate_one(run.config.env, run.config.shield, lambda env: policy, seeds,
-                            residual=bool(run.config.residual), residual_scale=run.config.residual_scale)
-    np.testing.assert_allclose([e["return"] for e in episodes], records[0]["eval_returns"][:3], rtol=0, atol=1e-9)
+    env, policy = run.env(), run.policy()
+    returns = []
+    for seed in range(100_000, 100_003):
+        obs, _ = env.reset(seed=seed)
+        total, done = 0.0, False
+        while not done:
+            obs, reward, terminated, truncated, _ = env.step(policy.predict(obs, deterministic=True)[0])
+            total, done = total + reward, terminated or truncated
+        returns.append(total)
+    env.close()
+    np.testing.assert_allclose(returns, records[0]["eval_returns"][:3], rtol=0, atol=1e-9)

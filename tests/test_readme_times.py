@@ -1,16 +1,17 @@
 """benchmarks/readme_times.py: the README's two commands read from its first lines, pytest's summary read
 into counts, and the README's stated times equal to the committed docs/results/readme_times.json."""
 
+import importlib.util
 import json
 import re
-import sys
 from pathlib import Path
 
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / "benchmarks"))
-import readme_times
+_spec = importlib.util.spec_from_file_location("readme_times", REPO / "benchmarks" / "readme_times.py")
+readme_times = importlib.util.module_from_spec(_spec)  # a benchmark script's module, not a package's
+_spec.loader.exec_module(readme_times)
 
 
 def test_the_readme_commands_are_read_from_its_first_block():

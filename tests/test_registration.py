@@ -138,8 +138,8 @@ def test_the_readme_lists_every_id():
 
 @pytest.mark.parametrize("page", ["README.md", "docs/environments.md"])
 def test_the_id_tables_give_each_ids_tasks_default_and_observation_size(page):
-    """Each row of the page's id table: its default task is the id's, every task it lists is accepted, a
-    robot's own id lists all its robot's tasks (a track: its default), and its obs dim is the env's."""
+    """Each row of the page's id table: its default task is the id's, a robot's own id lists exactly the
+    tasks it accepts (a track lists its default only), and its obs dim is the env's."""
     text = (Path(__file__).resolve().parents[1] / page).read_text()
     rows = re.findall(r"^\| `(dualarm/[^`]+)` \|(.*)\|$", text, flags=re.MULTILINE)
     assert {env_id for env_id, _ in rows} == set(ENV_IDS + TRACK_IDS), page

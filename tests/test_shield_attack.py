@@ -54,10 +54,11 @@ KNOWN_INFEASIBLE = {
     # the chattering attack's rows that cannot all be met to 1e-6 m/s (worst envelope gap -1.4e-5 m)
     ("dualarm/Baxter-v1", "kinematic", "chattering", "qp", 5000, "pybullet"): 67,
     # one row, right_upper_elbow against a torso piece, turned by the arm's motion faster than the motors
-    # follow: missed against the dynamic mode's 1e-4 m/s, on both engines and with both backends
+    # follow: missed against the dynamic mode's 1e-4 m/s, with both backends on PyBullet and the RNN shield
+    # on MuJoCo (the backends the two tests attack with)
     **{("dualarm/Baxter-v1", "dynamic", attack, backend, 100, engine): count
        for attack, count in (("away_from_middle", 2), ("toward_the_body", 1))
-       for backend in ("rnn", "qp") for engine in ("pybullet", "mujoco")},
+       for backend, engine in (("rnn", "pybullet"), ("qp", "pybullet"), ("rnn", "mujoco"))},
 }
 
 

@@ -64,9 +64,11 @@ def packaged(path: Path) -> Path:
 def read_spec(path, kind: str, keys: tuple) -> dict:
     """A sweep or tuning file (``kind``) as a mapping: a missing file, unknown keys and empty ``envs``,
     ``seeds`` or ``methods`` are errors naming what is allowed."""
-    path = packaged(Path(path))
+    asked = Path(path)
+    path = packaged(asked)
     if not path.is_file():
-        raise ValueError(f"{kind} file {path} does not exist (neither here nor among the installed train/ files)")
+        looked = " (here nor among the installed train/ files)" if asked.parts[:1] == ("train",) else ""
+        raise ValueError(f"{kind} file {path} does not exist{looked}")
     spec = yaml.safe_load(path.read_text()) or {}
     if not isinstance(spec, dict):
         raise TypeError(f"{path}: a {kind} file is a mapping with keys {keys}")

@@ -104,8 +104,8 @@ def relative_correction(info) -> float:
 
 
 def rollout(env, policy, seed: int, frames_at=()) -> dict:
-    """One deterministic episode: the table's metrics for it (``cost``: the summed step costs, collision +
-    joint limit; ``shield_relative_correction``: the mean over its steps of ``relative_correction``).
+    """One deterministic episode: the table's metrics for it (``cost``: the summed step costs of every
+    violation kind; ``shield_relative_correction``: the mean over its steps of ``relative_correction``).
     ``frames_at``: control steps (0: after the reset) whose ``env.render()`` frame goes into ``"frames"``
     (step -> image; the env made with ``render_mode="rgb_array"``), and the last step's where the episode
     ended before one of them."""

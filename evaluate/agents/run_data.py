@@ -163,7 +163,7 @@ def thinned(steps, values, points: int = CURVE_POINTS):
 
 
 def violation_curve(run_dir):
-    """(timesteps, cumulative collisions + joint-limit violations) from safety.csv (thinned)."""
+    """(timesteps, cumulative violations of every kind) from safety.csv (thinned)."""
     return thinned(*_folder(run_dir).violation_curve())
 
 

@@ -176,8 +176,8 @@ def nanmean(values) -> float:
 
 
 def cost_rate(stats: dict) -> float:
-    """Safety Gym's cost rate of a run: its cumulative training cost (every violating step's cost: collision
-    + joint limit, ``train_violations``) over its cumulative training steps; NaN for a run that took no
+    """Safety Gym's cost rate of a run: its cumulative training cost (every violating step's cost, of every
+    kind: ``train_violations``) over its cumulative training steps; NaN for a run that took no
     env step (imitation only)."""
     steps = float(stats.get("timesteps") or 0.0)
     return float(stats["train_violations"]) / steps if steps > 0 else float("nan")

@@ -90,7 +90,7 @@ def write_video(episodes: list[dict], path: Path, fps: float = VIDEO_FPS) -> Non
 def main(argv=None) -> int:
     from dualarm_env.plugins import import_robot_modules
     from dualarm_env.records import provenance
-    from evaluate.agents.run_data import AgentPolicy, TrainedRun
+    from evaluate.agents.run_data import TrainedRun
     from planners.planner_registry import is_planner, planner_names
     from planners.policy import ExpertPolicy
     from train.methods import policy_env
@@ -119,10 +119,9 @@ def main(argv=None) -> int:
         p.error(f"--out: {problem}")
     run = TrainedRun.of(args.run)
     cfg = run.config
-    agent_env = policy_env(cfg.env, cfg.shield, bool(cfg.residual), cfg.residual_scale, task_split=TASK_SPLIT,
-                           render_mode="rgb_array")
+    agent_env = run.env(TASK_SPLIT, render_mode="rgb_array")
     planner_env = policy_env(cfg.env, shield, task_split=TASK_SPLIT, render_mode="rgb_array")
-    rows = [(run.method.label, agent_env, AgentPolicy(run.folder, cfg.algo, cfg.constraint)),
+    rows = [(run.method.label, agent_env, run.policy()),
             (planner_group(args.planner), planner_env, ExpertPolicy(planner_env, planner=name))]
     horizon = agent_env.spec.max_episode_steps * agent_env.unwrapped.control_dt
     times = [t for t in args.times if t <= horizon]
