@@ -2,13 +2,13 @@
 
     python benchmarks/readme_times.py [--what install suite] [--json [docs/results/readme_times.json]] [--note TEXT]
 
-Works on a clean copy of the committed tree (``git archive HEAD``) in a temporary folder, as a new user's
-clone: each command of the README's first bash block is run up to its final ``python -m ...`` (the install:
-a fresh ``.venv``, pip's cache off), timed; then the test command's ``python -m pytest`` in that venv with a
+Works on a clean clone of this checkout's HEAD in a temporary folder, as a new user's (and CI's) clone: each
+command of the README's first bash block is run up to its final ``python -m ...`` (the install: a fresh
+``.venv``, pip's cache off), timed; then the test command's ``python -m pytest`` in that venv with a
 fresh numba cache (``NUMBA_CACHE_DIR`` empty), timed, with pytest's counts. The install fetches from
 wherever pip is configured to (recorded as ``pip_sources``: its index and find-links settings), so its time
-depends on them; run the suite with nothing else running. The timed tree is the commit (``git archive
-HEAD``), so a working tree with uncommitted changes is refused.
+depends on them; run the suite with nothing else running. The timed tree is the commit (HEAD), so a working
+tree with uncommitted changes is refused.
 """
 
 from __future__ import annotations
@@ -66,11 +66,13 @@ def pip_sources() -> dict[str, str]:
 
 
 def _clean_copy(folder: Path) -> Path:
-    """The committed tree (HEAD) unpacked into ``folder/repo``."""
+    """A clean clone of this checkout at its HEAD in ``folder/repo``, as CI takes one (the tests read git's
+    commit for their provenance records)."""
     repo = folder / "repo"
-    repo.mkdir()
-    archive = subprocess.run(["git", "-C", str(ROOT), "archive", "HEAD"], check=True, capture_output=True).stdout
-    subprocess.run(["tar", "-x", "-C", str(repo)], input=archive, check=True)
+    head = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "HEAD"], check=True, capture_output=True,
+                          text=True).stdout.strip()
+    subprocess.run(["git", "clone", "--quiet", "--no-hardlinks", str(ROOT), str(repo)], check=True)
+    subprocess.run(["git", "-C", str(repo), "checkout", "--quiet", "--detach", head], check=True)
     return repo
 
 
