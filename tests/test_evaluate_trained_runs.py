@@ -70,7 +70,9 @@ def test_evaluate_agents_table(runs, capsys):
     assert {r["group"] for r in data["runs"]} == {g for g, r in groups.items() if r["kind"] == "agent"}
     for record in data["runs"]:  # the commit each run was trained at, from its results.json
         stamp = json.loads((Path(record["run"]) / "results.json").read_text())["provenance"]
-        assert record["trained_at"] == {k: stamp[k] for k in ("commit", "uncommitted_changes", "date")}
+        assert record["trained_at"] == {k: stamp[k] for k in ("commit", "uncommitted_changes", "date", "cpu", "cores",
+                                                             "versions")}
+        assert record["trained_at"]["versions"]["stable-baselines3"] and record["trained_at"]["cores"] >= 1
     for record in data["runs"] + data["planners"]:  # per task, in seed order, for the per-task figures
         assert len(record["eval_returns"]) == len(record["eval_success"]) == len(record["eval_final_errors"]) == 2
         assert len(record["eval_final_clearances"]) == len(record["eval_final_joint_margins"]) == 2

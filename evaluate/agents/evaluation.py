@@ -70,11 +70,15 @@ def planner_records(episodes: list[Episode]) -> list[dict]:
             for env_id, group, run in keys]
 
 
+TRAINED_AT = ("commit", "uncommitted_changes", "date", "cpu", "cores", "versions")
+
+
 def trained_at(folder) -> dict:
-    """The commit (and its uncommitted changes) and date a run was trained at, from its results.json's
-    provenance (empty for a run trained before runs recorded it)."""
+    """Where and when a run was trained: the commit (and its uncommitted changes), date, machine and package
+    versions of its results.json's provenance (what of it the run recorded; empty for a run trained before
+    runs recorded it)."""
     stamp = folder.results().get("provenance") or {}
-    return {k: stamp[k] for k in ("commit", "uncommitted_changes", "date") if k in stamp}
+    return {k: stamp[k] for k in TRAINED_AT if k in stamp}
 
 
 def run_records(runs: list[TrainedRun], episodes: list[Episode], on: dict | None = None) -> list[dict]:
