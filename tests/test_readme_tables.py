@@ -264,3 +264,24 @@ def test_every_plan_table_is_made_from_its_plan_file(tmp_path):
     assert found >= 1
     plan = json.loads((RESULTS / "plans" / "modular_v1.json").read_text())
     assert plan_table(plan)[-1].endswith(f"| {plan['total_hours']:.1f} |") and len(plan_table(plan)) == len(plan["rows"]) + 3
+
+
+def test_the_whole_body_speed_table_is_what_its_file_holds():
+    """docs/performance.md's v0 / v1 Baxter table and the training ratio: the steps per second that
+    docs/results/whole_body_speed.json (and speed.json's v0 training) hold, rounded as printed."""
+    data = json.loads((RESULTS / "whole_body_speed.json").read_text())
+    rows = data["vector"]["rows"].values()
+
+    def rate(env_id, shield, sub_envs):
+        (row,) = [r for r in rows if r["env"] == env_id and r["shield"] == shield and str(r["sub_envs"]) == sub_envs]
+        return f"{row['steps_per_s']:,.0f}"
+
+    text = (ROOT / "docs" / "performance.md").read_text()
+    for label, env_id in (("v0 (arm against arm)", "dualarm/Baxter-v0"), ("v1 (whole body)", "dualarm/Baxter-v1")):
+        cells = [rate(env_id, "rnn", "single"), rate(env_id, "rnn", "8"), rate(env_id, "rnn", "64"),
+                 rate(env_id, "none", "64")]
+        assert f"| {label} | {' | '.join(cells)} |" in text, label
+    v1 = data["train"]["rows"]["ppo batched, many envs"]["steps_per_s"]
+    v0 = json.loads((RESULTS / "speed.json").read_text())["train"]["rows"]["ppo batched, many envs"]["steps_per_s"]
+    assert f"trains at {v1:,.0f} steps/s on `dualarm/Baxter-v1`" in text and f"against {v0:,.0f} on" in text
+    assert f"{v1 / v0:.2f}x" in text

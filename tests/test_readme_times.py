@@ -63,3 +63,13 @@ def test_the_readme_states_the_committed_install_times():
                        (REPO / "README.md").read_text())
     assert stated is not None, "README no longer states the install times"
     assert [int(x) for x in stated.groups()] == [round(data[n]["seconds"]) for n in ("main", "tests")]
+
+
+def test_the_readme_states_the_committed_suite_time():
+    """README's "N tests in S s (" is docs/results/readme_times.json's suite: every test it counted, its time."""
+    suite = json.loads((REPO / "docs" / "results" / "readme_times.json").read_text())["suite"]
+    stated = re.search(r"([\d,]+) tests in (\d+) s \(", (REPO / "README.md").read_text())
+    assert stated is not None, "README no longer states the suite's time"
+    assert int(stated.group(1).replace(",", "")) == sum(suite["counts"].values())
+    assert int(stated.group(2)) == round(suite["seconds"])
+    assert suite["command"] == "python -m " + readme_times.readme_commands()["tests"].split(readme_times.JOB, 1)[1]
