@@ -48,6 +48,22 @@ def test_keep_runs_needs_the_file_it_keeps_runs_of(tmp_path, capsys):
     assert not (tmp_path / "out").exists()
 
 
+def test_export_options_are_refused_without_what_they_need(tmp_path, capsys):
+    import pytest
+
+    from evaluate.agents.cli import main
+
+    (tmp_path / "runs").mkdir()
+    base = ["--runs", str(tmp_path / "runs"), "--out", str(tmp_path / "out")]
+    for extra, message in ((["--export-min-runs", "10"], "--export-min-runs needs --export-median DIR"),
+                           (["--export-median", str(tmp_path / "p"), "--export-min-runs", "0"], "must be >= 1"),
+                           (["--retrain-missing", str(tmp_path / "r")], "--retrain-missing needs --export-median")):
+        with pytest.raises(SystemExit) as stop:
+            main([*base, *extra])
+        assert stop.value.code == 2 and message in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
 def test_task_split_train_evaluates_on_the_tasks_training_draws(tmp_path):
     """--task-split train rolls out the training stream's task of each seed (as the v0 grid was evaluated),
     and records the split; the default is the held-out stream, a different task on the same seed."""

@@ -29,6 +29,8 @@ def test_the_median_run_is_the_lower_middle_one_per_group_ties_by_seed():
     runs += [{**_record("c", 0, 1.0), "eval_returns": []}]  # not evaluated: no group
     chosen = {(r["env"], r["group"]): r["seed"] for r in median_runs({"runs": runs})}
     assert chosen == {("dualarm/Modular-v1", "a"): 2, ("dualarm/Modular-v1", "b"): 4, ("dualarm/Baxter-v1", "a"): 0}
+    complete = {(r["env"], r["group"]) for r in median_runs({"runs": runs}, min_runs=3)}  # a grid still training
+    assert complete == {("dualarm/Modular-v1", "a"), ("dualarm/Modular-v1", "b")}
 
 
 def test_a_retrain_command_trains_the_records_seed_into_the_given_folder(tmp_path):
@@ -69,10 +71,7 @@ def test_the_committed_policies_are_the_median_runs_of_complete_groups_and_small
     medians = set()
     for grid in GRIDS.glob("*.json"):
         data = json.loads(grid.read_text())
-        sizes = {}
-        for r in data["runs"]:
-            sizes[(r["env"], r["group"])] = sizes.get((r["env"], r["group"]), 0) + 1
-        medians |= {Path(r["run"]).name for r in median_runs(data) if sizes[(r["env"], r["group"])] >= 10}
+        medians |= {Path(r["run"]).name for r in median_runs(data, min_runs=10)}
     assert {folder.name for folder in _committed()} <= medians
     assert sum(f.stat().st_size for f in POLICIES.rglob("*") if f.is_file()) < 10 * 2**20
 

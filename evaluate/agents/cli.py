@@ -8,6 +8,7 @@
     ... --import examples.dual_iiwa      (a robot module of your own; a run's recorded imports are imported too)
     ... --export-median DIR     (also: each group's median run, actor weights only, as run folders under DIR)
     ... --export-median DIR --retrain-missing LOG_DIR   (a median run whose folder is gone: trained again, checked)
+    ... --export-median DIR --export-min-runs 10        (only the groups with at least 10 runs)
     ... --on physics=pybullet   (every env made with these arguments on top: agents trained on one engine run
                                  on the other, their rows under "ENV_ID[physics=pybullet]")
 
@@ -100,6 +101,9 @@ def main(argv=None):
     p.add_argument("--export-median", type=Path, metavar="DIR",
                    help="also write each group's median run as a small run folder under DIR (actor weights only; "
                         "evaluate/agents/export.py), which --runs DIR rolls out as the original")
+    p.add_argument("--export-min-runs", type=int, default=1, metavar="K",
+                   help="with --export-median: only the groups with at least K runs (a grid still training: the "
+                        "complete ones; default 1)")
     p.add_argument("--retrain-missing", type=Path, metavar="LOG_DIR",
                    help="with --export-median: a median run whose folder is gone is trained again from its record's "
                         "command into LOG_DIR, and exported only if it scores the record's returns on every task")
@@ -119,6 +123,10 @@ def main(argv=None):
         p.error("--keep-runs needs --json FILE (the file whose runs it keeps) and rollouts (not --from-json)")
     if args.retrain_missing is not None and args.export_median is None:
         p.error("--retrain-missing needs --export-median DIR")
+    if args.export_min_runs < 1:
+        p.error(f"--export-min-runs must be >= 1, got {args.export_min_runs}")
+    if args.export_min_runs > 1 and args.export_median is None:
+        p.error("--export-min-runs needs --export-median DIR")
     if args.readme is not None and not args.readme.is_file():
         p.error(f"--readme {args.readme} is not a file")
     if args.from_json is not None:
@@ -155,7 +163,7 @@ def _report(args, data, parser) -> int:
         from evaluate.agents.export import export_median_runs
 
         try:
-            written = export_median_runs(data, args.export_median, args.retrain_missing)
+            written = export_median_runs(data, args.export_median, args.retrain_missing, args.export_min_runs)
         except ValueError as error:
             parser.error(f"--export-median: {error}")
         size = sum(f.stat().st_size for folder in written for f in folder.iterdir()) / 2**20

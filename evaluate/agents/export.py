@@ -30,15 +30,17 @@ ACTOR = ("actor.", "mlp_extractor.policy_net.", "action_net.", "log_std", "featu
 COPIED = ("config.yml", "command.txt", "results.json", "vecnormalize.pkl")
 
 
-def median_runs(data: dict) -> list[dict]:
-    """The run record of each (env, agent group) of ``data`` whose evaluation return is the group's median
-    (the lower middle one of an even count; ties by seed)."""
+def median_runs(data: dict, min_runs: int = 1) -> list[dict]:
+    """The run record of each (env, agent group) of ``data`` with at least ``min_runs`` evaluated runs whose
+    evaluation return is the group's median (the lower middle one of an even count; ties by seed)."""
     groups: dict[tuple, list] = {}
     for record in data.get("runs", []):
         if record.get("eval_returns"):
             groups.setdefault((record["env"], record["group"]), []).append(record)
     chosen = []
     for key in sorted(groups):
+        if len(groups[key]) < min_runs:
+            continue
         members = sorted(groups[key], key=lambda r: (r["eval_return"], r["seed"]))
         chosen.append(members[(len(members) - 1) // 2])
     return chosen
@@ -118,14 +120,15 @@ def retrained(record: dict, log_dir: Path, seeds) -> Path:
     return runs[0].path
 
 
-def export_median_runs(data: dict, out: Path, retrain_dir: Path | None = None) -> list[Path]:
-    """Each group's median run (``median_runs``) as a small run folder under ``out``; the folders written. A
-    median run without its model.zip here is trained again into ``retrain_dir`` (``retrained``), if given."""
+def export_median_runs(data: dict, out: Path, retrain_dir: Path | None = None, min_runs: int = 1) -> list[Path]:
+    """Each group's median run (``median_runs``, of the groups with at least ``min_runs`` runs) as a small run
+    folder under ``out``; the folders written. A median run without its model.zip here is trained again into
+    ``retrain_dir`` (``retrained``), if given."""
     from evaluate.agents.rl_benchmark import settings_of
     from train.run_folder import RunFolder
 
     written = []
-    for record in median_runs(data):
+    for record in median_runs(data, min_runs):
         folder = RunFolder(Path(record["run"]))
         if not folder.model.is_file() and retrain_dir is not None:
             seeds = settings_of(data, record["env"])["evaluation_seeds"]
