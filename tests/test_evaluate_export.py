@@ -86,6 +86,7 @@ def test_each_committed_policy_gives_its_records_returns(folder):
                if Path(r["run"]).name == folder.name and r["env"] == run.config.env]
     assert len(records) == 1, f"{folder.name}: {len(records)} records"
     env, policy = run.env(), run.policy()
+    assert (env.unwrapped.shield is not None) == (run.config.shield != "none"), "the run's shield is not in its env"
     returns = []
     for seed in range(100_000, 100_003):
         obs, _ = env.reset(seed=seed)
