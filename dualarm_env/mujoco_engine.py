@@ -28,6 +28,7 @@ import numpy as np
 
 from dualarm_env.body import link_groups
 from dualarm_env.kinematics import _rpy_matrix
+from dualarm_env.robots.spec import TARGET_COLOURS
 
 #: N m s / rad per N m of effort: the servo's gain (kv dt is 100x Baxter's largest joint inertia, 2.5 kg m^2)
 VELOCITY_GAIN = 1000.0
@@ -392,9 +393,9 @@ class MuJoCoEngine:
         view.lookat[:] = camera["target"]
         view.distance, view.azimuth, view.elevation = camera["distance"], camera["yaw"] + 90.0, camera["pitch"]
         self._renderer.update_scene(self._data[i], camera=view)
-        if targets is not None:  # the references: arm 1 red, arm 2 blue, as PyBullet's frames draw them
+        if targets is not None:  # the references, coloured as PyBullet's frames draw them
             scene = self._renderer.scene
-            for x, colour in zip(np.asarray(targets), ([0.9, 0.2, 0.1, 0.9], [0.1, 0.4, 0.9, 0.9])):
+            for x, colour in zip(np.asarray(targets), TARGET_COLOURS):
                 if scene.ngeom >= scene.maxgeom:
                     break
                 world = np.zeros(3)

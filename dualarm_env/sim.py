@@ -44,7 +44,7 @@ with silenced_output():
     import pybullet as p
     from pybullet_utils import bullet_client
 
-from dualarm_env.robots.spec import RobotSpec
+from dualarm_env.robots.spec import TARGET_COLOURS, RobotSpec
 
 _gui_owner = None  # PyBullet allows one GUI connection per process
 # dynamic mode: PyBullet's default 50 leaves the modular robot's distal joints up to 0.2 rad/s off their
@@ -246,21 +246,22 @@ class BulletSim:
             floor = self.client.createVisualShape(p.GEOM_BOX, halfExtents=[2.0, 2.0, 0.005], rgbaColor=[0.8, 0.8, 0.78, 1])
             self.client.createMultiBody(baseVisualShapeIndex=floor, basePosition=[0, 0, -0.005])
             ids = []
-            for colour in ([0.9, 0.2, 0.1, 0.9], [0.1, 0.4, 0.9, 0.9]):
+            for colour in TARGET_COLOURS:
                 sphere = self.client.createVisualShape(p.GEOM_SPHERE, radius=0.025, rgbaColor=colour)
                 ids.append(self.client.createMultiBody(baseVisualShapeIndex=sphere, basePosition=[0, 0, -1]))
             self._marker_ids = ids
         return self._marker_ids
 
     def render(self, width: int, height: int, camera: dict, targets=None) -> np.ndarray:
-        """An RGB frame; ``targets`` (2, m) in task space draws the references (arm 1 red, arm 2 blue)."""
+        """An RGB frame; ``targets`` (2, m) in task space draws the references (``TARGET_COLOURS``), None
+        draws none (the markers go below the floor)."""
         self.flush()
-        markers = self._markers()
-        if targets is not None:
-            for body, x in zip(markers, np.asarray(targets)):
-                world = np.zeros(3)
-                world[list(self.robot.task_axes)] = x
-                self.client.resetBasePositionAndOrientation(body, world.tolist(), [0, 0, 0, 1])
+        for i, body in enumerate(self._markers()):
+            world = np.array([0.0, 0.0, -1.0])
+            if targets is not None:
+                world[:] = 0.0
+                world[list(self.robot.task_axes)] = np.asarray(targets)[i]
+            self.client.resetBasePositionAndOrientation(body, world.tolist(), [0, 0, 0, 1])
         view = self.client.computeViewMatrixFromYawPitchRoll(
             cameraTargetPosition=camera["target"],
             distance=camera["distance"],

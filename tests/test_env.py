@@ -7,6 +7,7 @@ import warnings
 import gymnasium as gym
 import numpy as np
 import pytest
+from frames import target_pixels
 from gymnasium.utils.env_checker import check_env as gym_check_env
 
 import dualarm_env
@@ -330,10 +331,10 @@ def test_closed_env_and_step_before_reset_raise_clearly():
 def test_frames_show_the_targets():
     env = gym.make("dualarm/Modular-v0", task="tracking", render_mode="rgb_array", width=160, height=120)
     env.reset(seed=0)
-    frame = env.render()
-    red = (frame[..., 0] > 180) & (frame[..., 1] < 110) & (frame[..., 2] < 90)
-    blue = (frame[..., 2] > 180) & (frame[..., 0] < 90)
-    assert red.sum() > 3 and blue.sum() > 3, "both target markers should be in view"
+    arm1, arm2 = target_pixels(env.render())
+    assert arm1 > 3 and arm2 > 3, "both target markers should be in view"
+    env.unwrapped.reference = None  # no references: no markers (they were drawn in the frame before)
+    assert target_pixels(env.render()) == (0, 0)
     env.close()
 
 

@@ -3,6 +3,7 @@ at the asked instants with the targets drawn, and refused requests."""
 
 import numpy as np
 import pytest
+from frames import target_pixels
 
 from evaluate.scenarios import run_scenario
 
@@ -14,10 +15,8 @@ def test_frames_are_taken_at_the_asked_instants_and_show_the_targets():
     assert sorted(frames["snapshots"]) == [0.0, 0.25, 0.5]
     assert len(frames["video"]) == 6  # t = 0, 0.1, ..., 0.5
     assert not np.array_equal(frames["snapshots"][0.0], frames["snapshots"][0.5])  # the arms moved
-    first = frames["snapshots"][0.0].reshape(-1, 3).astype(int)
-    red = (first[:, 0] > 180) & (first[:, 1] < 90) & (first[:, 2] < 90)  # arm 1's target marker
-    blue = (first[:, 2] > 180) & (first[:, 0] < 90)  # arm 2's
-    assert red.sum() > 3 and blue.sum() > 3
+    arm1, arm2 = target_pixels(frames["snapshots"][0.0])
+    assert arm1 > 3 and arm2 > 3
 
 
 def test_no_frames_unless_asked_and_bad_requests_are_refused():

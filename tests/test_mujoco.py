@@ -4,6 +4,7 @@ same contacts as PyBullet's, checked pair by pair."""
 import gymnasium as gym
 import numpy as np
 import pytest
+from frames import target_pixels
 
 from dualarm_env import get_robot
 from dualarm_env.body import CollisionWorld
@@ -184,13 +185,14 @@ def test_the_official_baxter_urdf_loads_in_mujoco():
 
 def test_frames_need_an_opengl_backend_and_say_so():
     """A frame of the right size where MuJoCo finds an OpenGL backend (MUJOCO_GL), else a RuntimeError that
-    names the variable."""
-    env = gym.make("dualarm/Modular-v1", physics="mujoco", render_mode="rgb_array", width=64, height=48)
+    names the variable; the frame shows both targets' markers."""
+    env = gym.make("dualarm/Modular-v1", physics="mujoco", render_mode="rgb_array", width=160, height=120)
     env.reset(seed=0)
     try:
         frame = env.render()
     except RuntimeError as error:
         assert "MUJOCO_GL" in str(error)
     else:
-        assert frame.shape == (48, 64, 3) and frame.dtype == np.uint8 and frame.std() > 0
+        assert frame.shape == (120, 160, 3) and frame.dtype == np.uint8 and frame.std() > 0
+        assert min(target_pixels(frame)) > 0
     env.close()

@@ -17,6 +17,9 @@ from dualarm_env.kinematics import DualArmKinematics, KeyPoint
 from dualarm_env.validation import CAMERA_KEYS, real, reals, sequence, text
 
 ASSETS = Path(__file__).resolve().parents[1] / "assets"
+# The references drawn in frames (arm 1, arm 2), RGBA: magenta and green, apart from every shipped robot's
+# link colours (Baxter's dark red, the modular robot's orange and blue).
+TARGET_COLOURS = ((0.9, 0.1, 0.9, 0.9), (0.1, 0.85, 0.2, 0.9))
 
 
 @dataclass(frozen=True)
