@@ -20,6 +20,7 @@ ASSETS = Path(__file__).resolve().parents[1] / "assets"
 # The references drawn in frames (arm 1, arm 2), RGBA: magenta and green, apart from every shipped robot's
 # link colours (Baxter's dark red, the modular robot's orange and blue).
 TARGET_COLOURS = ((0.9, 0.1, 0.9, 0.9), (0.1, 0.85, 0.2, 0.9))
+TARGET_COLOUR_NAMES = ("magenta", "green")  # for captions
 
 
 @dataclass(frozen=True)

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dualarm_env.robots.spec import TARGET_COLOUR_NAMES
 from dualarm_env.validation import writable_folder
 from evaluate.agents.rollouts import SEED_BASE, TASK_SPLIT, planner_group, planner_spec, rollout
 
@@ -129,7 +130,7 @@ def main(argv=None) -> int:
     for env in (agent_env, planner_env):
         env.close()
     args.out.mkdir(parents=True, exist_ok=True)
-    write_strip(episodes, times, args.out / "strip.png", f"{cfg.env}, task seed {args.seed}")
+    write_strip(episodes, times, args.out / "strip.png", f"{cfg.env}, task seed {args.seed} (targets: arm 1 {TARGET_COLOUR_NAMES[0]}, arm 2 {TARGET_COLOUR_NAMES[1]})")
     if args.video:
         write_video(episodes, args.out / "strip.mp4")
     summary = {"env": cfg.env, "run": str(args.run), "planner": args.planner, "seed": args.seed,
