@@ -1,7 +1,12 @@
 """What model errors cost the RNN planner: its return, as a policy behind the motor-aware shield and alone,
 at candidate settings of the dynamic track (``mode="dynamic"``, ``physics="mujoco"``).
 
-    python scripts/track_settings.py [--episodes 16] [--robots Modular Baxter] [--json PATH]
+    python scripts/track_settings.py [--episodes 16] [--robots Modular Baxter] [--json PATH] [--readme PATH]
+    python scripts/track_settings.py --from-json docs/results/tracks/dynamic_settings.json --readme docs/tracks.md
+
+``--readme`` writes the table (every row's difference to the nominal planner behind the shield, paired per
+task with a seeded bootstrap: ``evaluate.agents.statistics.paired_difference``) between the page's
+``<!-- settings table -->`` and ``<!-- /settings table -->`` lines; without it the table is printed.
 
 Each setting is one fixed draw of the model errors (dualarm_env/model_errors.py), declared as its own
 range so that the shield's motor model is the setting's. Episodes run on the v1 ids' held-out evaluation
@@ -18,7 +23,8 @@ import gymnasium as gym
 import numpy as np
 
 import dualarm_env  # noqa: F401  (registers the ids)
-from dualarm_env.records import provenance
+from dualarm_env.records import provenance, write_blocks
+from evaluate.agents.statistics import paired_difference
 from planners.policy import ExpertPolicy
 
 SETTINGS = {  # name -> model errors
@@ -31,6 +37,8 @@ SETTINGS = {  # name -> model errors
     "track: delay 4, effort 0.5, payload": {"control_delay": 4, "effort_scale": 0.5, "payload": "robot"},
 }
 PAYLOAD = {"Modular": 0.2, "Baxter": 1.0}  # kg per hand: a tenth-ish of what each arm's motors can hold
+TRACK = "track: delay 4, effort 0.5, payload"  # the setting the dynamic tracks run at (bold in the table)
+TABLE = "<!-- settings table -->", "<!-- /settings table -->"
 
 
 def episodes(robot: str, errors: dict, shield, seeds) -> dict:
@@ -55,6 +63,27 @@ def episodes(robot: str, errors: dict, shield, seeds) -> dict:
             "violations": [r for r in ended if r], "seconds": time.perf_counter() - start}
 
 
+def settings_table(data: dict) -> list[str]:
+    """The markdown table of a results file: per row its mean return and its difference to the same robot's
+    nominal planner behind the shield on the same tasks, with a 95% bootstrap interval over the tasks."""
+    lines = ["| robot | setting | shield | mean return | vs nominal behind the shield [95% CI over tasks] | "
+             "episodes ended by a violation |", "|---|---|---|---|---|---|"]
+    nominal = {r["robot"]: r["returns"] for r in data["rows"] if r["setting"] == "nominal" and r["shield"] == "rnn"}
+    for row in data["rows"]:
+        robot, setting = row["robot"], row["setting"]
+        if setting == "nominal" and row["shield"] == "rnn":
+            versus = "-"
+        else:
+            mean, lo, hi = paired_difference(row["returns"], nominal[robot])
+            versus = f"{mean:+.1f} [{lo:+.1f}, {hi:+.1f}]"
+        bold = setting == TRACK and row["shield"] == "rnn"
+        if bold:
+            robot, setting, versus = f"**{robot}**", f"**{setting}**", f"**{versus}**"
+        lines.append(f"| {robot} | {setting} | {row['shield']} | {row['mean_return']:.1f} | {versus} | "
+                     f"{len(row['violations'])} of {len(row['returns'])} |")
+    return lines
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--episodes", type=int, default=16)
@@ -62,7 +91,13 @@ def main(argv=None):
     parser.add_argument("--settings", nargs="+", default=list(SETTINGS), choices=list(SETTINGS), metavar="NAME",
                         help=f"the settings to run (default all: {', '.join(SETTINGS)})")
     parser.add_argument("--json", default=None, help="write the results here")
+    parser.add_argument("--from-json", default=None, metavar="PATH", help="run nothing: the table of this file")
+    parser.add_argument("--readme", default=None, metavar="PATH",
+                        help=f"write the table between this page's {TABLE[0]} and {TABLE[1]} lines")
     args = parser.parse_args(argv)
+    if args.from_json:
+        with open(args.from_json) as handle:
+            return _table(json.load(handle), args.readme, parser)
     seeds = [100000 + i for i in range(args.episodes)]
     out = {"provenance": provenance(), "episodes": args.episodes, "rows": []}
     for robot in args.robots:
@@ -76,6 +111,16 @@ def main(argv=None):
                 if args.json:
                     with open(args.json, "w") as handle:
                         json.dump(out, handle, indent=1)
+    _table(out, args.readme, parser)
+
+
+def _table(data: dict, readme, parser):
+    """Print the table, or write it into ``readme`` between the TABLE lines (which must be there)."""
+    table = settings_table(data)
+    if readme is None:
+        print("\n".join(table))
+    elif not write_blocks(readme, {TABLE: table}):
+        parser.error(f"--readme {readme} has no {TABLE[0]} line")
 
 
 if __name__ == "__main__":

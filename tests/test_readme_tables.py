@@ -285,3 +285,23 @@ def test_the_whole_body_speed_table_is_what_its_file_holds():
     v0 = json.loads((RESULTS / "speed.json").read_text())["train"]["rows"]["ppo batched, many envs"]["steps_per_s"]
     assert f"trains at {v1:,.0f} steps/s on `dualarm/Baxter-v1`" in text and f"against {v0:,.0f} on" in text
     assert f"{v1 / v0:.2f}x" in text
+
+
+def test_the_dynamic_settings_table_and_the_readme_losses_are_made_from_their_file(tmp_path):
+    """docs/tracks.md's settings table is what ``scripts/track_settings.py --from-json`` makes from the
+    committed dynamic_settings.json, and the README's planner losses at the tracks' setting are its bold
+    rows' paired differences (sign turned)."""
+    spec = importlib.util.spec_from_file_location("track_settings", ROOT / "scripts" / "track_settings.py")
+    track_settings = importlib.util.module_from_spec(spec)  # a script's module, not a package's
+    spec.loader.exec_module(track_settings)
+    source = RESULTS / "tracks" / "dynamic_settings.json"
+    text, remade = _remade(tmp_path, lambda copy: track_settings.main(["--from-json", str(source), "--readme", str(copy)]),
+                           "docs/tracks.md")
+    _same(text, remade, *track_settings.TABLE, page="docs/tracks.md")
+    readme = (ROOT / "README.md").read_text().replace("\n", " ")
+    for robot, words in (("Modular", "of its return on the modular robot"), ("Baxter", "on Baxter")):
+        row = next(line for line in read_block(text, *track_settings.TABLE) if line.startswith(f"| **{robot}**"))
+        mean, interval = row.split("| **")[-1].split("**")[0].split(" ", 1)
+        lo, hi = (float(v) for v in interval.strip("[]").split(", "))
+        loss = f"{-float(mean):.1f} [{-hi:.1f}, {-lo:.1f}]"
+        assert f"{loss} {words}" in readme, f"README should state {robot}'s loss as {loss}"
