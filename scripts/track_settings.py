@@ -66,8 +66,9 @@ def episodes(robot: str, errors: dict, shield, seeds) -> dict:
 def settings_table(data: dict) -> list[str]:
     """The markdown table of a results file: per row its mean return and its difference to the same robot's
     nominal planner behind the shield on the same tasks, with a 95% bootstrap interval over the tasks."""
-    lines = ["| robot | setting | shield | mean return | vs nominal behind the shield [95% CI over tasks] | "
-             "episodes ended by a violation |", "|---|---|---|---|---|---|"]
+    header = ("| robot | setting | shield | mean return | vs nominal behind the shield [95% CI over tasks] | "
+              "episodes ended by a violation |")
+    lines = [header, "|---|---|---|---|---|---|"]
     nominal = {r["robot"]: r["returns"] for r in data["rows"] if r["setting"] == "nominal" and r["shield"] == "rnn"}
     for row in data["rows"]:
         robot, setting = row["robot"], row["setting"]
