@@ -1,6 +1,11 @@
 """MuJoCo as the env's physics (dualarm_env/mujoco_engine.py): the same robot as the project's kinematics, the
 same contacts as PyBullet's, checked pair by pair."""
 
+import os
+import subprocess
+import sys
+from pathlib import Path
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -196,3 +201,24 @@ def test_frames_need_an_opengl_backend_and_say_so():
         assert frame.shape == (120, 160, 3) and frame.dtype == np.uint8 and frame.std() > 0
         assert min(target_pixels(frame)) > 0
     env.close()
+
+
+def test_frames_with_egl_show_the_robot_and_both_targets(tmp_path):
+    """With MUJOCO_GL=egl (read when mujoco is imported, so in a fresh process) a frame shows both targets'
+    markers, arm 1's where the env draws it; skipped where no EGL is found."""
+    script = (
+        "import sys, gymnasium as gym, numpy as np, dualarm_env\n"
+        "sys.path.insert(0, sys.argv[1]); from frames import target_pixels\n"
+        "env = gym.make('dualarm/Modular-v1', physics='mujoco', render_mode='rgb_array', width=160, height=120)\n"
+        "env.reset(seed=0)\n"
+        "try:\n    frame = env.render()\nexcept RuntimeError:\n    print('no-egl'); raise SystemExit\n"
+        "print(*target_pixels(frame))\n"
+        "env.unwrapped.reference = None\n"
+        "print(*target_pixels(env.render()))\n")
+    done = subprocess.run([sys.executable, "-c", script, str(Path(__file__).parent)], capture_output=True, text=True, check=False,
+                          env={**os.environ, "MUJOCO_GL": "egl", "NUMBA_NUM_THREADS": "1"}, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    if done.stdout.strip() == "no-egl":
+        pytest.skip("no EGL here")
+    drawn, undrawn = ([int(v) for v in line.split()] for line in done.stdout.split("\n")[:2])
+    assert min(drawn) > 0 and undrawn == [0, 0]
