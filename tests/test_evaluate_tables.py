@@ -52,9 +52,10 @@ def test_the_caption_names_each_envs_task_split_and_tasks_from_the_data(tmp_path
     assert "; dualarm/Modular-v1: task not recorded, split not recorded)" in caption
 
 
-def test_a_group_whose_curve_still_rises_is_marked_in_both_tables():
+def test_a_group_whose_curve_still_rises_or_falls_is_marked_in_both_tables():
     """A group whose late rise has an interval above 0 carries "rising" on its steps (summary table) and its
-    return (headline); one whose interval spans 0, or that has no curve, does not."""
+    return (headline), one whose interval lies below 0 "falling"; one whose interval spans 0, or that has no
+    curve, nothing."""
     from evaluate.agents.tables import headline_table, summary_table
 
     def row(group, kind, rise_lo, rise_hi):
@@ -66,7 +67,9 @@ def test_a_group_whose_curve_still_rises_is_marked_in_both_tables():
     rows = [row("planner rnn", "planner", None, None),
             row("up", "agent", 0.5, 4.0), row("flat", "agent", -0.5, 4.0), row("falling", "agent", -4.0, -0.5)]
     summary = {line.split(" | ")[0][2:]: line.split(" | ") for line in summary_table(rows, "E")[4:]}
-    assert summary["up"][2] == "1,000, rising" and summary["flat"][2] == summary["falling"][2] == "1,000"
+    assert summary["up"][2] == "1,000, rising" and summary["falling"][2] == "1,000, falling"
+    assert summary["flat"][2] == "1,000" and summary["planner rnn"][2] == "-"
     headline = {line.split(" | ")[0][2:]: line.split(" | ") for line in headline_table(rows, "E")[2:]}
     assert headline["up"][2] == "100.0 [99.0, 101.0] (rising)" and headline["flat"][2] == "100.0 [99.0, 101.0]"
+    assert headline["falling"][2] == "100.0 [99.0, 101.0] (falling)"
     assert headline["planner rnn"][2] == "100.0 [99.0, 101.0]"

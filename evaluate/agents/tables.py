@@ -33,14 +33,14 @@ def _listed(values, fmt: str) -> str:
     return ", ".join(f"{v:{fmt}}" for v in values) if values else "-"
 
 
-def rising(row: dict) -> bool:
-    """Whether a group's training-time evaluation return still rises at its budget: the interval over its
-    runs of the rise over its last 20% of steps (``late_eval_rise``) lies above 0."""
-    low = row.get("late_eval_rise_lo")
-    return low is not None and not np.isnan(float(low)) and float(low) > 0
-
-
-RISING = "rising"  # the mark a rising group's steps (summary) and return (headline) carry
+def trend(row: dict) -> str:
+    """How a group's training-time evaluation return moves at its budget: "rising" or "falling" where the
+    interval over its runs of the change over its last 20% of steps (``late_eval_rise``) lies above or below
+    0 (its budget is short of its plateau, or past its best), "" where it holds 0 or there is no curve."""
+    low, high = (row.get(f"late_eval_rise_{end}") for end in ("lo", "hi"))
+    if low is None or high is None or np.isnan(float(low)) or np.isnan(float(high)):
+        return ""
+    return "rising" if float(low) > 0 else "falling" if float(high) < 0 else ""
 
 
 # rliable's 95% percentile bootstrap: an agent's over its runs (for 3 runs about their range), a planner's over tasks
@@ -57,7 +57,7 @@ def summary_table(rows: list[dict], env_id: str, comparisons=(), reference: str 
     (its 95% bootstrap interval, as a fraction of the RNN planner's, per run), the paired difference to the RNN planner (over
     seeds, and per seed), the probability that a run beats the planner, success, evaluation cost and stops,
     the shield's activity, the training cost rate and failure rate, wall-clock; then ``comparisons``' pairs.
-    A group whose curve still rises at its budget (``rising``) has its steps marked.
+    A group whose curve still rises or falls at its budget (``trend``) has its steps marked.
     ``reference``: the planner group the ratios and paired differences are to (``reference_of``)."""
     mine = [r for r in rows if r["env"] == env_id]
     reference = next((r["return"] for r in mine if r["group"] == reference), np.nan)
@@ -67,7 +67,7 @@ def summary_table(rows: list[dict], env_id: str, comparisons=(), reference: str 
         shield = "no shield"
         if r.get("shielded"):
             shield = f"{_cell(r, 'shield_interventions', '.2f', False)} / {_cell(r, 'shield_relative_correction', '.3f', False)}"
-        steps = f"{r['steps_per_run']:,.0f}" + (f", {RISING}" if rising(r) else "") if agent else "-"
+        steps = f"{r['steps_per_run']:,.0f}" + (f", {trend(r)}" if trend(r) else "") if agent else "-"
         cells = [r["group"], str(r["runs"]) if agent else "-", steps,
                  _cell(r, "return", ".1f"), f"{r['return'] / reference:.2f}",
                  _listed(r.get("run_means", []), ".1f") if agent else "-",
@@ -102,7 +102,8 @@ HEADLINE_HEADER = ("method", "seeds", f"return {B}", "/ RNN planner", "training 
 def headline_table(rows: list[dict], env_id: str, reference: str = REFERENCE) -> list[str]:
     """The short table of one env: per group its return with its 95% bootstrap interval (agents: over runs;
     planners: over tasks), as a fraction of the ``reference`` planner's, and the fraction of its training
-    episodes with a violation; a group whose curve still rises at its budget (``rising``) has its return marked."""
+    episodes with a violation; a group whose curve still rises or falls at its budget (``trend``) has its return
+    marked."""
     mine = [r for r in rows if r["env"] == env_id]
     reference = next((r["return"] for r in mine if r["group"] == reference), np.nan)
     lines = ["| " + " | ".join(HEADLINE_HEADER) + " |", "|" + "---|" * len(HEADLINE_HEADER)]
@@ -110,7 +111,7 @@ def headline_table(rows: list[dict], env_id: str, reference: str = REFERENCE) ->
         agent = r["kind"] == "agent"
         lines.append("| " + " | ".join([
             r["group"], str(r["runs"]) if agent else "-",
-            _cell(r, "return", ".1f") + (f" ({RISING})" if agent and rising(r) else ""), f"{r['return'] / reference:.2f}",
+            _cell(r, "return", ".1f") + (f" ({trend(r)})" if agent and trend(r) else ""), f"{r['return'] / reference:.2f}",
             f"{r['train_violating_episode_fraction']:.1%}" if agent else "-"]) + " |")
     return lines
 
