@@ -131,8 +131,8 @@ def _holds(values) -> str:
 def summary_text(rows: list[dict], env_id: str, comparisons=(), reference: str = REFERENCE) -> list[str]:
     """One env's results in words, from its rows alone: the best agent group (by the IQM return over its
     runs) against the RNN planner, each group's paired difference to the planner and each comparison of
-    ``comparisons``, each said to hold at 95% over seeds or not (its interval excludes 0 or not), and each
-    group's training cost (minutes per run, training violations, training episodes with one)."""
+    ``comparisons``, each said to hold at 95% over seeds or not (its interval excludes 0 or not), the groups
+    whose curve still rises or falls at the budget (``trend``), and each group's training cost (minutes per run, training violations, training episodes with one)."""
     agents = [r for r in rows if r["env"] == env_id and r["kind"] == "agent"]
     if not agents:
         return []
@@ -152,6 +152,12 @@ def summary_text(rows: list[dict], env_id: str, comparisons=(), reference: str =
         for c in pairs:
             diff = [c[k] for k in interval_keys("difference")]
             lines.append(f"  - {c['question']} ({c['x']} against {c['y']}): {_ci(diff, '+.1f')}, {_holds(diff)}")
+    moving = {mark: [r["group"] for r in agents if trend(r) == mark] for mark in ("rising", "falling")}
+    if any(moving.values()):
+        lines.append("- Curves at the budget (the training-time evaluation return's change over the last 20% of "
+                     "steps, 95% over seeds): " + "; ".join(f"{mark}: {', '.join(groups) or 'none'}"
+                                                           for mark, groups in moving.items())
+                     + f"; the other {len(agents) - sum(map(len, moving.values()))} flat.")
     lines.append("- Training cost per run (wall-clock, violations in all its training, episodes with one):")
     for r in agents:
         violations = r.get("train_violations_total",  # every kind; a row made before it was kept: two kinds
