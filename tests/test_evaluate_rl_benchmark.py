@@ -102,3 +102,34 @@ def test_a_planner_s_group_gives_back_its_planner_and_shield():
         assert Row("dualarm/Baxter-v1", "planner", planner_group(spec), 1, 1, "tasks", []).shielded == (want[1] != "none")
     with pytest.raises(ValueError, match="not a planner's group"):
         planner_of_group("ppo / shield rnn")
+
+
+def test_a_grid_file_joins_the_benchmark_file_with_from_json(tmp_path):
+    """``--from-json GRID --json BENCHMARK``: the grid's envs join the benchmark file's, which keep their rows,
+    records, tasks and provenance as they were; remade from itself, a file is unchanged."""
+    from pathlib import Path
+
+    from evaluate.agents.rl_benchmark import read_data, settings_of, strict
+    from evaluate.agents.rows import remade
+
+    results = Path(__file__).resolve().parents[1] / "docs" / "results"
+    benchmark, grid = read_data(results / "rl_benchmark.json"), read_data(results / "grids" / "tracks_crossing.json")
+    joined = remade(results / "grids" / "tracks_crossing.json", results / "rl_benchmark.json")
+    envs = {"dualarm/Baxter-v0", "dualarm/Modular-v0"}
+    assert {r["env"] for r in joined["rows"]} == envs | {"dualarm/BaxterCrossing-v1"}
+
+    def part(data, env):
+        return json.dumps(strict({key: [r for r in data[key] if r["env"] == env]
+                                  for key in ("rows", "runs", "planners")}), sort_keys=True)
+
+    for env in envs:
+        assert part(joined, env) == part(benchmark, env), env
+        assert strict(joined["provenance"][env]) == strict(benchmark["provenance"][env])  # nulls as NaN: compare strict
+        assert settings_of(joined, env) == settings_of(benchmark, env)  # its own split and seeds, in its entry
+        task = next(t for t in joined["tasks"] if t["env"] == env)
+        assert task.items() >= next(t for t in benchmark["tasks"] if t["env"] == env).items()
+    alone = remade(results / "grids" / "tracks_crossing.json")
+    assert part(joined, "dualarm/BaxterCrossing-v1") == part(alone, "dualarm/BaxterCrossing-v1")
+    assert len({r["env"] for r in grid["runs"]}) == 1 and "evaluation_seeds" not in joined  # two splits: per env
+    comparisons = {(c["env"], c["question"]) for c in joined["comparisons"]}
+    assert {env for env, _ in comparisons} == envs | {"dualarm/BaxterCrossing-v1"}

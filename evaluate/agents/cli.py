@@ -45,9 +45,9 @@ from dualarm_env.plugins import import_robot_modules
 from dualarm_env.tasks import TASK_SPLITS
 from evaluate.agents.evaluation import checked_envs, evaluate_all, render
 from evaluate.agents.metrics import REFERENCE
-from evaluate.agents.rl_benchmark import read_data, write_data
+from evaluate.agents.rl_benchmark import write_data
 from evaluate.agents.rollouts import SEED_BASE, TASK_SPLIT, default_planners, planner_group, planner_spec
-from evaluate.agents.rows import restat
+from evaluate.agents.rows import remade
 from evaluate.agents.run_data import find_runs
 from evaluate.agents.tables import update_readme
 from planners import planner_names
@@ -71,7 +71,9 @@ def main(argv=None):
                    help=f"planner baselines to include (default: all registered, {', '.join(default_planners())}; "
                         "any of planners.planner_names(), those an --import module registers too; NAME+shield: "
                         "the planner behind the RNN shield, e.g. rnn+shield)")
-    p.add_argument("--json", type=Path, help="also write rl_benchmark.json here (e.g. docs/results/rl_benchmark.json)")
+    p.add_argument("--json", type=Path,
+                   help="also write rl_benchmark.json here (e.g. docs/results/rl_benchmark.json); an existing file "
+                        "keeps its other envs, with --from-json too (a grid's file joins the benchmark's)")
     p.add_argument("--keep-runs", action="store_true",
                    help="with --json: keep that file's runs of the evaluated envs that --runs does not hold (keyed "
                         "by env, group and seed; a run found again replaces its record), e.g. a grid trained and "
@@ -132,7 +134,7 @@ def main(argv=None):
     if args.from_json is not None:
         if not args.from_json.is_file():
             p.error(f"--from-json {args.from_json} is not a file")
-        data = restat(read_data(args.from_json))  # the rows from the per-task records
+        data = remade(args.from_json, args.json)
         write_data(data, [args.out / "rl_benchmark.json", args.json])
         render(data, args.out, args.figures)
         return _report(args, data, p)

@@ -11,7 +11,7 @@ import numpy as np
 
 from evaluate.agents.metrics import METRICS, RECORD_OF, TRAINING, interval_keys
 from evaluate.agents.records import Comparison, PlannerRecord, Row, RunRecord, method_of
-from evaluate.agents.rl_benchmark import reference_of
+from evaluate.agents.rl_benchmark import PER_ENV, merge_kept, read_data, reference_of
 from evaluate.agents.statistics import (
     clipped,
     cost_rate,
@@ -240,3 +240,12 @@ def restat(data: dict) -> dict:
     out = sorted([r.as_dict() for r in rows] + kept, key=_row_order)
     return {**data, **({"runs": runs} if "runs" in data else {}), "metrics": list(METRICS), "rows": out,
             "comparisons": comparisons_of(rows + [Row.of(r) for r in kept])}
+
+
+def remade(source, json_path=None) -> dict:
+    """``--from-json``: ``source``'s rows and comparisons remade from its per-task records (``restat``), beside
+    the other envs of the rl_benchmark.json at ``json_path`` (``merge_kept``), e.g. a grid evaluated in a file
+    of its own joining the benchmark's file, whose envs keep their own tasks and records."""
+    data = read_data(source)
+    envs = sorted({r["env"] for key in PER_ENV for r in data.get(key, [])})
+    return restat(merge_kept(data, json_path, envs))
