@@ -111,8 +111,8 @@ def joint_range_figure(result, path: Path):
 
 
 def snapshot_figure(snapshots: dict, path: Path, title: str = ""):
-    """Fig. 11 style: PyBullet frames at a few instants side by side, at most four a row (targets: arm 1
-    red, arm 2 blue)."""
+    """Fig. 11 style: PyBullet frames at a few instants side by side, at most four a row (the targets drawn
+    in ``TARGET_COLOURS``)."""
     times = sorted(snapshots)
     if not times:
         raise ValueError("snapshots must hold at least one frame, got none")

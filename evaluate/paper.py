@@ -11,6 +11,7 @@ from tqdm import tqdm
 
 from dualarm_env import ROBOTS
 from dualarm_env.records import load_average, provenance
+from dualarm_env.robots.spec import TARGET_COLOUR_NAMES
 from evaluate import figures
 from evaluate.scenarios import CONTROL_DT, ON_TARGET, SETTLE_FRACTION, robot_with_scenario, run_scenario
 from planners import PLANNERS, planner_names
@@ -236,5 +237,6 @@ def summary_markdown(results) -> str:
     rendered = [name for name, r in results.items() if r.frames is not None]
     media = "".join(f"- {name}: [snapshots]({name}/snapshots.png), [animation]({name}/animation.mp4)\n"
                     for name in rendered)
-    media = f"\nPyBullet snapshots (Fig. 11 style) and animations, targets drawn (arm 1 red, arm 2 blue):\n{media}" if media else ""
+    colours = f"arm 1 {TARGET_COLOUR_NAMES[0]}, arm 2 {TARGET_COLOUR_NAMES[1]}"
+    media = f"\nPyBullet snapshots (Fig. 11 style) and animations, targets drawn ({colours}):\n{media}" if media else ""
     return "\n".join(lines) + "\n" + media + EXPLANATIONS

@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -72,7 +73,7 @@ def settings_table(data: dict) -> list[str]:
     nominal = {r["robot"]: r["returns"] for r in data["rows"] if r["setting"] == "nominal" and r["shield"] == "rnn"}
     for row in data["rows"]:
         robot, setting = row["robot"], row["setting"]
-        if setting == "nominal" and row["shield"] == "rnn":
+        if (setting == "nominal" and row["shield"] == "rnn") or robot not in nominal:  # no nominal row: no difference
             versus = "-"
         else:
             mean, lo, hi = paired_difference(row["returns"], nominal[robot])
@@ -96,9 +97,16 @@ def main(argv=None):
     parser.add_argument("--readme", default=None, metavar="PATH",
                         help=f"write the table between this page's {TABLE[0]} and {TABLE[1]} lines")
     args = parser.parse_args(argv)
+    if args.episodes < 1:
+        parser.error(f"--episodes must be >= 1, got {args.episodes}")
+    if args.readme is not None:  # before any episode: a bad page fails now, not after the run
+        lines = Path(args.readme).read_text().split("\n") if Path(args.readme).is_file() else None
+        if lines is None or TABLE[0] not in lines or TABLE[1] not in lines[lines.index(TABLE[0]):]:
+            parser.error(f"--readme {args.readme} must be a file with a {TABLE[0]} line and a {TABLE[1]} line after it")
     if args.from_json:
-        with open(args.from_json) as handle:
-            return _table(json.load(handle), args.readme, parser)
+        if not Path(args.from_json).is_file():
+            parser.error(f"--from-json {args.from_json} is not a file")
+        return _table(json.loads(Path(args.from_json).read_text()), args.readme, parser)
     seeds = [100000 + i for i in range(args.episodes)]
     out = {"provenance": provenance(), "episodes": args.episodes, "rows": []}
     for robot in args.robots:
@@ -116,12 +124,12 @@ def main(argv=None):
 
 
 def _table(data: dict, readme, parser):
-    """Print the table, or write it into ``readme`` between the TABLE lines (which must be there)."""
+    """Print the table, or write it into ``readme`` between the TABLE lines (checked by ``main``)."""
     table = settings_table(data)
     if readme is None:
         print("\n".join(table))
-    elif not write_blocks(readme, {TABLE: table}):
-        parser.error(f"--readme {readme} has no {TABLE[0]} line")
+    else:
+        write_blocks(readme, {TABLE: table})
 
 
 if __name__ == "__main__":

@@ -333,6 +333,13 @@ def test_frames_show_the_targets():
     env.reset(seed=0)
     arm1, arm2 = target_pixels(env.render())
     assert arm1 > 3 and arm2 > 3, "both target markers should be in view"
+    # each colour is its own arm's: with the other arm's target far out of view, only its colour is drawn
+    u = env.unwrapped
+    for arm in (0, 1):
+        targets = np.array(u.target()[0], dtype=float)
+        targets[1 - arm] += 50.0
+        shown = target_pixels(u.engine.render(0, u.q, u.qdot, 160, 120, u.camera, targets))
+        assert shown[arm] > 3 and shown[1 - arm] == 0, (arm, shown)
     env.unwrapped.reference = None  # no references: no markers (they were drawn in the frame before)
     assert target_pixels(env.render()) == (0, 0)
     env.close()

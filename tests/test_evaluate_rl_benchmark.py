@@ -104,19 +104,41 @@ def test_a_planner_s_group_gives_back_its_planner_and_shield():
         planner_of_group("ppo / shield rnn")
 
 
-def test_a_grid_file_joins_the_benchmark_file_with_from_json(tmp_path):
+def remade_from(data: dict, folder):
+    """``data`` as --from-json remakes it (its rows and comparisons from its records)."""
+    from evaluate.agents.rl_benchmark import write_data
+    from evaluate.agents.rows import remade
+
+    write_data(data, [folder / "source.json"])
+    return remade(folder / "source.json")
+
+
+def test_a_grid_file_joins_the_benchmark_file_with_from_json(tmp_path, monkeypatch, capsys):
     """``--from-json GRID --json BENCHMARK``: the grid's envs join the benchmark file's, which keep their rows,
-    records, tasks and provenance as they were; remade from itself, a file is unchanged."""
+    records, tasks and provenance as they were; joining again changes nothing; a missing --json file joins
+    nothing; the CLI writes the join to --json and refuses an --out whose file is the grid's own."""
+    import shutil
     from pathlib import Path
 
-    from evaluate.agents.rl_benchmark import read_data, settings_of, strict
+    import pytest
+
+    from evaluate.agents import cli
+    from evaluate.agents.rl_benchmark import read_data, settings_of, strict, write_data
     from evaluate.agents.rows import remade
 
     results = Path(__file__).resolve().parents[1] / "docs" / "results"
-    benchmark, grid = read_data(results / "rl_benchmark.json"), read_data(results / "grids" / "tracks_crossing.json")
-    joined = remade(results / "grids" / "tracks_crossing.json", results / "rl_benchmark.json")
-    envs = {"dualarm/Baxter-v0", "dualarm/Modular-v0"}
-    assert {r["env"] for r in joined["rows"]} == envs | {"dualarm/BaxterCrossing-v1"}
+    grid_file, bench_file = tmp_path / "grid.json", tmp_path / "bench.json"
+    shutil.copy(results / "grids" / "tracks_crossing.json", grid_file)
+    full = read_data(results / "rl_benchmark.json")  # the benchmark's file cut to two groups of each env (quicker)
+    kept = {"planner rnn", "ppo / shield none", "ppo / shield rnn"}
+    small = {**full, **{key: [r for r in full[key] if r["group"] in kept] for key in ("rows", "runs", "planners")},
+             "comparisons": []}
+    write_data(remade_from(small, tmp_path), [bench_file])
+    benchmark = read_data(bench_file)
+    grid_envs = {r["env"] for r in read_data(grid_file)["runs"]}
+    envs = {r["env"] for r in benchmark["rows"]} - grid_envs  # the benchmark's own envs
+    joined = remade(grid_file, bench_file)
+    assert {r["env"] for r in joined["rows"]} == envs | grid_envs and envs
 
     def part(data, env):
         return json.dumps(strict({key: [r for r in data[key] if r["env"] == env]
@@ -128,8 +150,29 @@ def test_a_grid_file_joins_the_benchmark_file_with_from_json(tmp_path):
         assert settings_of(joined, env) == settings_of(benchmark, env)  # its own split and seeds, in its entry
         task = next(t for t in joined["tasks"] if t["env"] == env)
         assert task.items() >= next(t for t in benchmark["tasks"] if t["env"] == env).items()
-    alone = remade(results / "grids" / "tracks_crossing.json")
-    assert part(joined, "dualarm/BaxterCrossing-v1") == part(alone, "dualarm/BaxterCrossing-v1")
-    assert len({r["env"] for r in grid["runs"]}) == 1 and "evaluation_seeds" not in joined  # two splits: per env
-    comparisons = {(c["env"], c["question"]) for c in joined["comparisons"]}
-    assert {env for env, _ in comparisons} == envs | {"dualarm/BaxterCrossing-v1"}
+    alone = remade(grid_file)
+    for env in grid_envs:
+        assert part(joined, env) == part(alone, env)
+    assert part(remade(grid_file, tmp_path / "missing.json"), next(iter(grid_envs))) == part(alone, next(iter(grid_envs)))
+    write_data(joined, [bench_file])
+    again = remade(grid_file, bench_file)  # the grid joined twice: its envs replaced, not doubled
+    assert all(part(again, env) == part(joined, env) for env in envs | grid_envs)
+    assert len(again["runs"]) == len(joined["runs"]) and len(again["tasks"]) == len(joined["tasks"])
+    assert {c["env"] for c in joined["comparisons"]} == envs | grid_envs
+    # the CLI: the join goes to --json (and --out); an --out whose rl_benchmark.json is the grid's is refused
+    from evaluate.agents import evaluation
+
+    for figure in ("learning_curves", "return_vs_violations", "aggregates", "per_task_figure"):
+        monkeypatch.setattr(evaluation, figure, lambda *args, **kwargs: None)  # the tables, no figures: the wiring
+    write_data(benchmark, [bench_file])
+    cli.main(["--from-json", str(grid_file), "--json", str(bench_file), "--out", str(tmp_path / "out")])
+    assert {r["env"] for r in read_data(bench_file)["rows"]} == envs | grid_envs
+    assert {r["env"] for r in read_data(tmp_path / "out" / "rl_benchmark.json")["rows"]} == envs | grid_envs
+    capsys.readouterr()
+    own = tmp_path / "own"
+    own.mkdir()
+    shutil.copy(grid_file, own / "rl_benchmark.json")
+    with pytest.raises(SystemExit):
+        cli.main(["--from-json", str(own / "rl_benchmark.json"), "--json", str(bench_file), "--out", str(own)])
+    assert "give another --out" in capsys.readouterr().err
+    assert (own / "rl_benchmark.json").read_bytes() == grid_file.read_bytes()

@@ -255,12 +255,19 @@ def test_the_written_summary_says_which_differences_hold(tmp_path):
     assert shield.endswith(", holds") and residual.endswith(", does not hold")
     assert "  - ppo / shield none: 1 min, 0 violations over 3 runs, 0.0% of episodes" in lines
     assert not any(line.startswith("- Curves at the budget") for line in lines)  # every curve flat
-    change = {"ppo / shield none": (0.5, 2.0), "ppo / shield rnn / ends at error > 0.3 m": (-3.0, -0.2)}  # else flat
-    moved = [{**r, "late_eval_rise_lo": change.get(r["group"], (-1.0, 1.0))[0],
-              "late_eval_rise_hi": change.get(r["group"], (-1.0, 1.0))[1]} for r in data["rows"]]
-    assert ("- Curves at the budget (the training-time evaluation return's change over the last 20% of steps, 95% "
-            "over seeds): rising: ppo / shield none; falling: ppo / shield rnn / ends at error > 0.3 m; the other 1 "
-            "flat.") in tables.summary_text(moved, ENV)
+    def moved(change):  # each group's late change's interval; a group not named: flat
+        return [{**r, "late_eval_rise_lo": change.get(r["group"], (-1.0, 1.0))[0],
+                 "late_eval_rise_hi": change.get(r["group"], (-1.0, 1.0))[1]} for r in data["rows"]]
+
+    def curves(change):
+        return next(line for line in tables.summary_text(moved(change), ENV) if line.startswith("- Curves at"))
+
+    shaped, nan = "ppo / shield rnn / ends at error > 0.3 m", float("nan")
+    assert curves({"ppo / shield none": (0.5, 2.0), shaped: (-3.0, -0.2)}) == (
+        "- Curves at the budget (the training-time evaluation return's change over the last 20% of steps, 95% "
+        f"over seeds): rising: ppo / shield none; falling: {shaped}; the other 1 of 3 with a curve flat.")
+    assert curves({"ppo / shield none": (0.5, 2.0), shaped: (nan, nan)}).endswith(  # no curve (BC): not counted
+        "rising: ppo / shield none; falling: none; the other 1 of 2 with a curve flat.")
     # every violation kind counts: a run that met only body collisions (v1) has its violations in the summary
     runs[0] = {**runs[0], "train_violations": 7.0, "train_violating_episodes": 2.0}
     again = tables.summary_text(restat(data_of(runs, planner))["rows"], ENV)

@@ -66,6 +66,11 @@ def test_a_group_whose_curve_still_rises_or_falls_is_marked_in_both_tables():
 
     rows = [row("planner rnn", "planner", None, None),
             row("up", "agent", 0.5, 4.0), row("flat", "agent", -0.5, 4.0), row("falling", "agent", -4.0, -0.5)]
+    from evaluate.agents.tables import trend
+
+    for lo, hi in ((0.0, 2.0), (-2.0, 0.0), (None, None), (float("nan"), float("nan")), (0.5, float("nan"))):
+        assert trend(row("edge", "agent", lo, hi)) == "", (lo, hi)  # an end at 0, or no curve: no mark
+    assert trend({"group": "bc", "kind": "agent"}) == ""  # no late_eval_rise keys at all
     summary = {line.split(" | ")[0][2:]: line.split(" | ") for line in summary_table(rows, "E")[4:]}
     assert summary["up"][2] == "1,000, rising" and summary["falling"][2] == "1,000, falling"
     assert summary["flat"][2] == "1,000" and summary["planner rnn"][2] == "-"

@@ -203,22 +203,37 @@ def test_frames_need_an_opengl_backend_and_say_so():
     env.close()
 
 
-def test_frames_with_egl_show_the_robot_and_both_targets(tmp_path):
+def test_frames_with_egl_show_each_arm_s_target_in_its_colour(tmp_path):
     """With MUJOCO_GL=egl (read when mujoco is imported, so in a fresh process) a frame shows both targets'
-    markers, arm 1's where the env draws it; skipped where no EGL is found."""
+    markers, each arm's in its own colour (the other arm's target moved out of view leaves only its colour),
+    and none without targets; skipped where MuJoCo finds no EGL, failed on any other error."""
     script = (
-        "import sys, gymnasium as gym, numpy as np, dualarm_env\n"
+        "import sys\n"
+        "try:\n"
+        "    import gymnasium as gym, numpy as np, dualarm_env\n"
+        "    env = gym.make('dualarm/Modular-v1', physics='mujoco', render_mode='rgb_array', width=320, height=240)\n"
+        "    env.reset(seed=0)\n"
+        "    frame = env.render()\n"
+        "except Exception as error:\n"
+        "    if any(word in str(error) for word in ('EGL', 'OpenGL', 'MUJOCO_GL')):\n"
+        "        print('NO-EGL', error); raise SystemExit\n"
+        "    raise\n"
         "sys.path.insert(0, sys.argv[1]); from frames import target_pixels\n"
-        "env = gym.make('dualarm/Modular-v1', physics='mujoco', render_mode='rgb_array', width=160, height=120)\n"
-        "env.reset(seed=0)\n"
-        "try:\n    frame = env.render()\nexcept RuntimeError:\n    print('no-egl'); raise SystemExit\n"
-        "print(*target_pixels(frame))\n"
-        "env.unwrapped.reference = None\n"
-        "print(*target_pixels(env.render()))\n")
-    done = subprocess.run([sys.executable, "-c", script, str(Path(__file__).parent)], capture_output=True, text=True, check=False,
-                          env={**os.environ, "MUJOCO_GL": "egl", "NUMBA_NUM_THREADS": "1"}, timeout=300)
+        "u = env.unwrapped\n"
+        "print('DRAWN', *target_pixels(frame))\n"
+        "for arm in (0, 1):\n"
+        "    targets = np.array(u.target()[0], dtype=float); targets[1 - arm] += 50.0\n"
+        "    print('ARM', arm, *target_pixels(u.engine.render(0, u.q, u.qdot, 320, 240, u.camera, targets)))\n"
+        "u.reference = None\n"
+        "print('UNDRAWN', *target_pixels(env.render()))\n")
+    done = subprocess.run([sys.executable, "-c", script, str(Path(__file__).parent)], capture_output=True, text=True,
+                          check=False, env={**os.environ, "MUJOCO_GL": "egl", "NUMBA_NUM_THREADS": "1"}, timeout=300)
     assert done.returncode == 0, done.stderr[-2000:]
-    if done.stdout.strip() == "no-egl":
-        pytest.skip("no EGL here")
-    drawn, undrawn = ([int(v) for v in line.split()] for line in done.stdout.split("\n")[:2])
-    assert min(drawn) > 0 and undrawn == [0, 0]
+    lines = {line.split()[0]: line.split()[1:] for line in done.stdout.splitlines() if line.split()}
+    if "NO-EGL" in lines:
+        pytest.skip("MuJoCo finds no EGL here: " + " ".join(lines["NO-EGL"]))
+    assert min(map(int, lines["DRAWN"])) > 5 and list(map(int, lines["UNDRAWN"])) == [0, 0]
+    arm_lines = [line.split()[1:] for line in done.stdout.splitlines() if line.startswith("ARM ")]
+    for arm, *shown in ([int(v) for v in line] for line in arm_lines):
+        assert shown[arm] > 5 and shown[1 - arm] == 0, (arm, shown)
+    assert len(arm_lines) == 2

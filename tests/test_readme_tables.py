@@ -287,13 +287,18 @@ def test_the_whole_body_speed_table_is_what_its_file_holds():
     assert f"{v1 / v0:.2f}x" in text
 
 
+def _track_settings():
+    spec = importlib.util.spec_from_file_location("track_settings", ROOT / "scripts" / "track_settings.py")
+    module = importlib.util.module_from_spec(spec)  # a script's module, not a package's
+    spec.loader.exec_module(module)
+    return module
+
+
 def test_the_dynamic_settings_table_and_the_readme_losses_are_made_from_their_file(tmp_path):
     """docs/tracks.md's settings table is what ``scripts/track_settings.py --from-json`` makes from the
     committed dynamic_settings.json, and the README's planner losses at the tracks' setting are its bold
     rows' paired differences (sign turned)."""
-    spec = importlib.util.spec_from_file_location("track_settings", ROOT / "scripts" / "track_settings.py")
-    track_settings = importlib.util.module_from_spec(spec)  # a script's module, not a package's
-    spec.loader.exec_module(track_settings)
+    track_settings = _track_settings()
     source = RESULTS / "tracks" / "dynamic_settings.json"
     text, remade = _remade(tmp_path, lambda copy: track_settings.main(["--from-json", str(source), "--readme", str(copy)]),
                            "docs/tracks.md")
@@ -305,3 +310,19 @@ def test_the_dynamic_settings_table_and_the_readme_losses_are_made_from_their_fi
         lo, hi = (float(v) for v in interval.strip("[]").split(", "))
         loss = f"{-float(mean):.1f} [{-hi:.1f}, {-lo:.1f}]"
         assert f"{loss} {words}" in readme, f"README should state {robot}'s loss as {loss}"
+
+
+def test_track_settings_refuses_a_bad_page_before_any_episode_and_tables_a_run_without_nominal(tmp_path, capsys):
+    """A --readme page without the table's markers is refused before any rollout (a run takes 20 min); a
+    results file without a robot's nominal row gives its rows no difference ("-") rather than a KeyError."""
+    track_settings = _track_settings()
+    page = tmp_path / "page.md"
+    page.write_text(f"# x\n{track_settings.TABLE[0]}\n")  # no end marker
+    for readme in (page, tmp_path / "absent.md"):
+        with pytest.raises(SystemExit):
+            track_settings.main(["--episodes", "1", "--robots", "Modular", "--readme", str(readme)])
+        assert "must be a file with a <!-- settings table --> line" in capsys.readouterr().err
+    data = json.loads((RESULTS / "tracks" / "dynamic_settings.json").read_text())
+    delayed = [r for r in data["rows"] if r["setting"] == "delay 4"]
+    lines = track_settings.settings_table({"rows": delayed})
+    assert len(lines) == 2 + 4 and [line.split(" | ")[4] for line in lines[2:]] == ["-"] * 4  # 2 robots x 2 shields

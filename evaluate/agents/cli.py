@@ -80,7 +80,8 @@ def main(argv=None):
                         "evaluated in parts whose earlier run folders are gone; every part on the same --seeds")
     p.add_argument("--from-json", type=Path,
                    help="no rollouts: the rows, tables and figures from this rl_benchmark.json's per-task records "
-                        "(the file with its rows remade is written to --out, and to --json if given)")
+                        "(the file with its rows remade is written to --out; with --json, joined to that file's "
+                        "other envs, written there and to --out)")
     p.add_argument("--fresh", action="store_true",
                    help="roll every run out again (default: reuse a run's evaluation.json made from the same "
                         "model and seeds; pass it after changing the env or the evaluation code)")
@@ -134,6 +135,10 @@ def main(argv=None):
     if args.from_json is not None:
         if not args.from_json.is_file():
             p.error(f"--from-json {args.from_json} is not a file")
+        written = args.out / "rl_benchmark.json"
+        if args.json is not None and _same_file(written, args.from_json) and not _same_file(args.json, args.from_json):
+            p.error(f"--out {args.out}: its rl_benchmark.json is the --from-json file, which the join with --json "
+                    f"{args.json} would overwrite with both files' envs; give another --out")
         data = remade(args.from_json, args.json)
         write_data(data, [args.out / "rl_benchmark.json", args.json])
         render(data, args.out, args.figures)
@@ -154,6 +159,10 @@ def main(argv=None):
     except ValueError as error:
         p.error(str(error))
     return _report(args, data, p)
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    return Path(a).resolve() == Path(b).resolve()
 
 
 def _report(args, data, parser) -> int:

@@ -33,14 +33,20 @@ def _listed(values, fmt: str) -> str:
     return ", ".join(f"{v:{fmt}}" for v in values) if values else "-"
 
 
+def _has_curve(row: dict) -> bool:
+    """Whether a group's runs have a training-time evaluation curve (its late change's interval is finite)."""
+    ends = [row.get(f"late_eval_rise_{end}") for end in ("lo", "hi")]
+    return all(v is not None and np.isfinite(float(v)) for v in ends)
+
+
 def trend(row: dict) -> str:
     """How a group's training-time evaluation return moves at its budget: "rising" or "falling" where the
     interval over its runs of the change over its last 20% of steps (``late_eval_rise``) lies above or below
     0 (its budget is short of its plateau, or past its best), "" where it holds 0 or there is no curve."""
-    low, high = (row.get(f"late_eval_rise_{end}") for end in ("lo", "hi"))
-    if low is None or high is None or np.isnan(float(low)) or np.isnan(float(high)):
+    if not _has_curve(row):
         return ""
-    return "rising" if float(low) > 0 else "falling" if float(high) < 0 else ""
+    low, high = float(row["late_eval_rise_lo"]), float(row["late_eval_rise_hi"])
+    return "rising" if low > 0 else "falling" if high < 0 else ""
 
 
 # rliable's 95% percentile bootstrap: an agent's over its runs (for 3 runs about their range), a planner's over tasks
@@ -154,10 +160,11 @@ def summary_text(rows: list[dict], env_id: str, comparisons=(), reference: str =
             lines.append(f"  - {c['question']} ({c['x']} against {c['y']}): {_ci(diff, '+.1f')}, {_holds(diff)}")
     moving = {mark: [r["group"] for r in agents if trend(r) == mark] for mark in ("rising", "falling")}
     if any(moving.values()):
+        curves = sum(_has_curve(r) for r in agents)  # BC trains no curve
         lines.append("- Curves at the budget (the training-time evaluation return's change over the last 20% of "
                      "steps, 95% over seeds): " + "; ".join(f"{mark}: {', '.join(groups) or 'none'}"
                                                            for mark, groups in moving.items())
-                     + f"; the other {len(agents) - sum(map(len, moving.values()))} flat.")
+                     + f"; the other {curves - sum(map(len, moving.values()))} of {curves} with a curve flat.")
     lines.append("- Training cost per run (wall-clock, violations in all its training, episodes with one):")
     for r in agents:
         violations = r.get("train_violations_total",  # every kind; a row made before it was kept: two kinds
@@ -204,7 +211,8 @@ STATISTICS_NOTE = (
     "* pooled: the file holds only the group's value over all its episodes (mean for rates, IQM for tracking "
     f"errors and length), no per-run values, so no interval; {NOT_MEASURED}: not measured by the evaluation "
     "that made the file. Rising: a group whose training-time evaluation return still rose over its last 20% of "
-    "steps (the interval over its runs of that rise lies above 0), so its budget did not reach its plateau.")
+    "steps (the interval over its runs of that rise lies above 0), so its budget did not reach its plateau; "
+    "falling: one whose return fell over them (the interval lies below 0), so it ends below what it reached.")
 
 
 def write_tables(rows: list[dict], episodes: list[dict], out: Path, comparisons=(), data: dict | None = None):
