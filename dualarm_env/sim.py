@@ -50,6 +50,8 @@ _gui_owner = None  # PyBullet allows one GUI connection per process
 # dynamic mode: PyBullet's default 50 leaves the modular robot's distal joints up to 0.2 rad/s off their
 # velocity command; 200 bring every joint within 0.02 (tests/test_motor_model.py)
 SOLVER_ITERATIONS = 200
+FAR = 10.0  # m: the frames' far clipping plane
+_UNSEEN = (0.0, 0.0, -10 * FAR)  # where a marker not drawn waits: beyond the far plane of every camera
 
 
 class BulletSim:
@@ -248,16 +250,16 @@ class BulletSim:
             ids = []
             for colour in TARGET_COLOURS:
                 sphere = self.client.createVisualShape(p.GEOM_SPHERE, radius=0.025, rgbaColor=colour)
-                ids.append(self.client.createMultiBody(baseVisualShapeIndex=sphere, basePosition=[0, 0, -1]))
+                ids.append(self.client.createMultiBody(baseVisualShapeIndex=sphere, basePosition=_UNSEEN))
             self._marker_ids = ids
         return self._marker_ids
 
     def render(self, width: int, height: int, camera: dict, targets=None) -> np.ndarray:
         """An RGB frame; ``targets`` (2, m) in task space draws the references (``TARGET_COLOURS``), None
-        draws none (the markers go below the floor)."""
+        draws none (the markers go beyond the far clipping plane)."""
         self.flush()
         for i, body in enumerate(self._markers()):
-            world = np.array([0.0, 0.0, -1.0])
+            world = np.array(_UNSEEN)
             if targets is not None:
                 world[:] = 0.0
                 world[list(self.robot.task_axes)] = np.asarray(targets)[i]
@@ -270,7 +272,7 @@ class BulletSim:
             roll=0.0,
             upAxisIndex=2,
         )
-        proj = self.client.computeProjectionMatrixFOV(fov=camera.get("fov", 60.0), aspect=width / height, nearVal=0.05, farVal=10.0)
+        proj = self.client.computeProjectionMatrixFOV(fov=camera.get("fov", 60.0), aspect=width / height, nearVal=0.05, farVal=FAR)
         renderer = p.ER_BULLET_HARDWARE_OPENGL if self.gui else p.ER_TINY_RENDERER
         _, _, rgba, _, _ = self.client.getCameraImage(width, height, view, proj, renderer=renderer)
         return np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[..., :3]
