@@ -45,3 +45,32 @@ def test_the_crossing_family_is_seeded_and_split():
 def test_a_planar_robot_has_no_crossing_task():
     with pytest.raises(ValueError, match="crossing"):
         make_task("crossing", dualarm_env.get_robot("modular"))
+
+
+def test_crossing_outcomes_sort_every_episode_into_one_outcome():
+    """scripts/crossing_outcomes.py: each episode in exactly one outcome (a violation first, whatever came
+    before it), on hand-made records; on the committed grid the planners' counts are those docs/tracks.md
+    states (RNN: 17 of 20 stalled, 2 ended by a violation)."""
+    import importlib.util
+    import json
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    spec = importlib.util.spec_from_file_location("crossing_outcomes", root / "scripts" / "crossing_outcomes.py")
+    module = importlib.util.module_from_spec(spec)  # a script's module, not a package's
+    spec.loader.exec_module(module)
+    record = {"eval_stalled": [0, 1, 1, 0, 1, 0], "eval_success": [1, 1, 0, 0, 1, 1],
+              "eval_collisions": [0, 0, 0, 0, 1, 0], "eval_joint_limit_violations": [0, 0, 0, 0, 0, 1]}
+    assert module.outcomes(record).tolist() == [0, 1, 2, 3, 4, 4]
+    data = json.loads((root / "docs" / "results" / "grids" / "tracks_crossing.json").read_text())
+    rows = {line.split(" | ")[0][2:]: line.split(" | ")[1:] for line in module.outcome_table(data, "dualarm/BaxterCrossing-v1")[2:]}
+    runs, episodes, *counts = rows["planner rnn"][:2 + len(module.OUTCOMES)]
+    assert (runs, episodes) == ("1", "20") and sum(map(int, counts)) == 20
+    through, recovered, stuck, off, violated = map(int, counts)
+    planner = next(p for p in data["planners"] if p["group"] == "planner rnn")
+    stalled = np.array(planner["eval_stalled"], dtype=bool)
+    ended = np.add(planner["eval_collisions"], planner["eval_joint_limit_violations"]) > 0
+    assert stalled.sum() == 17 and violated == ended.sum() == 2  # as docs/tracks.md's crossing table says
+    assert recovered + stuck == (stalled & ~ended).sum() and recovered == sum(planner["eval_success"]) - through
+    with pytest.raises(ValueError, match="has no records"):
+        module.outcome_table(data, "dualarm/Baxter-v1")
