@@ -72,5 +72,6 @@ def test_crossing_outcomes_sort_every_episode_into_one_outcome():
     ended = np.add(planner["eval_collisions"], planner["eval_joint_limit_violations"]) > 0
     assert stalled.sum() == 17 and violated == ended.sum() == 2  # as docs/tracks.md's crossing table says
     assert recovered + stuck == (stalled & ~ended).sum() and recovered == sum(planner["eval_success"]) - through
+    assert through + off == (~stalled & ~ended).sum()
     with pytest.raises(ValueError, match="has no records"):
         module.outcome_table(data, "dualarm/Baxter-v1")
