@@ -3,6 +3,7 @@ by the end, stalled and off target at the end, off target at the end without a s
 violation (whatever came before it). From a grid's data file alone.
 
     python scripts/crossing_outcomes.py [docs/results/grids/tracks_crossing.json] [--env dualarm/BaxterCrossing-v1]
+    python scripts/crossing_outcomes.py --readme docs/tracks.md     # the table into a page, between its markers
 
 A stall is a hand 5 cm behind its target (``eval_stalled``); on target at the end is the evaluation's
 success (both hands within 20 mm over the final second, ``eval_success``); a violation ends the episode
@@ -19,8 +20,11 @@ from pathlib import Path
 
 import numpy as np
 
+from dualarm_env.records import read_block, write_blocks
+
 OUTCOMES = ("through, no stall", "stalled, recovered", "stalled, off target at the end", "no stall, off target at the end",
             "ended by a violation")
+TABLE = ("<!-- crossing outcomes -->", "<!-- /crossing outcomes -->")  # the page's marker lines (``--readme``)
 DEFAULT = Path(__file__).resolve().parents[1] / "docs" / "results" / "grids" / "tracks_crossing.json"
 
 
@@ -56,11 +60,19 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("path", nargs="?", type=Path, default=DEFAULT, help="a grid's data file")
     parser.add_argument("--env", default="dualarm/BaxterCrossing-v1")
+    parser.add_argument("--readme", type=Path, default=None, metavar="PATH",
+                        help=f"write the table into this page between its {TABLE[0]} and {TABLE[1]} lines")
     args = parser.parse_args(argv)
     if not args.path.is_file():
         parser.error(f"{args.path} is not a file")
     try:
-        print("\n".join(outcome_table(json.loads(args.path.read_text()), args.env)))
+        table = outcome_table(json.loads(args.path.read_text()), args.env)
+        if args.readme is None:
+            print("\n".join(table))
+        elif not args.readme.is_file() or read_block(args.readme.read_text(), *TABLE) is None:
+            parser.error(f"--readme {args.readme} must be a file with a {TABLE[0]} line and a {TABLE[1]} line after it")
+        else:
+            write_blocks(args.readme, {TABLE: table})
     except ValueError as error:
         parser.error(str(error))
 

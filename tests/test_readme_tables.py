@@ -98,7 +98,8 @@ def test_the_benchmark_tables_are_made_from_rl_benchmark_json(tmp_path, capsys):
         np.testing.assert_array_equal(imread(out / name), imread(ROOT / "docs" / "figures" / name), err_msg=name)
 
 
-def test_the_track_tables_and_figures_are_made_from_their_grid_files(tmp_path):
+@pytest.mark.parametrize("grid, env", [("tracks_dynamic", "ModularDynamic-v1"), ("tracks_crossing", "BaxterCrossing-v1")])
+def test_the_track_tables_and_figures_are_made_from_their_grid_files(tmp_path, grid, env):
     """docs/tracks.md's agents tables and the track's figures in docs/figures are what ``python -m evaluate
     agents --from-json GRID --readme docs/tracks.md`` makes from the track's data file."""
     from matplotlib.image import imread
@@ -107,12 +108,12 @@ def test_the_track_tables_and_figures_are_made_from_their_grid_files(tmp_path):
     from evaluate.agents import main as agents_main
 
     out = tmp_path / "track"
-    text, remade = _remade(tmp_path, lambda copy: agents_main(["--from-json", str(RESULTS / "grids" / "tracks_dynamic.json"),
+    text, remade = _remade(tmp_path, lambda copy: agents_main(["--from-json", str(RESULTS / "grids" / f"{grid}.json"),
                                                                "--out", str(out), "--readme", str(copy)]), "docs/tracks.md")
     assert text == remade
-    assert read_block(text, *[m.format(env="dualarm/ModularDynamic-v1") for m in README_TABLE]) is not None
+    assert read_block(text, *[m.format(env=f"dualarm/{env}") for m in README_TABLE]) is not None
     for kind in ("learning_curves", "return_vs_violations", "aggregates", "per_task"):
-        name = f"{kind}_ModularDynamic-v1.png"
+        name = f"{kind}_{env}.png"
         np.testing.assert_array_equal(imread(out / name), imread(ROOT / "docs" / "figures" / name), err_msg=name)
 
 
@@ -326,3 +327,21 @@ def test_track_settings_refuses_a_bad_page_before_any_episode_and_tables_a_run_w
     delayed = [r for r in data["rows"] if r["setting"] == "delay 4"]
     lines = track_settings.settings_table({"rows": delayed})
     assert len(lines) == 2 + 4 and [line.split(" | ")[4] for line in lines[2:]] == ["-"] * 4  # 2 robots x 2 shields
+
+
+def test_the_readme_crossing_numbers_are_the_track_tables():
+    """The README's crossing sentence quotes docs/tracks.md's crossing table (made from its grid file and
+    checked above): the residual's paired difference, the shielded groups' success and return."""
+    from evaluate.agents import README_TABLE
+
+    block = read_block((ROOT / "docs" / "tracks.md").read_text(),
+                       README_TABLE[0].format(env="dualarm/BaxterCrossing-v1"), README_TABLE[1])
+    table = block[:block.index("")]  # the groups' table; the comparisons' follows
+    rows = {line.split(" | ")[0][2:]: line.split(" | ") for line in table[2:]}
+    shielded, bc = rows["ppo / shield rnn / ends at error > 0.3 m"], rows["ppo+bc / shield rnn / ends at error > 0.3 m"]
+    residual = rows["ppo / shield rnn / residual x0.0204031 / ends at error > 0.6 m"]
+    planner = rows["planner rnn"]
+    readme = (ROOT / "README.md").read_text().replace("\n", " ")
+    assert f"residual PPO is closest, paired {residual[6]}" in readme
+    assert f"success {shielded[9]} and {bc[9]} of the episodes against the planner's {planner[9].split(' ')[0]}" in readme
+    assert f"returns of {shielded[3].split(' ')[0]} and {bc[3].split(' ')[0]}," in readme
