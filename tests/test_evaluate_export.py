@@ -64,6 +64,12 @@ def _committed():
     return sorted(p.parent for p in POLICIES.glob("*/*/model.zip"))
 
 
+def _key(path) -> tuple[str, str]:
+    """A run folder's algorithm folder and name (``ppo/Modular-v1_none_s1``): BC and PPO runs of one env,
+    constraint and seed share the name."""
+    return Path(path).parent.name, Path(path).name
+
+
 def test_the_committed_policies_are_the_median_runs_of_complete_groups_and_small():
     """docs/results/policies/ holds policies, each the median run (median_runs) of a group its grid file
     records at 10 seeds, and under 10 MB in all."""
@@ -71,19 +77,19 @@ def test_the_committed_policies_are_the_median_runs_of_complete_groups_and_small
     medians = set()
     for grid in GRIDS.glob("*.json"):
         data = json.loads(grid.read_text())
-        medians |= {Path(r["run"]).name for r in median_runs(data, min_runs=10)}
-    assert {folder.name for folder in _committed()} <= medians
+        medians |= {_key(r["run"]) for r in median_runs(data, min_runs=10)}
+    assert {_key(folder) for folder in _committed()} <= medians
     assert sum(f.stat().st_size for f in POLICIES.rglob("*") if f.is_file()) < 10 * 2**20
 
 
-@pytest.mark.parametrize("folder", _committed(), ids=lambda p: p.name)
+@pytest.mark.parametrize("folder", _committed(), ids=lambda p: "/".join(_key(p)))
 def test_each_committed_policy_gives_its_records_returns(folder):
     """The first three held-out tasks, rolled out from the committed folder as docs/training.md does
     (``TrainedRun.env()``, ``.policy()``, deterministic actions): the returns its run's record in the grid
     file holds, to 1e-9 (the slimming changed no action, VecNormalize's statistics came along)."""
     run = TrainedRun.of(folder)
     records = [r for grid in GRIDS.glob("*.json") for r in json.loads(grid.read_text())["runs"]
-               if Path(r["run"]).name == folder.name and r["env"] == run.config.env]
+               if _key(r["run"]) == _key(folder) and r["env"] == run.config.env]
     assert len(records) == 1, f"{folder.name}: {len(records)} records"
     env, policy = run.env(), run.policy()
     assert (env.unwrapped.shield is not None) == (run.config.shield != "none"), "the run's shield is not in its env"
