@@ -272,6 +272,12 @@ def test_the_written_summary_says_which_differences_hold(tmp_path):
     runs[0] = {**runs[0], "train_violations": 7.0, "train_violating_episodes": 2.0}
     again = tables.summary_text(restat(data_of(runs, planner))["rows"], ENV)
     assert "  - ppo / shield none: 1 min, 7 violations over 3 runs, 0.0% of episodes" in again
+    # a cost method trains through violations (no termination): its count is said to be of steps
+    costed = [record("ppo / shield none / lagrangian", s, planner - 50.0) for s in range(3)]
+    lines = tables.summary_text(restat(data_of(runs + costed, planner))["rows"], ENV)
+    assert ("  - ppo / shield none / lagrangian: 1 min, 0 violations over 3 runs (trained through violations: "
+            "each step in one counts), 0.0% of episodes") in lines
+    assert "  - ppo / shield none: 1 min, 7 violations over 3 runs, 0.0% of episodes" in lines
     page = tmp_path / "page.md"
     page.write_text(f"# x\n<!-- agents summary {ENV} -->\nold\n<!-- /agents summary -->\nafter\n")
     assert tables.update_readme(page, data["rows"], data["comparisons"]) == [ENV]

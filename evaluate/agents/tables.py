@@ -9,8 +9,10 @@ from pathlib import Path
 import numpy as np
 
 from evaluate.agents.metrics import METRICS, NOT_MEASURED, REFERENCE, TRAINING, interval_keys
+from evaluate.agents.records import identity
 from evaluate.agents.rl_benchmark import evaluated_on, reference_of
 from evaluate.agents.rollouts import FINAL_STEPS, SUCCESS_ERROR
+from train.methods import Method
 
 
 def _ci(values, fmt: str = ".1f", missing: str = NOT_MEASURED) -> str:
@@ -169,9 +171,17 @@ def summary_text(rows: list[dict], env_id: str, comparisons=(), reference: str =
     for r in agents:
         violations = r.get("train_violations_total",  # every kind; a row made before it was kept: two kinds
                            r.get("train_collisions_total", 0) + r.get("train_joint_limit_violations_total", 0))
+        through = " (trained through violations: each step in one counts)" if _costed(r) else ""
         lines.append(f"  - {r['group']}: {r['wall_time'] / 60:.0f} min, {violations:,.0f} violations over "
-                     f"{r['runs']} runs, {r['train_violating_episode_fraction']:.1%} of episodes")
+                     f"{r['runs']} runs{through}, {r['train_violating_episode_fraction']:.1%} of episodes")
     return lines
+
+
+def _costed(row: dict) -> bool:
+    """Whether the row's method learns from costs (a constraint), so that it trains without termination on a
+    violation (``train.resolved``) and its violation count is of steps, not of episodes ended."""
+    method = identity(row)
+    return isinstance(method, Method) and method.constraint != "none"
 
 
 def update_readme(path: Path, rows: list[dict], comparisons=(), data: dict | None = None) -> list[str]:
